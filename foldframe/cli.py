@@ -1,0 +1,157 @@
+"""The ``foldframe`` command line.
+
+Every user mistake ends in one line on stderr, ``foldframe: error: ...``, and
+exit status 2; no traceback.  Results already written are kept.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from foldframe.errors import FoldframeError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except FoldframeError as exc:
+        print(f"foldframe: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("foldframe: interrupted; snapshots written so far are kept (continue with --resume)", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="foldframe", description="Cortical folding experiments (Nie et al. 2010).")
+    sub = p.add_subparsers(title="commands")
+
+    run = sub.add_parser("run", help="run an experiment spec (TOML)")
+    run.add_argument("spec", type=Path)
+    run.add_argument("--out", type=Path, help="result store (default: results/<spec name>.zarr)")
+    run.add_argument("--resume", action="store_true", help="continue an unfinished run in --out")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    plugins = sub.add_parser("plugins", help="list the plugins found, with their parameters")
+    plugins.set_defaults(func=_cmd_plugins)
+
+    scene = sub.add_parser("scene", help="write a built-in scene as GIFTI + NIfTI")
+    scene.add_argument("name")
+    scene.add_argument("--out", type=Path, required=True)
+    scene.add_argument("--subdivisions", type=int, default=None, help="icosphere subdivisions (5: 10,242 vertices)")
+    scene.set_defaults(func=_cmd_scene)
+
+    bench = sub.add_parser("bench", help="time a step of the paper's model on the default scene")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--steps", type=int, default=400)
+    bench.add_argument("--subdivisions", type=int, default=5)
+    bench.set_defaults(func=_cmd_bench)
+
+    check = sub.add_parser("check", help="report self-intersections and vertices inside the mask")
+    check.add_argument("path", type=Path, help="a surface file or a result store")
+    check.add_argument("--mask", type=Path, help="NIfTI mask to test vertices against")
+    check.set_defaults(func=_cmd_check)
+
+    schema = sub.add_parser("schema", help="print the JSON Schema of experiment specs")
+    schema.set_defaults(func=_cmd_schema)
+    return p
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from foldframe.experiment import run_experiment
+    from foldframe.spec import load_spec
+
+    spec = load_spec(args.spec)
+    out = args.out or Path("results") / f"{args.spec.stem}.zarr"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,
+                            base_dir=args.spec.parent)
+    _print_run_summary(result.path)
+    return 0
+
+
+def _print_run_summary(path: Path) -> None:
+    import xarray as xr
+
+    ds = xr.open_zarr(path)
+    a0, a1 = float(ds.area[0]), float(ds.area[-1])
+    print(f"{path}: {ds.attrs.get('status')}, {ds.sizes['time']} snapshots, t = 0..{float(ds.time[-1]):g}, "
+          f"{ds.sizes['vertex']} vertices, wall time {float(ds.attrs.get('wall_time_s', 0)):.1f} s")
+    print(f"  area {a0:.0f} -> {a1:.0f} mm^2 (x{a1 / a0:.3f}); gyrification index "
+          f"{float(ds.gyrification_index[0]):.3f} -> {float(ds.gyrification_index[-1]):.3f}; "
+          f"mean |K| {float(ds.mean_abs_gaussian_curvature[0]):.4f} -> "
+          f"{float(ds.mean_abs_gaussian_curvature[-1]):.4f} 1/mm^2")
+    print(f"  open it with: xarray.open_zarr('{path}')")
+
+
+def _cmd_plugins(args: argparse.Namespace) -> int:
+    from foldframe.plugin_api import param_units
+    from foldframe.registry import discover
+
+    registry = discover()
+    for info in registry.all():
+        cls = info.cls
+        print(f"{info.kind} {cls.name}  ({info.distribution} {info.version})")
+        doc = (cls.__doc__ or "").strip().splitlines()
+        if doc:
+            print(f"    {doc[0]}")
+        for name, field in cls.Params.model_fields.items():
+            units = param_units(cls.Params, name)
+            default = field.get_default(call_default_factory=True)
+            print(f"    {name} = {default!r}" + (f" [{units}]" if units else "")
+                  + (f"  {field.description}" if field.description else ""))
+    for name, reason in registry.broken.items():
+        print(f"broken {name}: {reason}")
+    return 0
+
+
+def _cmd_scene(args: argparse.Namespace) -> int:
+    from foldframe.scene_io import write_scene
+    from foldframe.scenes import builtin_scene
+
+    params = {} if args.subdivisions is None else {"subdivisions": args.subdivisions}
+    scene = builtin_scene(args.name, **params)
+    paths = write_scene(scene, args.out)
+    for kind, path in paths.items():
+        print(f"{kind}: {path}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from foldframe.bench import run_bench
+
+    result = run_bench(n_steps=args.steps, subdivisions=args.subdivisions)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        from foldframe.bench import format_bench
+
+        print(format_bench(result))
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from foldframe.checking import check_path
+
+    report = check_path(args.path, args.mask)
+    print(report.summary())
+    return 0 if report.clean else 1
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from foldframe.spec import Spec
+
+    print(json.dumps(Spec.model_json_schema(), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

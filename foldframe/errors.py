@@ -1,0 +1,36 @@
+"""User-facing errors.
+
+Every mistake a user can make (a bad file, a bad spec value, an unstable
+setting) raises a subclass of :class:`FoldframeError` whose message is one line
+naming the file, field or value and what was expected.  The CLI prints that line
+and exits with status 2, no traceback.  Anything else is a bug in foldframe.
+"""
+from __future__ import annotations
+
+
+class FoldframeError(Exception):
+    """Base class of errors caused by user input; the message is one line."""
+
+
+class SurfaceError(FoldframeError):
+    """A surface is not a closed, consistently oriented 2-manifold, or cannot be read."""
+
+
+class MaskError(FoldframeError):
+    """A voxel mask cannot be read, or does not cover the surface."""
+
+
+class PluginError(FoldframeError):
+    """A plugin is unknown, failed to import, or got invalid parameters."""
+
+
+class SpecError(FoldframeError):
+    """An experiment spec is invalid; the message names the file and key."""
+
+
+class InstabilityError(FoldframeError):
+    """A simulation would be, or became, numerically unstable."""
+
+
+class ConstraintError(FoldframeError):
+    """A constraint could not keep its guarantee (e.g. no safe position found)."""

@@ -1,0 +1,101 @@
+"""`NewmarkIntegrator`: the Newmark scheme (paper eq. 8-10), explicit for ``beta = 0``.
+
+One step from positions ``x``, velocities ``v`` and accelerations ``a = F/M``::
+
+    x_new  = x + dt v + dt^2/2 a                    (eq. 9 with beta = 0)
+    v_pred = v + dt (1 - gamma) a
+    a_new  = F(x_new, v_pred) / M                    (forces see the predicted velocity)
+    v_new  = v_pred + dt gamma a_new                 (eq. 10)
+
+With ``gamma = 0`` this is the paper's corner (forces at ``(x_n, v_n)``), with
+``gamma = 1/2`` the central-difference / velocity-Verlet scheme.  Damping forces
+read ``v_pred``, which makes the scheme explicit for any ``gamma``; the stability
+bound in :mod:`foldframe.stability` is derived for exactly this update.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from foldframe.errors import InstabilityError
+
+
+@njit(cache=True)
+def predict_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
+                   x_new: np.ndarray, v_pred: np.ndarray) -> None:
+    """x_new = x + dt v + dt^2/2 a; v_pred = v + dt (1 - gamma) a. All (n_vertices, 3)."""
+    half_dt2 = 0.5 * dt * dt
+    w = dt * (1.0 - gamma)
+    for i in range(x.shape[0]):
+        for k in range(3):
+            x_new[i, k] = x[i, k] + dt * v[i, k] + half_dt2 * a[i, k]
+            v_pred[i, k] = v[i, k] + w * a[i, k]
+
+
+@njit(cache=True)
+def take_restricted_kernel(x_old: np.ndarray, x_new: np.ndarray, restricted: np.ndarray, dt: float,
+                           v_pred: np.ndarray) -> None:
+    """For vertices a constraint moved: velocity consistent with the position taken."""
+    inv_dt = 1.0 / dt
+    for i in range(x_old.shape[0]):
+        if restricted[i]:
+            for k in range(3):
+                v_pred[i, k] = (x_new[i, k] - x_old[i, k]) * inv_dt
+
+
+@njit(cache=True)
+def correct_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: float, gamma: float,
+                   a: np.ndarray, v: np.ndarray) -> None:
+    """a = F / m; v = v_pred + dt gamma a. force, v_pred, a, v: (n_vertices, 3); mass: (n_vertices,)."""
+    w = dt * gamma
+    for i in range(force.shape[0]):
+        inv_m = 1.0 / mass[i]
+        for k in range(3):
+            a[i, k] = force[i, k] * inv_m
+            v[i, k] = v_pred[i, k] + w * a[i, k]
+
+
+class NewmarkIntegrator:
+    """Explicit Newmark integrator (``beta = 0``, any ``gamma`` in [0, 1]).
+
+    The implicit family (``beta > 0``) needs a linear solve per step and is not
+    built yet; asking for it is a clear error rather than a silent fallback.
+    """
+
+    name = "newmark"
+
+    def __init__(self, beta: float = 0.0, gamma: float = 0.5) -> None:
+        if beta != 0.0:
+            raise InstabilityError(f"integrator.beta = {beta}: only the explicit Newmark scheme (beta = 0) "
+                                   "is implemented so far; set beta = 0")
+        if not 0.0 <= gamma <= 1.0:
+            raise InstabilityError(f"integrator.gamma = {gamma}: expected a value in [0, 1]")
+        self.beta = beta
+        self.gamma = gamma
+        self._x_new: np.ndarray | None = None
+        self._x_old: np.ndarray | None = None
+        self._v_pred: np.ndarray | None = None
+
+    def allocate(self, n_vertices: int) -> None:
+        self._x_new = np.zeros((n_vertices, 3))
+        self._x_old = np.zeros((n_vertices, 3))
+        self._v_pred = np.zeros((n_vertices, 3))
+
+    def propose(self, state, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Write the proposed move; return ``(x_old, x_new)`` buffers, (n_vertices, 3) each."""
+        np.copyto(self._x_old, state.position)
+        predict_kernel(state.position, state.velocity, state.acceleration, dt, self.gamma,
+                       self._x_new, self._v_pred)
+        return self._x_old, self._x_new
+
+    def accept(self, state, dt: float) -> None:
+        """Take the (possibly restricted) move: positions, and velocities forces will see."""
+        if state.restricted.any():
+            take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, self._v_pred)
+        np.copyto(state.position, self._x_new)
+        np.copyto(state.velocity, self._v_pred)
+
+    def finish(self, state, dt: float) -> None:
+        """After forces were summed at the new positions: accelerations and velocities."""
+        correct_kernel(state.force, state.mass, self._v_pred, dt, self.gamma,
+                       state.acceleration, state.velocity)

@@ -1,0 +1,235 @@
+"""`Simulation`: one run of the model, in the fixed stage order of :mod:`foldframe.plugin_api`."""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from foldframe.errors import ConstraintError, InstabilityError
+from foldframe.health import HealthLimits, diagnose
+from foldframe.newmark import NewmarkIntegrator
+from foldframe.plugin_api import Constraint, Force
+from foldframe.scene import Scene
+from foldframe.stability import StabilityReport, check_stability
+from foldframe.state import State
+
+
+@dataclass(frozen=True)
+class TimeSettings:
+    """Model time of a run (MODEL.md: one paper iteration = one time unit = 1/dt steps).
+
+    t_end : model time at the end, time units
+    dt : step, time units
+    snapshot_every : model time between snapshots (a multiple of dt)
+    check_every : steps between blow-up checks
+    """
+
+    t_end: float = 200.0
+    dt: float = 0.05
+    snapshot_every: float = 10.0
+    check_every: int = 20
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.t_end / self.dt))
+
+    @property
+    def steps_per_snapshot(self) -> int:
+        return max(1, int(round(self.snapshot_every / self.dt)))
+
+
+SnapshotCallback = Callable[[State], None]
+
+
+class Simulation:
+    """Forces, constraints and an integrator acting on a :class:`State`.
+
+    Construction runs every plugin's ``setup`` (forces first, then constraints, each in
+    the order given), checks that the start satisfies every constraint, computes the
+    initial accelerations and checks the stability bound (``stability = "error"`` stops
+    with the bound named; ``"warn"`` records it in :attr:`stability`; ``"off"`` skips).
+    """
+
+    def __init__(self, scene: Scene, forces: Sequence[Force], constraints: Sequence[Constraint] = (),
+                 integrator: NewmarkIntegrator | None = None, time_settings: TimeSettings = TimeSettings(),
+                 *, positions: np.ndarray | None = None, density: float = 1.0, stability: str = "error",
+                 health: HealthLimits = HealthLimits()) -> None:
+        if time_settings.dt <= 0:
+            raise InstabilityError(f"time.dt = {time_settings.dt}: the time step must be positive")
+        if time_settings.t_end < 0:
+            raise InstabilityError(f"time.t_end = {time_settings.t_end}: expected a non-negative end time")
+        self.scene = scene
+        self.forces = list(forces)
+        self.constraints = list(constraints)
+        self.integrator = integrator or NewmarkIntegrator()
+        self.time = time_settings
+        self.health = health
+        self.state = State.initial(scene, density=density, positions=positions)
+        self.integrator.allocate(self.state.surface.n_vertices)
+        self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
+        self.timings: dict[str, list[float]] | None = None
+        for plugin in [*self.forces, *self.constraints]:
+            plugin.setup(self.state)
+        for constraint in self.constraints:
+            problem = constraint.check(self.state, self.state.position)
+            if problem:
+                raise ConstraintError(f"the start violates constraint '{constraint.name}': {problem}")
+        self._sum_forces()
+        np.divide(self.state.force, self.state.mass[:, None], out=self.state.acceleration)
+        self.stability: StabilityReport | None = None
+        if stability != "off":
+            self.stability = self.check_stability()
+            if not self.stability.stable and stability == "error":
+                raise InstabilityError(self.stability.explain())
+
+    # -- one step -----------------------------------------------------------------------------
+    def _sum_forces(self) -> None:
+        self.state.force.fill(0.0)
+        for force in self.forces:
+            force.add_force(self.state)
+
+    def step(self) -> None:
+        """Advance one step of ``dt`` (the stage order of :mod:`foldframe.plugin_api`)."""
+        state, dt = self.state, self.time.dt
+        x_old, x_new = self.integrator.propose(state, dt)
+        state.restricted.fill(False)
+        for constraint in self.constraints:
+            constraint.restrict(state, x_old, x_new)
+        self.integrator.accept(state, dt)
+        self._sum_forces()
+        self.integrator.finish(state, dt)
+        for plugin in self.forces:
+            plugin.update(state, dt)
+        for plugin in self.constraints:
+            plugin.update(state, dt)
+        state.step += 1
+        state.t = state.step * dt
+
+    def timed_step(self) -> None:
+        """:meth:`step` with each component timed into :attr:`timings` (seconds per call)."""
+        if self.timings is None:
+            self.timings = {}
+        clock = time.perf_counter
+        state, dt, out = self.state, self.time.dt, self.timings
+
+        def record(key: str, t0: float) -> float:
+            t1 = clock()
+            out.setdefault(key, []).append(t1 - t0)
+            return t1
+
+        t = clock()
+        x_old, x_new = self.integrator.propose(state, dt)
+        t = record("integrator", t)
+        state.restricted.fill(False)
+        for constraint in self.constraints:
+            constraint.restrict(state, x_old, x_new)
+            t = record(f"constraint:{constraint.name}", t)
+        self.integrator.accept(state, dt)
+        state.force.fill(0.0)
+        t = record("integrator", t)
+        for force in self.forces:
+            force.add_force(state)
+            t = record(f"force:{force.name}", t)
+        self.integrator.finish(state, dt)
+        t = record("integrator", t)
+        for plugin in [*self.forces, *self.constraints]:
+            plugin.update(state, dt)
+            t = record(f"update:{plugin.name}", t)
+        state.step += 1
+        state.t = state.step * dt
+
+    # -- checks -------------------------------------------------------------------------------
+    def check_stability(self) -> StabilityReport:
+        """The stability bound at the current state (MODEL.md "Stability")."""
+        n = self.state.surface.n_vertices
+        stiffness, d_rel, c_abs = np.zeros(n), np.zeros(n), np.zeros(n)
+        for force in self.forces:
+            force.add_stiffness(self.state, stiffness)
+            force.add_damping(self.state, d_rel)
+            force.add_absolute_damping(self.state, c_abs)
+        return check_stability(stiffness, d_rel, c_abs, self.state.mass, self.time.dt, self.integrator.gamma)
+
+    def diagnose(self) -> str | None:
+        """A one-line cause if the run has blown up now, else None."""
+        s = self.state
+        return diagnose(s.position, s.velocity, s.surface.edges, s.rest_edge_length, self.time.dt,
+                        self.mean_edge, self.health)
+
+    def _fail(self, cause: str) -> InstabilityError:
+        bound = ""
+        if self.stability is not None:
+            bound = (f"; start-of-run bound: w_max = {self.stability.w_max:.3g} 1/time, "
+                     f"amplification {self.stability.amplification:.6f} per step")
+        return InstabilityError(f"stopped at t = {self.state.t:g} (step {self.state.step}): {cause}{bound}; "
+                                "nothing after the last good snapshot was written")
+
+    # -- a whole run --------------------------------------------------------------------------
+    def run(self, on_snapshot: SnapshotCallback | None = None, progress: bool = True,
+            n_steps: int | None = None) -> State:
+        """Run to ``t_end`` (or ``n_steps`` more steps), calling ``on_snapshot(state)`` at t = 0 and
+        every ``snapshot_every``; raises :class:`InstabilityError` on blow-up, after which
+        only snapshots taken before it exist."""
+        total = self.time.n_steps - self.state.step if n_steps is None else n_steps
+        every_snap = self.time.steps_per_snapshot
+        check = max(1, self.time.check_every)
+        bar = _progress_bar(total, self.time, enabled=progress, start_t=self.state.t)
+        try:
+            if on_snapshot is not None and self.state.step % every_snap == 0:
+                self._snapshot(on_snapshot)
+            for _ in range(total):
+                self.step()
+                k = self.state.step
+                is_snap = k % every_snap == 0 or k == self.time.n_steps
+                if k % check == 0 or is_snap:
+                    cause = self.diagnose()
+                    if cause:
+                        raise self._fail(cause)
+                if is_snap and on_snapshot is not None:
+                    self._snapshot(on_snapshot)
+                bar.update(self.state.t)
+        finally:
+            bar.close()
+        return self.state
+
+    def _snapshot(self, on_snapshot: SnapshotCallback) -> None:
+        cause = self.diagnose()
+        if cause:
+            raise self._fail(cause)
+        on_snapshot(self.state)
+
+
+class _progress_bar:
+    """A tqdm bar in model time: shows t, steps per second and the time left."""
+
+    def __init__(self, total_steps: int, ts: TimeSettings, enabled: bool, start_t: float) -> None:
+        self.bar = None
+        self.last_t = start_t
+        if enabled and total_steps > 0:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=round(start_t + total_steps * ts.dt, 6), initial=round(start_t, 6),
+                            unit="t", desc="model time", dynamic_ncols=True,
+                            bar_format="{desc}: {n:.1f}/{total:.0f} |{bar}| {elapsed}<{remaining} {postfix}")
+            self.steps_per_t = 1.0 / ts.dt
+            self.t0 = time.perf_counter()
+            self.start_t = start_t
+            self.next_refresh = 0.0
+
+    def update(self, t: float) -> None:
+        if self.bar is None:
+            return
+        now = time.perf_counter()
+        if now < self.next_refresh:
+            return
+        self.next_refresh = now + 0.2
+        self.bar.update(t - self.last_t)
+        self.last_t = t
+        rate = (t - self.start_t) * self.steps_per_t / max(now - self.t0, 1e-9)
+        self.bar.set_postfix_str(f"{rate:,.0f} steps/s", refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.update(self.last_t - self.bar.n if self.last_t > self.bar.n else 0)
+            self.bar.close()

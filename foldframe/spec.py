@@ -1,0 +1,253 @@
+"""Experiment specs: TOML files validated by pydantic.
+
+A spec names the scene, the model time, the integrator, the force and
+constraint plugins with their parameters, a seed, and (for hypotheses) a sweep
+and claims.  ``extends = "base.toml"`` merges the spec over a base spec, so a
+hypothesis file lists only what differs.  Plugin parameters are validated
+against each plugin's own parameter model when the spec loads; every error is
+one line naming the file, the line where it can be found, and the key.
+"""
+from __future__ import annotations
+
+import copy
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from foldframe.errors import PluginError, SpecError
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PushSpec(_Strict):
+    """Initial geometry change (hypothesis 4): push a region inwards along the vertex normals."""
+
+    region: str = Field(description="name of a scene region")
+    depth: float = Field(2.0, description="largest inward displacement, mm", gt=0)
+    smooth: float = Field(3.0, description="width of the smooth fall-off at the region border, mm", ge=0)
+
+
+class SceneSpec(_Strict):
+    """The initial surface and environment: a built-in scene or the user's own files."""
+
+    builtin: str | None = Field("fetal22", description="name of a built-in scene (None when files are given)")
+    params: dict[str, Any] = Field(default_factory=dict, description="parameters of the built-in scene")
+    surface: str | None = Field(None, description="surface file (GIFTI, FreeSurfer, PLY, OBJ, STL, OFF)")
+    mask: str | None = Field(None, description="NIfTI voxel mask of constraint tissues (nonzero = constraint)")
+    regions: str | None = Field(None, description="region file (GIFTI label, FreeSurfer annot/label, .npy)")
+    noise: float = Field(0.01, description="seeded random displacement along the normals at t = 0, mm", ge=0)
+    push: PushSpec | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "SceneSpec":
+        if self.surface is not None:
+            self.builtin = None
+        if self.builtin is None and self.surface is None:
+            raise ValueError("give either builtin = NAME or surface = FILE")
+        return self
+
+
+class TimeSpec(_Strict):
+    """Model time: one paper iteration is one time unit (MODEL.md)."""
+
+    t_end: float = Field(200.0, description="end of the run, time units", ge=0)
+    dt: float = Field(0.05, description="time step, time units", gt=0)
+    snapshot_every: float = Field(10.0, description="model time between snapshots", gt=0)
+    check_every: int = Field(20, description="steps between blow-up checks", ge=1)
+
+    @model_validator(mode="after")
+    def _whole_steps(self) -> "TimeSpec":
+        ratio = self.snapshot_every / self.dt
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+            raise ValueError(f"snapshot_every = {self.snapshot_every} is not a whole number of steps of dt = {self.dt}")
+        return self
+
+
+class IntegratorSpec(_Strict):
+    name: Literal["newmark"] = "newmark"
+    beta: float = Field(0.0, description="Newmark beta (0 = explicit)", ge=0, le=0.5)
+    gamma: float = Field(0.5, description="Newmark gamma (0 = the paper's corner, 0.5 = central difference)",
+                         ge=0, le=1)
+    stability: Literal["error", "warn", "off"] = Field(
+        "error", description="what to do when the start-of-run stability bound is not met")
+
+
+class Claim(_Strict):
+    """A hypothesis' claim: ``measure`` of run ``left`` compared with that of run ``right``."""
+
+    measure: str
+    left: str | dict[str, Any]
+    op: Literal[">", "<", ">=", "<=", "!="] = ">"
+    right: str | dict[str, Any]
+    at: float | Literal["end"] = "end"
+    description: str = ""
+
+
+class SweepSpec(_Strict):
+    """A grid over dotted parameter paths and/or a list of named variants."""
+
+    grid: dict[str, list[Any]] = Field(default_factory=dict)
+    variants: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    seeds: list[int] = Field(default_factory=list)
+
+
+class Spec(_Strict):
+    """One experiment (or, with a sweep, a family of them)."""
+
+    name: str = "experiment"
+    description: str = ""
+    extends: str | None = None
+    seed: int = 0
+    density: float = Field(1.0, description="surface density rho, mass per mm^2", gt=0)
+    scene: SceneSpec = Field(default_factory=SceneSpec)
+    time: TimeSpec = Field(default_factory=TimeSpec)
+    integrator: IntegratorSpec = Field(default_factory=IntegratorSpec)
+    forces: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    constraints: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    sweep: SweepSpec | None = None
+    claims: list[Claim] = Field(default_factory=list)
+
+    @field_validator("forces", "constraints", mode="before")
+    @classmethod
+    def _tables(cls, value: Any) -> Any:
+        if isinstance(value, dict):
+            for key, params in value.items():
+                if params is None:
+                    value[key] = {}
+                elif not isinstance(params, dict):
+                    raise ValueError(f"'{key}' must be a table of parameters, got {params!r}")
+        return value
+
+
+# ---------------------------------------------------------------------------------------------
+def deep_merge(base: dict, override: dict) -> dict:
+    """``override`` merged over ``base`` (tables merge key by key; other values replace)."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def read_spec_dict(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The spec's TOML as a dict with ``extends`` resolved (relative to the file)."""
+    path = Path(path)
+    if not path.exists():
+        raise SpecError(f"{path}: spec file not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    base_name = data.get("extends")
+    if base_name:
+        base_path = (path.parent / base_name).resolve()
+        if base_path in _seen:
+            raise SpecError(f"{path}: extends = {base_name!r} makes a cycle")
+        if not base_path.exists():
+            raise SpecError(f"{path}:{find_line(path, ['extends'])}: extends = {base_name!r}: file not found")
+        base = read_spec_dict(base_path, (*_seen, base_path))
+        base.pop("extends", None)
+        data = deep_merge(base, {k: v for k, v in data.items() if k != "extends"})
+        _resolve_paths(data, path.parent, base_path.parent, base)
+    return data
+
+
+def _resolve_paths(data: dict, here: Path, base_dir: Path, base: dict) -> None:
+    """Scene files inherited from a base spec stay relative to the base spec's folder."""
+    scene = data.get("scene", {})
+    for key in ("surface", "mask", "regions"):
+        if key in scene and scene[key] == base.get("scene", {}).get(key) and scene[key] is not None:
+            scene[key] = str((base_dir / scene[key]).resolve())
+
+
+def find_line(path: Path, loc: list[str | int]) -> int | str:
+    """Best-effort line number of a dotted key in a TOML file ("?" when not found)."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError:
+        return "?"
+    keys = [str(k) for k in loc if not isinstance(k, int)]
+    if not keys:
+        return "?"
+    header_re = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
+    current: list[str] = []
+    best: int | str = "?"
+    for number, line in enumerate(lines, start=1):
+        m = header_re.match(line)
+        if m:
+            current = [p.strip().strip('"') for p in m.group(1).split(".")]
+            if current == keys and best == "?":
+                best = number
+            continue
+        m = re.match(r"^\s*\"?([A-Za-z0-9_\-]+)\"?\s*=", line)
+        if m and current + [m.group(1)] == keys:
+            return number
+        if m and current == keys[: len(current)] and m.group(1) == keys[len(current)] and best == "?":
+            best = number
+    return best
+
+
+def _format_validation_error(path: Path, exc: ValidationError, prefix: list[str] | None = None) -> str:
+    err = exc.errors()[0]
+    loc = [*(prefix or []), *[str(p) for p in err["loc"]]]
+    key = ".".join(loc)
+    line = find_line(path, loc)
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    value = f" (got {err['input']!r})" if err["type"] not in ("extra_forbidden", "missing") else ""
+    return f"{path}:{line}: {key}: {msg}{value}{more}"
+
+
+def load_spec(path: str | Path, registry=None) -> Spec:
+    """Read, merge, validate a spec file, including every plugin's parameters."""
+    path = Path(path)
+    data = read_spec_dict(path)
+    try:
+        spec = Spec.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(_format_validation_error(path, exc)) from None
+    validate_plugins(spec, path, registry)
+    return spec
+
+
+def validate_plugins(spec: Spec, path: Path | str, registry=None) -> None:
+    """Check every plugin name and its parameters against the plugin's own model."""
+    from foldframe.registry import discover
+
+    registry = registry or discover()
+    for section, lookup in (("forces", registry.force), ("constraints", registry.constraint)):
+        for name, params in getattr(spec, section).items():
+            try:
+                info = lookup(name)
+            except PluginError as exc:
+                raise SpecError(f"{path}:{find_line(Path(path), [section, name])}: {section}.{name}: {exc}") from None
+            try:
+                info.cls.Params(**params)
+            except ValidationError as exc:
+                err = exc.errors()[0]
+                loc = [section, name, *[str(p) for p in err["loc"]]]
+                if err["type"] == "extra_forbidden":
+                    allowed = ", ".join(info.cls.Params.model_fields)
+                    msg = f"unknown parameter of '{name}'; allowed: {allowed}"
+                else:
+                    msg = f"{err['msg']} (got {err['input']!r})"
+                raise SpecError(f"{path}:{find_line(Path(path), loc)}: {'.'.join(loc)}: {msg}") from None
+
+
+def spec_from_dict(data: dict, source: str = "<dict>", registry=None) -> Spec:
+    """Validate a spec given as a dict (for the Python API and sweeps)."""
+    try:
+        spec = Spec.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(_format_validation_error(Path(source), exc)) from None
+    validate_plugins(spec, source, registry)
+    return spec

@@ -1,0 +1,206 @@
+"""The `skull` constraint: no vertex may enter a constraint voxel (paper section 2.2.3, eq. 7).
+
+Modes:
+- ``static``: every nonzero voxel of the scene's mask blocks (skull, ventricles,
+  basal ganglia / thalami).
+- ``none``: no skull; the inner tissue (every nonzero label but the skull's) still blocks.
+- ``dynamic``: eq. 7.  Each skull voxel carries ``L_v`` (``L_v(0) = 1``); at every
+  skull update (``update_interval`` time units) ``L_v -= lambda_L`` for every voxel a
+  vertex tried to enter since the last update; a voxel with ``L_v <= 0`` is free.
+  Inner tissue never opens.  The grown intracranial volume is reported at snapshots.
+
+A vertex whose proposed position lies in a blocked voxel first slides: the part of
+its move that points into the blocked region (estimated from the blocked voxels
+around the target, in world mm) is removed; if that position is blocked too it
+backs off along the slid move (halving three times) and finally stays where it
+was, which is free by induction.  Only vertices are tested, as in the paper's
+vertex rule; with voxels smaller than an edge a triangle can graze a voxel corner.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numba import njit
+
+from foldframe.errors import PluginError
+from foldframe.hookspecs import hookimpl
+from foldframe.mask import SKULL, lookup_labels
+from foldframe.plugin_api import Constraint, Params, param
+from foldframe.variables import Variable
+
+
+class SkullParams(Params):
+    mode: Literal["static", "none", "dynamic"] = param("static", "", "static skull, no skull, or growing skull (eq. 7)")
+    lambda_L: float = param(0.1, "1/update", "decrease of L per update for a voxel pushed on (eq. 7)", gt=0)
+    update_interval: float = param(1.0, "time", "model time between dynamic-skull updates", gt=0)
+    skull_labels: tuple[int, ...] = param((SKULL,), "", "mask labels that form the skull; other nonzero labels are inner tissue")
+
+
+@njit(cache=True)
+def _voxel_index(p0: float, p1: float, p2: float, a: np.ndarray, shape: tuple) -> tuple:
+    fi = a[0, 0] * p0 + a[0, 1] * p1 + a[0, 2] * p2 + a[0, 3]
+    fj = a[1, 0] * p0 + a[1, 1] * p1 + a[1, 2] * p2 + a[1, 3]
+    fk = a[2, 0] * p0 + a[2, 1] * p1 + a[2, 2] * p2 + a[2, 3]
+    if -0.5 <= fi < shape[0] - 0.5 and -0.5 <= fj < shape[1] - 0.5 and -0.5 <= fk < shape[2] - 0.5:
+        return int(np.floor(fi + 0.5)), int(np.floor(fj + 0.5)), int(np.floor(fk + 0.5)), True
+    return 0, 0, 0, False
+
+
+@njit(cache=True)
+def _is_blocked(p0: float, p1: float, p2: float, a: np.ndarray, blocked: np.ndarray) -> bool:
+    i, j, k, inside = _voxel_index(p0, p1, p2, a, blocked.shape)
+    return inside and blocked[i, j, k] != 0
+
+
+@njit(cache=True)
+def restrict_to_free_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray, affine: np.ndarray,
+                            blocked: np.ndarray, attempts: np.ndarray, record: bool,
+                            restricted: np.ndarray) -> int:
+    """Move every vertex whose target ``x_new[i]`` is in a blocked voxel to a free position.
+
+    x_old, x_new : (n_vertices, 3) float64 mm (x_old free); blocked, attempts : (nx, ny, nz) uint8;
+    record : mark attempted voxels in ``attempts`` (dynamic skull); restricted : (n_vertices,) bool.
+    Returns the number of vertices moved.
+    """
+    n_moved = 0
+    nx, ny, nz = blocked.shape
+    for v in range(x_new.shape[0]):
+        i, j, k, inside = _voxel_index(x_new[v, 0], x_new[v, 1], x_new[v, 2], inv_affine, blocked.shape)
+        if not inside or blocked[i, j, k] == 0:
+            continue
+        if record:
+            attempts[i, j, k] = 1
+        # direction into the blocked region: mean world offset of the blocked neighbours
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                for dk in range(-1, 2):
+                    ii, jj, kk = i + di, j + dj, k + dk
+                    if 0 <= ii < nx and 0 <= jj < ny and 0 <= kk < nz and blocked[ii, jj, kk] != 0:
+                        g0 += affine[0, 0] * di + affine[0, 1] * dj + affine[0, 2] * dk
+                        g1 += affine[1, 0] * di + affine[1, 1] * dj + affine[1, 2] * dk
+                        g2 += affine[2, 0] * di + affine[2, 1] * dj + affine[2, 2] * dk
+        d0 = x_new[v, 0] - x_old[v, 0]
+        d1 = x_new[v, 1] - x_old[v, 1]
+        d2 = x_new[v, 2] - x_old[v, 2]
+        norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        if norm > 0.0:
+            g0 /= norm
+            g1 /= norm
+            g2 /= norm
+            inward = d0 * g0 + d1 * g1 + d2 * g2
+            if inward > 0.0:
+                d0 -= inward * g0
+                d1 -= inward * g1
+                d2 -= inward * g2
+        scale = 1.0
+        placed = False
+        for _ in range(4):
+            p0 = x_old[v, 0] + scale * d0
+            p1 = x_old[v, 1] + scale * d1
+            p2 = x_old[v, 2] + scale * d2
+            if not _is_blocked(p0, p1, p2, inv_affine, blocked):
+                x_new[v, 0] = p0
+                x_new[v, 1] = p1
+                x_new[v, 2] = p2
+                placed = True
+                break
+            scale *= 0.5
+        if not placed:
+            x_new[v, 0] = x_old[v, 0]
+            x_new[v, 1] = x_old[v, 1]
+            x_new[v, 2] = x_old[v, 2]
+        restricted[v] = True
+        n_moved += 1
+    return n_moved
+
+
+class SkullConstraint(Constraint):
+    """Skull and inner tissue from the scene's voxel mask: static, none or dynamic (eq. 7)."""
+
+    name = "skull"
+    Params = SkullParams
+    reads = ("position",)
+    writes = ("position",)
+    provides = {
+        "skull_level": Variable(("i", "j", "k"), "", "L_v of eq. 7 per voxel; a skull voxel blocks while L_v > 0"),
+        "skull_attempts": Variable(("i", "j", "k"), "", "1 where a vertex tried to enter since the last update"),
+    }
+
+    def setup(self, state) -> None:
+        p: SkullParams = self.params
+        mask = state.scene.mask
+        self.active = mask is not None
+        if mask is None:
+            if p.mode != "none":
+                raise PluginError(f"constraints.skull.mode = '{p.mode}' needs a scene with a voxel mask; scene "
+                                  f"'{state.scene.name}' has none (give scene.mask, or use mode = 'none')")
+            return
+        if p.mode != "none":
+            mask.check_covers(state.position, state.surface.source)
+        self.mask = mask
+        is_skull = np.isin(mask.labels, np.asarray(p.skull_labels, dtype=np.uint8))
+        self.is_skull = is_skull
+        self.inner = (mask.labels != 0) & ~is_skull
+        self.voxel_volume = float(abs(np.linalg.det(mask.affine[:3, :3])))
+        level = state.extra.setdefault("skull_level", np.where(is_skull, 1.0, 0.0).astype(np.float32))
+        state.extra.setdefault("skull_attempts", np.zeros(mask.shape, dtype=np.uint8))
+        self._level = level
+        self.blocked = np.zeros(mask.shape, dtype=np.uint8)
+        self._refresh_blocked(state)
+        self._steps_since_update = 0
+
+    def _refresh_blocked(self, state) -> None:
+        mode = self.params.mode
+        skull_blocks = (self.is_skull & (state.extra["skull_level"] > 0)) if mode == "dynamic" else (
+            self.is_skull if mode == "static" else np.zeros_like(self.is_skull))
+        np.copyto(self.blocked, (skull_blocks | self.inner).astype(np.uint8))
+
+    def check(self, state, positions: np.ndarray) -> str | None:
+        if not self.active:
+            return None
+        out = np.empty(len(positions), dtype=np.uint8)
+        lookup_labels(np.ascontiguousarray(positions), self.mask.inverse_affine, self.blocked, out)
+        inside = np.flatnonzero(out)
+        if inside.size:
+            v = int(inside[0])
+            label = int(self.mask.lookup(positions[v:v + 1])[0])
+            name = self.mask.label_names.get(label, str(label))
+            return (f"vertex {v} at {np.round(positions[v], 2).tolist()} mm lies inside a '{name}' voxel of "
+                    f"{self.mask.source} ({inside.size} vertices inside the mask)")
+        return None
+
+    def restrict(self, state, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        if not self.active:
+            return 0
+        return restrict_to_free_kernel(x_old, x_new, self.mask.inverse_affine, self.mask.affine, self.blocked,
+                                       state.extra["skull_attempts"], self.params.mode == "dynamic",
+                                       state.restricted)
+
+    def update(self, state, dt: float) -> None:
+        if not self.active or self.params.mode != "dynamic":
+            return
+        self._steps_since_update += 1
+        if self._steps_since_update * dt + 1e-9 < self.params.update_interval:
+            return
+        self._steps_since_update = 0
+        attempts = state.extra["skull_attempts"]
+        pushed = (attempts != 0) & self.is_skull
+        if pushed.any():
+            state.extra["skull_level"][pushed] -= self.params.lambda_L
+            self._refresh_blocked(state)
+        attempts.fill(0)
+
+    def report(self, state) -> dict[str, float]:
+        if not self.active:
+            return {}
+        open_voxels = self.blocked.size - int(np.count_nonzero(self.blocked & self.is_skull))
+        return {"intracranial_volume": open_voxels * self.voxel_volume}
+
+
+@hookimpl
+def foldframe_register_constraints():
+    return [SkullConstraint]

@@ -1,0 +1,209 @@
+"""Springs between vertex pairs: the numba kernels that elasticity and bending share.
+
+A spring ``s`` joins vertices ``pairs[s, 0] = i`` and ``pairs[s, 1] = j`` with rest
+length ``rest[s] = r`` (mm).  With ``d = |x_i - x_j|`` and ``u = (x_i - x_j) / d``:
+
+* length form (MODEL.md eq. 1 and 3): ``f_i += -k (d - r) u``, ``f_j -= the same``;
+  energy ``k (d - r)^2 / 2``; ``k`` in force/mm;
+* strain form: ``f_i += -k (d - r) / r u``; energy ``k (d - r)^2 / (2 r)``; ``k`` in force
+  (a spring's stiffness is then ``k / r``, so short and long springs carry the same
+  stress at the same strain).
+
+Plasticity (eq. 2 and 4), ``dr/dt = (d - r) / tau`` at fixed ``d`` over one step, is
+``r += alpha (d - r)`` with
+
+* ``alpha = 1 - exp(-dt / tau)`` ("exponential", the default): the exact solution over
+  the step; ``0 < alpha < 1`` for every ``dt``, so ``r`` never overshoots ``d``;
+* ``alpha = dt / tau`` ("euler"): MODEL.md's forward-Euler reading, which overshoots
+  ``d`` when ``dt / tau > 1`` and is refused there (:class:`InstabilityError`).
+
+A spring whose length falls to ``d <= LENGTH_GUARD * r`` has no defined direction: it
+gets no force (the pair's momentum stays conserved) and its stiffness is evaluated at
+``d = LENGTH_GUARD * r``, which is huge and makes the stability bound refuse the step.
+
+All kernels take plain contiguous arrays: ``x`` (n_vertices, 3) float64 mm, ``pairs``
+(n_springs, 2) int64, ``rest`` (n_springs,) float64 mm, and add into their output.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+import numpy as np
+from numba import njit
+
+from foldframe.errors import InstabilityError, PluginError
+from foldframe.plugin_api import Force
+
+if TYPE_CHECKING:
+    from foldframe.state import State
+
+LENGTH_GUARD = 1e-12
+"""Relative length below which a spring is treated as degenerate (see the module docstring)."""
+
+SpringForm = Literal["length", "strain"]
+PlasticityUpdate = Literal["exponential", "euler"]
+
+
+@njit(cache=True)
+def add_spring_forces(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, strain_form: bool,
+                      f: np.ndarray) -> None:
+    """Add the forces of every spring to ``f`` (n_vertices, 3), in force units.
+
+    ``k`` (float): force/mm in the length form, force in the strain form;
+    ``strain_form`` (bool): divide the stretch by the rest length.
+    """
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        r = rest[s]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d <= LENGTH_GUARD * r:
+            continue
+        tension = k * (d - r)
+        if strain_form:
+            tension /= r
+        scale = tension / d
+        fx = scale * dx
+        fy = scale * dy
+        fz = scale * dz
+        f[i, 0] -= fx
+        f[i, 1] -= fy
+        f[i, 2] -= fz
+        f[j, 0] += fx
+        f[j, 1] += fy
+        f[j, 2] += fz
+
+
+@njit(cache=True)
+def relax_rest_lengths(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, alpha: float) -> None:
+    """Plasticity: ``rest += alpha (d - rest)`` for every spring, in place (mm).
+
+    ``alpha`` (dimensionless, 0..1) is the fraction of the gap closed in one step.
+    """
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        rest[s] += alpha * (d - rest[s])
+
+
+@njit(cache=True)
+def add_spring_stiffness(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, strain_form: bool,
+                         out: np.ndarray) -> None:
+    """Add each spring's Gershgorin weight ``k_s max(1, |1 - r/d|)`` to both its ends.
+
+    ``out`` (n_vertices,) float64, force/mm.  ``k_s = k`` (length form) or ``k / r``
+    (strain form).  The spring's Hessian block is ``k_s [u u^T + (1 - r/d)(I - u u^T)]``,
+    whose 2-norm is that weight; the core turns row sums into ``w_max^2 <= max 2 out/m``.
+    """
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        r = rest[s]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        d = max(math.sqrt(dx * dx + dy * dy + dz * dz), LENGTH_GUARD * r)
+        ks = k / r if strain_form else k
+        weight = ks * max(1.0, abs(1.0 - r / d))
+        out[i] += weight
+        out[j] += weight
+
+
+@njit(cache=True)
+def spring_energy(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, strain_form: bool) -> float:
+    """Elastic energy of all springs (force*mm): sum of ``k (d - r)^2 / 2`` (``/ r`` in the strain form)."""
+    total = 0.0
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        r = rest[s]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        stretch = math.sqrt(dx * dx + dy * dy + dz * dz) - r
+        e = 0.5 * k * stretch * stretch
+        if strain_form:
+            e /= r
+        total += e
+    return total
+
+
+def plasticity_fraction(dt: float, tau: float, update: PlasticityUpdate, who: str) -> float:
+    """The fraction ``alpha`` of the gap ``d - r`` that plasticity closes in a step of ``dt``.
+
+    ``dt`` and ``tau`` in model time; ``tau = inf`` gives 0 (no plasticity).  ``who`` names
+    the plugin and parameter in the error raised for ``update = "euler"`` with ``dt > tau``.
+    """
+    if update == "exponential":
+        return float(-math.expm1(-dt / tau))
+    if dt > tau:
+        raise InstabilityError(
+            f"{who}: plasticity_update = 'euler' overshoots for dt / tau > 1 "
+            f"(dt = {dt:g}, tau = {tau:g}); use dt <= {tau:g} or plasticity_update = 'exponential'")
+    return dt / tau
+
+
+class SpringForce(Force):
+    """A force made of linear springs with plastic rest lengths, one spring per row of a pair array.
+
+    Subclasses name the :class:`~foldframe.surface.Surface` array of vertex pairs
+    (``pairs_name``) and the :class:`~foldframe.state.State` array of rest lengths
+    (``rest_name``), and map their parameters onto :attr:`spring_constant` and
+    :attr:`relaxation_time`.  Their params must have ``form`` and ``plasticity_update``.
+    """
+
+    pairs_name: ClassVar[str]
+    rest_name: ClassVar[str]
+    constant_name: ClassVar[str]
+    tau_name: ClassVar[str]
+
+    @property
+    def spring_constant(self) -> float:
+        """``k``: force/mm in the length form, force in the strain form."""
+        return float(getattr(self.params, self.constant_name))
+
+    @property
+    def relaxation_time(self) -> float:
+        """``tau`` of the plasticity, model time."""
+        return float(getattr(self.params, self.tau_name))
+
+    @property
+    def strain_form(self) -> bool:
+        return self.params.form == "strain"
+
+    def _arrays(self, state: State) -> tuple[np.ndarray, np.ndarray]:
+        return getattr(state.surface, self.pairs_name), getattr(state, self.rest_name)
+
+    def setup(self, state: State) -> None:
+        rest = getattr(state, self.rest_name)
+        bad = np.flatnonzero(~(np.isfinite(rest) & (rest > 0)))
+        if bad.size:
+            raise PluginError(f"{self.name}: {self.rest_name}[{bad[0]}] = {rest[bad[0]]!r}, "
+                              f"expected a finite length > 0 mm ({bad.size} such springs)")
+
+    def add_force(self, state: State) -> None:
+        pairs, rest = self._arrays(state)
+        add_spring_forces(state.position, pairs, rest, self.spring_constant, self.strain_form, state.force)
+
+    def update(self, state: State, dt: float) -> None:
+        alpha = plasticity_fraction(dt, self.relaxation_time, self.params.plasticity_update,
+                                    f"{self.name}.{self.tau_name}")
+        if alpha > 0.0:
+            pairs, rest = self._arrays(state)
+            relax_rest_lengths(state.position, pairs, rest, alpha)
+
+    def add_stiffness(self, state: State, out: np.ndarray) -> None:
+        pairs, rest = self._arrays(state)
+        add_spring_stiffness(state.position, pairs, rest, self.spring_constant, self.strain_form, out)
+
+    def energy(self, state: State) -> float:
+        pairs, rest = self._arrays(state)
+        return float(spring_energy(state.position, pairs, rest, self.spring_constant, self.strain_form))
