@@ -61,7 +61,7 @@ def lookup_labels(points: np.ndarray, inv_affine: np.ndarray, labels: np.ndarray
             out[k] = 0
 
 
-@dataclass(eq=False)
+@dataclass(frozen=True, eq=False)
 class VoxelMask:
     """A labelled voxel volume in world mm.
 
@@ -70,22 +70,26 @@ class VoxelMask:
     affine : (4, 4) float64, voxel index ``(i, j, k, 1)`` -> world mm (RAS), as in NIfTI
     label_names : label value -> name, for messages and output files
     source : where the mask came from (file name or a built-in scene's name), for messages
+
+    The fields are frozen (the inverse affine is derived once); the label array's
+    contents may change in place (e.g. a dynamic skull freeing voxels).
     """
 
-    labels: np.ndarray
+    labels: np.ndarray = field(repr=False)
     affine: np.ndarray
     label_names: dict[int, str] = field(default_factory=lambda: dict(STANDARD_LABEL_NAMES))
     source: str = "arrays"
 
     def __post_init__(self) -> None:
-        self.labels = _as_label_volume(self.labels, self.source)
-        self.affine = np.ascontiguousarray(self.affine, dtype=np.float64)
-        if self.affine.shape != (4, 4) or not np.isfinite(self.affine).all():
-            raise MaskError(f"{self.source}: affine must be a finite (4, 4) matrix, got shape {self.affine.shape}")
-        if abs(np.linalg.det(self.affine[:3, :3])) < 1e-12:
+        affine = np.ascontiguousarray(self.affine, dtype=np.float64)
+        if affine.shape != (4, 4) or not np.isfinite(affine).all():
+            raise MaskError(f"{self.source}: affine must be a finite (4, 4) matrix, got shape {affine.shape}")
+        if abs(np.linalg.det(affine[:3, :3])) < 1e-12:
             raise MaskError(f"{self.source}: affine is singular (its 3x3 part has zero determinant: "
-                            f"{self.affine[:3, :3].tolist()}); the voxel-to-mm mapping must be invertible")
-        self._inverse_affine = np.ascontiguousarray(np.linalg.inv(self.affine))
+                            f"{affine[:3, :3].tolist()}); the voxel-to-mm mapping must be invertible")
+        object.__setattr__(self, "labels", _as_label_volume(self.labels, self.source))
+        object.__setattr__(self, "affine", affine)
+        object.__setattr__(self, "_inverse_affine", np.ascontiguousarray(np.linalg.inv(affine)))
 
     # --- files -----------------------------------------------------------------------------------
     @classmethod

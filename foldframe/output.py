@@ -12,13 +12,16 @@ Layout (dims ``time``, ``vertex``, ``face``, ``corner``, ``xyz``)::
 
 Each snapshot is appended along ``time`` (zarr appends whole chunks), so a run
 killed at any moment keeps every snapshot written before.  Beside the arrays the
-store keeps ``checkpoint.npz``, the full state at the last snapshot, replaced
-atomically, from which ``foldframe run --resume`` continues.
+store keeps the full state at the last snapshot in one of two groups,
+``checkpoint_a`` and ``checkpoint_b``, written alternately; the root attribute
+``checkpoint`` names the last complete one and is set only after it is written,
+so a kill during a checkpoint leaves the previous one usable.  ``foldframe run
+--resume`` continues from it.  The store is zarr format 2 with consolidated
+metadata, which every zarr reader opens without warnings.
 """
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from pathlib import Path
@@ -29,7 +32,8 @@ import numpy as np
 from foldframe.errors import FoldframeError
 from foldframe.state import State
 
-CHECKPOINT = "checkpoint.npz"
+CHECKPOINT_GROUPS = ("checkpoint_a", "checkpoint_b")
+ZARR_FORMAT = 2
 
 MEASURE_ATTRS = {
     "position": {"units": "mm", "description": "vertex positions"},
@@ -60,19 +64,25 @@ class RunWriter:
 
     @classmethod
     def resume(cls, path: str | Path) -> "RunWriter":
-        """Reopen an existing store to append after its last snapshot."""
+        """Reopen an existing store to append after its last complete snapshot.
+
+        The store is read without its consolidated metadata (which a kill can leave
+        stale); the newest complete checkpoint decides how many snapshots are kept.
+        """
         import xarray as xr
 
         path = Path(path)
-        if not (path / CHECKPOINT).exists():
-            raise FoldframeError(f"{path}: no {CHECKPOINT} in this result; it cannot be resumed")
+        if not path.exists():
+            raise FoldframeError(f"{path}: no such result to resume")
+        slot, n_complete = latest_checkpoint(path)
+        truncate_to_snapshots(path, n_complete)
         ds = xr.open_zarr(path)
         writer = cls.__new__(cls)
         writer.path = path
         writer.attrs = dict(ds.attrs)
+        writer.attrs.update(checkpoint=slot, n_snapshots=n_complete)
         writer.started = time.perf_counter() - float(ds.attrs.get("wall_time_s", 0.0))
-        writer.n_written = ds.sizes["time"]
-        writer._resumed = True
+        writer.n_written = n_complete
         ds.close()
         return writer
 
@@ -93,23 +103,29 @@ class RunWriter:
         for name, attrs in MEASURE_ATTRS.items():
             if name in ds:
                 ds[name].attrs.update(attrs)
+        ds.attrs.update(self.attrs)  # xarray's append rewrites the group attrs: always give them all
         if self.n_written == 0:
             ds["faces"] = (("face", "corner"), state.surface.faces)
             ds["faces"].attrs.update(MEASURE_ATTRS["faces"])
             ds = ds.assign_coords(xyz=("xyz", ["x", "y", "z"]))
-            ds.attrs.update(self.attrs)
-            ds.attrs["status"] = "running"
-            ds.to_zarr(self.path, mode="w", consolidated=False)
+            ds.to_zarr(self.path, mode="w", consolidated=True, zarr_format=ZARR_FORMAT)
         else:
-            ds.to_zarr(self.path, append_dim="time", consolidated=False)
+            ds.to_zarr(self.path, append_dim="time", consolidated=True)
         self.n_written += 1
         self._write_checkpoint(state)
-        self._set_attrs(status="running", wall_time_s=time.perf_counter() - self.started, n_snapshots=self.n_written)
 
     def _write_checkpoint(self, state: State) -> None:
-        tmp = self.path / (CHECKPOINT + ".tmp.npz")
-        np.savez(tmp, t=state.t, step=state.step, **state.arrays())
-        os.replace(tmp, self.path / CHECKPOINT)
+        import zarr
+
+        root = zarr.open_group(str(self.path), mode="r+")
+        slot = CHECKPOINT_GROUPS[self.n_written % 2]
+        group = root.require_group(slot)
+        for name, value in state.arrays().items():
+            group.create_array(name, data=np.ascontiguousarray(value), overwrite=True)
+        group.attrs.update({"t": float(state.t), "step": int(state.step), "n_snapshots": self.n_written})
+        # set last: these attrs say the snapshot and its checkpoint are complete
+        self._set_attrs(checkpoint=slot, n_snapshots=self.n_written, status="running",
+                        wall_time_s=time.perf_counter() - self.started)
 
     def close(self, status: str = "complete", **attrs: Any) -> None:
         """Record the final status (``complete`` or ``failed: <one line>``) and wall time."""
@@ -120,14 +136,60 @@ class RunWriter:
     def _set_attrs(self, **attrs: Any) -> None:
         import zarr
 
+        self.attrs.update({k: _attr_value(v) for k, v in attrs.items()})
         group = zarr.open_group(str(self.path), mode="r+")
-        group.attrs.update({k: _attr_value(v) for k, v in attrs.items()})
+        group.attrs.update(self.attrs)
+        zarr.consolidate_metadata(str(self.path))
 
 
-def load_checkpoint(path: str | Path) -> dict[str, np.ndarray]:
-    """The arrays of a result's checkpoint (the state at its last snapshot)."""
-    with np.load(Path(path) / CHECKPOINT) as data:
-        return {k: data[k] for k in data.files}
+def latest_checkpoint(path: str | Path) -> tuple[str, int]:
+    """The newest complete checkpoint group of a store and how many snapshots it covers."""
+    import zarr
+
+    try:
+        root = zarr.open_group(str(path), mode="r", use_consolidated=False)
+    except Exception as exc:
+        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__})") from None
+    found = []
+    for slot in CHECKPOINT_GROUPS:
+        if slot in root and "n_snapshots" in root[slot].attrs:  # attrs are written after the arrays
+            found.append((int(root[slot].attrs["n_snapshots"]), slot))
+    if not found:
+        raise FoldframeError(f"{path}: this result has no checkpoint; it cannot be resumed")
+    n, slot = max(found)
+    return slot, n
+
+
+def truncate_to_snapshots(path: str | Path, n: int) -> None:
+    """Cut every ``time`` array of a store back to its first ``n`` snapshots.
+
+    A run killed in the middle of an append can leave some arrays one snapshot longer
+    than others; the ``n_snapshots`` attr, written after the checkpoint, says how many
+    are complete.
+    """
+    import zarr
+
+    for partial in Path(path).rglob("*.partial"):  # a write the kill interrupted
+        partial.unlink()
+    root = zarr.open_group(str(path), mode="r+", use_consolidated=False)
+    for _, array in root.arrays():
+        dims = array.attrs.get("_ARRAY_DIMENSIONS", [])
+        if dims and dims[0] == "time" and array.shape[0] > n:
+            array.resize((n, *array.shape[1:]))
+    zarr.consolidate_metadata(str(path))
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The state arrays at a result's last snapshot, plus ``t`` and ``step``."""
+    import zarr
+
+    slot, _ = latest_checkpoint(path)
+    group = zarr.open_group(str(path), mode="r", use_consolidated=False)[slot]
+    out: dict[str, Any] = {name: np.asarray(array[...]) for name, array in group.arrays()}
+    out.pop("n_snapshots", None)
+    out["t"] = float(group.attrs["t"])
+    out["step"] = int(group.attrs["step"])
+    return out
 
 
 def _attr_value(value: Any) -> Any:

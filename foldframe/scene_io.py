@@ -8,8 +8,9 @@ Files (:func:`write_scene`):
   ``left``), which one label array cannot hold, so the file has **one NIFTI_INTENT_LABEL
   array per region**, named after it, holding the region's key on its vertices and 0
   elsewhere; one file-level label table names key 0 ``???`` (unassigned, as Workbench
-  does) and key ``k`` the k-th region.  Workbench shows each array as a map; freeview
-  loads it as an annotation.
+  does) and key ``k`` the k-th region.  Connectome Workbench shows each array as a map;
+  tools that read a single label array (freeview's ``:annot=`` option) may show only
+  the first region.
 
 :func:`load_scene` reads a surface in any format :func:`load_surface` knows, a NIfTI
 mask, and regions from a GIFTI label file, a FreeSurfer ``.annot`` or ``.label`` file,
@@ -158,7 +159,8 @@ def _check_count(path: Path, found: int, n_vertices: int, surface: str) -> None:
 
 
 def _read_gifti_labels(path: Path, n_vertices: int, surface: str) -> dict[str, np.ndarray]:
-    """Every named key present in a label array is a region (over several arrays: their union).
+    """Every key present in a label array is a region named by the label table (``label_<k>``
+    if the table lacks it), except key ``???``; over several arrays, a name's union.
 
     An array named after a label-table entry (the layout :func:`write_label_gifti` writes)
     defines that region even when no vertex holds its key, so empty regions round-trip.
@@ -196,7 +198,10 @@ def _read_annot(path: Path, n_vertices: int, surface: str) -> dict[str, np.ndarr
 
 
 def _read_fs_label(path: Path, n_vertices: int, surface: str) -> dict[str, np.ndarray]:
-    """A FreeSurfer label: its vertex indices form one region named after the file (``lh.central.label`` -> ``lh.central``)."""
+    """A FreeSurfer label: its vertex indices form one region, named after the file.
+
+    ``lh.central.label`` -> ``lh.central``.
+    """
     import nibabel.freesurfer as fs
 
     index = np.asarray(fs.read_label(str(path)), dtype=np.int64)
@@ -209,11 +214,15 @@ def _read_fs_label(path: Path, n_vertices: int, surface: str) -> dict[str, np.nd
 
 
 def _read_npy(path: Path, n_vertices: int, surface: str) -> dict[str, np.ndarray]:
-    """A (n_vertices,) bool (or 0/1 integer) array: one region named after the file (``central.npy`` -> ``central``)."""
+    """A (n_vertices,) bool (or 0/1 integer) array: one region, named after the file.
+
+    ``central.npy`` -> ``central``.
+    """
     values = np.load(path, allow_pickle=False)
     if values.ndim != 1:
         raise FoldframeError(f"{path}: expected a (n_vertices,) per-vertex array, got shape {values.shape}")
     _check_count(path, len(values), n_vertices, surface)
-    if values.dtype != np.bool_ and not (np.issubdtype(values.dtype, np.integer) and np.isin(values, (0, 1)).all()):
+    zero_one = np.issubdtype(values.dtype, np.integer) and np.isin(values, (0, 1)).all()
+    if values.dtype != np.bool_ and not zero_one:
         raise FoldframeError(f"{path}: expected a boolean (or 0/1) per-vertex array, got {values.dtype}")
     return {path.stem: values.astype(bool)}

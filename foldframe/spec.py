@@ -173,7 +173,7 @@ def find_line(path: Path, loc: list[str | int]) -> int | str:
         lines = Path(path).read_text().splitlines()
     except OSError:
         return "?"
-    keys = [str(k) for k in loc if not isinstance(k, int)]
+    keys = [str(k) for k in loc if not (isinstance(k, int) or str(k).isdigit())]
     if not keys:
         return "?"
     header_re = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
@@ -189,7 +189,8 @@ def find_line(path: Path, loc: list[str | int]) -> int | str:
         m = re.match(r"^\s*\"?([A-Za-z0-9_\-]+)\"?\s*=", line)
         if m and current + [m.group(1)] == keys:
             return number
-        if m and current == keys[: len(current)] and m.group(1) == keys[len(current)] and best == "?":
+        if (m and len(current) < len(keys) and current == keys[: len(current)]
+                and m.group(1) == keys[len(current)] and best == "?"):
             best = number
     return best
 

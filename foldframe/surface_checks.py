@@ -48,14 +48,14 @@ def check_surface(vertices: np.ndarray, faces: np.ndarray, source: str) -> None:
 
     half = np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2)
     undirected, counts = np.unique(np.sort(half, axis=1), axis=0, return_counts=True)
-    if (counts == 1).any():
-        e = undirected[np.flatnonzero(counts == 1)[0]]
-        raise SurfaceError(f"{source}: surface is not closed: edge {e.tolist()} belongs to one face only "
-                           f"({int((counts == 1).sum())} boundary edges)")
     if (counts > 2).any():
         e = undirected[np.flatnonzero(counts > 2)[0]]
         raise SurfaceError(f"{source}: surface is not 2-manifold: edge {e.tolist()} is shared by "
                            f"{int(counts[counts > 2][0])} faces")
+    if (counts == 1).any():
+        e = undirected[np.flatnonzero(counts == 1)[0]]
+        raise SurfaceError(f"{source}: surface is not closed: edge {e.tolist()} belongs to one face only "
+                           f"({int((counts == 1).sum())} boundary edges)")
     _, directed_counts = np.unique(half, axis=0, return_counts=True)
     if (directed_counts > 1).any():
         raise SurfaceError(f"{source}: inconsistent orientation: neighbouring faces traverse a shared edge "

@@ -58,7 +58,7 @@ def test_geometry(mask):
 
 
 def test_nifti_round_trip_keeps_labels_affine_and_names(mask, tmp_path):
-    mask.label_names = {**STANDARD_LABEL_NAMES, 7: "lesion"}
+    mask.label_names[7] = "lesion"
     path = mask.to_nifti(tmp_path / "mask.nii.gz")
     back = VoxelMask.from_nifti(path)
     assert back.labels.dtype == np.uint8 and back.labels.flags.c_contiguous

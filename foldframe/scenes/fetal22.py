@@ -9,26 +9,29 @@ inside, and a labelled "central" band for the regional hypotheses (3 and 4).
 Coordinates are world mm, RAS (+x right, +y anterior, +z superior), brain centre at
 the origin.  The surface is star-shaped about the centre: vertex ``i`` lies at
 ``r(u_i) u_i`` for the unit directions ``u_i`` of an icosphere, so the smooth surface's
-inside test is ``|p| < r(p / |p|)`` (the mesh's flat triangles are chords of it,
-inside it by at most a few hundredths of a mm at subdivisions=5).
+inside test is ``|p| < r(p / |p|)``; the mesh's flat triangles are chords of it, within
+0.1 mm of it at subdivisions=5 (0.03 mm at 6): inside where it is convex, outside in
+the groove.
 
 Dimensions (approximate by design; measured on the built surface, subdivisions=5)
 
-=============================  ==========  ==================================================
-quantity                       value       note
-=============================  ==========  ==================================================
-fronto-occipital length (y)    65 mm       brain (not skull) FOD at 21-23 GW
-biparietal width (x)           55 mm       widest posterior of centre; frontal lobes narrower
-height (z)                     47 mm       flatter base; slight temporal bulge infero-laterally
-interhemispheric groove        3 mm deep   below the groove-free surface at the vertex (about
-                                           2.4 mm below the surface 6 mm to either side);
-                                           5 mm wide (FWHM); fades out towards the base
-skull                          2 mm gap    radial gap outside the groove-free surface
-                                           (``skull_gap``); the skull does not follow the groove
+=============================  ============  ================================================
+quantity                       value         note
+=============================  ============  ================================================
+fronto-occipital length (y)    65 mm         brain (not skull) FOD at 21-23 GW
+biparietal width (x)           55 mm         widest posterior of centre; frontal lobes narrower
+height (z)                     47 mm         flatter base; slight temporal bulge
+interhemispheric groove        3 mm deep     below the groove-free surface at the vertex
+                                             (2.3-2.5 mm below the surface 6 mm to either
+                                             side); 5 mm wide (FWHM); fades towards the base
+skull                          2 mm gap      radial gap outside the groove-free surface
+                                             (``skull_gap``); it does not follow the groove
 ventricles                     2 ellipsoids  one per hemisphere, posterior ends diverging
 basal ganglia / thalami        4 ellipsoids  paired, near the centre
-inner tissue clearance         >= 8 mm     from the initial surface (measured about 9.6 mm)
-=============================  ==========  ==================================================
+inner tissue clearance         >= 8 mm       from the initial surface (measured 9.8 mm)
+surface area                   10,100 mm2    enclosed volume 92 mL (with the ventricles and
+                                             deep grey matter)
+=============================  ============  ================================================
 
 The linear dimensions were chosen to lie within the normal ranges that fetal MRI
 biometry reports for 21-23 gestational weeks; they are round approximate values, not
@@ -53,6 +56,10 @@ from foldframe.scene import Scene
 from foldframe.surface import Surface
 
 NAME = "fetal22"
+
+# The documented extents of the surface (mm): the table above, checked by the tests.
+DIMENSIONS_MM = {"x": 55.0, "y": 65.0, "z": 47.0}
+INNER_CLEARANCE_MM = 8.0  # least distance from the initial surface to ventricles and deep grey matter
 
 # Groove-free shape: a superellipsoid-like radial function (semi-axes in mm).
 HALF_WIDTH = 27.3            # x, before the fronto-occipital taper
@@ -122,7 +129,8 @@ def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: fl
     touching = np.flatnonzero(mask.lookup(surface.vertices))
     if touching.size:
         raise FoldframeError(f"{NAME}: with voxel_size={voxel_size} and skull_gap={skull_gap}, {touching.size} "
-                             f"initial vertices lie in constraint voxels; use skull_gap > voxel_size")
+                             "initial vertices lie in constraint voxels; use a skull_gap above about half a voxel "
+                             f"diagonal ({voxel_size * np.sqrt(3) / 2:.2f} mm) or a smaller voxel_size")
     return Scene(surface=surface, mask=mask, regions=build_regions(surface.vertices), name=NAME,
                  description=(f"Synthetic fetal brain at about 22 gestational weeks (foldframe built-in, "
                               f"subdivisions={subdivisions}, voxel_size={voxel_size} mm, skull_gap={skull_gap} mm): "
@@ -134,10 +142,14 @@ def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: fl
 def _check_params(subdivisions: int, voxel_size: float, skull_gap: float) -> None:
     if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)) or not 3 <= subdivisions <= 8:
         raise FoldframeError(f"{NAME}: subdivisions must be an integer in 3..8, got {subdivisions!r}")
-    if not (np.isfinite(voxel_size) and 0.1 <= voxel_size <= 3.0):
+    if not (_is_number(voxel_size) and 0.1 <= voxel_size <= 3.0):
         raise FoldframeError(f"{NAME}: voxel_size must be in 0.1..3 mm, got {voxel_size!r}")
-    if not (np.isfinite(skull_gap) and 0.0 < skull_gap <= 20.0):
+    if not (_is_number(skull_gap) and 0.0 < skull_gap <= 20.0):
         raise FoldframeError(f"{NAME}: skull_gap must be in (0, 20] mm, got {skull_gap!r}")
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
 # --- shape -----------------------------------------------------------------------------------------
@@ -201,11 +213,12 @@ def build_mask(voxel_size: float, skull_gap: float) -> VoxelMask:
     first = np.floor(lo / voxel_size).astype(int) - GRID_MARGIN
     last = np.ceil(hi / voxel_size).astype(int) + GRID_MARGIN
     axes = [voxel_size * np.arange(a, b + 1) for a, b in zip(first, last)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-
     shape = tuple(len(a) for a in axes)
     labels = np.zeros(shape, dtype=np.uint8)
-    labels[_outside_skull(grid, skull_gap).reshape(shape)] = SKULL
+    yz = np.stack(np.meshgrid(axes[1], axes[2], indexing="ij"), axis=-1).reshape(-1, 2)
+    for i, x in enumerate(axes[0]):  # one x-plane at a time keeps memory small at fine voxel sizes
+        plane = np.column_stack([np.full(len(yz), x), yz])
+        labels[i][_outside_skull(plane, skull_gap).reshape(shape[1:])] = SKULL
     # The ventricles come last: they win where they overlap the deep grey matter.
     for left, label in ((LEFT_THALAMUS, BASAL_GANGLIA_THALAMI), (LEFT_BASAL_GANGLIA, BASAL_GANGLIA_THALAMI),
                         (LEFT_VENTRICLE, VENTRICLES)):

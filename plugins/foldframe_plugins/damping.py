@@ -24,7 +24,6 @@ It has no energy; its power ``sum f . v`` is never positive.
 """
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -102,32 +101,29 @@ class Damping(Force):
     reads = ("position", "velocity", "mass")
     writes = ("force",)
 
+    dashpots: np.ndarray
+    """(n_dashpots, 2) int64: the vertex pairs with dashpots in relative mode (set at setup)."""
+
     def setup(self, state: State) -> None:
         surface = state.surface
         if self.params.hinges:
-            self._pairs = np.ascontiguousarray(np.concatenate([surface.edges, surface.hinges]))
+            self.dashpots = np.ascontiguousarray(np.concatenate([surface.edges, surface.hinges]))
         else:
-            self._pairs = surface.edges
-
-    def _dashpots(self, state: State) -> np.ndarray:
-        pairs = getattr(self, "_pairs", None)
-        if pairs is None:
-            self.setup(state)
-        return self._pairs
+            self.dashpots = surface.edges
 
     def add_force(self, state: State) -> None:
         c = float(self.params.c)
         if self.params.mode == "absolute":
             add_absolute_damping(state.velocity, state.mass, c, state.force)
         else:
-            add_pair_damping(state.position, state.velocity, state.mass, self._dashpots(state), c, state.force)
+            add_pair_damping(state.position, state.velocity, state.mass, self.dashpots, c, state.force)
 
     def add_damping(self, state: State, out: np.ndarray) -> None:
         c = float(self.params.c)
         if self.params.mode == "absolute":
             out += c * state.mass
         else:
-            add_pair_damping_rates(state.mass, self._dashpots(state), c, out)
+            add_pair_damping_rates(state.mass, self.dashpots, c, out)
 
 
 @hookimpl

@@ -186,7 +186,7 @@ class SpringForce(Force):
         rest = getattr(state, self.rest_name)
         bad = np.flatnonzero(~(np.isfinite(rest) & (rest > 0)))
         if bad.size:
-            raise PluginError(f"{self.name}: {self.rest_name}[{bad[0]}] = {rest[bad[0]]!r}, "
+            raise PluginError(f"{self.name}: {self.rest_name}[{bad[0]}] = {float(rest[bad[0]])!r}, "
                               f"expected a finite length > 0 mm ({bad.size} such springs)")
 
     def add_force(self, state: State) -> None:

@@ -1,0 +1,497 @@
+"""Broad phase: a uniform grid (spatial hash) over axis-aligned boxes, in numba.
+
+Boxes are the bounding boxes of mesh elements (triangles or edges), inflated by a
+margin.  Each box is entered into every grid cell it overlaps; cells are hashed
+into a table of buckets (a power of two, at least twice the number of entries)
+and the entries are counting-sorted by bucket, so building costs a few passes
+over the boxes and no Python loop.
+
+Queries:
+
+* :func:`box_pairs`: pairs of overlapping boxes whose elements share no vertex.
+  A pair overlapping in several cells is reported once, by the cell that holds
+  the low corner of the two boxes' intersection.
+* :func:`point_box_pairs`: (point, box) pairs with the point inside the box and
+  not a vertex of the box's element; a point lies in one cell, so no duplicates.
+* :func:`near_pairs`: the proximity query the self-intersection constraint and
+  the contact force share: every vertex-triangle and edge-edge pair closer than
+  a distance, restricted to pairs that belong to two triangles sharing no
+  vertex (see its docstring for why exactly those).
+
+Cell size: boxes are about one mean edge length ``h`` plus twice their
+inflation ``m`` wide, and the grid uses cells of ``h + 2 m`` (at least
+``cell_factor`` times that), so a box touches at most 8 cells and a typical
+cell holds a few elements.  A mesh with a few huge triangles (a crumpled test
+mesh) would enter them into very many cells: the build doubles the cell size
+until the entries stay below ``_MAX_ENTRIES_PER_BOX`` per box on average.
+
+All arrays are int64 indices / float64 mm, C-contiguous.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from foldframe.triangle_geometry import point_triangle_sq_distance, segment_segment_sq_distance
+
+__all__ = [
+    "SpatialGrid",
+    "build_grid",
+    "box_pairs",
+    "point_box_pairs",
+    "element_boxes",
+    "grid_cell_size",
+    "candidate_triangle_pairs",
+    "vertex_face_adjacency",
+    "NearPairs",
+    "near_pairs",
+]
+
+_MAX_ENTRIES_PER_BOX = 27  # average cells per box above which the cell size is doubled
+_MAX_CELLS_PER_AXIS = 1 << 20  # keeps the linear cell key well inside int64
+_HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: odd, about 2^64 / golden ratio
+
+
+@dataclass(frozen=True, eq=False)
+class SpatialGrid:
+    """A built uniform grid over ``n_boxes`` boxes.
+
+    origin : (3,) float64 mm, the low corner of cell (0, 0, 0)
+    cell_size : float, mm
+    dims : (3,) int64, cells per axis covering every box
+    shift : int, ``64 - log2(n_buckets)`` for the multiplicative hash
+    bucket_start : (n_buckets + 1,) int64, entries of bucket b are ``bucket_start[b]:bucket_start[b + 1]``
+    entry_box : (n_entries,) int64, the box of each entry
+    entry_cell : (n_entries,) int64, the linear cell key ``ix + nx (iy + ny iz)`` of each entry
+    entry_bounds : (n_entries, 6) float64, the entry's box (lo, hi), stored in entry order so the
+        all-pairs loop of a bucket reads memory sequentially
+    lo, hi : (n_boxes, 3) float64, the boxes (mm)
+    """
+
+    origin: np.ndarray
+    cell_size: float
+    dims: np.ndarray
+    shift: int
+    bucket_start: np.ndarray
+    entry_box: np.ndarray
+    entry_cell: np.ndarray
+    entry_bounds: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def n_entries(self) -> int:
+        return len(self.entry_box)
+
+
+# --------------------------------------------------------------------------
+# kernels
+# --------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _bucket_of(cell: np.int64, shift: np.uint64) -> np.int64:
+    return np.int64((np.uint64(cell) * _HASH_MULTIPLIER) >> shift)
+
+
+@njit(cache=True)
+def _cell_coord(x: float, origin: float, inv_cell: float) -> np.int64:
+    return np.int64(np.floor((x - origin) * inv_cell))
+
+
+@njit(cache=True)
+def _count_entries_kernel(lo, hi, origin, inv_cell, counts) -> np.int64:
+    """Cells overlapped by each box into ``counts``; returns their total."""
+    total = 0
+    for b in range(lo.shape[0]):
+        c = 1
+        for k in range(3):
+            c *= _cell_coord(hi[b, k], origin[k], inv_cell) - _cell_coord(lo[b, k], origin[k], inv_cell) + 1
+        counts[b] = c
+        total += c
+    return total
+
+
+@njit(cache=True)
+def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, shift, n_buckets, n_entries):
+    """Enter every box into its cells and counting-sort the entries by bucket."""
+    raw_box = np.empty(n_entries, dtype=np.int64)
+    raw_cell = np.empty(n_entries, dtype=np.int64)
+    raw_bucket = np.empty(n_entries, dtype=np.int64)
+    nx, ny = dims[0], dims[1]
+    e = 0
+    for b in range(lo.shape[0]):
+        x0 = _cell_coord(lo[b, 0], origin[0], inv_cell)
+        y0 = _cell_coord(lo[b, 1], origin[1], inv_cell)
+        z0 = _cell_coord(lo[b, 2], origin[2], inv_cell)
+        x1 = _cell_coord(hi[b, 0], origin[0], inv_cell)
+        y1 = _cell_coord(hi[b, 1], origin[1], inv_cell)
+        z1 = _cell_coord(hi[b, 2], origin[2], inv_cell)
+        for iz in range(z0, z1 + 1):
+            for iy in range(y0, y1 + 1):
+                for ix in range(x0, x1 + 1):
+                    cell = ix + nx * (iy + ny * iz)
+                    raw_box[e] = b
+                    raw_cell[e] = cell
+                    raw_bucket[e] = _bucket_of(cell, shift)
+                    e += 1
+    bucket_start = np.zeros(n_buckets + 1, dtype=np.int64)
+    for i in range(n_entries):
+        bucket_start[raw_bucket[i] + 1] += 1
+    for i in range(n_buckets):
+        bucket_start[i + 1] += bucket_start[i]
+    cursor = bucket_start[:-1].copy()
+    entry_box = np.empty(n_entries, dtype=np.int64)
+    entry_cell = np.empty(n_entries, dtype=np.int64)
+    entry_bounds = np.empty((n_entries, 6))
+    for i in range(n_entries):
+        slot = cursor[raw_bucket[i]]
+        cursor[raw_bucket[i]] += 1
+        b = raw_box[i]
+        entry_box[slot] = b
+        entry_cell[slot] = raw_cell[i]
+        for k in range(3):
+            entry_bounds[slot, k] = lo[b, k]
+            entry_bounds[slot, 3 + k] = hi[b, k]
+    return bucket_start, entry_box, entry_cell, entry_bounds
+
+
+@njit(cache=True)
+def _share_vertex(elements, a, b) -> bool:
+    for i in range(elements.shape[1]):
+        for j in range(elements.shape[1]):
+            if elements[a, i] == elements[b, j]:
+                return True
+    return False
+
+
+@njit(cache=True)
+def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, origin, inv_cell, dims, elements,
+                      out) -> np.int64:
+    """Overlapping box pairs (a < b) whose elements share no vertex, each once; returns the count.
+
+    Writes at most ``len(out)`` pairs; a count above that means "call again with more room".
+    """
+    nx, ny = dims[0], dims[1]
+    n = 0
+    cap = out.shape[0]
+    eb = entry_bounds
+    for bucket in range(bucket_start.shape[0] - 1):
+        start, stop = bucket_start[bucket], bucket_start[bucket + 1]
+        for i in range(start, stop):
+            cell = entry_cell[i]
+            for j in range(i + 1, stop):
+                if (entry_cell[j] != cell or eb[i, 0] > eb[j, 3] or eb[j, 0] > eb[i, 3] or eb[i, 1] > eb[j, 4]
+                        or eb[j, 1] > eb[i, 4] or eb[i, 2] > eb[j, 5] or eb[j, 2] > eb[i, 5]):
+                    continue
+                # report the pair only from the cell holding the low corner of the overlap
+                cx = _cell_coord(max(eb[i, 0], eb[j, 0]), origin[0], inv_cell)
+                cy = _cell_coord(max(eb[i, 1], eb[j, 1]), origin[1], inv_cell)
+                cz = _cell_coord(max(eb[i, 2], eb[j, 2]), origin[2], inv_cell)
+                if cx + nx * (cy + ny * cz) != cell:
+                    continue
+                a = entry_box[i]
+                b = entry_box[j]
+                if _share_vertex(elements, a, b):
+                    continue
+                if n < cap:
+                    out[n, 0] = min(a, b)
+                    out[n, 1] = max(a, b)
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _point_box_pairs_kernel(points, point_ids, bucket_start, entry_box, entry_cell, entry_bounds, origin,
+                            inv_cell, dims, shift, elements, out) -> np.int64:
+    """(point id, box) pairs, point inside the box and not a vertex of its element; returns the count."""
+    n = 0
+    cap = out.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    eb = entry_bounds
+    for k in range(point_ids.shape[0]):
+        p = point_ids[k]
+        ix = _cell_coord(points[p, 0], origin[0], inv_cell)
+        iy = _cell_coord(points[p, 1], origin[1], inv_cell)
+        iz = _cell_coord(points[p, 2], origin[2], inv_cell)
+        if ix < 0 or iy < 0 or iz < 0 or ix >= nx or iy >= ny or iz >= nz:
+            continue
+        cell = ix + nx * (iy + ny * iz)
+        bucket = _bucket_of(cell, shift)
+        for i in range(bucket_start[bucket], bucket_start[bucket + 1]):
+            if entry_cell[i] != cell:
+                continue
+            if (points[p, 0] < eb[i, 0] or points[p, 0] > eb[i, 3] or points[p, 1] < eb[i, 1]
+                    or points[p, 1] > eb[i, 4] or points[p, 2] < eb[i, 2] or points[p, 2] > eb[i, 5]):
+                continue
+            b = entry_box[i]
+            own = False
+            for c in range(elements.shape[1]):
+                if elements[b, c] == p:
+                    own = True
+            if own:
+                continue
+            if n < cap:
+                out[n, 0] = p
+                out[n, 1] = b
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _element_boxes_kernel(vertices, elements, margin, lo, hi) -> None:
+    for e in range(elements.shape[0]):
+        for k in range(3):
+            a = vertices[elements[e, 0], k]
+            b = a
+            for c in range(1, elements.shape[1]):
+                x = vertices[elements[e, c], k]
+                a = min(a, x)
+                b = max(b, x)
+            lo[e, k] = a - margin
+            hi[e, k] = b + margin
+
+
+# --------------------------------------------------------------------------
+# Python wrappers
+# --------------------------------------------------------------------------
+
+
+def element_boxes(vertices: np.ndarray, elements: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding boxes of mesh elements inflated by ``margin`` mm on every side.
+
+    vertices : (n_vertices, 3) float64 mm; elements : (n_elements, k) int64 (faces k = 3, edges k = 2).
+    Returns ``lo, hi``, each (n_elements, 3) float64 mm.
+    """
+    lo = np.empty((len(elements), 3))
+    hi = np.empty((len(elements), 3))
+    _element_boxes_kernel(vertices, elements, float(margin), lo, hi)
+    return lo, hi
+
+
+def grid_cell_size(vertices: np.ndarray, edges: np.ndarray, margin: float, cell_factor: float = 1.0) -> float:
+    """Cell size (mm) for boxes of elements inflated by ``margin``: ``cell_factor (h + 2 margin)``.
+
+    ``h`` is the mean edge length at ``vertices``; edges : (n_edges, 2) int64.
+    """
+    h = float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).mean()) if len(edges) else 1.0
+    return cell_factor * (h + 2.0 * margin)
+
+
+def build_grid(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> SpatialGrid:
+    """Enter boxes ``lo, hi`` ((n, 3) float64 mm) into a hashed uniform grid of ``cell_size`` mm cells.
+
+    The cell size is doubled while boxes would occupy more than ``_MAX_ENTRIES_PER_BOX``
+    cells on average (huge elements), or the grid would exceed 2^20 cells per axis.
+    """
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    n_boxes = len(lo)
+    if n_boxes == 0:
+        return SpatialGrid(np.zeros(3), float(cell_size), np.ones(3, dtype=np.int64), 63,
+                           np.zeros(3, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                           np.zeros((0, 6)), lo, hi)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ValueError("build_grid: boxes must be finite")
+    origin = lo.min(axis=0)
+    extent = hi.max(axis=0) - origin
+    cell = float(cell_size) if cell_size > 0 else float(extent.max() or 1.0)
+    counts = np.empty(n_boxes, dtype=np.int64)
+    while True:
+        # the same float operations as _cell_coord, so the largest coordinate is dims - 1
+        dims = np.floor(extent * (1.0 / cell)).astype(np.int64) + 1
+        if dims.max() <= _MAX_CELLS_PER_AXIS:
+            total = int(_count_entries_kernel(lo, hi, origin, 1.0 / cell, counts))
+            if total <= _MAX_ENTRIES_PER_BOX * n_boxes:
+                break
+        cell *= 2.0
+    bits = max(4, int(np.ceil(np.log2(2 * total))))
+    shift = 64 - bits
+    bucket_start, entry_box, entry_cell, entry_bounds = _fill_grid_kernel(lo, hi, origin, 1.0 / cell, dims,
+                                                                          np.uint64(shift), 1 << bits, total)
+    return SpatialGrid(origin=origin, cell_size=cell, dims=dims, shift=shift, bucket_start=bucket_start,
+                       entry_box=entry_box, entry_cell=entry_cell, entry_bounds=entry_bounds, lo=lo, hi=hi)
+
+
+def _grow_until_it_fits(run, capacity: int) -> np.ndarray:
+    """Call ``run(out)`` with an (capacity, 2) buffer; rerun once with the exact size if it overflowed."""
+    out = np.empty((max(capacity, 16), 2), dtype=np.int64)
+    n = int(run(out))
+    if n > len(out):
+        out = np.empty((n, 2), dtype=np.int64)
+        n = int(run(out))
+    return out[:n]
+
+
+def box_pairs(grid: SpatialGrid, elements: np.ndarray) -> np.ndarray:
+    """Pairs ``(a, b)``, ``a < b``, of overlapping boxes whose elements share no vertex, each once.
+
+    elements : (n_boxes, k) int64 vertex indices of each box's element.  Returns (n_pairs, 2)
+    int64 in grid order (not sorted).
+    """
+    elements = np.ascontiguousarray(elements, dtype=np.int64)
+    inv = 1.0 / grid.cell_size
+
+    def run(out):
+        return _box_pairs_kernel(grid.bucket_start, grid.entry_box, grid.entry_cell, grid.entry_bounds, grid.origin,
+                                 inv, grid.dims, elements, out)
+
+    return _grow_until_it_fits(run, 4 * len(grid.lo))
+
+
+def point_box_pairs(grid: SpatialGrid, points: np.ndarray, elements: np.ndarray,
+                    point_ids: np.ndarray | None = None) -> np.ndarray:
+    """Pairs ``(p, b)``: point ``points[p]`` inside box ``b`` and not a vertex of element ``b``.
+
+    points : (n_points, 3) float64 mm (vertex positions, so a point index is a vertex index);
+    point_ids : (k,) int64, the points to query (default all).  Returns (n_pairs, 2) int64.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    elements = np.ascontiguousarray(elements, dtype=np.int64)
+    ids = np.arange(len(points), dtype=np.int64) if point_ids is None else np.ascontiguousarray(point_ids,
+                                                                                                 dtype=np.int64)
+    inv = 1.0 / grid.cell_size
+
+    def run(out):
+        return _point_box_pairs_kernel(points, ids, grid.bucket_start, grid.entry_box, grid.entry_cell,
+                                       grid.entry_bounds, grid.origin, inv, grid.dims, np.uint64(grid.shift),
+                                       elements, out)
+
+    return _grow_until_it_fits(run, 2 * len(ids))
+
+
+def candidate_triangle_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, margin: float = 0.0,
+                             cell_factor: float = 1.0) -> np.ndarray:
+    """Triangle pairs sharing no vertex whose bounding boxes, inflated by ``margin / 2`` mm, overlap.
+
+    Every pair of triangles closer than ``margin`` is among them.  vertices (n, 3) float64 mm;
+    faces (m, 3), edges (e, 2) int64.  Returns (k, 2) int64 with ``k[:, 0] < k[:, 1]``.
+    """
+    lo, hi = element_boxes(vertices, faces, 0.5 * margin)
+    grid = build_grid(lo, hi, grid_cell_size(vertices, edges, 0.5 * margin, cell_factor))
+    return box_pairs(grid, faces)
+
+
+# --------------------------------------------------------------------------
+# proximity: vertex-triangle and edge-edge pairs closer than a distance
+# --------------------------------------------------------------------------
+
+
+def vertex_face_adjacency(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR vertex-to-face adjacency: faces at vertex ``i`` are ``idx[ptr[i]:ptr[i + 1]]``.
+
+    Returns ``ptr`` (n_vertices + 1,) and ``idx`` (3 n_faces,) int64.
+    """
+    flat = faces.ravel()
+    idx = (np.argsort(flat, kind="stable") // 3).astype(np.int64)
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=n_vertices))]).astype(np.int64)
+    return ptr, idx
+
+
+@dataclass(frozen=True, eq=False)
+class NearPairs:
+    """Vertex-triangle and edge-edge pairs closer than some distance.
+
+    vt : (k, 2) int64, rows ``(vertex, face)``; vt_distance : (k,) float64 mm
+    ee : (l, 2) int64, rows ``(edge a, edge b)`` with ``a < b``; ee_distance : (l,) float64 mm
+    """
+
+    vt: np.ndarray
+    vt_distance: np.ndarray
+    ee: np.ndarray
+    ee_distance: np.ndarray
+
+    @property
+    def n_pairs(self) -> int:
+        return len(self.vt) + len(self.ee)
+
+
+@njit(cache=True)
+def _faces_disjoint(faces, f, g) -> bool:
+    for i in range(3):
+        for j in range(3):
+            if faces[f, i] == faces[g, j]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _filter_vertex_triangle_kernel(vertices, faces, vf_ptr, vf_idx, cand, limit2, keep, dist) -> np.int64:
+    """Keep (v, t) candidates closer than sqrt(limit2) on which some face at v shares no vertex with t."""
+    n = 0
+    for k in range(cand.shape[0]):
+        v, t = cand[k, 0], cand[k, 1]
+        d2 = point_triangle_sq_distance(vertices[v], vertices[faces[t, 0]], vertices[faces[t, 1]],
+                                        vertices[faces[t, 2]])
+        if d2 >= limit2:
+            continue
+        ok = False
+        for i in range(vf_ptr[v], vf_ptr[v + 1]):
+            if _faces_disjoint(faces, vf_idx[i], t):
+                ok = True
+                break
+        if not ok:
+            continue
+        keep[n, 0] = v
+        keep[n, 1] = t
+        dist[n] = np.sqrt(d2)
+        n += 1
+    return n
+
+
+@njit(cache=True)
+def _filter_edge_edge_kernel(vertices, edges, edge_faces, faces, cand, limit2, keep, dist) -> np.int64:
+    """Keep (a, b) edge candidates closer than sqrt(limit2) lying on two faces that share no vertex."""
+    n = 0
+    for k in range(cand.shape[0]):
+        a, b = cand[k, 0], cand[k, 1]
+        d2 = segment_segment_sq_distance(vertices[edges[a, 0]], vertices[edges[a, 1]], vertices[edges[b, 0]],
+                                         vertices[edges[b, 1]])
+        if d2 >= limit2:
+            continue
+        ok = False
+        for i in range(2):
+            for j in range(2):
+                if _faces_disjoint(faces, edge_faces[a, i], edge_faces[b, j]):
+                    ok = True
+        if not ok:
+            continue
+        keep[n, 0] = a
+        keep[n, 1] = b
+        dist[n] = np.sqrt(d2)
+        n += 1
+    return n
+
+
+def near_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_faces: np.ndarray,
+               vf_ptr: np.ndarray, vf_idx: np.ndarray, distance: float) -> NearPairs:
+    """Vertex-triangle and edge-edge pairs closer than ``distance`` mm that lie on disjoint triangles.
+
+    A pair counts when some triangle holding its vertex (or first edge) shares no vertex
+    with some triangle holding its triangle (or second edge): these are exactly the pairs
+    whose distances make up the distance between two vertex-disjoint triangles, which is
+    what keeps such triangles from crossing.  Pairs that lie only on triangles sharing a
+    vertex (the rim of one vertex's fan, a vertex and the triangle across a hinge from its
+    own) are left out, so a mesh's own sliver triangles never count as "near".
+
+    vertices (n, 3) float64 mm; faces (m, 3), edges (e, 2), edge_faces (e, 2) int64;
+    ``vf_ptr, vf_idx`` from :func:`vertex_face_adjacency`.
+    """
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    limit2 = float(distance) ** 2
+    lo, hi = element_boxes(vertices, faces, distance)
+    tri_grid = build_grid(lo, hi, grid_cell_size(vertices, edges, distance))
+    vt_cand = point_box_pairs(tri_grid, vertices, faces)
+    vt = np.empty((len(vt_cand), 2), dtype=np.int64)
+    vt_dist = np.empty(len(vt_cand))
+    n_vt = int(_filter_vertex_triangle_kernel(vertices, faces, vf_ptr, vf_idx, vt_cand, limit2, vt, vt_dist))
+
+    lo, hi = element_boxes(vertices, edges, 0.5 * distance)
+    edge_grid = build_grid(lo, hi, grid_cell_size(vertices, edges, 0.5 * distance))
+    ee_cand = box_pairs(edge_grid, edges)
+    ee = np.empty((len(ee_cand), 2), dtype=np.int64)
+    ee_dist = np.empty(len(ee_cand))
+    n_ee = int(_filter_edge_edge_kernel(vertices, edges, edge_faces, faces, ee_cand, limit2, ee, ee_dist))
+    return NearPairs(vt=vt[:n_vt], vt_distance=vt_dist[:n_vt], ee=ee[:n_ee], ee_distance=ee_dist[:n_ee])

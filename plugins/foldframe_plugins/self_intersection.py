@@ -1,0 +1,411 @@
+"""The `self-intersection` constraint: the surface never crosses itself, and keeps a gap.
+
+Guarantee
+---------
+Call two triangles *disjoint* when they share no vertex.  If at ``x_old``
+
+(I1) no two disjoint triangles intersect, and
+(I2) every vertex-triangle and edge-edge pair lying on two disjoint triangles is at
+     least its threshold apart (``min_separation`` d, or less for pairs that were
+     already closer at setup, see below),
+
+then after :meth:`SelfIntersection.restrict` the same holds at ``x_new``.
+
+Why nothing can pass through anything in one step
+-------------------------------------------------
+Every vertex moves by less than half its pairs' threshold: the move is capped at
+``max_move * d`` (``max_move < 1/2``).  Backing off (below) only shortens moves
+along themselves.  A point of a triangle moves by a convex combination of its
+corners' moves, so by less than ``d/2`` too, and the distance between two disjoint
+triangles, a 1-Lipschitz function of each point's position, changes along the
+straight-line motion from ``x_old`` to ``x_new`` by less than ``d``.  By (I2) it starts
+at ``>= d`` (for non-intersecting triangles the distance is the smallest of their
+vertex-triangle and edge-edge distances), so it stays positive all along: no
+crossing can start, and (I1) holds at ``x_new`` whatever the back-off does.
+
+Keeping the gap (I2)
+--------------------
+After the cap, the near pairs (below) are measured at ``x_new``; the four vertices of
+every pair closer than its threshold have their move halved (``halvings`` times),
+then withdrawn (the vertex stays at ``x_old``); repeat until no pair violates.  Every
+round raises the halving level of at least one vertex that has not withdrawn yet
+(a pair whose four vertices all withdrew is at its ``x_old`` distance, which
+satisfies I2), so the loop ends after at most ``(halvings + 1) n`` rounds; in
+practice a handful.  After ``max_rounds`` the whole step is withdrawn (``x_new =
+x_old``), which is valid by assumption.
+
+Working only where the surface is near itself
+---------------------------------------------
+The near pairs are a Verlet list: every pair closer than ``d + skin`` at reference
+positions ``x_ref`` (found with :func:`foldframe.spatial_grid.near_pairs`).  While
+every vertex stays within ``skin/2`` of ``x_ref`` a pair closer than d must be on that
+list.  Each step the cap kernel also measures the largest drift from ``x_ref`` of
+``x_old`` and the capped ``x_new``; only when it exceeds ``skin/2`` is the list rebuilt,
+at ``x_old`` (``skin >= 2 max_move min_separation`` makes the capped step fit).  A step
+with nothing near costs one pass over the vertices (cap and drift) and no narrow-phase
+pair.  Python cost per step does not depend on the mesh size.
+
+Pairs already closer than d at setup
+------------------------------------
+A start may hold pairs of disjoint triangles closer than d (short edges: a vertex is
+within one short edge of the triangles at its neighbour; touching sulcal walls in an
+imported surface).  Refusing such a start would refuse good meshes, and forcing them
+apart would move the start.  Instead each such pair keeps ``close_start_fraction``
+of its setup distance ``s`` as its own threshold, and the vertices of every triangle
+holding it move by at most ``max_move`` times that threshold per step, so the
+one-step argument above holds for it too.  Those vertices move slowly (a pair at
+``s = 0.01 h`` lets its vertices move ``0.00225 h`` per step at the defaults); a start
+whose triangles intersect (or touch) is refused with a :class:`ConstraintError`
+naming the first pair.
+
+Interplay with other constraints
+--------------------------------
+The guarantee needs ``x_old`` to satisfy (I1)-(I2).  A constraint that runs after this
+one and only shortens moves along themselves (the skull's back-off) keeps (I1) but
+may bring a pair closer than d; list this constraint last.  The back-off moves
+vertices towards ``x_old`` without looking at the mask; ``x_old`` is free and most
+positions between are, but a thin mask feature between them is not checked.
+
+Non-finite proposals are passed through untouched so the run's blow-up detector
+reports them.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from pydantic import model_validator
+
+from foldframe.errors import ConstraintError
+from foldframe.hookspecs import hookimpl
+from foldframe.intersections import find_self_intersections
+from foldframe.plugin_api import Constraint, Params, param
+from foldframe.spatial_grid import NearPairs, near_pairs, vertex_face_adjacency
+from foldframe.triangle_geometry import point_triangle_sq_distance, segment_segment_sq_distance
+
+__all__ = ["SelfIntersectionParams", "SelfIntersection"]
+
+
+class SelfIntersectionParams(Params):
+    min_separation: float = param(
+        0.1, "edge lengths",
+        "smallest gap kept between vertex-disjoint parts of the surface, in mean initial edge lengths; "
+        "vertices move at most max_move times this per step", gt=0, le=1)
+    skin: float = param(
+        0.3, "edge lengths",
+        "extra distance of the near-pair list; it is rebuilt when a vertex has drifted skin/2 since the last "
+        "build (at least 2 max_move min_separation)", gt=0)
+    max_move: float = param(
+        0.45, "min separations",
+        "largest move of a vertex in one step, as a fraction of min_separation; below 1/2 nothing can pass "
+        "through anything within one step", gt=0, lt=0.5)
+    halvings: int = param(4, "", "times a violating vertex's move is halved before it stays where it was",
+                          ge=0, le=30)
+    close_start_fraction: float = param(
+        0.5, "", "a pair already closer than min_separation at setup keeps this fraction of its setup distance",
+        gt=0, lt=1)
+    max_rounds: int = param(200, "", "back-off rounds in one step after which the whole step is withdrawn", ge=1)
+
+    @model_validator(mode="after")
+    def _skin_covers_one_step(self) -> "SelfIntersectionParams":
+        if self.skin < 2.0 * self.max_move * self.min_separation:
+            raise ValueError(f"skin = {self.skin} edge lengths is below 2 max_move min_separation = "
+                             f"{2.0 * self.max_move * self.min_separation:g}: one capped step would not fit")
+        return self
+
+
+# --------------------------------------------------------------------------
+# kernels
+# --------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def cap_moves_kernel(x_old, x_new, limit, x_ref, restricted, changed, step_id):
+    """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from ``x_ref``.
+
+    x_old, x_new, x_ref : (n, 3) float64 mm; limit : (n,) float64 mm; restricted : (n,) bool;
+    changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this plugin moved).
+    Returns (number of capped vertices, largest squared distance of x_old or x_new from x_ref).
+    """
+    n_capped = 0
+    drift2 = 0.0
+    for i in range(x_old.shape[0]):
+        d0 = x_new[i, 0] - x_old[i, 0]
+        d1 = x_new[i, 1] - x_old[i, 1]
+        d2 = x_new[i, 2] - x_old[i, 2]
+        dd = d0 * d0 + d1 * d1 + d2 * d2
+        lim = limit[i]
+        if dd > lim * lim:
+            s = lim / np.sqrt(dd)
+            x_new[i, 0] = x_old[i, 0] + s * d0
+            x_new[i, 1] = x_old[i, 1] + s * d1
+            x_new[i, 2] = x_old[i, 2] + s * d2
+            restricted[i] = True
+            changed[i] = step_id
+            n_capped += 1
+        for x in (x_old, x_new):
+            r0 = x[i, 0] - x_ref[i, 0]
+            r1 = x[i, 1] - x_ref[i, 1]
+            r2 = x[i, 2] - x_ref[i, 2]
+            r = r0 * r0 + r1 * r1 + r2 * r2
+            if r > drift2:
+                drift2 = r
+    return n_capped, drift2
+
+
+@njit(cache=True)
+def _mark(i, stamp, stamp_id, marked, n):
+    if stamp[i] != stamp_id:
+        stamp[i] = stamp_id
+        marked[n] = i
+        n += 1
+    return n
+
+
+@njit(cache=True)
+def mark_violations_kernel(x, faces, edges, vt, vt_min2, ee, ee_min2, stamp, stamp_id, marked):
+    """Vertices of the near pairs closer than their thresholds at ``x``, each once, into ``marked``.
+
+    vt : (k, 2) int64 (vertex, face) and ee : (l, 2) int64 (edge, edge) pairs with squared
+    thresholds vt_min2 (k,), ee_min2 (l,) mm^2.  ``stamp`` (n,) int64 de-duplicates with
+    ``stamp_id``.  Returns (number of marked vertices, number of violating pairs).
+    """
+    n = 0
+    n_pairs = 0
+    for k in range(vt.shape[0]):
+        v, t = vt[k, 0], vt[k, 1]
+        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
+        if point_triangle_sq_distance(x[v], x[a], x[b], x[c]) < vt_min2[k]:
+            n_pairs += 1
+            n = _mark(v, stamp, stamp_id, marked, n)
+            n = _mark(a, stamp, stamp_id, marked, n)
+            n = _mark(b, stamp, stamp_id, marked, n)
+            n = _mark(c, stamp, stamp_id, marked, n)
+    for k in range(ee.shape[0]):
+        p, q = edges[ee[k, 0], 0], edges[ee[k, 0], 1]
+        r, s = edges[ee[k, 1], 0], edges[ee[k, 1], 1]
+        if segment_segment_sq_distance(x[p], x[q], x[r], x[s]) < ee_min2[k]:
+            n_pairs += 1
+            n = _mark(p, stamp, stamp_id, marked, n)
+            n = _mark(q, stamp, stamp_id, marked, n)
+            n = _mark(r, stamp, stamp_id, marked, n)
+            n = _mark(s, stamp, stamp_id, marked, n)
+    return n, n_pairs
+
+
+@njit(cache=True)
+def back_off_kernel(x_old, x_new, move, level, marked, n_marked, halvings, touched, n_touched, restricted,
+                    changed, step_id):
+    """Halve the move of each marked vertex (withdraw it after ``halvings`` halvings), in place.
+
+    move (n, 3): the capped move, saved on a vertex's first back-off in this step; level (n,) int64
+    halvings so far (reset by the caller for ``touched[:n_touched]``).  Returns (n_touched, newly changed).
+    """
+    newly = 0
+    for k in range(n_marked):
+        i = marked[k]
+        if level[i] == 0:
+            for c in range(3):
+                move[i, c] = x_new[i, c] - x_old[i, c]
+            touched[n_touched] = i
+            n_touched += 1
+        level[i] += 1
+        if move[i, 0] == 0.0 and move[i, 1] == 0.0 and move[i, 2] == 0.0:
+            continue
+        s = 0.5 ** level[i] if level[i] <= halvings else 0.0
+        for c in range(3):
+            x_new[i, c] = x_old[i, c] + s * move[i, c]
+        restricted[i] = True
+        if changed[i] != step_id:
+            changed[i] = step_id
+            newly += 1
+    return n_touched, newly
+
+
+@njit(cache=True)
+def _withdraw_all_kernel(x_old, x_new, restricted, changed, step_id):
+    newly = 0
+    for i in range(x_old.shape[0]):
+        if x_new[i, 0] != x_old[i, 0] or x_new[i, 1] != x_old[i, 1] or x_new[i, 2] != x_old[i, 2]:
+            x_new[i, 0] = x_old[i, 0]
+            x_new[i, 1] = x_old[i, 1]
+            x_new[i, 2] = x_old[i, 2]
+            restricted[i] = True
+            if changed[i] != step_id:
+                changed[i] = step_id
+                newly += 1
+    return newly
+
+
+@njit(cache=True)
+def _lower_face_limits(faces, f, value, limit):
+    for c in range(3):
+        if limit[faces[f, c]] > value:
+            limit[faces[f, c]] = value
+
+
+@njit(cache=True)
+def close_start_limits_kernel(faces, edge_faces, vf_ptr, vf_idx, vt, vt_cap, ee, ee_cap, limit):
+    """Lower ``limit`` (n,) mm to ``*_cap`` on the vertices of every triangle holding a close pair."""
+    for k in range(vt.shape[0]):
+        v = vt[k, 0]
+        for i in range(vf_ptr[v], vf_ptr[v + 1]):
+            _lower_face_limits(faces, vf_idx[i], vt_cap[k], limit)
+        _lower_face_limits(faces, vt[k, 1], vt_cap[k], limit)
+    for k in range(ee.shape[0]):
+        for side in range(2):
+            for j in range(2):
+                _lower_face_limits(faces, edge_faces[ee[k, side], j], ee_cap[k], limit)
+
+
+# --------------------------------------------------------------------------
+# the plugin
+# --------------------------------------------------------------------------
+
+
+def _pair_keys(pairs: np.ndarray, stride: int) -> np.ndarray:
+    return pairs[:, 0] * np.int64(stride) + pairs[:, 1]
+
+
+def _thresholds(keys: np.ndarray, close_keys: np.ndarray, close_min: np.ndarray, default: float) -> np.ndarray:
+    """Per-pair thresholds (mm): ``default``, or the pair's own one if it was close at setup."""
+    out = np.full(len(keys), default)
+    if len(close_keys) and len(keys):
+        idx = np.minimum(np.searchsorted(close_keys, keys), len(close_keys) - 1)
+        hit = close_keys[idx] == keys
+        out[hit] = close_min[idx[hit]]
+    return out
+
+
+class SelfIntersection(Constraint):
+    """No move may make the surface cross itself; vertex-disjoint parts keep ``min_separation`` apart.
+
+    See the module docstring for the guarantee and the argument.  Counters for tests and
+    reports: ``n_near_pairs`` (current list), ``n_rebuilds``, ``n_pair_tests`` (narrow-phase
+    pair evaluations, cumulative), ``n_rounds`` (back-off rounds, cumulative),
+    ``n_withdrawn_steps``.
+    """
+
+    name = "self-intersection"
+    Params = SelfIntersectionParams
+    reads = ("position",)
+    writes = ("position",)
+
+    # -- setup ---------------------------------------------------------------------------
+    def setup(self, state) -> None:
+        p: SelfIntersectionParams = self.params
+        surface = state.surface
+        x = np.ascontiguousarray(state.position, dtype=np.float64)
+        problem = self.check(state, x)
+        if problem:
+            raise ConstraintError(f"the start violates constraint '{self.name}': {problem}")
+        n = surface.n_vertices
+        self.edge_length = surface.mean_edge_length(x)
+        self.min_distance = p.min_separation * self.edge_length
+        self.skin_distance = p.skin * self.edge_length
+        self._faces, self._edges, self._edge_faces = surface.faces, surface.edges, surface.edge_faces
+        self._vf_ptr, self._vf_idx = vertex_face_adjacency(surface.faces, n)
+        self._limit = np.full(n, p.max_move * self.min_distance)
+        self._setup_close_pairs(x)
+        self._x_ref = x.copy()
+        self._move = np.zeros((n, 3))
+        self._level = np.zeros(n, dtype=np.int64)
+        self._touched = np.empty(n, dtype=np.int64)
+        self._marked = np.empty(n, dtype=np.int64)
+        self._mark_stamp = np.zeros(n, dtype=np.int64)
+        self._changed = np.zeros(n, dtype=np.int64)
+        self._mark_id = 0
+        self._step_id = 0
+        self.n_rebuilds = 0
+        self.n_pair_tests = 0
+        self.n_rounds = 0
+        self.n_withdrawn_steps = 0
+        self._rebuild(x)
+
+    def _near(self, x: np.ndarray, distance: float) -> NearPairs:
+        return near_pairs(x, self._faces, self._edges, self._edge_faces, self._vf_ptr, self._vf_idx, distance)
+
+    def _setup_close_pairs(self, x: np.ndarray) -> None:
+        """Pairs closer than min_separation at setup: their own thresholds and slower vertices."""
+        p: SelfIntersectionParams = self.params
+        close = self._near(x, self.min_distance)
+        n_faces, n_edges = len(self._faces), len(self._edges)
+        vt_keys, ee_keys = _pair_keys(close.vt, n_faces), _pair_keys(close.ee, n_edges)
+        vt_order, ee_order = np.argsort(vt_keys), np.argsort(ee_keys)
+        self._close_vt_keys = vt_keys[vt_order]
+        self._close_vt_min = p.close_start_fraction * close.vt_distance[vt_order]
+        self._close_ee_keys = ee_keys[ee_order]
+        self._close_ee_min = p.close_start_fraction * close.ee_distance[ee_order]
+        self.n_close_start_pairs = close.n_pairs
+        if close.n_pairs:
+            cap = p.max_move * p.close_start_fraction
+            close_start_limits_kernel(self._faces, self._edge_faces, self._vf_ptr, self._vf_idx, close.vt,
+                                      cap * close.vt_distance, close.ee, cap * close.ee_distance, self._limit)
+
+    def _rebuild(self, x_ref: np.ndarray) -> None:
+        near = self._near(x_ref, self.min_distance + self.skin_distance)
+        self._vt = near.vt
+        self._ee = near.ee
+        vt_min = _thresholds(_pair_keys(near.vt, len(self._faces)), self._close_vt_keys, self._close_vt_min,
+                             self.min_distance)
+        ee_min = _thresholds(_pair_keys(near.ee, len(self._edges)), self._close_ee_keys, self._close_ee_min,
+                             self.min_distance)
+        self._vt_min2 = vt_min * vt_min
+        self._ee_min2 = ee_min * ee_min
+        self._x_ref[:] = x_ref
+        self.n_rebuilds += 1
+
+    @property
+    def n_near_pairs(self) -> int:
+        """Vertex-triangle plus edge-edge pairs on the current near list."""
+        return len(self._vt) + len(self._ee)
+
+    # -- the contract --------------------------------------------------------------------
+    def check(self, state, positions: np.ndarray) -> str | None:
+        """One line naming the first intersecting pair of vertex-disjoint triangles, or None."""
+        faces = state.surface.faces
+        pairs = find_self_intersections(positions, faces, state.surface.edges)
+        if len(pairs) == 0:
+            return None
+        a, b = (int(i) for i in pairs[0])
+        return (f"triangles {a} {faces[a].tolist()} and {b} {faces[b].tolist()} intersect "
+                f"({len(pairs)} intersecting triangle pairs at these positions)")
+
+    def restrict(self, state, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        """Cap, then back off the moves of vertices that come too close (module docstring); in place."""
+        p: SelfIntersectionParams = self.params
+        self._step_id += 1
+        step = self._step_id
+        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._x_ref, state.restricted,
+                                             self._changed, step)
+        if drift2 > (0.5 * self.skin_distance) ** 2:
+            self._rebuild(x_old)
+        if self.n_near_pairs == 0:
+            return int(n_changed)
+        n_touched = 0
+        for _ in range(p.max_rounds):
+            self._mark_id += 1
+            n_marked, _ = mark_violations_kernel(x_new, self._faces, self._edges, self._vt, self._vt_min2,
+                                                        self._ee, self._ee_min2, self._mark_stamp, self._mark_id,
+                                                        self._marked)
+            self.n_pair_tests += self.n_near_pairs
+            if n_marked == 0:
+                break
+            self.n_rounds += 1
+            n_touched, newly = back_off_kernel(x_old, x_new, self._move, self._level, self._marked, n_marked,
+                                               p.halvings, self._touched, n_touched, state.restricted,
+                                               self._changed, step)
+            n_changed += newly
+        else:
+            n_changed += _withdraw_all_kernel(x_old, x_new, state.restricted, self._changed, step)
+            self.n_withdrawn_steps += 1
+        self._level[self._touched[:n_touched]] = 0
+        return int(n_changed)
+
+    def report(self, state) -> dict[str, float]:
+        return {"self_intersection_near_pairs": float(self.n_near_pairs),
+                "self_intersection_rebuilds": float(self.n_rebuilds)}
+
+
+@hookimpl
+def foldframe_register_constraints() -> list[type]:
+    return [SelfIntersection]
