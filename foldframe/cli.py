@@ -24,6 +24,9 @@ def main(argv: list[str] | None = None) -> int:
     except FoldframeError as exc:
         print(f"foldframe: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("foldframe: interrupted; snapshots written so far are kept (continue with --resume)", file=sys.stderr)
         return 130

@@ -99,16 +99,16 @@ def test_crumpled_meshes_intersect(sphere, name):
 
 
 def test_slightly_random_sphere_agrees_with_ipctk(sphere):
-    """Small noise: some seeds cross, some do not; the two checkers must agree on each."""
+    """Noise of 0.2 edge lengths: a few crossings or none, by seed; the two checkers agree on each."""
     v, f = sphere
     h = np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean()
     answers = []
     for seed in range(6):
-        x = v + np.random.default_rng(seed).normal(0.0, 0.35 * h, v.shape)
+        x = v + np.random.default_rng(seed).normal(0.0, 0.2 * h, v.shape)
         ours = has_self_intersections(x, f)
         assert ours == ipctk_has_intersections(x, f), f"seed {seed}"
         answers.append(ours)
-    assert len(answers) == 6
+    assert any(answers) and not all(answers)
 
 
 def test_grid_finds_exactly_the_brute_force_pairs():

@@ -1,0 +1,183 @@
+"""`foldframe bench`: cost per step of the paper's model on the default scene, against a yardstick.
+
+The yardstick (:func:`fused_paper_step`) is one numba function doing the same
+arithmetic as the plugin pipeline (explicit Newmark, edge and hinge springs with
+exponential plasticity, relative edge damping, logistic growth of the rest
+state and the masses) in the fewest passes over memory.  It is what a
+hand-written, non-extensible simulator would cost; the framework's overhead is
+the ratio to it.
+"""
+from __future__ import annotations
+
+import math
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+from numba import njit
+
+PAPER_FORCES = {
+    "elasticity": {"Kc": 1.0, "tau_ce": 1000.0},
+    "bending": {"Kb": 5.0, "tau_cb": 1000.0},
+    "logistic-growth": {"m": 0.002, "k": 3.0},
+    "damping": {"mode": "relative", "c": 0.5},
+}
+PAPER_CONSTRAINTS = {"skull": {"mode": "static"}, "self-intersection": {}}
+
+
+@njit(cache=True)
+def fused_paper_step(x, v, a, f, mass, edges, hinges, edge_faces, faces, rest_e, rest_h, growth, growth_rate,
+                     rest_area, area_factor, kc, kb, c, alpha_e, alpha_h, capacity, density, dt, gamma):
+    """One whole step of the paper's force set, fused: the yardstick of the benchmark."""
+    n = x.shape[0]
+    half_dt2 = 0.5 * dt * dt
+    for i in range(n):
+        for k in range(3):
+            x[i, k] += dt * v[i, k] + half_dt2 * a[i, k]
+            v[i, k] += dt * (1.0 - gamma) * a[i, k]
+            f[i, k] = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        d0, d1, d2 = x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2]
+        d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        inv = 1.0 / d
+        u0, u1, u2 = d0 * inv, d1 * inv, d2 * inv
+        rel = (v[i, 0] - v[j, 0]) * u0 + (v[i, 1] - v[j, 1]) * u1 + (v[i, 2] - v[j, 2]) * u2
+        s = -kc * (d - rest_e[e]) - c * 0.5 * (mass[i] + mass[j]) * rel
+        f[i, 0] += s * u0
+        f[i, 1] += s * u1
+        f[i, 2] += s * u2
+        f[j, 0] -= s * u0
+        f[j, 1] -= s * u1
+        f[j, 2] -= s * u2
+        rest_e[e] += alpha_e * (d - rest_e[e])
+        p, q = hinges[e, 0], hinges[e, 1]
+        h0, h1, h2 = x[p, 0] - x[q, 0], x[p, 1] - x[q, 1], x[p, 2] - x[q, 2]
+        dh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
+        sh = -kb * (dh - rest_h[e]) / dh
+        f[p, 0] += sh * h0
+        f[p, 1] += sh * h1
+        f[p, 2] += sh * h2
+        f[q, 0] -= sh * h0
+        f[q, 1] -= sh * h1
+        f[q, 2] -= sh * h2
+        rest_h[e] += alpha_h * (dh - rest_h[e])
+    for i in range(n):
+        inv_m = 1.0 / mass[i]
+        for k in range(3):
+            a[i, k] = f[i, k] * inv_m
+            v[i, k] += dt * gamma * a[i, k]
+    for t in range(faces.shape[0]):
+        size = growth[t]
+        new = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-growth_rate[t] * dt))
+        area_factor[t] = new / size
+        growth[t] = new
+        rest_area[t] *= area_factor[t]
+    for e in range(edges.shape[0]):
+        g = math.sqrt(0.5 * (area_factor[edge_faces[e, 0]] + area_factor[edge_faces[e, 1]]))
+        rest_e[e] *= g
+        rest_h[e] *= g
+    mass[:] = 0.0
+    for t in range(faces.shape[0]):
+        third = density * rest_area[t] / 3.0
+        mass[faces[t, 0]] += third
+        mass[faces[t, 1]] += third
+        mass[faces[t, 2]] += third
+
+
+def _median_ms(samples: list[float]) -> float:
+    return 1e3 * statistics.median(samples)
+
+
+def time_yardstick(sim, n_steps: int) -> float:
+    """Median ms per step of :func:`fused_paper_step` on a copy of ``sim``'s state."""
+    s = sim.state
+    surf = s.surface
+    args = [s.position.copy(), s.velocity.copy(), s.acceleration.copy(), np.zeros_like(s.force), s.mass.copy(),
+            surf.edges, surf.hinges, surf.edge_faces, surf.faces, s.rest_edge_length.copy(),
+            s.rest_hinge_length.copy(), s.growth.copy(), np.full(surf.n_faces, 0.002), s.rest_face_area.copy(),
+            np.empty(surf.n_faces)]
+    dt = sim.time.dt
+    alpha = 1.0 - math.exp(-dt / 1000.0)
+    params = (1.0, 5.0, 0.5, alpha, alpha, 3.0, 1.0, dt, 0.5)
+    fused_paper_step(*args, *params)  # compile / warm up
+    samples = []
+    for _ in range(n_steps):
+        t0 = time.perf_counter()
+        fused_paper_step(*args, *params)
+        samples.append(time.perf_counter() - t0)
+    return _median_ms(samples)
+
+
+def time_simulation(sim, n_steps: int) -> tuple[float, dict[str, float]]:
+    """Median ms per whole step, and median ms per component (from :meth:`Simulation.timed_step`)."""
+    for _ in range(5):
+        sim.step()  # warm up caches and any lazy compilation
+    samples = []
+    for _ in range(n_steps):
+        t0 = time.perf_counter()
+        sim.step()
+        samples.append(time.perf_counter() - t0)
+    sim.timings = {}
+    for _ in range(max(20, n_steps // 4)):
+        sim.timed_step()
+    components: dict[str, float] = {}
+    for key, values in sim.timings.items():
+        per_step = len(values) // max(20, n_steps // 4)
+        steps = [sum(values[k * per_step:(k + 1) * per_step]) for k in range(len(values) // per_step)]
+        components[key] = round(_median_ms(steps), 4)
+    return _median_ms(samples), components
+
+
+def build_bench_simulation(subdivisions: int, constraints: dict, skull_mode: str = "static"):
+    from foldframe.experiment import build_simulation
+    from foldframe.registry import discover
+    from foldframe.spec import spec_from_dict
+
+    registry = discover()
+    cons = {name: dict(p) for name, p in constraints.items() if name in registry.constraints}
+    if "skull" in cons:
+        cons["skull"]["mode"] = skull_mode
+    spec = spec_from_dict({"scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}},
+                           "forces": PAPER_FORCES, "constraints": cons}, "bench")
+    return build_simulation(spec, registry)
+
+
+def run_bench(n_steps: int = 400, subdivisions: int = 5) -> dict:
+    """Time the paper's force set and the whole model (with constraints) on the default scene."""
+    forces_only = build_bench_simulation(subdivisions, {})
+    whole = build_bench_simulation(subdivisions, PAPER_CONSTRAINTS)
+    yard = time_yardstick(forces_only, n_steps)
+    f_ms, f_components = time_simulation(forces_only, n_steps)
+    w_ms, w_components = time_simulation(whole, n_steps)
+    n = forces_only.state.surface.n_vertices
+    return {
+        "n_vertices": n,
+        "n_steps": n_steps,
+        "ms_per_step": round(w_ms, 4),
+        "components": w_components,
+        "model": {"forces": list(PAPER_FORCES), "constraints": list(whole.constraints and
+                                                                   [c.name for c in whole.constraints])},
+        "paper_forces_ms_per_step": round(f_ms, 4),
+        "paper_forces_components": f_components,
+        "yardstick_ms_per_step": round(yard, 4),
+        "paper_forces_over_yardstick": round(f_ms / yard, 3),
+        "whole_model_over_yardstick": round(w_ms / yard, 3),
+        "us_per_vertex_step": round(1e3 * w_ms / n, 4),
+        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
+                    "processor": platform.processor() or platform.machine()},
+    }
+
+
+def format_bench(result: dict) -> str:
+    """A readable table of :func:`run_bench`'s result."""
+    lines = [f"default scene, {result['n_vertices']} vertices, median of {result['n_steps']} steps",
+             f"  whole model      {result['ms_per_step']:8.3f} ms/step  ({result['whole_model_over_yardstick']:.2f}x yardstick)",
+             f"  paper forces     {result['paper_forces_ms_per_step']:8.3f} ms/step  ({result['paper_forces_over_yardstick']:.2f}x yardstick)",
+             f"  fused yardstick  {result['yardstick_ms_per_step']:8.3f} ms/step",
+             "  components of the whole model (ms/step):"]
+    for key, value in sorted(result["components"].items(), key=lambda kv: -kv[1]):
+        lines.append(f"    {key:32s} {value:8.4f}")
+    return "\n".join(lines)

@@ -1,0 +1,248 @@
+"""The `self-intersection` constraint on hard cases: zero intersections at every step.
+
+Each case runs a tiny driver loop (the real integrator lives elsewhere): per step
+``x_new = x_old + proposed move``, ``restrict(state, x_old, x_new)``, then the exact
+checker (:func:`foldframe.intersections.find_self_intersections`) must find nothing
+and the kept gap must hold; then ``x_old = x_new``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import pydantic
+import pytest
+import trimesh
+
+from foldframe.errors import ConstraintError
+from foldframe.intersections import find_self_intersections
+from foldframe.registry import PluginRegistry
+from foldframe.scene import Scene
+from foldframe.spatial_grid import near_pairs
+from foldframe.state import State
+from foldframe.surface import Surface
+from foldframe_plugins import self_intersection
+from foldframe_plugins.self_intersection import SelfIntersection, SelfIntersectionParams
+
+Move = Callable[[np.ndarray, int], np.ndarray]
+
+
+def icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    mesh = trimesh.creation.icosphere(subdivisions)
+    return np.array(mesh.vertices), np.array(mesh.faces, dtype=np.int64)
+
+
+def make_state(vertices: np.ndarray, faces: np.ndarray) -> State:
+    return State.initial(Scene(surface=Surface.from_arrays(vertices, faces)))
+
+
+def make_plugin(state: State, **params) -> SelfIntersection:
+    plugin = SelfIntersection(SelfIntersectionParams(**params))
+    plugin.setup(state)
+    return plugin
+
+
+def gap_violations(plugin: SelfIntersection, state: State, x: np.ndarray) -> int:
+    """Pairs on disjoint triangles closer than min_separation that were not already close at setup."""
+    s = state.surface
+    near = near_pairs(x, s.faces, s.edges, s.edge_faces, plugin._vf_ptr, plugin._vf_idx,
+                      plugin.min_distance * (1.0 - 1e-9))
+    if plugin.n_close_start_pairs == 0:
+        return near.n_pairs
+    vt_keys = near.vt[:, 0] * s.n_faces + near.vt[:, 1]
+    ee_keys = near.ee[:, 0] * s.n_edges + near.ee[:, 1]
+    return int((~np.isin(vt_keys, plugin._close_vt_keys)).sum() + (~np.isin(ee_keys, plugin._close_ee_keys)).sum())
+
+
+def drive(plugin: SelfIntersection, state: State, move: Move, n_steps: int) -> dict[str, int]:
+    """Run ``n_steps`` of proposed moves through ``restrict``; check every step; return counts."""
+    x_old = state.position
+    restricted = 0
+    for step in range(n_steps):
+        x_new = x_old + move(x_old, step)
+        state.restricted[:] = False
+        n = plugin.restrict(state, x_old, x_new)
+        assert n == int(state.restricted.sum())
+        pairs = find_self_intersections(x_new, state.surface.faces)
+        assert len(pairs) == 0, f"step {step}: triangles {pairs[0].tolist()} intersect"
+        assert gap_violations(plugin, state, x_new) == 0, f"step {step}: gap not kept"
+        restricted += n
+        x_old[:] = x_new
+    return {"restricted": restricted}
+
+
+def unconstrained_crossings(state: State, move: Move, n_steps: int) -> int:
+    x = state.position.copy()
+    for step in range(n_steps):
+        x = x + move(x, step)
+    return len(find_self_intersections(x, state.surface.faces))
+
+
+# --------------------------------------------------------------------------
+# hard cases
+# --------------------------------------------------------------------------
+
+
+def test_two_sheets_of_a_flattened_sphere_driven_into_each_other():
+    v, f = icosphere(3)
+    state = make_state(v * [1.0, 1.0, 0.15], f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+
+    def squeeze(x: np.ndarray, step: int) -> np.ndarray:  # 6x the per-step cap, towards z = 0
+        return np.where(x[:, 2:] > 0, -1.0, 1.0) * np.array([0.0, 0.0, 0.3 * h])
+
+    assert unconstrained_crossings(make_state(v * [1.0, 1.0, 0.15], f), squeeze, 10) > 0
+    counts = drive(plugin, state, squeeze, 80)
+    assert counts["restricted"] > 0
+    centre = np.linalg.norm(state.position[:, :2], axis=1) < 0.5
+    top, bottom = centre & (v[:, 2] > 0), centre & (v[:, 2] < 0)
+    # the sheets closed to within a few gaps of each other, and no closer than the gap
+    gap = state.position[top, 2].min() - state.position[bottom, 2].max()
+    assert plugin.min_distance * 0.99 < gap < 4.0 * plugin.min_distance
+
+
+def grooved_sphere(subdivisions: int, depth: float = 0.6, width: float = 0.12) -> tuple[np.ndarray, np.ndarray]:
+    """A unit sphere with a deep, narrow groove around the great circle x = 0 (a radial graph: clean)."""
+    v, f = icosphere(subdivisions)
+    radius = 1.0 - depth * np.exp(-(v[:, 0] / width) ** 2)
+    return v * radius[:, None], f
+
+
+def test_deep_narrow_fold_closing():
+    v, f = grooved_sphere(4)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    assert len(find_self_intersections(v, f)) == 0
+
+    def close_the_groove(x: np.ndarray, step: int) -> np.ndarray:
+        push = 0.25 * h * np.exp(-(x[:, 0] / 0.3) ** 2)
+        return np.stack([-np.sign(x[:, 0]) * push, np.zeros(len(x)), np.zeros(len(x))], axis=1)
+
+    assert unconstrained_crossings(make_state(v, f), close_the_groove, 30) > 0
+    counts = drive(plugin, state, close_the_groove, 60)
+    assert counts["restricted"] > 0
+    s = state.surface
+    closed = near_pairs(state.position, s.faces, s.edges, s.edge_faces, plugin._vf_ptr, plugin._vf_idx,
+                        1.5 * plugin.min_distance)
+    assert closed.n_pairs > 100  # the walls are in contact along the groove
+
+
+def test_fast_random_crumpling_motion():
+    v, f = icosphere(3)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    rng = np.random.default_rng(2)
+
+    def crumple(x: np.ndarray, step: int) -> np.ndarray:
+        # large random kicks plus a squash towards the centre: the mesh tangles quickly
+        return rng.normal(0.0, 0.5 * h, x.shape) - 0.05 * h * x / np.linalg.norm(x, axis=1, keepdims=True)
+
+    rng_free = np.random.default_rng(2)
+    free = lambda x, step: rng_free.normal(0.0, 0.5 * h, x.shape)  # noqa: E731
+    assert unconstrained_crossings(make_state(v, f), free, 3) > 0
+    counts = drive(plugin, state, crumple, 120)
+    assert counts["restricted"] > 0
+    assert plugin.n_rounds > 0 and plugin.n_near_pairs > 0
+
+
+def sliver_sphere() -> tuple[np.ndarray, np.ndarray, int, int]:
+    """An icosphere with needle slivers (edges shortened to 2%) and cap slivers (apex near its base)."""
+    v, f = icosphere(3)
+    x = v.copy()
+    surface = Surface.from_arrays(v, f)
+    rng = np.random.default_rng(4)
+    used = np.zeros(len(v), dtype=bool)
+    needles = caps = 0
+    for e in rng.permutation(surface.n_edges)[:120]:
+        a, b = surface.edges[e]
+        p, q = surface.hinges[e]
+        if used[[a, b, p, q]].any():
+            continue
+        used[[a, b, p, q]] = True
+        if needles <= caps:
+            x[a] = x[b] + 0.02 * (x[a] - x[b])
+            needles += 1
+        else:
+            mid = 0.5 * (x[a] + x[b])
+            x[p] = mid + 0.03 * (x[p] - mid)
+            caps += 1
+    return x, f, needles, caps
+
+
+def test_mesh_with_sliver_triangles():
+    x, f, needles, caps = sliver_sphere()
+    state = make_state(x, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    assert needles > 5 and caps > 5
+    assert plugin.n_close_start_pairs > 0  # needles put vertices within 2% of an edge of other triangles
+    assert plugin._limit.min() < 0.5 * plugin._limit.max()
+    rng = np.random.default_rng(9)
+
+    def squash_and_shake(p: np.ndarray, step: int) -> np.ndarray:
+        down = np.where(p[:, 2:] > 0, -1.0, 1.0) * np.array([0.0, 0.0, 0.2 * h])
+        return down + rng.normal(0.0, 0.1 * h, p.shape)
+
+    counts = drive(plugin, state, squash_and_shake, 100)
+    assert counts["restricted"] > 0
+
+
+# --------------------------------------------------------------------------
+# cost, registry, refusal, parameters
+# --------------------------------------------------------------------------
+
+
+def test_a_step_with_nothing_near_tests_no_pairs():
+    v, f = icosphere(4)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    rng = np.random.default_rng(0)
+    x_old = state.position
+    for _ in range(20):
+        x_new = x_old + rng.normal(0.0, 0.005 * h, x_old.shape)
+        proposed = x_new.copy()
+        assert plugin.restrict(state, x_old, x_new) == 0
+        assert np.array_equal(x_new, proposed)
+        x_old[:] = x_new
+    assert plugin.n_near_pairs == 0
+    assert plugin.n_pair_tests == 0
+    assert plugin.n_rebuilds == 1  # the build at setup; 20 small steps stay within skin / 2
+
+
+def test_the_plugin_is_found_through_the_registry():
+    registry = PluginRegistry()
+    registry.add_module(self_intersection)
+    info = registry.constraint("self-intersection")
+    assert info.cls is SelfIntersection
+    assert info.kind == "constraint"
+
+
+def test_a_start_that_intersects_is_refused_with_the_first_pair():
+    v, f = icosphere(3)
+    squashed = v.copy()
+    squashed[squashed[:, 2] > 0.2, 2] -= 1.6
+    state = make_state(squashed, f)
+    plugin = SelfIntersection(SelfIntersectionParams())
+    message = plugin.check(state, state.position)
+    first = find_self_intersections(squashed, state.surface.faces)[0]
+    assert message is not None and f"triangles {first[0]} " in message and "\n" not in message
+    with pytest.raises(ConstraintError, match=f"triangles {first[0]} .* and {first[1]} "):
+        plugin.setup(state)
+    assert plugin.check(make_state(v, f), v) is None
+
+
+def test_parameters_have_units_and_are_checked():
+    from foldframe.plugin_api import param_units
+
+    assert param_units(SelfIntersectionParams, "min_separation") == "edge lengths"
+    assert param_units(SelfIntersectionParams, "skin") == "edge lengths"
+    with pytest.raises(pydantic.ValidationError, match="skin"):
+        SelfIntersectionParams(min_separation=0.5, skin=0.1)
+    with pytest.raises(pydantic.ValidationError):
+        SelfIntersectionParams(max_move=0.5)  # 1/2 would let two parts meet within one step
+    with pytest.raises(pydantic.ValidationError):
+        SelfIntersectionParams(gap=1.0)

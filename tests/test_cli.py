@@ -1,0 +1,100 @@
+"""The command line: real output for good input, one line and exit 2 for a user's mistake."""
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from foldframe.cli import main
+
+
+def run_cli(capsys, *args):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code, err, *fragments):
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("foldframe: error: "), err
+    assert "Traceback" not in err
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
+def test_plugins_lists_every_standard_plugin_with_parameters(capsys):
+    code, out, _ = run_cli(capsys, "plugins")
+    assert code == 0
+    for name in ("elasticity", "bending", "logistic-growth", "regional-growth", "damping", "axon-tension",
+                 "skull", "self-intersection"):
+        assert f" {name}  (foldframe " in out
+    assert "Kc = 1.0 [force/mm]" in out and "m = 0.002 [1/time]" in out
+
+
+def test_run_writes_a_result_and_prints_a_summary(capsys, write_spec, tmp_path):
+    out_path = tmp_path / "r.zarr"
+    code, out, _ = run_cli(capsys, "run", write_spec(t_end=2.0), "--out", out_path, "--no-progress")
+    assert code == 0 and "complete, 3 snapshots" in out and "gyrification index" in out
+    import xarray as xr
+    assert xr.open_zarr(out_path).sizes["time"] == 3
+
+
+def test_unknown_plugin_name(capsys, write_spec):
+    spec = write_spec(extra="[forces.springz]\nk = 1\n")
+    assert_one_line_error(*run_cli(capsys, "run", spec, "--no-progress")[::2], "forces.springz",
+                          "unknown force plugin 'springz'")
+
+
+def test_negative_time_step(capsys, write_spec):
+    text = write_spec().read_text().replace("dt = 0.05", "dt = -0.05")
+    assert_one_line_error(*run_cli(capsys, "run", write_spec(text), "--no-progress")[::2], "time.dt",
+                          "greater than 0")
+
+
+def test_non_manifold_surface_file(capsys, write_spec, tmp_path):
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=20.0)
+    faces = np.vstack([mesh.faces, [[mesh.faces[0, 0], mesh.faces[0, 1], len(mesh.vertices)],
+                                    [mesh.faces[0, 1], mesh.faces[0, 0], len(mesh.vertices) + 1]]])
+    vertices = np.vstack([mesh.vertices, [[0, 0, 30.0], [0, 0, 31.0]]])
+    bad = tmp_path / "fin.ply"
+    trimesh.Trimesh(vertices, faces, process=False).export(bad)
+    spec = write_spec(f"""
+        [scene]
+        surface = "{bad}"
+        [forces.elasticity]
+        """)
+    assert_one_line_error(*run_cli(capsys, "run", spec, "--no-progress")[::2], str(bad), "not 2-manifold")
+
+
+def test_mask_whose_affine_does_not_cover_the_surface(capsys, write_spec, tmp_path):
+    from foldframe.scene_io import write_scene
+    from foldframe.scenes import builtin_scene
+    import nibabel as nib
+
+    paths = write_scene(builtin_scene("fetal22", subdivisions=3), tmp_path / "scene")
+    img = nib.load(str(paths["mask"]))
+    shifted = img.affine.copy()
+    shifted[:3, 3] += 200.0  # a mask in another space
+    bad_mask = tmp_path / "shifted_mask.nii.gz"
+    nib.save(nib.Nifti1Image(np.asarray(img.dataobj), shifted), str(bad_mask))
+    spec = write_spec(f"""
+        [scene]
+        surface = "{paths['surface']}"
+        mask = "{bad_mask}"
+        [forces.elasticity]
+        [constraints.skull]
+        mode = "static"
+        """)
+    assert_one_line_error(*run_cli(capsys, "run", spec, "--no-progress")[::2], "shifted_mask.nii.gz",
+                          "does not cover")
+
+
+def test_missing_spec_file(capsys, tmp_path):
+    assert_one_line_error(*run_cli(capsys, "run", tmp_path / "nope.toml")[::2], "nope.toml", "not found")
+
+
+def test_schema_is_json(capsys):
+    code, out, _ = run_cli(capsys, "schema")
+    schema = json.loads(out)
+    assert code == 0 and "forces" in schema["properties"] and "time" in schema["properties"]
