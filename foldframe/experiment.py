@@ -126,7 +126,9 @@ def run_experiment(spec: Spec, out: str | Path, *, progress: bool = True, resume
             return RunResult(Path(out), "complete", float(writer.attrs.get("wall_time_s", 0.0)))
         restore_state(sim, load_checkpoint(out))
     else:
-        writer = RunWriter(out, provenance(spec, registry))
+        declared = {name: {"units": var.units, "description": var.description}
+                    for plugin in [*sim.forces, *sim.constraints] for name, var in plugin.reports.items()}
+        writer = RunWriter(out, provenance(spec, registry), variable_attrs=declared)
 
     def on_snapshot(state) -> None:
         if resume and state.step == sim_start_step:

@@ -49,8 +49,10 @@ MEASURE_ATTRS = {
 class RunWriter:
     """Writes snapshots of one run to ``path`` (a zarr store folder)."""
 
-    def __init__(self, path: str | Path, attrs: dict[str, Any], overwrite: bool = True) -> None:
+    def __init__(self, path: str | Path, attrs: dict[str, Any], overwrite: bool = True,
+                 variable_attrs: dict[str, dict[str, str]] | None = None) -> None:
         self.path = Path(path)
+        self.variable_attrs = {**MEASURE_ATTRS, **(variable_attrs or {})}
         if self.path.exists():
             if not overwrite:
                 raise FoldframeError(f"{self.path}: output exists; use --resume to continue it or choose another --out")
@@ -83,6 +85,7 @@ class RunWriter:
         writer.attrs.update(checkpoint=slot, n_snapshots=n_complete)
         writer.started = time.perf_counter() - float(ds.attrs.get("wall_time_s", 0.0))
         writer.n_written = n_complete
+        writer.variable_attrs = dict(MEASURE_ATTRS)
         ds.close()
         return writer
 
@@ -100,7 +103,7 @@ class RunWriter:
         for name, value in reports.items():
             data[name] = (("time",), [float(value)])
         ds = xr.Dataset(data, coords={"time": ("time", [float(state.t)], {"units": "model time"})})
-        for name, attrs in MEASURE_ATTRS.items():
+        for name, attrs in self.variable_attrs.items():
             if name in ds:
                 ds[name].attrs.update(attrs)
         ds.attrs.update(self.attrs)  # xarray's append rewrites the group attrs: always give them all

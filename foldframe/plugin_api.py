@@ -56,6 +56,7 @@ class Plugin:
     reads, writes : names of the state variables it reads and writes (core ones from
         :data:`foldframe.variables.CORE_VARIABLES`, or ones it or another plugin provides)
     provides : variables it adds to ``state.extra``, with their declarations
+    reports : scalar series it records at snapshots (:meth:`report`), with their declarations
     """
 
     kind: ClassVar[str] = "plugin"
@@ -64,6 +65,7 @@ class Plugin:
     reads: ClassVar[tuple[str, ...]] = ()
     writes: ClassVar[tuple[str, ...]] = ()
     provides: ClassVar[dict[str, Variable]] = {}
+    reports: ClassVar[dict[str, Variable]] = {}
 
     def __init__(self, params: Params) -> None:
         self.params = params

@@ -28,7 +28,7 @@ class PushSpec(_Strict):
     """Initial geometry change (hypothesis 4): push a region inwards along the vertex normals."""
 
     region: str = Field(description="name of a scene region")
-    depth: float = Field(2.0, description="largest inward displacement, mm", gt=0)
+    depth: float = Field(2.0, description="largest inward displacement, mm (0: no push)", ge=0)
     smooth: float = Field(3.0, description="width of the smooth fall-off at the region border, mm", ge=0)
 
 
@@ -85,6 +85,8 @@ class Claim(_Strict):
     op: Literal[">", "<", ">=", "<=", "!="] = ">"
     right: str | dict[str, Any]
     at: float | Literal["end"] = "end"
+    region: str | None = Field(None, description="map claims: a scene region")
+    where: Literal["all", "inside", "outside"] = Field("all", description="map claims: where to compare")
     description: str = ""
 
 
@@ -220,6 +222,15 @@ def load_spec(path: str | Path, registry=None) -> Spec:
     return spec
 
 
+def reported_measures(spec: Spec, registry) -> list[str]:
+    """Names of the scalar series the spec's plugins report at snapshots."""
+    names: list[str] = []
+    for section, lookup in (("forces", registry.force), ("constraints", registry.constraint)):
+        for name in getattr(spec, section):
+            names.extend(lookup(name).cls.reports)
+    return names
+
+
 def validate_plugins(spec: Spec, path: Path | str, registry=None) -> None:
     """Check every plugin name and its parameters against the plugin's own model."""
     from foldframe.registry import discover
@@ -242,6 +253,9 @@ def validate_plugins(spec: Spec, path: Path | str, registry=None) -> None:
                 else:
                     msg = f"{err['msg']} (got {err['input']!r})"
                 raise SpecError(f"{path}:{find_line(Path(path), loc)}: {'.'.join(loc)}: {msg}") from None
+    from foldframe.claims import validate_claims
+
+    validate_claims(spec.claims, reported_measures(spec, registry), str(path))
 
 
 def spec_from_dict(data: dict, source: str = "<dict>", registry=None) -> Spec:

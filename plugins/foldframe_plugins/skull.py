@@ -129,6 +129,7 @@ class SkullConstraint(Constraint):
         "skull_level": Variable(("i", "j", "k"), "", "L_v of eq. 7 per voxel; a skull voxel blocks while L_v > 0"),
         "skull_attempts": Variable(("i", "j", "k"), "", "1 where a vertex tried to enter since the last update"),
     }
+    reports = {"intracranial_volume": Variable(("time",), "mm^3", "volume of the mask grid not blocked by skull")}
 
     def setup(self, state) -> None:
         p: SkullParams = self.params

@@ -1,0 +1,68 @@
+"""Claims: runs paired on what varies, scalar comparisons, and map differences against seed noise."""
+import numpy as np
+import pytest
+import xarray as xr
+
+from foldframe.claims import RunRecord, evaluate_claim, pivot_table, validate_claims
+from foldframe.errors import SpecError
+from foldframe.spec import Claim
+
+
+def fake_run(name, gi, curvature, **coords):
+    ds = xr.Dataset({"gyrification_index": ("time", [1.0, gi]),
+                     "mean_curvature": (("time", "vertex"), np.stack([np.zeros_like(curvature), curvature]))},
+                    coords={"time": [0.0, 200.0]})
+    return RunRecord(name, coords, ds)
+
+
+@pytest.fixture
+def table_runs():
+    rng = np.random.default_rng(0)
+    base = rng.normal(size=100)
+    runs = []
+    for mode, gi in (("static", 1.19), ("none", 1.11)):
+        runs.append(fake_run(f"{mode}-a", gi, base, skull_mode=mode, variant="a", growth_m=0.002, seed=0))
+        runs.append(fake_run(f"{mode}-b", gi + 0.1, base + 1.0, skull_mode=mode, variant="b", growth_m=0.004, seed=0))
+        runs.append(fake_run(f"{mode}-a1", gi, base + 0.01 * rng.normal(size=100), skull_mode=mode,
+                             variant="a_seed1", growth_m=0.002, seed=1))
+    return runs
+
+
+def test_scalar_claim_pairs_runs_on_the_other_coordinates(table_runs):
+    claim = Claim(measure="gyrification_index", left={"variant": "b"}, op=">", right={"variant": "a"})
+    result = evaluate_claim(claim, table_runs, {})
+    assert result.supported
+    assert len(result.lines) == 2  # one pair per skull mode
+    assert "static-b: 1.2900 > static-a: 1.1900" in result.lines[0]
+
+
+def test_a_claim_that_fails_for_one_pair_is_not_supported(table_runs):
+    table_runs[0].dataset["gyrification_index"][-1] = 1.0  # static-a below none-a
+    claim = Claim(measure="gyrification_index", left={"skull_mode": "static"}, op=">", right={"skull_mode": "none"})
+    result = evaluate_claim(claim, table_runs, {})
+    assert not result.supported
+    assert sum(line.startswith("NO") for line in result.lines) == 1
+
+
+def test_map_claim_compares_against_seed_noise(table_runs):
+    region = np.zeros(100, dtype=bool)
+    region[:30] = True
+    claim = Claim(measure="mean_curvature", left={"variant": "b"}, op="!=", right={"variant": "a"},
+                  region="central", where="inside")
+    result = evaluate_claim(claim, table_runs, {"central": region})
+    assert result.supported
+    assert "seed noise" in result.lines[0]
+    same = Claim(measure="mean_curvature", left={"variant": "a_seed1"}, op="!=", right={"variant": "a"})
+    assert not evaluate_claim(same, table_runs, {}).supported  # a seed change is the noise itself
+
+
+def test_unknown_measure_is_a_one_line_spec_error():
+    with pytest.raises(SpecError, match=r"claims\.0\.measure = 'gi': no such measure; known: .*gyrification_index"):
+        validate_claims([Claim(measure="gi", left="a", right="b")], [], "h.toml")
+
+
+def test_pivot_table_reads_like_table_1(table_runs):
+    text = pivot_table([r for r in table_runs if r.coords["variant"] != "a_seed1"], "skull_mode", "variant")
+    lines = text.splitlines()
+    assert lines[0].split() == ["skull_mode", "a", "b"]
+    assert lines[2].split() == ["static", "1.190", "1.290"]
