@@ -8,12 +8,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from foldframe import figures
 from foldframe.export import file_part
+
+if TYPE_CHECKING:
+    import pandas as pd
+    import xarray as xr
 
 # column -> format of format_table; columns not listed use FALLBACK_FORMAT for numbers
 COLUMN_FORMATS = {
@@ -26,7 +30,7 @@ COLUMN_FORMATS = {
 FALLBACK_FORMAT = "{:.4g}"
 
 
-def final_measures(runs: Mapping[str, Any]):
+def final_measures(runs: Mapping[str, xr.Dataset]) -> pd.DataFrame:
     """One row per run (index: run name) with the measures at its last snapshot.
 
     Columns: ``time`` (model time of the last snapshot), ``area`` (mm^2), ``area_ratio``
@@ -42,7 +46,7 @@ def final_measures(runs: Mapping[str, Any]):
     return df
 
 
-def _final_row(ds) -> dict[str, Any]:
+def _final_row(ds: xr.Dataset) -> dict[str, Any]:
     area = np.asarray(ds["area"].values, dtype=float)
     return {
         "time": float(ds["time"].values[-1]),
@@ -54,7 +58,7 @@ def _final_row(ds) -> dict[str, Any]:
     }
 
 
-def with_coordinates(df, coords: Mapping[str, Mapping[str, Any]]):
+def with_coordinates(df: pd.DataFrame, coords: Mapping[str, Mapping[str, Any]]) -> pd.DataFrame:
     """``df`` (indexed by run name) with one column per sweep coordinate, placed first.
 
     Runs without an entry in ``coords`` get missing values; a ``coords`` entry naming no
@@ -72,7 +76,7 @@ def with_coordinates(df, coords: Mapping[str, Mapping[str, Any]]):
     return table.reindex(df.index).join(df)
 
 
-def format_table(df) -> str:
+def format_table(df: pd.DataFrame) -> str:
     """An aligned plain-text table of ``df``: a header line, a rule, one line per row.
 
     Numbers are right-aligned and formatted per column (:data:`COLUMN_FORMATS`), text is
@@ -95,7 +99,7 @@ def _cell(column: str, value: Any) -> str:
     return str(value)
 
 
-def _is_number(series) -> bool:
+def _is_number(series: pd.Series) -> bool:
     import pandas as pd
 
     return pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series)
@@ -105,7 +109,7 @@ def _join(cells: list[str], widths: list[int], right: list[bool]) -> str:
     return "  ".join(c.rjust(w) if r else c.ljust(w) for c, w, r in zip(cells, widths, right)).rstrip()
 
 
-def write_comparison(runs: Mapping[str, Any], out_dir: str | Path,
+def write_comparison(runs: Mapping[str, xr.Dataset], out_dir: str | Path,
                      coords: Mapping[str, Mapping[str, Any]] | None = None) -> list[Path]:
     """Write the comparison of ``runs`` into ``out_dir`` (created); returns the paths written.
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,8 +18,11 @@ from foldframe.errors import FoldframeError
 from foldframe.figures import snapshot_index
 from foldframe.surface_io import save_gifti
 
+if TYPE_CHECKING:
+    import xarray as xr
 
-def export_gifti(ds: Any, out_dir: str | Path, times: Sequence[float] | None = None) -> list[Path]:
+
+def export_gifti(ds: xr.Dataset, out_dir: str | Path, times: Sequence[float] | None = None) -> list[Path]:
     """Write chosen snapshots of a result Dataset as GIFTI files in ``out_dir`` (created).
 
     ds : a result Dataset (``position(time, vertex, xyz)`` mm, ``faces(face, corner)``,
@@ -44,7 +47,8 @@ def export_gifti(ds: Any, out_dir: str | Path, times: Sequence[float] | None = N
 def _checked_index(available: np.ndarray, time: float) -> int:
     index = snapshot_index(available, time)
     if index is None:
-        raise FoldframeError(f"no snapshot at time {time:g}; the run has times {', '.join(f'{t:g}' for t in available)}")
+        listed = ", ".join(f"{t:g}" for t in available)
+        raise FoldframeError(f"no snapshot at time {time:g}; the run has times {listed}")
     return index
 
 

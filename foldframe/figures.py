@@ -10,22 +10,28 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-# view name -> (right, up) world axes of the image; the viewer looks along right x up
+if TYPE_CHECKING:
+    import pandas as pd
+    import xarray as xr
+
+# view name -> (right, up) world axes (RAS) of the image; right x up points towards the viewer
 VIEWS = {
-    "sagittal": (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])),   # from the left: anterior to the right
-    "sagittal-left": (np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+    "sagittal": (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])),   # from the right (+x): anterior to the right
+    "sagittal-left": (np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])),  # from the left (-x): anterior left
     "axial": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])),      # from above
-    "coronal": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+    "coronal": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])),    # from behind
 }
 PAPER_CURVATURE_RANGE = (-0.6, 0.8)  # the paper's colour bar for mean curvature, 1/mm
 PAPER_SNAPSHOT_TIMES = (0.0, 40.0, 80.0, 120.0, 160.0, 200.0)  # Figure 3's columns, paper iterations
 MAX_SNAPSHOT_COLUMNS = 6
 CURVATURE_LABEL = "mean curvature (1/mm)"
 TIME_LABEL = "time (paper iterations)"
+# render_snapshot_grid's margins around the cells: row labels (left), colour bar (right), column titles, bottom
+GRID_MARGINS_INCHES = {"label": 0.45, "colorbar": 0.95, "title": 0.35, "bottom": 0.08}
 # columns of foldframe.compare.final_measures: measures, not sweep coordinates
 MEASURE_COLUMNS = ("time", "area", "area_ratio", "gyrification_index", "mean_abs_gaussian_curvature", "status")
 
@@ -130,12 +136,13 @@ def default_snapshot_times(times: np.ndarray, n_max: int = MAX_SNAPSHOT_COLUMNS)
 # --------------------------------------------------------------------------
 
 
-def plot_measures_over_time(runs: Mapping[str, Any], path: str | Path) -> Path:
+def plot_measures_over_time(runs: Mapping[str, xr.Dataset], path: str | Path) -> Path:
     """Write the paper's Figure 4: (a) total area and (b) mean |Gaussian curvature| against time.
 
     runs : run name -> result Dataset (``area(time)`` mm^2,
     ``mean_abs_gaussian_curvature(time)`` 1/mm^2); one line per run, labelled by its name.
     """
+    _require_runs(runs)
     _, plt = _matplotlib()
     fig, (ax_area, ax_k) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
     for name, ds in runs.items():
@@ -147,6 +154,11 @@ def plot_measures_over_time(runs: Mapping[str, Any], path: str | Path) -> Path:
     ax_area.legend(title="run")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _require_runs(runs: Mapping[str, xr.Dataset]) -> None:
+    if not runs:
+        raise ValueError("no runs given to plot")
 
 
 def _label_axes(ax, title: str, ylabel: str) -> None:
@@ -170,7 +182,7 @@ def _save(fig, path: str | Path) -> Path:
 # --------------------------------------------------------------------------
 
 
-def render_snapshot_grid(runs: Mapping[str, Any], path: str | Path, times: Sequence[float] | None = None,
+def render_snapshot_grid(runs: Mapping[str, xr.Dataset], path: str | Path, times: Sequence[float] | None = None,
                          view: str = "sagittal", cell_inches: float = 2.4, dpi: int = 110) -> Path:
     """Write the paper's Figure 3: rows = runs, columns = snapshot times, coloured by mean curvature.
 
@@ -180,6 +192,7 @@ def render_snapshot_grid(runs: Mapping[str, Any], path: str | Path, times: Seque
     the same scale (so growth shows) and the paper's colour range -0.6..0.8 1/mm, with one
     shared colour bar.  A run without a snapshot at a column's time gets an empty cell.
     """
+    _require_runs(runs)
     _, plt = _matplotlib()
     if times is None:
         times = default_snapshot_times(np.concatenate([np.asarray(ds["time"].values, float) for ds in runs.values()]))
@@ -203,7 +216,7 @@ def render_snapshot_grid(runs: Mapping[str, Any], path: str | Path, times: Seque
     return _save(fig, path)
 
 
-def _cell_surface(ds, time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _cell_surface(ds: xr.Dataset, time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(positions (n_v, 3) mm, faces (n_f, 3), mean curvature (n_v,) 1/mm) of one snapshot, or None."""
     i = snapshot_index(ds["time"].values, time)
     if i is None:
@@ -223,18 +236,21 @@ def _view_limits(position_sets: Sequence[np.ndarray], view: str, margin: float =
 
 
 def _grid_figure(n_rows: int, n_cols: int, aspect: float, cell_inches: float, dpi: int):
-    """A figure of n_rows x n_cols cells of width/height ``aspect``, with room for row labels and a colour bar."""
+    """A figure of n_rows x n_cols cells of width/height ``aspect``, with room for row labels and a colour bar.
+
+    Returns (figure, axes[row][col], colour bar axes); the margins are :data:`GRID_MARGINS_INCHES`.
+    """
     _, plt = _matplotlib()
-    label_w, bar_w, title_h, pad = 0.45, 0.95, 0.35, 0.08   # inches
+    m = GRID_MARGINS_INCHES
     cell_w, cell_h = cell_inches, cell_inches / aspect
-    width = label_w + n_cols * cell_w + bar_w
-    height = title_h + n_rows * cell_h + pad
+    width = m["label"] + n_cols * cell_w + m["colorbar"]
+    height = m["title"] + n_rows * cell_h + m["bottom"]
     fig = plt.figure(figsize=(width, height), dpi=dpi)
-    axes = [[fig.add_axes([(label_w + c * cell_w) / width, 1 - (title_h + (r + 1) * cell_h) / height,
+    axes = [[fig.add_axes([(m["label"] + c * cell_w) / width, 1 - (m["title"] + (r + 1) * cell_h) / height,
                            cell_w / width, cell_h / height]) for c in range(n_cols)] for r in range(n_rows)]
     bar_h = min(n_rows * cell_h * 0.8, 3.2)
-    bar_bottom = (pad + n_rows * cell_h / 2 - bar_h / 2) / height
-    cax = fig.add_axes([(width - bar_w + 0.12) / width, bar_bottom, 0.15 / width, bar_h / height])
+    bar_bottom = (m["bottom"] + n_rows * cell_h / 2 - bar_h / 2) / height
+    cax = fig.add_axes([(width - m["colorbar"] + 0.12) / width, bar_bottom, 0.15 / width, bar_h / height])
     return fig, axes, cax
 
 
@@ -252,7 +268,8 @@ def _label_grid(axes, row_names: Sequence[str], times: Sequence[float]) -> None:
 # --------------------------------------------------------------------------
 
 
-def plot_gi_bars(table: Any, path: str | Path, by: str, value: str = "gyrification_index") -> Path:
+def plot_gi_bars(table: pd.DataFrame | Mapping[str, Mapping[str, Any]], path: str | Path, by: str,
+                 value: str = "gyrification_index") -> Path:
     """Write a bar chart of the final 3D GI per run, grouped by the sweep coordinate ``by``.
 
     table : pandas DataFrame (one row per run) or a mapping run name -> {column: value}, with
@@ -282,8 +299,7 @@ def plot_gi_bars(table: Any, path: str | Path, by: str, value: str = "gyrificati
     ax.set_ylim(*_gi_limits(df[value].to_numpy(dtype=float)))
     ax.axhline(1.0, color="0.3", lw=0.8)
     ax.set_title(f"final gyrification index by {by}")
-    if any(hue_names):
-        ax.legend(fontsize=8)
+    _gi_legend(ax, bool(_failed(df).any()))
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
@@ -300,7 +316,19 @@ def _draw_bars(ax, x: np.ndarray, gi: np.ndarray, width: float, colour: str, lab
                     fontsize=8)
 
 
-def _failed(rows) -> np.ndarray:
+def _gi_legend(ax, any_failed: bool) -> None:
+    """A legend of the bar colours (if they are labelled), plus the hatch when some run did not complete."""
+    from matplotlib.patches import Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    if any_failed:
+        handles.append(Patch(facecolor="white", edgecolor="0.2", hatch="//"))
+        labels.append("run not complete")
+    if handles:
+        ax.legend(handles, labels, fontsize=8)
+
+
+def _failed(rows: pd.DataFrame) -> np.ndarray:
     """(n_rows,) bool: the run's status is known and is not "complete"."""
     if "status" not in rows.columns:
         return np.zeros(len(rows), dtype=bool)
@@ -315,7 +343,7 @@ def _gi_limits(gi: np.ndarray) -> tuple[float, float]:
     return low - 0.01 * max(high - low, 0.1), high + 0.15 * max(high - low, 0.05)
 
 
-def _as_frame(table: Any):
+def _as_frame(table: pd.DataFrame | Mapping[str, Mapping[str, Any]]) -> pd.DataFrame:
     """A DataFrame from a DataFrame or a mapping run name -> {column: value}."""
     import pandas as pd
 
@@ -324,7 +352,7 @@ def _as_frame(table: Any):
     return pd.DataFrame.from_dict({name: dict(row) for name, row in table.items()}, orient="index")
 
 
-def _hue_labels(df, by: str, value: str) -> list[str]:
+def _hue_labels(df: pd.DataFrame, by: str, value: str) -> list[str]:
     """One label per row naming its other coordinates, e.g. "m=0.004, Kc=4" ("" if there are none)."""
     others = [c for c in df.columns if c not in (by, value) and c not in MEASURE_COLUMNS]
     return [", ".join(f"{c}={row[c]}" for c in others) for _, row in df.iterrows()]

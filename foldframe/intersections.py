@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.spatial_grid import candidate_triangle_pairs
-from foldframe.triangle_geometry import triangles_intersect
+from foldframe.triangle_geometry import point, triangles_intersect
 
 if TYPE_CHECKING:
     from foldframe.mask import VoxelMask
@@ -48,8 +48,9 @@ def _intersecting_pairs_kernel(vertices, faces, candidates, first_only, keep) ->
     n = 0
     for k in range(candidates.shape[0]):
         a, b = candidates[k, 0], candidates[k, 1]
-        if triangles_intersect(vertices[faces[a, 0]], vertices[faces[a, 1]], vertices[faces[a, 2]],
-                               vertices[faces[b, 0]], vertices[faces[b, 1]], vertices[faces[b, 2]]):
+        if triangles_intersect(point(vertices, faces[a, 0]), point(vertices, faces[a, 1]),
+                               point(vertices, faces[a, 2]), point(vertices, faces[b, 0]),
+                               point(vertices, faces[b, 1]), point(vertices, faces[b, 2])):
             keep[n, 0] = a
             keep[n, 1] = b
             n += 1

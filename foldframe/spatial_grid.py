@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from foldframe.triangle_geometry import point_triangle_sq_distance, segment_segment_sq_distance
+from foldframe.triangle_geometry import point, point_triangle_sq_distance, segment_segment_sq_distance
 
 __all__ = [
     "SpatialGrid",
@@ -423,8 +423,8 @@ def _filter_vertex_triangle_kernel(vertices, faces, vf_ptr, vf_idx, cand, limit2
     n = 0
     for k in range(cand.shape[0]):
         v, t = cand[k, 0], cand[k, 1]
-        d2 = point_triangle_sq_distance(vertices[v], vertices[faces[t, 0]], vertices[faces[t, 1]],
-                                        vertices[faces[t, 2]])
+        d2 = point_triangle_sq_distance(point(vertices, v), point(vertices, faces[t, 0]),
+                                        point(vertices, faces[t, 1]), point(vertices, faces[t, 2]))
         if d2 >= limit2:
             continue
         ok = False
@@ -447,8 +447,8 @@ def _filter_edge_edge_kernel(vertices, edges, edge_faces, faces, cand, limit2, k
     n = 0
     for k in range(cand.shape[0]):
         a, b = cand[k, 0], cand[k, 1]
-        d2 = segment_segment_sq_distance(vertices[edges[a, 0]], vertices[edges[a, 1]], vertices[edges[b, 0]],
-                                         vertices[edges[b, 1]])
+        d2 = segment_segment_sq_distance(point(vertices, edges[a, 0]), point(vertices, edges[a, 1]),
+                                         point(vertices, edges[b, 0]), point(vertices, edges[b, 1]))
         if d2 >= limit2:
             continue
         ok = False

@@ -1,8 +1,10 @@
 """Numba primitives on plain float64 arrays: triangle-triangle intersection, distances.
 
-Every point argument is a ``(3,)`` float64 array (mm), e.g. a row ``x[i]`` of a
-``(n_vertices, 3)`` position array.  All functions are ``@njit`` and meant to be
-called from other numba kernels; they allocate nothing.
+Every point argument is a 3-tuple of floats or a ``(3,)`` float64 array (mm).  All
+functions are ``@njit`` and meant to be called from other numba kernels; they
+allocate nothing.  Kernels should pass tuples, ``point(x, i)`` for row ``i`` of a
+``(n_vertices, 3)`` position array: tuples stay in registers, while array views
+``x[i]`` cost reference counting on every call (measured 2-6x slower here).
 
 Intersection test
 -----------------
@@ -55,6 +57,8 @@ segment length times ``1e-6``.
 """
 from __future__ import annotations
 
+from typing import Tuple, Union
+
 import numpy as np
 from numba import njit
 
@@ -63,7 +67,10 @@ _ORIENT3D_BOUND = (7.0 + 56.0 * _EPS) * _EPS
 _ORIENT2D_BOUND = (3.0 + 16.0 * _EPS) * _EPS
 _PARALLEL_SIN2 = 1e-12  # sin^2 of the angle under which two segments count as parallel
 
+Point = Union[Tuple[float, float, float], np.ndarray]  # mm; a 3-tuple (fast in kernels) or a (3,) array
+
 __all__ = [
+    "point",
     "orient3d",
     "orient2d",
     "triangles_intersect",
@@ -74,13 +81,19 @@ __all__ = [
 ]
 
 
+@njit(cache=True)
+def point(x: np.ndarray, i: int) -> tuple[float, float, float]:
+    """Row ``i`` of an (n, 3) float64 array as a 3-tuple (mm)."""
+    return (x[i, 0], x[i, 1], x[i, 2])
+
+
 # --------------------------------------------------------------------------
 # orientation predicates
 # --------------------------------------------------------------------------
 
 
 @njit(cache=True)
-def orient3d(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> int:
+def orient3d(a: Point, b: Point, c: Point, d: Point) -> int:
     """Side of ``d`` w.r.t. the plane through ``a, b, c``: +1, -1, or 0 (on it, or within rounding).
 
     +1 when ``d`` lies on the side ``(b - a) x (c - a)`` points to.  The sign is exact
@@ -114,7 +127,7 @@ def orient3d(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def orient2d(a: np.ndarray, b: np.ndarray, c: np.ndarray, i: int, j: int) -> int:
+def orient2d(a: Point, b: Point, c: Point, i: int, j: int) -> int:
     """Orientation of ``a, b, c`` projected on coordinates ``(i, j)``: +1 counter-clockwise, -1, 0.
 
     The sign is exact whenever it is nonzero (static error filter).
@@ -267,15 +280,15 @@ def _segment_meets_triangle(a, b, sa: int, sb: int, p, q, r) -> bool:
 
 
 @njit(cache=True)
-def segment_triangle_intersect(a: np.ndarray, b: np.ndarray, p: np.ndarray, q: np.ndarray,
-                               r: np.ndarray) -> bool:
+def segment_triangle_intersect(a: Point, b: Point, p: Point, q: Point,
+                               r: Point) -> bool:
     """Closed segment ``ab`` and closed triangle ``pqr`` share a point (robust as in the module docs)."""
     return _segment_meets_triangle(a, b, orient3d(p, q, r, a), orient3d(p, q, r, b), p, q, r)
 
 
 @njit(cache=True)
-def triangles_intersect(p1: np.ndarray, q1: np.ndarray, r1: np.ndarray,
-                        p2: np.ndarray, q2: np.ndarray, r2: np.ndarray) -> bool:
+def triangles_intersect(p1: Point, q1: Point, r1: Point,
+                        p2: Point, q2: Point, r2: Point) -> bool:
     """Closed triangles ``p1 q1 r1`` and ``p2 q2 r2`` share a point (touching counts).
 
     Callers normally pass triangles that share no vertex; triangles sharing a vertex
@@ -322,13 +335,13 @@ def _point_segment_sq(p0, p1, p2, a0, a1, a2, b0, b1, b2) -> float:
 
 
 @njit(cache=True)
-def point_segment_sq_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+def point_segment_sq_distance(p, a, b) -> float:
     """Squared distance (mm^2) from point ``p`` to the closed segment ``ab``."""
     return _point_segment_sq(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2])
 
 
 @njit(cache=True)
-def point_triangle_sq_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+def point_triangle_sq_distance(p: Point, a: Point, b: Point, c: Point) -> float:
     """Squared distance (mm^2) from point ``p`` to the closed triangle ``abc``.
 
     If ``p`` projects inside the triangle the distance is the plane distance, else the
@@ -357,17 +370,14 @@ def point_triangle_sq_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: n
 
 
 @njit(cache=True)
-def segment_segment_sq_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> float:
+def segment_segment_sq_distance(p1: Point, q1: Point, p2: Point, q2: Point) -> float:
     """Squared distance (mm^2) between the closed segments ``p1 q1`` and ``p2 q2``.
 
-    The minimum is either between two interior points (non-parallel segments, found by
-    solving the 2x2 normal equations) or involves an endpoint (four point-segment
-    distances); both are evaluated and the smaller is returned.
+    The squared distance between ``p1 + s u`` and ``p2 + t v`` is convex in ``(s, t)``: if
+    its unconstrained minimum (non-parallel segments, the 2x2 normal equations) lies in
+    the unit square it is the answer, otherwise the minimum lies on the square's boundary,
+    i.e. it is one of the four endpoint-to-segment distances.
     """
-    d = _point_segment_sq(p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2])
-    d = min(d, _point_segment_sq(q1[0], q1[1], q1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2]))
-    d = min(d, _point_segment_sq(p2[0], p2[1], p2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2]))
-    d = min(d, _point_segment_sq(q2[0], q2[1], q2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2]))
     u0, u1, u2 = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
     v0, v1, v2 = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
     w0, w1, w2 = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
@@ -384,5 +394,8 @@ def segment_segment_sq_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, 
             r0 = w0 + s * u0 - t * v0
             r1 = w1 + s * u1 - t * v1
             r2 = w2 + s * u2 - t * v2
-            d = min(d, r0 * r0 + r1 * r1 + r2 * r2)
-    return d
+            return r0 * r0 + r1 * r1 + r2 * r2
+    d = _point_segment_sq(p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2])
+    d = min(d, _point_segment_sq(q1[0], q1[1], q1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2]))
+    d = min(d, _point_segment_sq(p2[0], p2[1], p2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2]))
+    return min(d, _point_segment_sq(q2[0], q2[1], q2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2]))

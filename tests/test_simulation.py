@@ -64,7 +64,7 @@ def test_paper_corner_needs_damping_and_says_how_much(scene):
 
 
 def test_paper_corner_runs_when_its_damping_bound_is_met(scene):
-    sim = Simulation(scene, paper_forces(c=2.0), integrator=NewmarkIntegrator(gamma=0.0),
+    sim = Simulation(scene, paper_forces(c=0.5), integrator=NewmarkIntegrator(gamma=0.0),
                      time_settings=TimeSettings(t_end=20.0, dt=0.05))
     assert sim.stability.stable
     sim.state.position += 0.05 * np.random.default_rng(0).normal(size=sim.state.position.shape)

@@ -5,20 +5,40 @@
   "What a throwaway prototype found"): a confound when testing the skull hypothesis.
 * ``mode = "relative"`` (default): a dashpot on every edge ``(i, j)``, acting on the
   rate of change of its length, ``f_i += -c m_ij ((v_i - v_j) . u_ij) u_ij`` and
-  ``f_j -= the same``, ``m_ij = (m_i + m_j) / 2``, ``u_ij = (x_i - x_j) / |x_i - x_j|``.
-  Rigid translations and rotations feel no force; with ``hinges = true`` the hinges
-  (``surface.hinges``) get the same dashpots, which also damps pure bending modes.
+  ``f_j -= the same``, ``m_ij = (m_i + m_j) / 2``, ``u_ij = (x_i - x_j) / |x_i - x_j|``;
+  with ``hinges = true`` (default) the hinges (``surface.hinges``, the bending springs)
+  get the same dashpots.  Rigid translations and rotations feel no force.  Uniform
+  growth is resisted only through the rate at which springs lengthen: a small viscous
+  in-plane stress, of order ``(edge length / radius)^2`` weaker than absolute drag at the
+  same ``c``.
 
-``c`` (1/time) is a rate.  Its default, 0.5, comes from MODEL.md's stability section
-for the paper's explicit corner ``beta = gamma = 0``, which needs, for every mode, a
-damping rate ``z`` with ``w^2 dt / 2 < z < 2 / dt``.  A relative dashpot on a spring of
-constant ``K`` damps the spring's own modes at ``z = c m / K * w^2`` (stiffness-
-proportional damping), so the window becomes ``K dt / (2 m) < c < 2 K / (m w^2 dt)``,
-the same for all modes of that spring family; with the paper's ``Kc = 1`` and a
-10k-vertex brain-sized mesh (``m ~ 0.2``) at ``dt = 0.05`` that is about ``0.1 < c < 4``.
-``add_damping`` reports each vertex's highest-mode rate (``2 c m_ij`` summed over its
-dashpots) so the core can check the upper limit.  See the module tests and the report
-for what was checked numerically.
+Choice of the defaults (``c = 1.5`` per time, ``hinges = true``), for the paper's explicit
+corner ``beta = gamma = 0`` (MODEL.md, "Stability"), which needs every mode's damping rate
+``z`` in ``w^2 dt / 2 < z < 2 / dt``.  A dashpot on a spring of constant ``K`` damps that
+spring's modes at ``z = (c m / K) w^2`` (stiffness-proportional damping), so the window
+has the lower end ``c > K dt / (2 m)``, the same for all modes of that spring family;
+the upper end is where the fastest dashpot mode's rate reaches ``2 / dt``.
+Linear stability of the whole step (spectral radius of the step matrix linearised about
+rest, Kc = 1, dt = 0.05, icospheres with vertex mass 0.22 as on a 10k-vertex brain-sized
+surface) measured, for c:
+
+* hinges = true:  stable for 0.5 <= c <= 4 at Kb = 5 and 1 <= c <= 4 at Kb = 10 (162 and
+  42 vertices), as the formula predicts (0.57 and 1.1);
+* hinges = false: stable only for about 2 <= c <= 6 at Kb = 5 (5-6 with 42 vertices) and
+  4 <= c <= 6 at Kb = 10 (no c at all with 42 vertices): edge dashpots barely damp the
+  bending modes;
+* absolute drag needs c >= 5 there (and then folds the surface by itself).
+
+A whole paper run (elasticity, bending, logistic growth, t = 0..200 at dt = 0.05, no skull)
+on a 10,242-vertex ellipsoid of 32 x 27 x 23 mm agreed: with the defaults it stays smooth
+(area 1.28x, GI 1.000), as with c = 0.6 to 3; hinges = false at c = 1.5 crumples it (GI 1.5
+at t = 50) without going non-finite; relative c = 0.3 or 4.5 and absolute c = 1.5 blow up.
+
+The lower limit scales as ``max(Kc, Kb) dt / (2 m)``: finer meshes (smaller ``m``) or
+larger ``dt`` need more ``c``; the upper one as ``1 / dt``.  ``add_damping`` reports, per
+vertex, ``2 c m_ij`` summed over its dashpots, a Gershgorin bound of the highest-mode
+rate (about 2.8 times the true one on these meshes: 39 against 14 at c = 1.5).
+With ``gamma = 1/2`` no damping is needed for stability below ``w_max dt < 2``.
 
 It has no energy; its power ``sum f . v`` is never positive.
 """
@@ -89,8 +109,8 @@ class DampingParams(Params):
     mode: Literal["relative", "absolute"] = param(
         "relative", "", "'relative': dashpots along edges (no drag on rigid motion or uniform growth); "
         "'absolute': drag -c m v against the fixed frame")
-    c: float = param(0.5, "1/time", "damping rate", ge=0)
-    hinges: bool = param(False, "", "relative mode: also put dashpots across the hinges")
+    c: float = param(1.5, "1/time", "damping rate (see the module docstring for its stable range)", ge=0)
+    hinges: bool = param(True, "", "relative mode: also put dashpots across the hinges (damps bending modes)")
 
 
 class Damping(Force):
@@ -119,11 +139,14 @@ class Damping(Force):
             add_pair_damping(state.position, state.velocity, state.mass, self.dashpots, c, state.force)
 
     def add_damping(self, state: State, out: np.ndarray) -> None:
-        c = float(self.params.c)
+        """Relative mode: per-vertex dashpot coefficients (mass/time) of the highest mode."""
+        if self.params.mode == "relative":
+            add_pair_damping_rates(state.mass, self.dashpots, float(self.params.c), out)
+
+    def add_absolute_damping(self, state: State, out: np.ndarray) -> None:
+        """Absolute mode: the drag rate c (1/time), which damps every mode alike."""
         if self.params.mode == "absolute":
-            out += c * state.mass
-        else:
-            add_pair_damping_rates(state.mass, self.dashpots, c, out)
+            out += float(self.params.c)
 
 
 @hookimpl

@@ -40,16 +40,16 @@ if TYPE_CHECKING:
 def logistic_growth_step(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
                          faces: np.ndarray, edge_faces: np.ndarray, density: float,
                          rest_face_area: np.ndarray, rest_edge_length: np.ndarray,
-                         rest_hinge_length: np.ndarray, mass: np.ndarray) -> None:
+                         rest_hinge_length: np.ndarray, mass: np.ndarray, area_factor: np.ndarray) -> None:
     """Advance every face's growth by ``dt`` and scale the rest state with it, in place.
 
     growth, growth_rate (1/time), rest_face_area (mm^2) : (n_faces,) float64;
     faces (n_faces, 3), edge_faces (n_edges, 2) : int64;
     rest_edge_length, rest_hinge_length (mm) : (n_edges,) float64;
-    mass (n_vertices,) float64, recomputed as ``density * sum of incident rest areas / 3``.
+    mass (n_vertices,) float64, recomputed as ``density * sum of incident rest areas / 3``;
+    area_factor : (n_faces,) float64 scratch buffer (allocated once by the plugin).
     """
     n_faces = growth.shape[0]
-    area_factor = np.empty(n_faces)
     for f in range(n_faces):
         size = growth[f]
         new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-growth_rate[f] * dt))
@@ -83,6 +83,7 @@ class LogisticGrowth(Force):
 
     def setup(self, state: State) -> None:
         state.growth_rate[:] = self.params.m
+        self._area_factor = np.empty(state.surface.n_faces)
 
     def add_force(self, state: State) -> None:
         """Growth acts through the rest state only: nothing to add."""
@@ -92,7 +93,7 @@ class LogisticGrowth(Force):
         logistic_growth_step(state.growth, state.growth_rate, float(self.params.k), float(dt),
                              surface.faces, surface.edge_faces, float(state.density),
                              state.rest_face_area, state.rest_edge_length, state.rest_hinge_length,
-                             state.mass)
+                             state.mass, self._area_factor)
 
 
 @hookimpl

@@ -25,14 +25,17 @@ crossing can start, and (I1) holds at ``x_new`` whatever the back-off does.
 
 Keeping the gap (I2)
 --------------------
-After the cap, the near pairs (below) are measured at ``x_new``; the four vertices of
-every pair closer than its threshold have their move halved (``halvings`` times),
-then withdrawn (the vertex stays at ``x_old``); repeat until no pair violates.  Every
-round raises the halving level of at least one vertex that has not withdrawn yet
-(a pair whose four vertices all withdrew is at its ``x_old`` distance, which
-satisfies I2), so the loop ends after at most ``(halvings + 1) n`` rounds; in
-practice a handful.  After ``max_rounds`` the whole step is withdrawn (``x_new =
-x_old``), which is valid by assumption.
+After the cap, the near pairs (below) are measured at ``x_new``.  The four vertices of
+every pair closer than its threshold have their move cut: at least halved, and cut to
+the secant estimate of where the pair's distance crosses its threshold (between its
+``x_old`` and current distances, less 5%) when that is smaller, so a vertex pressing on
+a wall it already touches is withdrawn in one round instead of ``halvings``.  After
+``halvings`` cuts a vertex is withdrawn (stays at ``x_old``).  Repeat until no pair
+violates; only pairs with a vertex moved in the previous round are measured again.
+Every round cuts at least one vertex that has not withdrawn yet (a pair whose four
+vertices all withdrew is at its ``x_old`` distance, which satisfies I2), so the loop
+ends after at most ``(halvings + 1) n`` rounds; in practice two or three.  After
+``max_rounds`` the whole step is withdrawn (``x_new = x_old``), valid by assumption.
 
 Working only where the surface is near itself
 ---------------------------------------------
@@ -80,7 +83,7 @@ from foldframe.hookspecs import hookimpl
 from foldframe.intersections import find_self_intersections
 from foldframe.plugin_api import Constraint, Params, param
 from foldframe.spatial_grid import NearPairs, near_pairs, vertex_face_adjacency
-from foldframe.triangle_geometry import point_triangle_sq_distance, segment_segment_sq_distance
+from foldframe.triangle_geometry import point, point_triangle_sq_distance, segment_segment_sq_distance
 
 __all__ = ["SelfIntersectionParams", "SelfIntersection"]
 
@@ -98,8 +101,8 @@ class SelfIntersectionParams(Params):
         0.45, "min separations",
         "largest move of a vertex in one step, as a fraction of min_separation; below 1/2 nothing can pass "
         "through anything within one step", gt=0, lt=0.5)
-    halvings: int = param(4, "", "times a violating vertex's move is halved before it stays where it was",
-                          ge=0, le=30)
+    halvings: int = param(4, "", "times a violating vertex's move is cut (by half or more) before it stays "
+                          "where it was", ge=0, le=30)
     close_start_fraction: float = param(
         0.5, "", "a pair already closer than min_separation at setup keeps this fraction of its setup distance",
         gt=0, lt=1)
@@ -153,52 +156,97 @@ def cap_moves_kernel(x_old, x_new, limit, x_ref, restricted, changed, step_id):
 
 
 @njit(cache=True)
-def _mark(i, stamp, stamp_id, marked, n):
+def _mark(i, factor, lam, stamp, stamp_id, marked, n):
+    """Mark vertex ``i`` once per round and lower its back-off factor to ``lam``."""
     if stamp[i] != stamp_id:
         stamp[i] = stamp_id
+        factor[i] = 0.5
         marked[n] = i
         n += 1
+    if lam < factor[i]:
+        factor[i] = lam
     return n
 
 
 @njit(cache=True)
-def mark_violations_kernel(x, faces, edges, vt, vt_min2, ee, ee_min2, stamp, stamp_id, marked):
+def _any_moved(moved, moved_id, a, b, c, d) -> bool:
+    return moved[a] == moved_id or moved[b] == moved_id or moved[c] == moved_id or moved[d] == moved_id
+
+
+@njit(cache=True)
+def _secant_factor(d_now2: float, d_old2: float, min2: float) -> float:
+    """Fraction of the pair's current moves at which its distance reaches the threshold, if linear.
+
+    ``x_old`` (fraction 0) is at ``sqrt(d_old2)`` >= threshold, the current positions (fraction 1)
+    at ``sqrt(d_now2)`` < threshold; a pair already at its threshold at x_old gets 0 (withdraw).
+    Shrunk by 5% so the estimate errs towards safety.
+    """
+    d_old = np.sqrt(d_old2)
+    gap = d_old - np.sqrt(min2)
+    if gap <= 0.0:
+        return 0.0
+    return 0.95 * gap / (d_old - np.sqrt(d_now2))
+
+
+@njit(cache=True)
+def mark_violations_kernel(x, x_old, faces, edges, vt, vt_min2, ee, ee_min2, stamp, stamp_id, marked, factor,
+                           moved, moved_id):
     """Vertices of the near pairs closer than their thresholds at ``x``, each once, into ``marked``.
 
     vt : (k, 2) int64 (vertex, face) and ee : (l, 2) int64 (edge, edge) pairs with squared
     thresholds vt_min2 (k,), ee_min2 (l,) mm^2.  ``stamp`` (n,) int64 de-duplicates with
-    ``stamp_id``.  Returns (number of marked vertices, number of violating pairs).
+    ``stamp_id``.  ``factor[i]`` gets the factor its move should be scaled by: at most 1/2, less
+    when the secant estimate of a violating pair of ``i`` says so.  With ``moved_id >= 0`` only
+    pairs with a vertex whose ``moved`` stamp equals it are measured (the others kept their
+    distances since the last round, which were fine).
+    Returns (number of marked vertices, number of pairs measured).
     """
     n = 0
-    n_pairs = 0
+    n_measured = 0
+    every = moved_id < 0
     for k in range(vt.shape[0]):
         v, t = vt[k, 0], vt[k, 1]
         a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
-        if point_triangle_sq_distance(x[v], x[a], x[b], x[c]) < vt_min2[k]:
-            n_pairs += 1
-            n = _mark(v, stamp, stamp_id, marked, n)
-            n = _mark(a, stamp, stamp_id, marked, n)
-            n = _mark(b, stamp, stamp_id, marked, n)
-            n = _mark(c, stamp, stamp_id, marked, n)
+        if not (every or _any_moved(moved, moved_id, v, a, b, c)):
+            continue
+        n_measured += 1
+        d2 = point_triangle_sq_distance(point(x, v), point(x, a), point(x, b), point(x, c))
+        if d2 < vt_min2[k]:
+            d_old2 = point_triangle_sq_distance(point(x_old, v), point(x_old, a), point(x_old, b),
+                                                point(x_old, c))
+            lam = _secant_factor(d2, d_old2, vt_min2[k])
+            n = _mark(v, factor, lam, stamp, stamp_id, marked, n)
+            n = _mark(a, factor, lam, stamp, stamp_id, marked, n)
+            n = _mark(b, factor, lam, stamp, stamp_id, marked, n)
+            n = _mark(c, factor, lam, stamp, stamp_id, marked, n)
     for k in range(ee.shape[0]):
         p, q = edges[ee[k, 0], 0], edges[ee[k, 0], 1]
         r, s = edges[ee[k, 1], 0], edges[ee[k, 1], 1]
-        if segment_segment_sq_distance(x[p], x[q], x[r], x[s]) < ee_min2[k]:
-            n_pairs += 1
-            n = _mark(p, stamp, stamp_id, marked, n)
-            n = _mark(q, stamp, stamp_id, marked, n)
-            n = _mark(r, stamp, stamp_id, marked, n)
-            n = _mark(s, stamp, stamp_id, marked, n)
-    return n, n_pairs
+        if not (every or _any_moved(moved, moved_id, p, q, r, s)):
+            continue
+        n_measured += 1
+        d2 = segment_segment_sq_distance(point(x, p), point(x, q), point(x, r), point(x, s))
+        if d2 < ee_min2[k]:
+            d_old2 = segment_segment_sq_distance(point(x_old, p), point(x_old, q), point(x_old, r),
+                                                 point(x_old, s))
+            lam = _secant_factor(d2, d_old2, ee_min2[k])
+            n = _mark(p, factor, lam, stamp, stamp_id, marked, n)
+            n = _mark(q, factor, lam, stamp, stamp_id, marked, n)
+            n = _mark(r, factor, lam, stamp, stamp_id, marked, n)
+            n = _mark(s, factor, lam, stamp, stamp_id, marked, n)
+    return n, n_measured
 
 
 @njit(cache=True)
-def back_off_kernel(x_old, x_new, move, level, marked, n_marked, halvings, touched, n_touched, restricted,
-                    changed, step_id):
-    """Halve the move of each marked vertex (withdraw it after ``halvings`` halvings), in place.
+def back_off_kernel(x_old, x_new, move, scale, level, marked, n_marked, factor, halvings, touched, n_touched,
+                    restricted, changed, step_id, moved, moved_id):
+    """Scale the move of each marked vertex by its ``factor`` (<= 1/2), in place; withdraw it after
+    ``halvings`` such reductions.
 
-    move (n, 3): the capped move, saved on a vertex's first back-off in this step; level (n,) int64
-    halvings so far (reset by the caller for ``touched[:n_touched]``).  Returns (n_touched, newly changed).
+    move (n, 3): the capped move, saved on a vertex's first back-off in this step; scale (n,) the
+    fraction of it taken, level (n,) int64 reductions so far (both reset by the caller for
+    ``touched[:n_touched]``); ``moved[i] = moved_id`` for every vertex whose position changed.
+    Returns (n_touched, newly changed).
     """
     newly = 0
     for k in range(n_marked):
@@ -209,11 +257,12 @@ def back_off_kernel(x_old, x_new, move, level, marked, n_marked, halvings, touch
             touched[n_touched] = i
             n_touched += 1
         level[i] += 1
-        if move[i, 0] == 0.0 and move[i, 1] == 0.0 and move[i, 2] == 0.0:
-            continue
-        s = 0.5 ** level[i] if level[i] <= halvings else 0.0
+        if scale[i] == 0.0 or (move[i, 0] == 0.0 and move[i, 1] == 0.0 and move[i, 2] == 0.0):
+            continue  # already withdrawn, or never moved
+        scale[i] = scale[i] * factor[i] if level[i] <= halvings else 0.0
         for c in range(3):
-            x_new[i, c] = x_old[i, c] + s * move[i, c]
+            x_new[i, c] = x_old[i, c] + scale[i] * move[i, c]
+        moved[i] = moved_id
         restricted[i] = True
         if changed[i] != step_id:
             changed[i] = step_id
@@ -309,9 +358,12 @@ class SelfIntersection(Constraint):
         self._x_ref = x.copy()
         self._move = np.zeros((n, 3))
         self._level = np.zeros(n, dtype=np.int64)
+        self._scale = np.ones(n)
+        self._factor = np.full(n, 0.5)
         self._touched = np.empty(n, dtype=np.int64)
         self._marked = np.empty(n, dtype=np.int64)
         self._mark_stamp = np.zeros(n, dtype=np.int64)
+        self._moved = np.full(n, -1, dtype=np.int64)
         self._changed = np.zeros(n, dtype=np.int64)
         self._mark_id = 0
         self._step_id = 0
@@ -382,23 +434,27 @@ class SelfIntersection(Constraint):
         if self.n_near_pairs == 0:
             return int(n_changed)
         n_touched = 0
+        moved_id = -1  # first round: measure every near pair
         for _ in range(p.max_rounds):
             self._mark_id += 1
-            n_marked, _ = mark_violations_kernel(x_new, self._faces, self._edges, self._vt, self._vt_min2,
-                                                        self._ee, self._ee_min2, self._mark_stamp, self._mark_id,
-                                                        self._marked)
-            self.n_pair_tests += self.n_near_pairs
+            n_marked, n_measured = mark_violations_kernel(
+                x_new, x_old, self._faces, self._edges, self._vt, self._vt_min2, self._ee, self._ee_min2,
+                self._mark_stamp, self._mark_id, self._marked, self._factor, self._moved, moved_id)
+            self.n_pair_tests += n_measured
             if n_marked == 0:
                 break
             self.n_rounds += 1
-            n_touched, newly = back_off_kernel(x_old, x_new, self._move, self._level, self._marked, n_marked,
-                                               p.halvings, self._touched, n_touched, state.restricted,
-                                               self._changed, step)
+            moved_id = self._mark_id
+            n_touched, newly = back_off_kernel(x_old, x_new, self._move, self._scale, self._level, self._marked,
+                                               n_marked, self._factor, p.halvings, self._touched, n_touched,
+                                               state.restricted, self._changed, step, self._moved, moved_id)
             n_changed += newly
         else:
             n_changed += _withdraw_all_kernel(x_old, x_new, state.restricted, self._changed, step)
             self.n_withdrawn_steps += 1
-        self._level[self._touched[:n_touched]] = 0
+        touched = self._touched[:n_touched]
+        self._level[touched] = 0
+        self._scale[touched] = 1.0
         return int(n_changed)
 
     def report(self, state) -> dict[str, float]:

@@ -155,9 +155,10 @@ class SpringForce(Force):
     """A force made of linear springs with plastic rest lengths, one spring per row of a pair array.
 
     Subclasses name the :class:`~foldframe.surface.Surface` array of vertex pairs
-    (``pairs_name``) and the :class:`~foldframe.state.State` array of rest lengths
-    (``rest_name``), and map their parameters onto :attr:`spring_constant` and
-    :attr:`relaxation_time`.  Their params must have ``form`` and ``plasticity_update``.
+    (``pairs_name``), the :class:`~foldframe.state.State` array of rest lengths
+    (``rest_name``), and their parameters holding the spring constant (``constant_name``)
+    and the plasticity's relaxation time (``tau_name``); their params must also have
+    ``form`` and ``plasticity_update``.  Each method is one kernel call.
     """
 
     pairs_name: ClassVar[str]

@@ -115,8 +115,7 @@ def test_pairs_rule_ties_each_vertex_to_its_nearest_in_the_other_region(regions_
     assert len(plugin.fibre_pairs) == regions_state.scene.regions["top"].sum()
 
 
-@pytest.mark.parametrize("rest_jitter", [0.0])
-def test_stiffness_rows_bound_the_highest_frequency(regions_state, mechanics, mixed_file, rest_jitter):
+def test_stiffness_rows_bound_the_highest_frequency(regions_state, mechanics, mixed_file):
     for params in ({"file": mixed_file}, {"rule": "radial"}):
         plugin = make_fibres(regions_state, tension=2.0, **params)
         hessian = mechanics.numeric_hessian(plugin, regions_state)

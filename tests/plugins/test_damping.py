@@ -38,7 +38,7 @@ def test_registered_under_its_name():
     assert registry.force("damping").cls is Damping
 
 
-@pytest.mark.parametrize("params", [{}, {"hinges": True}, {"mode": "absolute", "c": 2.0}])
+@pytest.mark.parametrize("params", [{}, {"hinges": False}, {"mode": "absolute", "c": 2.0}])
 def test_damping_never_adds_energy(state, mechanics, params):
     f = mechanics.forces_of(make_damping(state, **params), state)
     assert np.abs(f).max() > 0
@@ -87,7 +87,7 @@ def damping_matrix(plugin, state, mechanics) -> np.ndarray:
     return np.array(columns).T
 
 
-@pytest.mark.parametrize("params", [{}, {"hinges": True}, {"mode": "absolute"}])
+@pytest.mark.parametrize("params", [{}, {"hinges": False}, {"mode": "absolute"}])
 def test_add_damping_bounds_the_fastest_damped_mode(make_state, mechanics, params):
     """C is symmetric positive semi-definite, and add_damping's rates bound the largest
     eigenvalue of M^-1 C (the fastest decay rate of any velocity pattern)."""
@@ -98,20 +98,29 @@ def test_add_damping_bounds_the_fastest_damped_mode(make_state, mechanics, param
     scale = 1.0 / np.sqrt(np.repeat(state.mass, 3))
     eigenvalues = np.linalg.eigvalsh(scale[:, None] * c_matrix * scale[None, :])
     assert eigenvalues.min() >= -1e-12
-    rates = np.zeros(state.surface.n_vertices)
-    plugin.add_damping(state, rates)
-    assert eigenvalues.max() <= np.max(rates / state.mass) * (1 + 1e-12)
+    relative = np.zeros(state.surface.n_vertices)
+    absolute = np.zeros(state.surface.n_vertices)
+    plugin.add_damping(state, relative)
+    plugin.add_absolute_damping(state, absolute)
+    assert eigenvalues.max() <= np.max(relative / state.mass + absolute) * (1 + 1e-12)
 
 
-def test_add_damping_rates(state):
+@pytest.mark.parametrize("hinges", [False, True])
+def test_add_damping_rates(state, hinges):
+    """Absolute: the rate c for every vertex (and no relative part); relative: 2 c m_ij summed
+    over the dashpots at i (and no absolute part)."""
     rates = np.zeros(state.surface.n_vertices)
-    make_damping(state, mode="absolute", c=0.3).add_damping(state, rates)
-    np.testing.assert_allclose(rates, 0.3 * state.mass, rtol=1e-15)
-    e, m = state.surface.edges, state.mass
-    expected = np.zeros_like(m)
-    np.add.at(expected, e.ravel(), np.repeat(0.3 * (m[e[:, 0]] + m[e[:, 1]]), 2))
+    absolute = make_damping(state, mode="absolute", c=0.3)
+    absolute.add_absolute_damping(state, rates)
+    np.testing.assert_allclose(rates, 0.3, rtol=1e-15)
     rates[:] = 0.0
-    make_damping(state, c=0.3).add_damping(state, rates)
+    absolute.add_damping(state, rates)
+    assert not rates.any()
+    pairs, m = (all_pairs(state) if hinges else state.surface.edges), state.mass
+    expected = np.zeros_like(m)
+    np.add.at(expected, pairs.ravel(), np.repeat(0.3 * (m[pairs[:, 0]] + m[pairs[:, 1]]), 2))
+    rates[:] = 0.0
+    make_damping(state, c=0.3, hinges=hinges).add_damping(state, rates)
     np.testing.assert_allclose(rates, expected, rtol=1e-14)
 
 
@@ -133,29 +142,36 @@ def explicit_step_spectral_radius(state, stiffness_plugins, damping_plugin, dt, 
     return float(np.max(np.abs(np.linalg.eigvals(step))))
 
 
-def test_default_relative_damping_stabilises_the_papers_explicit_scheme(make_state, mechanics):
-    """The paper's Kc = 1, Kb = 5, dt = 0.05 with beta = gamma = 0 on a mesh whose vertex masses
-    (about 0.22) match a 10k-vertex brain-sized surface: undamped, absolutely damped at the
-    same c, and too weakly damped it amplifies; the default relative damping is stable."""
+@pytest.mark.parametrize("Kb", [5.0, 10.0])
+def test_default_relative_damping_stabilises_the_papers_explicit_scheme(make_state, mechanics, Kb):
+    """The paper's Kc = 1, Kb = 5 (and Table 1's Kb = 10), dt = 0.05, beta = gamma = 0, on a mesh
+    whose vertex masses (about 0.22) match a 10k-vertex brain-sized surface: undamped,
+    absolutely damped at the same c, too weakly damped, or without the hinge dashpots the step
+    amplifies; the default relative damping is stable."""
     from foldframe_plugins.bending import Bending, BendingParams
     from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 
     state = make_state(subdivisions=1, rest_jitter=0.0, radius=0.88)
-    assert state.mass.mean() == pytest.approx(0.22, rel=0.1)
-    springs = [Elasticity(ElasticityParams()), Bending(BendingParams())]
+    assert state.mass.mean() == pytest.approx(0.22, rel=0.05)
+    springs = [Elasticity(ElasticityParams()), Bending(BendingParams(Kb=Kb))]
     default_c = DampingParams().c
 
     def radius(**params):
         return explicit_step_spectral_radius(state, springs, make_damping(state, **params), 0.05, mechanics)
 
-    assert radius(c=0.0) > 1.01
-    assert radius(mode="absolute", c=default_c) > 1.01
-    assert radius(c=0.2) > 1.01
     assert radius() <= 1 + 1e-6
-    assert radius(hinges=True) <= 1 + 1e-6
+    assert radius(c=0.0) > 1.01
+    assert radius(c=0.2) > 1.01
+    assert radius(mode="absolute", c=default_c) > 1.01
+    assert radius(hinges=False) > 1.001
 
 
 @pytest.mark.parametrize("bad", [{"c": -1.0}, {"mode": "viscous"}, {"rate": 1.0}])
 def test_bad_params_are_refused(bad):
     with pytest.raises(pydantic.ValidationError):
         DampingParams(**bad)
+
+
+def test_defaults():
+    p = DampingParams()
+    assert (p.mode, p.c, p.hinges) == ("relative", 1.5, True)

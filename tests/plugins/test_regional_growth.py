@@ -108,7 +108,8 @@ def test_gifti_label_file(top_state, tmp_path):
     nib.save(image, path)
     plugin = grown(top_state, file=path, label="occipital", factor=0.5)
     np.testing.assert_array_equal(plugin.region_vertices, top_state.scene.regions["bottom"])
-    assert grown(top_state, file=path, label=2, factor=0.5).region_vertices.sum() == top_state.scene.regions["top"].sum()
+    by_key = grown(top_state, file=path, label=2, factor=0.5)
+    np.testing.assert_array_equal(by_key.region_vertices, top_state.scene.regions["top"])
     with pytest.raises(PluginError, match=r"unknown label 'frontal' in .*label.gii; known: 0='\?\?\?', 2='central'"):
         grown(top_state, file=path, label="frontal", factor=0.5)
 

@@ -38,21 +38,25 @@ so do their torques (``V`` does not change under rotation).
 
 Stability bound (:meth:`Pressure.add_stiffness`)
 ------------------------------------------------
-The Hessian of ``E`` couples a vertex ``i`` only with its ring neighbours.  For
-the edge ``(i, j)`` with the two opposite vertices ``p, q`` (``surface.hinges``),
-differentiating the corner force of the two faces that share the edge gives the
-block ``d f_i / d x_j = (p / 6) [x_q - x_p]_x`` (up to sign), a skew matrix whose
-2-norm is ``|p| |x_p - x_q| / 6``.  The diagonal block ``d f_i / d x_i`` sums
-``(p / 6) [c - b]_x`` over the ring, which telescopes to zero.  Gershgorin's
-theorem on 3x3 blocks bounds every eigenvalue of the mass-normalised Hessian by
-``max_i (1 / m_i) sum_j |p| |x_p - x_q| / 6``.  foldframe turns the per-vertex
+The Hessian of ``E`` couples a vertex ``i`` only with its ring neighbours.  Take
+the edge ``(i, j)``, let ``k`` be the third corner of the face that runs
+``i -> j`` and ``l`` that of the face that runs ``j -> i`` (the edge's hinge,
+``surface.hinges``).  Differentiating the corner force of ``i`` in those two
+faces with respect to ``x_j`` gives the block
+``d f_i / d x_j = (p / 6) [x_l - x_k]_x`` (``[u]_x`` the cross-product matrix of
+``u``), whose 2-norm is ``|p| |x_k - x_l| / 6``.  The diagonal block
+``d f_i / d x_i`` sums ``(p / 6) [c - b]_x`` over the faces of the ring, which
+telescopes to zero.  Gershgorin's theorem on 3x3 blocks then bounds every
+eigenvalue of ``M^-1 H`` (the squared angular frequencies) in modulus by
+``max_i (1 / m_i) sum_j |p| |x_k - x_l| / 6``.  foldframe turns the per-vertex
 sums ``S_i`` that plugins report into ``w_max^2 <= max_i 2 S_i / m_i``, so each
-edge adds ``|p| |x_p - x_q| / 12`` to both of its ends.  The bound is taken at
-the start of a run; it only falls as the surface grows (the block norms grow
-with length, the masses with area).  Note that the Hessian is indefinite: a
-pressure on its own is a *negative* stiffness for some modes (an unstretched
-balloon has no preferred size); the elastic springs are what make the
-pressurised surface stable.
+edge adds ``|p| |x_k - x_l| / 12`` to both of its ends: exactly Gershgorin's
+bound, nothing dropped (on jittered icospheres it measured 1.6-1.9 times the largest
+eigenvalue of a finite-difference Hessian).  It is taken at the start of a run; under
+uniform growth it falls (block norms grow with length, masses with area).  The
+Hessian is indefinite: on its own a pressure is a *negative* stiffness for some
+modes (a slack balloon has no preferred size); the elastic springs are what
+keep the pressurised surface stable.
 """
 from __future__ import annotations
 
