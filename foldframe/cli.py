@@ -38,9 +38,15 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run an experiment spec (TOML)")
     run.add_argument("spec", type=Path)
-    run.add_argument("--out", type=Path, help="result store (default: results/<spec name>.zarr)")
-    run.add_argument("--resume", action="store_true", help="continue an unfinished run in --out")
+    run.add_argument("--out", type=Path, help="result store (default: results/<spec name>.zarr); "
+                     "for a spec with a sweep, the folder of its stores (default: results/<spec name>/)")
+    run.add_argument("--resume", action="store_true", help="continue an unfinished run in --out "
+                     "(a sweep always skips complete runs and continues unfinished ones)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument("--workers", type=int, default=None, metavar="N",
+                     help="sweep: local processes, one run each (default: one per core)")
+    run.add_argument("--scheduler", default=None, metavar="ADDR",
+                     help="sweep: run on the Dask distributed scheduler at ADDR (tcp://host:8786)")
     run.set_defaults(func=_cmd_run)
 
     plugins = sub.add_parser("plugins", help="list the plugins found, with their parameters")
@@ -73,6 +79,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from foldframe.spec import load_spec
 
     spec = load_spec(args.spec)
+    if spec.sweep is not None:
+        from foldframe.sweep import run_sweep
+
+        result = run_sweep(spec, args.out or Path("results") / args.spec.stem, workers=args.workers,
+                           scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent)
+        print(f"{result.out_dir}: {len(result.runs) - len(result.failures)} of {len(result.runs)} runs complete "
+              f"in {result.wall_time_s:.1f} s; open them with foldframe.runs.open_runs('{result.out_dir}')")
+        return 1 if result.failures else 0
     out = args.out or Path("results") / f"{args.spec.stem}.zarr"
     out.parent.mkdir(parents=True, exist_ok=True)
     result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,

@@ -20,8 +20,9 @@ if TYPE_CHECKING:
 
 # view name -> (right, up) world axes (RAS) of the image; right x up points towards the viewer
 VIEWS = {
-    "sagittal": (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])),   # from the right (+x): anterior to the right
-    "sagittal-left": (np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])),  # from the left (-x): anterior left
+    # the paper's figures: from the left (-x), anterior on the left, superior up
+    "sagittal": (np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+    "sagittal-right": (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])),  # from the right (+x)
     "axial": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])),      # from above
     "coronal": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])),    # from behind
 }

@@ -526,6 +526,7 @@ Task = tuple[RunOutcome, tuple[str, str, bool, str | None]]
 def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[RunOutcome, Any]]:
     """Run ``tasks`` on a local process pool; yield (outcome, report or exception) as they finish."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     if not tasks:
         return
@@ -535,19 +536,36 @@ def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[Run
         futures = {pool.submit(run_one, *args): outcome for outcome, args in tasks}
         for future in as_completed(futures):
             error = future.exception()
+            if isinstance(error, BrokenProcessPool):
+                error = BrokenProcessPool("a worker process died (killed, out of memory, a crash in native code, "
+                                          "or a script calling run_sweep without `if __name__ == '__main__':`)")
             yield futures[future], error if error is not None else future.result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+#: modules a run imports on its first snapshot (about 2 s): the fork server imports them once
+PRELOAD = ("foldframe.sweep", "foldframe.experiment", "foldframe.measures", "foldframe.output", "foldframe.scenes",
+           "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh")
+
+
 def pool_context() -> multiprocessing.context.BaseContext:
-    """"forkserver" where it exists (the server imports foldframe once; workers fork from it,
-    never from a parent holding numba or threads), else "spawn"."""
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["foldframe.experiment", "foldframe.sweep"])
-        return ctx
-    return multiprocessing.get_context("spawn")
+    """"forkserver" where it exists, else "spawn".
+
+    Workers never fork from the caller (which may hold numba's or zarr's threads); they fork
+    from a single-threaded server that has imported :data:`PRELOAD` and the plugin modules
+    once, so a new worker starts in milliseconds instead of re-importing for seconds.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    from importlib.metadata import entry_points
+
+    from foldframe.registry import ENTRY_POINT_GROUP
+
+    ctx = multiprocessing.get_context("forkserver")
+    plugins = [ep.value.split(":")[0] for ep in entry_points(group=ENTRY_POINT_GROUP)]
+    ctx.set_forkserver_preload([*PRELOAD, *plugins])  # a module that fails to import is skipped
+    return ctx
 
 
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterator[tuple[RunOutcome, Any]]:

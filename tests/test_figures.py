@@ -159,7 +159,7 @@ def test_a_20k_triangle_cell_renders_in_well_under_a_second(tmp_path):
     assert_not_blank(read_png(tmp_path / "big.png"))
 
 
-def test_sagittal_view_puts_anterior_on_the_right(tmp_path):
+def test_sagittal_view_puts_anterior_on_the_left_as_the_paper(tmp_path):
     run = sphere_run(radii=(10.0,), times=(0.0,))
     anterior = run.position.values[0, :, 1]  # y, mm: the colour rises towards anterior
     run["mean_curvature"] = (("time", "vertex"), (anterior / 10.0 * 0.7 + 0.1)[None])
@@ -168,7 +168,7 @@ def test_sagittal_view_puts_anterior_on_the_right(tmp_path):
     y, x = cell_centre(0, 0, cell)
     offset = int(0.3 * cell * DPI)
     left, right = image[y, x - offset], image[y, x + offset]
-    assert right[0] > right[2] and left[2] > left[0]  # red (high) on the right, blue on the left
+    assert left[0] > left[2] and right[2] > right[0]  # red (high, anterior) on the left, blue on the right
 
 
 @pytest.mark.parametrize("times, expected", [

@@ -12,8 +12,12 @@
   in-plane stress, of order ``(edge length / radius)^2`` weaker than absolute drag at the
   same ``c``.
 
-Choice of the defaults (``c = 1.5`` per time, ``hinges = true``), for the paper's explicit
-corner ``beta = gamma = 0`` (MODEL.md, "Stability"), which needs every mode's damping rate
+Choice of the defaults (``c = 0.5`` per time, ``hinges = true``).  foldframe's default
+integrator (``gamma = 1/2``) needs no damping below ``w_max dt < 2`` but reads damping at the
+predicted velocity, which asks for ``w^2 dt^2 < 4 - 2 z dt``: too much damping (``c = 1.5``
+gives a Gershgorin highest-mode rate of about 40 on the default scene) is refused there, and
+``c = 0.5`` is stable.  The paper's explicit corner ``beta = gamma = 0`` (MODEL.md,
+"Stability") needs every mode's damping rate
 ``z`` in ``w^2 dt / 2 < z < 2 / dt``.  A dashpot on a spring of constant ``K`` damps that
 spring's modes at ``z = (c m / K) w^2`` (stiffness-proportional damping), so the window
 has the lower end ``c > K dt / (2 m)``, the same for all modes of that spring family;
@@ -23,14 +27,15 @@ rest, Kc = 1, dt = 0.05, icospheres with vertex mass 0.22 as on a 10k-vertex bra
 surface) measured, for c:
 
 * hinges = true:  stable for 0.5 <= c <= 4 at Kb = 5 and 1 <= c <= 4 at Kb = 10 (162 and
-  42 vertices), as the formula predicts (0.57 and 1.1);
+  42 vertices), as the formula predicts (0.57 and 1.1): with ``gamma = 0`` and Table 1's
+  Kb = 10 set ``c = 1.5``;
 * hinges = false: stable only for about 2 <= c <= 6 at Kb = 5 (5-6 with 42 vertices) and
   4 <= c <= 6 at Kb = 10 (no c at all with 42 vertices): edge dashpots barely damp the
   bending modes;
 * absolute drag needs c >= 5 there (and then folds the surface by itself).
 
-A whole paper run (elasticity, bending, logistic growth, t = 0..200 at dt = 0.05, no skull)
-on a 10,242-vertex ellipsoid of 32 x 27 x 23 mm agreed: with the defaults it stays smooth
+A whole paper run (elasticity, bending, logistic growth, t = 0..200 at dt = 0.05, no skull,
+gamma = 0) on a 10,242-vertex ellipsoid of 32 x 27 x 23 mm agreed: with c = 1.5 it stays smooth
 (area 1.28x, GI 1.000), as with c = 0.6 to 3; hinges = false at c = 1.5 crumples it (GI 1.5
 at t = 50) without going non-finite; relative c = 0.3 or 4.5 and absolute c = 1.5 blow up.
 
@@ -109,7 +114,7 @@ class DampingParams(Params):
     mode: Literal["relative", "absolute"] = param(
         "relative", "", "'relative': dashpots along edges (no drag on rigid motion or uniform growth); "
         "'absolute': drag -c m v against the fixed frame")
-    c: float = param(1.5, "1/time", "damping rate (see the module docstring for its stable range)", ge=0)
+    c: float = param(0.5, "1/time", "damping rate (see the module docstring for its stable range)", ge=0)
     hinges: bool = param(True, "", "relative mode: also put dashpots across the hinges (damps bending modes)")
 
 

@@ -156,21 +156,12 @@ def cap_moves_kernel(x_old, x_new, limit, x_ref, restricted, changed, step_id):
 
 
 @njit(cache=True)
-def _mark(i, factor, lam, stamp, stamp_id, marked, n):
-    """Mark vertex ``i`` once per round and lower its back-off factor to ``lam``."""
-    if stamp[i] != stamp_id:
-        stamp[i] = stamp_id
-        factor[i] = 0.5
-        marked[n] = i
-        n += 1
-    if lam < factor[i]:
-        factor[i] = lam
-    return n
-
-
-@njit(cache=True)
-def _any_moved(moved, moved_id, a, b, c, d) -> bool:
-    return moved[a] == moved_id or moved[b] == moved_id or moved[c] == moved_id or moved[d] == moved_id
+def _pair_sq_distance(x, quads, n_vt, k) -> float:
+    """Squared distance (mm^2) of near pair ``k``: vertex-triangle for ``k < n_vt``, else edge-edge."""
+    a, b, c, d = quads[k, 0], quads[k, 1], quads[k, 2], quads[k, 3]
+    if k < n_vt:
+        return point_triangle_sq_distance(point(x, a), point(x, b), point(x, c), point(x, d))
+    return segment_segment_sq_distance(point(x, a), point(x, b), point(x, c), point(x, d))
 
 
 @njit(cache=True)
@@ -189,66 +180,77 @@ def _secant_factor(d_now2: float, d_old2: float, min2: float) -> float:
 
 
 @njit(cache=True)
-def mark_violations_kernel(x, x_old, faces, edges, vt, vt_min2, ee, ee_min2, stamp, stamp_id, marked, factor,
-                           moved, moved_id):
-    """Vertices of the near pairs closer than their thresholds at ``x``, each once, into ``marked``.
+def _mark_pair(x, x_old, quads, n_vt, min2, k, d2, factor, stamp, stamp_id, marked, n) -> int:
+    """Mark the four vertices of violating pair ``k`` (once per round) and lower their back-off factors."""
+    lam = _secant_factor(d2, _pair_sq_distance(x_old, quads, n_vt, k), min2[k])
+    for c in range(4):
+        i = quads[k, c]
+        if stamp[i] != stamp_id:
+            stamp[i] = stamp_id
+            factor[i] = 0.5
+            marked[n] = i
+            n += 1
+        if lam < factor[i]:
+            factor[i] = lam
+    return n
 
-    vt : (k, 2) int64 (vertex, face) and ee : (l, 2) int64 (edge, edge) pairs with squared
-    thresholds vt_min2 (k,), ee_min2 (l,) mm^2.  ``stamp`` (n,) int64 de-duplicates with
-    ``stamp_id``.  ``factor[i]`` gets the factor its move should be scaled by: at most 1/2, less
-    when the secant estimate of a violating pair of ``i`` says so.  With ``moved_id >= 0`` only
-    pairs with a vertex whose ``moved`` stamp equals it are measured (the others kept their
-    distances since the last round, which were fine).
+
+@njit(cache=True)
+def mark_violations_kernel(x, x_old, quads, n_vt, min2, factor, stamp, stamp_id, marked):
+    """Measure every near pair at ``x``; mark the vertices of those closer than their thresholds.
+
+    quads : (k, 4) int64 near pairs, rows ``(v, a, b, c)`` (vertex, triangle corners) for the
+    first ``n_vt`` and ``(p, q, r, s)`` (edge pq, edge rs) after; min2 : (k,) squared thresholds
+    mm^2.  Each marked vertex appears once in ``marked`` (``stamp`` (n,) with ``stamp_id``) and
+    gets ``factor[i]``: 1/2, or less where a violating pair's secant estimate says so.
+    Returns the number of marked vertices.
+    """
+    n = 0
+    for k in range(quads.shape[0]):
+        d2 = _pair_sq_distance(x, quads, n_vt, k)
+        if d2 < min2[k]:
+            n = _mark_pair(x, x_old, quads, n_vt, min2, k, d2, factor, stamp, stamp_id, marked, n)
+    return n
+
+
+@njit(cache=True)
+def mark_violations_near_kernel(x, x_old, quads, n_vt, min2, pair_ptr, pair_idx, moved, n_moved, pair_stamp,
+                                factor, stamp, stamp_id, marked):
+    """As :func:`mark_violations_kernel`, measuring only the pairs of the vertices ``moved[:n_moved]``.
+
+    pair_ptr, pair_idx : CSR vertex -> near pairs; pair_stamp (k,) int64 measures each pair once
+    (with ``stamp_id``).  Pairs without a moved vertex kept their distances, which were fine.
     Returns (number of marked vertices, number of pairs measured).
     """
     n = 0
     n_measured = 0
-    every = moved_id < 0
-    for k in range(vt.shape[0]):
-        v, t = vt[k, 0], vt[k, 1]
-        a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
-        if not (every or _any_moved(moved, moved_id, v, a, b, c)):
-            continue
-        n_measured += 1
-        d2 = point_triangle_sq_distance(point(x, v), point(x, a), point(x, b), point(x, c))
-        if d2 < vt_min2[k]:
-            d_old2 = point_triangle_sq_distance(point(x_old, v), point(x_old, a), point(x_old, b),
-                                                point(x_old, c))
-            lam = _secant_factor(d2, d_old2, vt_min2[k])
-            n = _mark(v, factor, lam, stamp, stamp_id, marked, n)
-            n = _mark(a, factor, lam, stamp, stamp_id, marked, n)
-            n = _mark(b, factor, lam, stamp, stamp_id, marked, n)
-            n = _mark(c, factor, lam, stamp, stamp_id, marked, n)
-    for k in range(ee.shape[0]):
-        p, q = edges[ee[k, 0], 0], edges[ee[k, 0], 1]
-        r, s = edges[ee[k, 1], 0], edges[ee[k, 1], 1]
-        if not (every or _any_moved(moved, moved_id, p, q, r, s)):
-            continue
-        n_measured += 1
-        d2 = segment_segment_sq_distance(point(x, p), point(x, q), point(x, r), point(x, s))
-        if d2 < ee_min2[k]:
-            d_old2 = segment_segment_sq_distance(point(x_old, p), point(x_old, q), point(x_old, r),
-                                                 point(x_old, s))
-            lam = _secant_factor(d2, d_old2, ee_min2[k])
-            n = _mark(p, factor, lam, stamp, stamp_id, marked, n)
-            n = _mark(q, factor, lam, stamp, stamp_id, marked, n)
-            n = _mark(r, factor, lam, stamp, stamp_id, marked, n)
-            n = _mark(s, factor, lam, stamp, stamp_id, marked, n)
+    for m in range(n_moved):
+        v = moved[m]
+        for j in range(pair_ptr[v], pair_ptr[v + 1]):
+            k = pair_idx[j]
+            if pair_stamp[k] == stamp_id:
+                continue
+            pair_stamp[k] = stamp_id
+            n_measured += 1
+            d2 = _pair_sq_distance(x, quads, n_vt, k)
+            if d2 < min2[k]:
+                n = _mark_pair(x, x_old, quads, n_vt, min2, k, d2, factor, stamp, stamp_id, marked, n)
     return n, n_measured
 
 
 @njit(cache=True)
 def back_off_kernel(x_old, x_new, move, scale, level, marked, n_marked, factor, halvings, touched, n_touched,
-                    restricted, changed, step_id, moved, moved_id):
+                    restricted, changed, step_id, moved):
     """Scale the move of each marked vertex by its ``factor`` (<= 1/2), in place; withdraw it after
-    ``halvings`` such reductions.
+    ``halvings`` such cuts.
 
     move (n, 3): the capped move, saved on a vertex's first back-off in this step; scale (n,) the
-    fraction of it taken, level (n,) int64 reductions so far (both reset by the caller for
-    ``touched[:n_touched]``); ``moved[i] = moved_id`` for every vertex whose position changed.
-    Returns (n_touched, newly changed).
+    fraction of it taken, level (n,) int64 cuts so far (both reset by the caller for
+    ``touched[:n_touched]``).  Vertices whose position changed are listed in ``moved``.
+    Returns (n_touched, number moved, number newly changed in this step).
     """
     newly = 0
+    n_moved = 0
     for k in range(n_marked):
         i = marked[k]
         if level[i] == 0:
@@ -262,12 +264,13 @@ def back_off_kernel(x_old, x_new, move, scale, level, marked, n_marked, factor, 
         scale[i] = scale[i] * factor[i] if level[i] <= halvings else 0.0
         for c in range(3):
             x_new[i, c] = x_old[i, c] + scale[i] * move[i, c]
-        moved[i] = moved_id
+        moved[n_moved] = i
+        n_moved += 1
         restricted[i] = True
         if changed[i] != step_id:
             changed[i] = step_id
             newly += 1
-    return n_touched, newly
+    return n_touched, n_moved, newly
 
 
 @njit(cache=True)
@@ -309,6 +312,14 @@ def close_start_limits_kernel(faces, edge_faces, vf_ptr, vf_idx, vt, vt_cap, ee,
 # --------------------------------------------------------------------------
 # the plugin
 # --------------------------------------------------------------------------
+
+
+def _vertex_pairs(quads: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR vertex -> near pairs holding it: pairs of vertex ``i`` are ``idx[ptr[i]:ptr[i + 1]]``."""
+    flat = quads.ravel()
+    idx = (np.argsort(flat, kind="stable") // 4).astype(np.int64)
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=n_vertices))]).astype(np.int64)
+    return ptr, idx
 
 
 def _pair_keys(pairs: np.ndarray, stride: int) -> np.ndarray:
@@ -363,7 +374,7 @@ class SelfIntersection(Constraint):
         self._touched = np.empty(n, dtype=np.int64)
         self._marked = np.empty(n, dtype=np.int64)
         self._mark_stamp = np.zeros(n, dtype=np.int64)
-        self._moved = np.full(n, -1, dtype=np.int64)
+        self._moved = np.empty(n, dtype=np.int64)
         self._changed = np.zeros(n, dtype=np.int64)
         self._mark_id = 0
         self._step_id = 0
@@ -395,21 +406,24 @@ class SelfIntersection(Constraint):
 
     def _rebuild(self, x_ref: np.ndarray) -> None:
         near = self._near(x_ref, self.min_distance + self.skin_distance)
-        self._vt = near.vt
-        self._ee = near.ee
         vt_min = _thresholds(_pair_keys(near.vt, len(self._faces)), self._close_vt_keys, self._close_vt_min,
                              self.min_distance)
         ee_min = _thresholds(_pair_keys(near.ee, len(self._edges)), self._close_ee_keys, self._close_ee_min,
                              self.min_distance)
-        self._vt_min2 = vt_min * vt_min
-        self._ee_min2 = ee_min * ee_min
+        self._quads = np.ascontiguousarray(np.concatenate([
+            np.column_stack([near.vt[:, :1], self._faces[near.vt[:, 1]]]),
+            self._edges[near.ee].reshape(-1, 4)]), dtype=np.int64)
+        self._n_vt = len(near.vt)
+        self._min2 = np.concatenate([vt_min, ee_min]) ** 2
+        self._pair_ptr, self._pair_idx = _vertex_pairs(self._quads, len(x_ref))
+        self._pair_stamp = np.zeros(len(self._quads), dtype=np.int64)
         self._x_ref[:] = x_ref
         self.n_rebuilds += 1
 
     @property
     def n_near_pairs(self) -> int:
         """Vertex-triangle plus edge-edge pairs on the current near list."""
-        return len(self._vt) + len(self._ee)
+        return len(self._quads)
 
     # -- the contract --------------------------------------------------------------------
     def check(self, state, positions: np.ndarray) -> str | None:
@@ -434,20 +448,24 @@ class SelfIntersection(Constraint):
         if self.n_near_pairs == 0:
             return int(n_changed)
         n_touched = 0
-        moved_id = -1  # first round: measure every near pair
-        for _ in range(p.max_rounds):
+        for round_ in range(p.max_rounds):
             self._mark_id += 1
-            n_marked, n_measured = mark_violations_kernel(
-                x_new, x_old, self._faces, self._edges, self._vt, self._vt_min2, self._ee, self._ee_min2,
-                self._mark_stamp, self._mark_id, self._marked, self._factor, self._moved, moved_id)
+            if round_ == 0:
+                n_marked = mark_violations_kernel(x_new, x_old, self._quads, self._n_vt, self._min2, self._factor,
+                                                  self._mark_stamp, self._mark_id, self._marked)
+                n_measured = self.n_near_pairs
+            else:
+                n_marked, n_measured = mark_violations_near_kernel(
+                    x_new, x_old, self._quads, self._n_vt, self._min2, self._pair_ptr, self._pair_idx,
+                    self._moved, n_moved, self._pair_stamp, self._factor, self._mark_stamp, self._mark_id,
+                    self._marked)
             self.n_pair_tests += n_measured
             if n_marked == 0:
                 break
             self.n_rounds += 1
-            moved_id = self._mark_id
-            n_touched, newly = back_off_kernel(x_old, x_new, self._move, self._scale, self._level, self._marked,
-                                               n_marked, self._factor, p.halvings, self._touched, n_touched,
-                                               state.restricted, self._changed, step, self._moved, moved_id)
+            n_touched, n_moved, newly = back_off_kernel(
+                x_old, x_new, self._move, self._scale, self._level, self._marked, n_marked, self._factor,
+                p.halvings, self._touched, n_touched, state.restricted, self._changed, step, self._moved)
             n_changed += newly
         else:
             n_changed += _withdraw_all_kernel(x_old, x_new, state.restricted, self._changed, step)

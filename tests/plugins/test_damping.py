@@ -143,7 +143,7 @@ def explicit_step_spectral_radius(state, stiffness_plugins, damping_plugin, dt, 
 
 
 @pytest.mark.parametrize("Kb", [5.0, 10.0])
-def test_default_relative_damping_stabilises_the_papers_explicit_scheme(make_state, mechanics, Kb):
+def test_relative_damping_stabilises_the_papers_explicit_scheme(make_state, mechanics, Kb):
     """The paper's Kc = 1, Kb = 5 (and Table 1's Kb = 10), dt = 0.05, beta = gamma = 0, on a mesh
     whose vertex masses (about 0.22) match a 10k-vertex brain-sized surface: undamped,
     absolutely damped at the same c, too weakly damped, or without the hinge dashpots the step
@@ -154,16 +154,16 @@ def test_default_relative_damping_stabilises_the_papers_explicit_scheme(make_sta
     state = make_state(subdivisions=1, rest_jitter=0.0, radius=0.88)
     assert state.mass.mean() == pytest.approx(0.22, rel=0.05)
     springs = [Elasticity(ElasticityParams()), Bending(BendingParams(Kb=Kb))]
-    default_c = DampingParams().c
+    paper_corner_c = 1.5  # the docstring's choice for gamma = 0 at Kb = 5 and 10
 
     def radius(**params):
         return explicit_step_spectral_radius(state, springs, make_damping(state, **params), 0.05, mechanics)
 
-    assert radius() <= 1 + 1e-6
+    assert radius(c=paper_corner_c) <= 1 + 1e-6
     assert radius(c=0.0) > 1.01
     assert radius(c=0.2) > 1.01
-    assert radius(mode="absolute", c=default_c) > 1.01
-    assert radius(hinges=False) > 1.001
+    assert radius(mode="absolute", c=paper_corner_c) > 1.01
+    assert radius(c=paper_corner_c, hinges=False) > 1.001
 
 
 @pytest.mark.parametrize("bad", [{"c": -1.0}, {"mode": "viscous"}, {"rate": 1.0}])
@@ -174,4 +174,4 @@ def test_bad_params_are_refused(bad):
 
 def test_defaults():
     p = DampingParams()
-    assert (p.mode, p.c, p.hinges) == ("relative", 1.5, True)
+    assert (p.mode, p.c, p.hinges) == ("relative", 0.5, True)
