@@ -202,7 +202,8 @@ def _shared_times(present: list[tuple[_Entry, xr.Dataset]]) -> np.ndarray:
         own = ds["time"].values
         if not np.allclose(own, times[:len(own)]):
             raise FoldframeError(f"{entry.store}: snapshot times {own[:3].tolist()}... differ from "
-                                 f"{longest_entry.store}'s {times[:3].tolist()}...; runs must share time.snapshot_every")
+                                 f"{longest_entry.store}'s {times[:3].tolist()}...; "
+                                 "runs must share time.snapshot_every")
     return times
 
 
@@ -299,8 +300,11 @@ def to_grid(ds: xr.Dataset, coord_names: list[str]) -> xr.Dataset:
     dependents = [c for c in coord_names if c not in dims]
     order = {d: list(dict.fromkeys(ds[d].values.tolist())) for d in dims}
     grid = ds.rename_vars(run="run_name").drop_indexes("run_name")
-    grid = grid.set_index(run=dims).unstack("run").rename_vars(run_name="run")
-    grid = grid.reindex(order).transpose(*dims, ...)
+    if len(dims) == 1:
+        grid = grid.swap_dims(run=dims[0])
+    else:  # unstack sorts the values; reindex puts them back in sweep order
+        grid = grid.set_index(run=dims).unstack("run").reindex(order)
+    grid = grid.rename_vars(run_name="run").transpose(*dims, ...)
     for name in dependents:
         grid = grid.assign_coords({name: _reduce_constant_dims(grid[name])})
     return grid

@@ -51,6 +51,7 @@ __all__ = [
 
 _MAX_ENTRIES_PER_BOX = 27  # average cells per box above which the cell size is doubled
 _MAX_CELLS_PER_AXIS = 1 << 20  # keeps the linear cell key well inside int64
+_PAIRS_PER_ELEMENT = 8  # first guess of output pairs per element; a second pass runs only if it was short
 _HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: odd, about 2^64 / golden ratio
 
 
@@ -67,6 +68,7 @@ class SpatialGrid:
     entry_cell : (n_entries,) int64, the linear cell key ``ix + nx (iy + ny iz)`` of each entry
     entry_bounds : (n_entries, 6) float64, the entry's box (lo, hi), stored in entry order so the
         all-pairs loop of a bucket reads memory sequentially
+    entry_low_cell : (n_entries, 3) int64, the cell coordinates of the entry's box's low corner
     lo, hi : (n_boxes, 3) float64, the boxes (mm)
     """
 
@@ -78,6 +80,7 @@ class SpatialGrid:
     entry_box: np.ndarray
     entry_cell: np.ndarray
     entry_bounds: np.ndarray
+    entry_low_cell: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
 
@@ -120,6 +123,7 @@ def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, shift, n_buckets, n_entrie
     raw_box = np.empty(n_entries, dtype=np.int64)
     raw_cell = np.empty(n_entries, dtype=np.int64)
     raw_bucket = np.empty(n_entries, dtype=np.int64)
+    box_low_cell = np.empty((lo.shape[0], 3), dtype=np.int64)
     nx, ny = dims[0], dims[1]
     e = 0
     for b in range(lo.shape[0]):
@@ -129,6 +133,9 @@ def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, shift, n_buckets, n_entrie
         x1 = _cell_coord(hi[b, 0], origin[0], inv_cell)
         y1 = _cell_coord(hi[b, 1], origin[1], inv_cell)
         z1 = _cell_coord(hi[b, 2], origin[2], inv_cell)
+        box_low_cell[b, 0] = x0
+        box_low_cell[b, 1] = y0
+        box_low_cell[b, 2] = z0
         for iz in range(z0, z1 + 1):
             for iy in range(y0, y1 + 1):
                 for ix in range(x0, x1 + 1):
@@ -146,6 +153,7 @@ def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, shift, n_buckets, n_entrie
     entry_box = np.empty(n_entries, dtype=np.int64)
     entry_cell = np.empty(n_entries, dtype=np.int64)
     entry_bounds = np.empty((n_entries, 6))
+    entry_low_cell = np.empty((n_entries, 3), dtype=np.int64)
     for i in range(n_entries):
         slot = cursor[raw_bucket[i]]
         cursor[raw_bucket[i]] += 1
@@ -155,7 +163,8 @@ def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, shift, n_buckets, n_entrie
         for k in range(3):
             entry_bounds[slot, k] = lo[b, k]
             entry_bounds[slot, 3 + k] = hi[b, k]
-    return bucket_start, entry_box, entry_cell, entry_bounds
+            entry_low_cell[slot, k] = box_low_cell[b, k]
+    return bucket_start, entry_box, entry_cell, entry_bounds, entry_low_cell
 
 
 @njit(cache=True)
@@ -168,7 +177,7 @@ def _share_vertex(elements, a, b) -> bool:
 
 
 @njit(cache=True)
-def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, origin, inv_cell, dims, elements,
+def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, entry_low_cell, dims, elements,
                       out) -> np.int64:
     """Overlapping box pairs (a < b) whose elements share no vertex, each once; returns the count.
 
@@ -178,6 +187,7 @@ def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, origin,
     n = 0
     cap = out.shape[0]
     eb = entry_bounds
+    lc = entry_low_cell
     for bucket in range(bucket_start.shape[0] - 1):
         start, stop = bucket_start[bucket], bucket_start[bucket + 1]
         for i in range(start, stop):
@@ -187,9 +197,10 @@ def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, origin,
                         or eb[j, 1] > eb[i, 4] or eb[i, 2] > eb[j, 5] or eb[j, 2] > eb[i, 5]):
                     continue
                 # report the pair only from the cell holding the low corner of the overlap
-                cx = _cell_coord(max(eb[i, 0], eb[j, 0]), origin[0], inv_cell)
-                cy = _cell_coord(max(eb[i, 1], eb[j, 1]), origin[1], inv_cell)
-                cz = _cell_coord(max(eb[i, 2], eb[j, 2]), origin[2], inv_cell)
+                # (floor is monotone: the corner's cell is the larger of the two low cells)
+                cx = max(lc[i, 0], lc[j, 0])
+                cy = max(lc[i, 1], lc[j, 1])
+                cz = max(lc[i, 2], lc[j, 2])
                 if cx + nx * (cy + ny * cz) != cell:
                     continue
                 a = entry_box[i]
@@ -292,7 +303,7 @@ def build_grid(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> SpatialGrid:
     if n_boxes == 0:
         return SpatialGrid(np.zeros(3), float(cell_size), np.ones(3, dtype=np.int64), 63,
                            np.zeros(3, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                           np.zeros((0, 6)), lo, hi)
+                           np.zeros((0, 6)), np.zeros((0, 3), dtype=np.int64), lo, hi)
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("build_grid: boxes must be finite")
     origin = lo.min(axis=0)
@@ -309,10 +320,11 @@ def build_grid(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> SpatialGrid:
         cell *= 2.0
     bits = max(4, int(np.ceil(np.log2(2 * total))))
     shift = 64 - bits
-    bucket_start, entry_box, entry_cell, entry_bounds = _fill_grid_kernel(lo, hi, origin, 1.0 / cell, dims,
-                                                                          np.uint64(shift), 1 << bits, total)
+    bucket_start, entry_box, entry_cell, entry_bounds, entry_low_cell = _fill_grid_kernel(
+        lo, hi, origin, 1.0 / cell, dims, np.uint64(shift), 1 << bits, total)
     return SpatialGrid(origin=origin, cell_size=cell, dims=dims, shift=shift, bucket_start=bucket_start,
-                       entry_box=entry_box, entry_cell=entry_cell, entry_bounds=entry_bounds, lo=lo, hi=hi)
+                       entry_box=entry_box, entry_cell=entry_cell, entry_bounds=entry_bounds,
+                       entry_low_cell=entry_low_cell, lo=lo, hi=hi)
 
 
 def _grow_until_it_fits(run, capacity: int) -> np.ndarray:
@@ -332,13 +344,12 @@ def box_pairs(grid: SpatialGrid, elements: np.ndarray) -> np.ndarray:
     int64 in grid order (not sorted).
     """
     elements = np.ascontiguousarray(elements, dtype=np.int64)
-    inv = 1.0 / grid.cell_size
 
     def run(out):
-        return _box_pairs_kernel(grid.bucket_start, grid.entry_box, grid.entry_cell, grid.entry_bounds, grid.origin,
-                                 inv, grid.dims, elements, out)
+        return _box_pairs_kernel(grid.bucket_start, grid.entry_box, grid.entry_cell, grid.entry_bounds,
+                                 grid.entry_low_cell, grid.dims, elements, out)
 
-    return _grow_until_it_fits(run, 4 * len(grid.lo))
+    return _grow_until_it_fits(run, _PAIRS_PER_ELEMENT * len(grid.lo))
 
 
 def point_box_pairs(grid: SpatialGrid, points: np.ndarray, elements: np.ndarray,
@@ -359,7 +370,7 @@ def point_box_pairs(grid: SpatialGrid, points: np.ndarray, elements: np.ndarray,
                                        grid.entry_bounds, grid.origin, inv, grid.dims, np.uint64(grid.shift),
                                        elements, out)
 
-    return _grow_until_it_fits(run, 2 * len(ids))
+    return _grow_until_it_fits(run, _PAIRS_PER_ELEMENT * len(ids))
 
 
 def candidate_triangle_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, margin: float = 0.0,

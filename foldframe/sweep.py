@@ -398,7 +398,7 @@ def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, sched
               registry=None) -> SweepResult:
     """Run every run of ``spec``'s sweep into ``out_dir/<run>.zarr``; return what happened.
 
-    workers : local processes (default ``os.cpu_count()``, never more than the runs to do)
+    workers : local processes (default: one per available core, never more than the runs to do)
     scheduler : a Dask scheduler address (``"tcp://host:8786"``) to run on instead of the pool;
         the workers must have foldframe and the plugins installed and see ``out_dir``
     progress : print one line per finished run (failures are printed to stderr regardless)
@@ -530,7 +530,7 @@ def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[Run
 
     if not tasks:
         return
-    n = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
+    n = max(1, min(workers or available_cores(), len(tasks)))
     pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context())
     try:
         futures = {pool.submit(run_one, *args): outcome for outcome, args in tasks}
@@ -547,6 +547,13 @@ def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[Run
 #: modules a run imports on its first snapshot (about 2 s): the fork server imports them once
 PRELOAD = ("foldframe.sweep", "foldframe.experiment", "foldframe.measures", "foldframe.output", "foldframe.scenes",
            "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one, else os.cpu_count())."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
 
 
 def pool_context() -> multiprocessing.context.BaseContext:

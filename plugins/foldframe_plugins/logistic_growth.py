@@ -83,13 +83,16 @@ class LogisticGrowth(Force):
 
     def setup(self, state: State) -> None:
         state.growth_rate[:] = self.params.m
-        self._area_factor = np.empty(state.surface.n_faces)
 
     def add_force(self, state: State) -> None:
         """Growth acts through the rest state only: nothing to add."""
 
+    _area_factor: np.ndarray | None = None  # scratch, (n_faces,): allocated once, not per step
+
     def update(self, state: State, dt: float) -> None:
         surface = state.surface
+        if self._area_factor is None or len(self._area_factor) != surface.n_faces:
+            self._area_factor = np.empty(surface.n_faces)
         logistic_growth_step(state.growth, state.growth_rate, float(self.params.k), float(dt),
                              surface.faces, surface.edge_faces, float(state.density),
                              state.rest_face_area, state.rest_edge_length, state.rest_hinge_length,

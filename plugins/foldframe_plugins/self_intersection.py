@@ -165,6 +165,33 @@ def _pair_sq_distance(x, quads, n_vt, k) -> float:
 
 
 @njit(cache=True)
+def _box_gap_sq(x, quads, n_vt, k) -> float:
+    """Squared gap (mm^2) between the bounding boxes of pair ``k``'s two parts: a cheap lower bound."""
+    a, b, c, d = quads[k, 0], quads[k, 1], quads[k, 2], quads[k, 3]
+    gap2 = 0.0
+    for axis in range(3):
+        if k < n_vt:
+            lo1 = hi1 = x[a, axis]
+            lo2 = min(x[b, axis], x[c, axis], x[d, axis])
+            hi2 = max(x[b, axis], x[c, axis], x[d, axis])
+        else:
+            lo1, hi1 = min(x[a, axis], x[b, axis]), max(x[a, axis], x[b, axis])
+            lo2, hi2 = min(x[c, axis], x[d, axis]), max(x[c, axis], x[d, axis])
+        g = max(lo2 - hi1, lo1 - hi2)
+        if g > 0.0:
+            gap2 += g * g
+    return gap2
+
+
+@njit(cache=True)
+def _violation_sq_distance(x, quads, n_vt, min2, k) -> float:
+    """Squared distance of pair ``k`` if it is below its threshold, else ``min2[k]`` (cheap box test first)."""
+    if _box_gap_sq(x, quads, n_vt, k) >= min2[k]:
+        return min2[k]
+    return _pair_sq_distance(x, quads, n_vt, k)
+
+
+@njit(cache=True)
 def _secant_factor(d_now2: float, d_old2: float, min2: float) -> float:
     """Fraction of the pair's current moves at which its distance reaches the threshold, if linear.
 
@@ -207,7 +234,7 @@ def mark_violations_kernel(x, x_old, quads, n_vt, min2, factor, stamp, stamp_id,
     """
     n = 0
     for k in range(quads.shape[0]):
-        d2 = _pair_sq_distance(x, quads, n_vt, k)
+        d2 = _violation_sq_distance(x, quads, n_vt, min2, k)
         if d2 < min2[k]:
             n = _mark_pair(x, x_old, quads, n_vt, min2, k, d2, factor, stamp, stamp_id, marked, n)
     return n
@@ -232,7 +259,7 @@ def mark_violations_near_kernel(x, x_old, quads, n_vt, min2, pair_ptr, pair_idx,
                 continue
             pair_stamp[k] = stamp_id
             n_measured += 1
-            d2 = _pair_sq_distance(x, quads, n_vt, k)
+            d2 = _violation_sq_distance(x, quads, n_vt, min2, k)
             if d2 < min2[k]:
                 n = _mark_pair(x, x_old, quads, n_vt, min2, k, d2, factor, stamp, stamp_id, marked, n)
     return n, n_measured
