@@ -69,6 +69,17 @@ def _parser() -> argparse.ArgumentParser:
     check.add_argument("--mask", type=Path, help="NIfTI mask to test vertices against")
     check.set_defaults(func=_cmd_check)
 
+    compare = sub.add_parser("compare", help="table of final measures and the paper's figures for several runs")
+    compare.add_argument("results", type=Path, nargs="+", help="result stores (*.zarr) or sweep folders")
+    compare.add_argument("--out", type=Path, default=Path("comparison"), help="folder for the figures and CSV")
+    compare.set_defaults(func=_cmd_compare)
+
+    export = sub.add_parser("export", help="write snapshots of a result as GIFTI, with mean curvature")
+    export.add_argument("result", type=Path)
+    export.add_argument("--out", type=Path, required=True)
+    export.add_argument("--times", type=float, nargs="*", help="model times (default: every snapshot)")
+    export.set_defaults(func=_cmd_export)
+
     schema = sub.add_parser("schema", help="print the JSON Schema of experiment specs")
     schema.set_defaults(func=_cmd_schema)
     return p
@@ -86,6 +97,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                            scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent)
         print(f"{result.out_dir}: {len(result.runs) - len(result.failures)} of {len(result.runs)} runs complete "
               f"in {result.wall_time_s:.1f} s; open them with foldframe.runs.open_runs('{result.out_dir}')")
+        from foldframe.hypothesis import report
+
+        text, _ = report(spec, result.out_dir, base_dir=args.spec.parent)
+        print(text)
         return 1 if result.failures else 0
     out = args.out or Path("results") / f"{args.spec.stem}.zarr"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -161,6 +176,41 @@ def _cmd_check(args: argparse.Namespace) -> int:
     report = check_path(args.path, args.mask)
     print(report.summary())
     return 0 if report.clean else 1
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from foldframe.claims import RunRecord
+    from foldframe.compare import write_comparison
+    from foldframe.hypothesis import load_records, summary_table
+    from foldframe.runs import open_run
+
+    records = []
+    for path in args.results:
+        if (path / "sweep.json").exists():
+            records.extend(load_records(path))
+        elif path.exists():
+            records.append(RunRecord(path.stem, {}, open_run(path)))
+        else:
+            raise FoldframeError(f"{path}: no such result store or sweep folder")
+    names = [r.name for r in records]
+    if len(set(names)) != len(names):  # the same run name in two sweeps: prefix the folder
+        records = [RunRecord(f"{p.parent.name}/{r.name}", r.coords, r.dataset) for p, r in
+                   zip(args.results, records)] if len(records) == len(args.results) else records
+    print(summary_table(records))
+    coords = {r.name: r.coords for r in records} if any(r.coords for r in records) else None
+    paths = write_comparison({r.name: r.dataset for r in records}, args.out, coords=coords)
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from foldframe.export import export_gifti
+    from foldframe.runs import open_run
+
+    for path in export_gifti(open_run(args.result), args.out, times=args.times):
+        print(f"wrote {path}")
+    return 0
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:

@@ -477,7 +477,7 @@ def _filter_edge_edge_kernel(vertices, edges, edge_faces, faces, cand, limit2, k
 
 
 def near_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_faces: np.ndarray,
-               vf_ptr: np.ndarray, vf_idx: np.ndarray, distance: float) -> NearPairs:
+               vf_ptr: np.ndarray, vf_idx: np.ndarray, distance: float, edge_pairs: bool = True) -> NearPairs:
     """Vertex-triangle and edge-edge pairs closer than ``distance`` mm that lie on disjoint triangles.
 
     A pair counts when some triangle holding its vertex (or first edge) shares no vertex
@@ -488,7 +488,8 @@ def near_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_
     own) are left out, so a mesh's own sliver triangles never count as "near".
 
     vertices (n, 3) float64 mm; faces (m, 3), edges (e, 2), edge_faces (e, 2) int64;
-    ``vf_ptr, vf_idx`` from :func:`vertex_face_adjacency`.
+    ``vf_ptr, vf_idx`` from :func:`vertex_face_adjacency`; ``edge_pairs=False`` skips the
+    edge-edge search (vertex-triangle contact forces need only the first kind).
     """
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     limit2 = float(distance) ** 2
@@ -498,6 +499,9 @@ def near_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_
     vt = np.empty((len(vt_cand), 2), dtype=np.int64)
     vt_dist = np.empty(len(vt_cand))
     n_vt = int(_filter_vertex_triangle_kernel(vertices, faces, vf_ptr, vf_idx, vt_cand, limit2, vt, vt_dist))
+    if not edge_pairs:
+        return NearPairs(vt=vt[:n_vt], vt_distance=vt_dist[:n_vt], ee=np.zeros((0, 2), dtype=np.int64),
+                         ee_distance=np.zeros(0))
 
     lo, hi = element_boxes(vertices, edges, 0.5 * distance)
     edge_grid = build_grid(lo, hi, grid_cell_size(vertices, edges, 0.5 * distance))

@@ -57,7 +57,7 @@ SWEEP_INDEX = "sweep.json"
 RESERVED_NAMES = frozenset({
     "run", "variant", "time", "vertex", "face", "corner", "xyz", "position", "faces", "area",
     "gyrification_index", "mean_abs_gaussian_curvature", "mean_curvature", "status", "n_snapshots",
-    "wall_time_s", "spec", "store",
+    "wall_time_s", "spec",
 })
 #: top-level spec keys that cannot be swept (they describe the family, not one run)
 _NOT_SWEPT = frozenset({"name", "description", "extends", "sweep", "claims"})

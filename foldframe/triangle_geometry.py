@@ -49,7 +49,8 @@ Distances
 ---------
 :func:`point_triangle_sq_distance`, :func:`segment_segment_sq_distance` and
 :func:`point_segment_sq_distance` return squared Euclidean distances (mm^2)
-between closed sets.  They are evaluated at points that lie on the sets, so a
+between closed sets; the ``*_closest`` variants also return where the closest
+points are (barycentric weights, segment parameters), for contact forces.  They are evaluated at points that lie on the sets, so a
 rounding error can only overestimate by a few ulps of the coordinates;
 nearly-parallel segments (``sin^2`` of the angle below ``1e-12``) use their
 endpoint distances, which overestimate the true distance by at most the
@@ -77,7 +78,9 @@ __all__ = [
     "segment_triangle_intersect",
     "point_segment_sq_distance",
     "point_triangle_sq_distance",
+    "point_triangle_closest",
     "segment_segment_sq_distance",
+    "segment_segment_closest",
 ]
 
 
@@ -322,7 +325,8 @@ def triangles_intersect(p1: Point, q1: Point, r1: Point,
 
 
 @njit(cache=True)
-def _point_segment_sq(p0, p1, p2, a0, a1, a2, b0, b1, b2) -> float:
+def _point_segment_closest(p0, p1, p2, a0, a1, a2, b0, b1, b2):
+    """(squared distance, parameter t of the closest point a + t (b - a)) from p to segment ab."""
     e0, e1, e2 = b0 - a0, b1 - a1, b2 - a2
     w0, w1, w2 = p0 - a0, p1 - a1, p2 - a2
     ee = e0 * e0 + e1 * e1 + e2 * e2
@@ -331,18 +335,19 @@ def _point_segment_sq(p0, p1, p2, a0, a1, a2, b0, b1, b2) -> float:
         t = (w0 * e0 + w1 * e1 + w2 * e2) / ee
         t = min(max(t, 0.0), 1.0)
     d0, d1, d2 = w0 - t * e0, w1 - t * e1, w2 - t * e2
-    return d0 * d0 + d1 * d1 + d2 * d2
+    return d0 * d0 + d1 * d1 + d2 * d2, t
 
 
 @njit(cache=True)
-def point_segment_sq_distance(p, a, b) -> float:
+def point_segment_sq_distance(p: Point, a: Point, b: Point) -> float:
     """Squared distance (mm^2) from point ``p`` to the closed segment ``ab``."""
-    return _point_segment_sq(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2])
+    return _point_segment_closest(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2])[0]
 
 
 @njit(cache=True)
-def point_triangle_sq_distance(p: Point, a: Point, b: Point, c: Point) -> float:
-    """Squared distance (mm^2) from point ``p`` to the closed triangle ``abc``.
+def point_triangle_closest(p: Point, a: Point, b: Point, c: Point) -> tuple[float, float, float, float]:
+    """Squared distance (mm^2) from ``p`` to the closed triangle ``abc`` and the barycentric
+    weights ``(wa, wb, wc)`` (>= 0, sum 1) of the closest point.
 
     If ``p`` projects inside the triangle the distance is the plane distance, else the
     nearest of the three edges (degenerate triangles: edges only).
@@ -351,32 +356,44 @@ def point_triangle_sq_distance(p: Point, a: Point, b: Point, c: Point) -> float:
     ac0, ac1, ac2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
     n0, n1, n2, nn = _cross_norm2(ab0, ab1, ab2, ac0, ac1, ac2)
     if nn > 0.0:
-        inside = True
-        for k in range(3):
-            u = a if k == 0 else (b if k == 1 else c)
-            v = b if k == 0 else (c if k == 1 else a)
-            # (v - u) x (p - u) must point along n for p to project inside
-            m0, m1, m2, _ = _cross_norm2(v[0] - u[0], v[1] - u[1], v[2] - u[2],
-                                         p[0] - u[0], p[1] - u[1], p[2] - u[2])
-            if m0 * n0 + m1 * n1 + m2 * n2 < 0.0:
-                inside = False
-                break
-        if inside:
-            h = (p[0] - a[0]) * n0 + (p[1] - a[1]) * n1 + (p[2] - a[2]) * n2
-            return h * h / nn
-    d = _point_segment_sq(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2])
-    d = min(d, _point_segment_sq(p[0], p[1], p[2], b[0], b[1], b[2], c[0], c[1], c[2]))
-    return min(d, _point_segment_sq(p[0], p[1], p[2], c[0], c[1], c[2], a[0], a[1], a[2]))
+        # (v - u) x (p - u) . n / |n|^2 is the barycentric weight of the corner opposite edge uv
+        m0, m1, m2, _ = _cross_norm2(ab0, ab1, ab2, p[0] - a[0], p[1] - a[1], p[2] - a[2])
+        wc = (m0 * n0 + m1 * n1 + m2 * n2) / nn
+        if wc >= 0.0:
+            m0, m1, m2, _ = _cross_norm2(c[0] - b[0], c[1] - b[1], c[2] - b[2], p[0] - b[0], p[1] - b[1],
+                                         p[2] - b[2])
+            wa = (m0 * n0 + m1 * n1 + m2 * n2) / nn
+            if wa >= 0.0:
+                wb = 1.0 - wa - wc
+                if wb >= 0.0:
+                    h = (p[0] - a[0]) * n0 + (p[1] - a[1]) * n1 + (p[2] - a[2]) * n2
+                    return h * h / nn, wa, wb, wc
+    d, t = _point_segment_closest(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2])
+    best, wa, wb, wc = d, 1.0 - t, t, 0.0
+    d, t = _point_segment_closest(p[0], p[1], p[2], b[0], b[1], b[2], c[0], c[1], c[2])
+    if d < best:
+        best, wa, wb, wc = d, 0.0, 1.0 - t, t
+    d, t = _point_segment_closest(p[0], p[1], p[2], c[0], c[1], c[2], a[0], a[1], a[2])
+    if d < best:
+        best, wa, wb, wc = d, t, 0.0, 1.0 - t
+    return best, wa, wb, wc
 
 
 @njit(cache=True)
-def segment_segment_sq_distance(p1: Point, q1: Point, p2: Point, q2: Point) -> float:
-    """Squared distance (mm^2) between the closed segments ``p1 q1`` and ``p2 q2``.
+def point_triangle_sq_distance(p: Point, a: Point, b: Point, c: Point) -> float:
+    """Squared distance (mm^2) from point ``p`` to the closed triangle ``abc``."""
+    return point_triangle_closest(p, a, b, c)[0]
 
-    The squared distance between ``p1 + s u`` and ``p2 + t v`` is convex in ``(s, t)``: if
-    its unconstrained minimum (non-parallel segments, the 2x2 normal equations) lies in
-    the unit square it is the answer, otherwise the minimum lies on the square's boundary,
-    i.e. it is one of the four endpoint-to-segment distances.
+
+@njit(cache=True)
+def segment_segment_closest(p1: Point, q1: Point, p2: Point, q2: Point) -> tuple[float, float, float]:
+    """Squared distance (mm^2) between the closed segments ``p1 q1`` and ``p2 q2`` and the parameters
+    ``(s, t)`` of the closest points ``p1 + s (q1 - p1)``, ``p2 + t (q2 - p2)``.
+
+    The squared distance is convex in ``(s, t)``: if its unconstrained minimum (non-parallel
+    segments, the 2x2 normal equations) lies in the unit square it is the answer, otherwise
+    the minimum lies on the square's boundary, i.e. it is one of the four endpoint-to-segment
+    distances.
     """
     u0, u1, u2 = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
     v0, v1, v2 = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
@@ -394,8 +411,22 @@ def segment_segment_sq_distance(p1: Point, q1: Point, p2: Point, q2: Point) -> f
             r0 = w0 + s * u0 - t * v0
             r1 = w1 + s * u1 - t * v1
             r2 = w2 + s * u2 - t * v2
-            return r0 * r0 + r1 * r1 + r2 * r2
-    d = _point_segment_sq(p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2])
-    d = min(d, _point_segment_sq(q1[0], q1[1], q1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2]))
-    d = min(d, _point_segment_sq(p2[0], p2[1], p2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2]))
-    return min(d, _point_segment_sq(q2[0], q2[1], q2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2]))
+            return r0 * r0 + r1 * r1 + r2 * r2, s, t
+    best, t = _point_segment_closest(p1[0], p1[1], p1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2])
+    s = 0.0
+    d, tt = _point_segment_closest(q1[0], q1[1], q1[2], p2[0], p2[1], p2[2], q2[0], q2[1], q2[2])
+    if d < best:
+        best, s, t = d, 1.0, tt
+    d, ss = _point_segment_closest(p2[0], p2[1], p2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2])
+    if d < best:
+        best, s, t = d, ss, 0.0
+    d, ss = _point_segment_closest(q2[0], q2[1], q2[2], p1[0], p1[1], p1[2], q1[0], q1[1], q1[2])
+    if d < best:
+        best, s, t = d, ss, 1.0
+    return best, s, t
+
+
+@njit(cache=True)
+def segment_segment_sq_distance(p1: Point, q1: Point, p2: Point, q2: Point) -> float:
+    """Squared distance (mm^2) between the closed segments ``p1 q1`` and ``p2 q2``."""
+    return segment_segment_closest(p1, q1, p2, q2)[0]

@@ -15,8 +15,8 @@ from foldframe.mask import SKULL, VoxelMask
 from foldframe.spatial_grid import (build_grid, candidate_triangle_pairs, element_boxes, near_pairs,
                                     point_box_pairs, vertex_face_adjacency)
 from foldframe.surface import Surface
-from foldframe.triangle_geometry import (point_triangle_sq_distance, segment_segment_sq_distance,
-                                         triangles_intersect)
+from foldframe.triangle_geometry import (point_triangle_closest, point_triangle_sq_distance,
+                                         segment_segment_closest, segment_segment_sq_distance, triangles_intersect)
 
 ipctk = pytest.importorskip("ipctk")
 
@@ -190,6 +190,14 @@ def test_distances_agree_with_ipctk():
             ipctk.point_triangle_distance(p[0], p[1], p[2], p[3]), rel=1e-9, abs=1e-12)
         assert segment_segment_sq_distance(p[0], p[1], p[2], p[3]) == pytest.approx(
             ipctk.edge_edge_distance(p[0], p[1], p[2], p[3]), rel=1e-6, abs=1e-12)
+        # the closest points the *_closest variants name are that far apart
+        d2, wa, wb, wc = point_triangle_closest(p[0], p[1], p[2], p[3])
+        assert min(wa, wb, wc) >= 0.0 and wa + wb + wc == pytest.approx(1.0)
+        assert np.sum((p[0] - (wa * p[1] + wb * p[2] + wc * p[3])) ** 2) == pytest.approx(d2, rel=1e-9, abs=1e-12)
+        d2, s, t = segment_segment_closest(p[0], p[1], p[2], p[3])
+        assert 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0
+        gap = p[0] + s * (p[1] - p[0]) - p[2] - t * (p[3] - p[2])
+        assert np.sum(gap ** 2) == pytest.approx(d2, rel=1e-9, abs=1e-12)
 
 
 # --------------------------------------------------------------------------

@@ -246,3 +246,71 @@ def test_parameters_have_units_and_are_checked():
         SelfIntersectionParams(max_move=0.5)  # 1/2 would let two parts meet within one step
     with pytest.raises(pydantic.ValidationError):
         SelfIntersectionParams(gap=1.0)
+
+
+# --------------------------------------------------------------------------
+# the `contact` force reuses the same near-pair search
+# --------------------------------------------------------------------------
+
+
+def squeezed_sheets() -> State:
+    """A flattened sphere whose top and bottom sheets are within a fraction of an edge length."""
+    v, f = icosphere(3)
+    state = make_state(v * [1.0, 1.0, 0.15], f)
+    h = state.surface.mean_edge_length()
+    x = state.position
+    x[:, 2] = np.sign(x[:, 2]) * np.minimum(np.abs(x[:, 2]), 0.1 * h)
+    return state
+
+
+def test_contact_pushes_the_sheets_apart_and_conserves_momentum():
+    from foldframe_plugins.contact import Contact, ContactParams
+
+    state = squeezed_sheets()
+    contact = Contact(ContactParams())
+    contact.setup(state)
+    state.force[:] = 0.0
+    contact.add_force(state)
+    assert contact.n_contacts > 100
+    assert np.allclose(state.force.sum(axis=0), 0.0, atol=1e-12 * np.abs(state.force).sum())
+    top = state.position[:, 2] > 0
+    assert state.force[top, 2].sum() > 0 and state.force[~top, 2].sum() < 0
+    stiffness = np.zeros(state.surface.n_vertices)
+    contact.add_stiffness(state, stiffness)
+    assert (stiffness >= 0).all() and stiffness.max() >= 2.0 * contact.params.stiffness
+
+
+def test_contact_force_is_minus_the_energy_gradient():
+    from foldframe_plugins.contact import Contact, ContactParams
+
+    state = squeezed_sheets()
+    contact = Contact(ContactParams(stiffness=3.0))
+    contact.setup(state)
+    state.force[:] = 0.0
+    contact.add_force(state)
+    force = state.force.copy()
+    rng = np.random.default_rng(1)
+    eps = 1e-7 * contact.contact_distance
+    for v in rng.choice(np.flatnonzero(np.abs(force).sum(axis=1) > 0), 5, replace=False):
+        for axis in range(3):
+            state.position[v, axis] += eps
+            e_plus = contact.energy(state)
+            state.position[v, axis] -= 2 * eps
+            e_minus = contact.energy(state)
+            state.position[v, axis] += eps
+            assert -(e_plus - e_minus) / (2 * eps) == pytest.approx(force[v, axis], rel=1e-4, abs=1e-9)
+
+
+def test_contact_costs_nothing_where_nothing_is_near_and_is_registered():
+    from foldframe_plugins import contact as contact_module
+    from foldframe_plugins.contact import Contact, ContactParams
+
+    v, f = icosphere(3)
+    state = make_state(v, f)
+    contact = Contact(ContactParams())
+    contact.setup(state)
+    contact.add_force(state)
+    assert contact.n_near_pairs == 0 and not state.force.any()
+    registry = PluginRegistry()
+    registry.add_module(contact_module)
+    assert registry.force("contact").cls is Contact

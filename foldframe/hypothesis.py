@@ -1,0 +1,69 @@
+"""After a hypothesis' sweep: its claims' verdicts with the numbers, a table like the paper's Table 1, figures."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from foldframe.claims import ClaimResult, RunRecord, evaluate_claim, pivot_table
+from foldframe.spec import Spec
+
+
+def load_records(sweep_dir: str | Path) -> list[RunRecord]:
+    """The complete runs of a sweep folder (from its ``sweep.json``), opened lazily."""
+    from foldframe.runs import open_run
+
+    sweep_dir = Path(sweep_dir)
+    index = json.loads((sweep_dir / "sweep.json").read_text())
+    return [RunRecord(r["name"], dict(r["coords"]), open_run(sweep_dir / r["store"]))
+            for r in index["runs"] if r["status"] == "complete"]
+
+
+def summary_table(records: list[RunRecord]) -> str:
+    """Final GI as rows x columns when the runs span two coordinates (skull mode first), else a list."""
+    from foldframe.compare import final_measures, format_table, with_coordinates
+
+    names = list(dict.fromkeys(k for r in records for k in r.coords if k != "seed"))
+    varying = [k for k in names if len({str(r.coords.get(k)) for r in records}) > 1]
+    if "skull_mode" in varying and "variant" in varying:
+        return pivot_table(records, "skull_mode", "variant")
+    if len(varying) == 2:
+        return pivot_table(records, varying[0], varying[1])
+    df = final_measures({r.name: r.dataset for r in records})
+    return format_table(with_coordinates(df, {r.name: r.coords for r in records}))
+
+
+def report(spec: Spec, sweep_dir: str | Path, base_dir: Path | None = None,
+           figures: bool = True) -> tuple[str, list[ClaimResult]]:
+    """Evaluate every claim of ``spec`` on its finished sweep; write the comparison figures.
+
+    Returns the printable report and the claim results.
+    """
+    from foldframe.experiment import build_scene
+
+    records = load_records(sweep_dir)
+    lines: list[str] = []
+    results: list[ClaimResult] = []
+    if spec.claims:
+        regions = build_scene(spec, base_dir).regions if any(c.region for c in spec.claims) else {}
+        results = [evaluate_claim(claim, records, regions) for claim in spec.claims]
+        n_ok = sum(r.supported for r in results)
+        lines.append(f"claims of {spec.name}: {n_ok} of {len(results)} supported")
+        lines.extend(r.format() for r in results)
+    if records:
+        lines.append("")
+        lines.append("final 3D gyrification index" if "variant" in records[0].coords or
+                     len(records[0].coords) == 2 else "final measures")
+        lines.append(summary_table(records))
+    if figures and records:
+        from foldframe.compare import write_comparison
+
+        paths = write_comparison({r.name: r.dataset for r in records}, Path(sweep_dir) / "compare",
+                                 coords={r.name: _plain(r.coords) for r in records})
+        lines.append("")
+        lines.append("figures: " + ", ".join(str(p) for p in paths if p.suffix == ".png"))
+    return "\n".join(lines), results
+
+
+def _plain(coords: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in coords.items()}
