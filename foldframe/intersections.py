@@ -9,9 +9,13 @@ Its robustness limits are those of that test: no false negatives; false
 positives only for pairs within float64 rounding of touching.
 
 Triangles that share a vertex or an edge are never tested (they always touch
-there); a surface folding through itself within one vertex's fan is therefore
-not reported, which is also the convention of the IPC toolkit's
-``has_intersections`` used as the oracle in the tests.
+there).  The IPC toolkit's ``has_intersections`` (the oracle in the tests) tests
+edge-triangle pairs instead, so it also reports an edge piercing a triangle that
+shares a vertex with the edge's triangles but not with the edge; such a crossing
+within one vertex's fan is not reported here.  (The self-intersection constraint
+still prevents it whenever the piercing edge's other triangle shares no vertex
+with the pierced one, which fails only in tetrahedron-like pockets of four
+mutually adjacent vertices; its tests check their states with ipctk too.)
 
 :func:`vertices_in_mask` looks vertices up in a voxel mask (nearest voxel
 centre, outside the grid = free), with the mask module's numba kernel.
