@@ -171,6 +171,22 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5) -> dict:
     }
 
 
+def run_scaling(subdivisions: tuple[int, ...] = (4, 5, 6, 7), target_vertex_steps: float = 4e6) -> list[dict]:
+    """Cost per vertex-step of the whole model (static skull, self-intersection) on finer subdivisions
+    of the default scene (2,562 / 10,242 / 40,962 / 163,842 vertices)."""
+    rows = []
+    for sub in subdivisions:
+        sim = build_bench_simulation(sub, PAPER_CONSTRAINTS)
+        n = sim.state.surface.n_vertices
+        steps = int(max(20, min(400, target_vertex_steps / n)))
+        ms, components = time_simulation(sim, steps)
+        constraint_ms = sum(v for k, v in components.items() if k.startswith("constraint:"))
+        rows.append({"n_vertices": n, "n_steps": steps, "ms_per_step": round(ms, 4),
+                     "us_per_vertex_step": round(1e3 * ms / n, 4),
+                     "constraint_share": round(constraint_ms / max(sum(components.values()), 1e-12), 3)})
+    return rows
+
+
 def format_bench(result: dict) -> str:
     """A readable table of :func:`run_bench`'s result."""
     lines = [f"default scene, {result['n_vertices']} vertices, median of {result['n_steps']} steps",
@@ -180,4 +196,7 @@ def format_bench(result: dict) -> str:
              "  components of the whole model (ms/step):"]
     for key, value in sorted(result["components"].items(), key=lambda kv: -kv[1]):
         lines.append(f"    {key:32s} {value:8.4f}")
+    for row in result.get("scaling", []):
+        lines.append(f"  {row['n_vertices']:>7d} vertices: {row['ms_per_step']:9.3f} ms/step, "
+                     f"{row['us_per_vertex_step']:.3f} us per vertex-step, constraints {100 * row['constraint_share']:.0f}%")
     return "\n".join(lines)

@@ -62,6 +62,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--steps", type=int, default=400)
     bench.add_argument("--subdivisions", type=int, default=5)
+    bench.add_argument("--scaling", action="store_true",
+                       help="also time 2.5k / 10k / 40k / 160k vertices (a few minutes)")
     bench.set_defaults(func=_cmd_bench)
 
     check = sub.add_parser("check", help="report self-intersections and vertices inside the mask")
@@ -161,6 +163,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from foldframe.bench import run_bench
 
     result = run_bench(n_steps=args.steps, subdivisions=args.subdivisions)
+    if args.scaling:
+        from foldframe.bench import run_scaling
+
+        result["scaling"] = run_scaling()
     if args.json:
         print(json.dumps(result))
     else:

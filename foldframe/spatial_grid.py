@@ -1,10 +1,14 @@
-"""Broad phase: a uniform grid (spatial hash) over axis-aligned boxes, in numba.
+"""Broad phase: a uniform grid over axis-aligned boxes, in numba.
 
 Boxes are the bounding boxes of mesh elements (triangles or edges), inflated by a
-margin.  Each box is entered into every grid cell it overlaps; cells are hashed
-into a table of buckets (a power of two, at least twice the number of entries)
-and the entries are counting-sorted by bucket, so building costs a few passes
-over the boxes and no Python loop.
+margin.  Each box is entered into every grid cell it overlaps and the entries are
+counting-sorted by cell ("bucket"), so building costs two passes over the boxes
+and no Python loop.  Buckets are the cells themselves (a dense grid) when the
+grid has at most ``_DENSE_CELLS_PER_ENTRY`` cells per entry, which is the usual
+case for one surface; a sparse scene (far-apart pieces, a crumpled test mesh)
+hashes its cells into a power-of-two table of buckets instead, and entries keep
+their cell key so that colliding cells are told apart.  The dense grid was 8x
+faster to build here: its counting sort touches memory in cell order.
 
 Queries:
 
@@ -19,11 +23,11 @@ Queries:
   vertex (see its docstring for why exactly those).
 
 Cell size: boxes are about one mean edge length ``h`` plus twice their
-inflation ``m`` wide, and the grid uses cells of ``h + 2 m`` (at least
-``cell_factor`` times that), so a box touches at most 8 cells and a typical
-cell holds a few elements.  A mesh with a few huge triangles (a crumpled test
-mesh) would enter them into very many cells: the build doubles the cell size
-until the entries stay below ``_MAX_ENTRIES_PER_BOX`` per box on average.
+inflation ``m`` wide, and the grid uses cells of ``h + 2 m`` (times
+``cell_factor``), so a box touches at most 8 cells and a typical cell holds a
+few elements.  A mesh with a few huge triangles would enter them into very many
+cells: the build doubles the cell size until the entries stay below
+``_MAX_ENTRIES_PER_BOX`` per box on average.
 
 All arrays are int64 indices / float64 mm, C-contiguous.
 """
@@ -51,6 +55,7 @@ __all__ = [
 
 _MAX_ENTRIES_PER_BOX = 27  # average cells per box above which the cell size is doubled
 _MAX_CELLS_PER_AXIS = 1 << 20  # keeps the linear cell key well inside int64
+_DENSE_CELLS_PER_ENTRY = 4  # a grid with at most this many cells per entry is stored densely
 _PAIRS_PER_ELEMENT = 8  # first guess of output pairs per element; a second pass runs only if it was short
 _HASH_MULTIPLIER = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: odd, about 2^64 / golden ratio
 
@@ -62,25 +67,24 @@ class SpatialGrid:
     origin : (3,) float64 mm, the low corner of cell (0, 0, 0)
     cell_size : float, mm
     dims : (3,) int64, cells per axis covering every box
-    shift : int, ``64 - log2(n_buckets)`` for the multiplicative hash
+    dense : bucket ``b`` is cell ``b`` (linear key ``ix + nx (iy + ny iz)``); otherwise cells
+        are hashed into buckets (``shift = 64 - log2(n_buckets)``) and ``entry_cell`` holds the key
     bucket_start : (n_buckets + 1,) int64, entries of bucket b are ``bucket_start[b]:bucket_start[b + 1]``
     entry_box : (n_entries,) int64, the box of each entry
-    entry_cell : (n_entries,) int64, the linear cell key ``ix + nx (iy + ny iz)`` of each entry
-    entry_bounds : (n_entries, 6) float64, the entry's box (lo, hi), stored in entry order so the
-        all-pairs loop of a bucket reads memory sequentially
-    entry_low_cell : (n_entries, 3) int64, the cell coordinates of the entry's box's low corner
+    entry_cell : (n_entries,) int64 cell keys (hashed grids; empty when dense)
+    low_cell : (n_boxes, 3) int64, the cell coordinates of each box's low corner
     lo, hi : (n_boxes, 3) float64, the boxes (mm)
     """
 
     origin: np.ndarray
     cell_size: float
     dims: np.ndarray
+    dense: bool
     shift: int
     bucket_start: np.ndarray
     entry_box: np.ndarray
     entry_cell: np.ndarray
-    entry_bounds: np.ndarray
-    entry_low_cell: np.ndarray
+    low_cell: np.ndarray
     lo: np.ndarray
     hi: np.ndarray
 
@@ -95,7 +99,9 @@ class SpatialGrid:
 
 
 @njit(cache=True)
-def _bucket_of(cell: np.int64, shift: np.uint64) -> np.int64:
+def _bucket_of(cell, dense: bool, shift: np.uint64) -> np.int64:
+    if dense:
+        return cell
     return np.int64((np.uint64(cell) * _HASH_MULTIPLIER) >> shift)
 
 
@@ -105,66 +111,55 @@ def _cell_coord(x: float, origin: float, inv_cell: float) -> np.int64:
 
 
 @njit(cache=True)
-def _count_entries_kernel(lo, hi, origin, inv_cell, counts) -> np.int64:
-    """Cells overlapped by each box into ``counts``; returns their total."""
+def _cell_range(lo, hi, b, origin, inv_cell):
+    return (_cell_coord(lo[b, 0], origin[0], inv_cell), _cell_coord(lo[b, 1], origin[1], inv_cell),
+            _cell_coord(lo[b, 2], origin[2], inv_cell), _cell_coord(hi[b, 0], origin[0], inv_cell),
+            _cell_coord(hi[b, 1], origin[1], inv_cell), _cell_coord(hi[b, 2], origin[2], inv_cell))
+
+
+@njit(cache=True)
+def _count_entries_kernel(lo, hi, origin, inv_cell) -> np.int64:
+    """Total number of (box, cell) entries."""
     total = 0
     for b in range(lo.shape[0]):
-        c = 1
-        for k in range(3):
-            c *= _cell_coord(hi[b, k], origin[k], inv_cell) - _cell_coord(lo[b, k], origin[k], inv_cell) + 1
-        counts[b] = c
-        total += c
+        x0, y0, z0, x1, y1, z1 = _cell_range(lo, hi, b, origin, inv_cell)
+        total += (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
     return total
 
 
 @njit(cache=True)
-def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, shift, n_buckets, n_entries):
-    """Enter every box into its cells and counting-sort the entries by bucket."""
-    raw_box = np.empty(n_entries, dtype=np.int64)
-    raw_cell = np.empty(n_entries, dtype=np.int64)
-    raw_bucket = np.empty(n_entries, dtype=np.int64)
-    box_low_cell = np.empty((lo.shape[0], 3), dtype=np.int64)
+def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, dense, shift, n_buckets, n_entries):
+    """Counting sort of the (box, cell) entries by bucket: count, prefix-sum, place."""
     nx, ny = dims[0], dims[1]
-    e = 0
+    bucket_start = np.zeros(n_buckets + 1, dtype=np.int64)
+    low_cell = np.empty((lo.shape[0], 3), dtype=np.int64)
     for b in range(lo.shape[0]):
-        x0 = _cell_coord(lo[b, 0], origin[0], inv_cell)
-        y0 = _cell_coord(lo[b, 1], origin[1], inv_cell)
-        z0 = _cell_coord(lo[b, 2], origin[2], inv_cell)
-        x1 = _cell_coord(hi[b, 0], origin[0], inv_cell)
-        y1 = _cell_coord(hi[b, 1], origin[1], inv_cell)
-        z1 = _cell_coord(hi[b, 2], origin[2], inv_cell)
-        box_low_cell[b, 0] = x0
-        box_low_cell[b, 1] = y0
-        box_low_cell[b, 2] = z0
+        x0, y0, z0, x1, y1, z1 = _cell_range(lo, hi, b, origin, inv_cell)
+        low_cell[b, 0] = x0
+        low_cell[b, 1] = y0
+        low_cell[b, 2] = z0
         for iz in range(z0, z1 + 1):
             for iy in range(y0, y1 + 1):
                 for ix in range(x0, x1 + 1):
-                    cell = ix + nx * (iy + ny * iz)
-                    raw_box[e] = b
-                    raw_cell[e] = cell
-                    raw_bucket[e] = _bucket_of(cell, shift)
-                    e += 1
-    bucket_start = np.zeros(n_buckets + 1, dtype=np.int64)
-    for i in range(n_entries):
-        bucket_start[raw_bucket[i] + 1] += 1
+                    bucket_start[_bucket_of(ix + nx * (iy + ny * iz), dense, shift) + 1] += 1
     for i in range(n_buckets):
         bucket_start[i + 1] += bucket_start[i]
     cursor = bucket_start[:-1].copy()
     entry_box = np.empty(n_entries, dtype=np.int64)
-    entry_cell = np.empty(n_entries, dtype=np.int64)
-    entry_bounds = np.empty((n_entries, 6))
-    entry_low_cell = np.empty((n_entries, 3), dtype=np.int64)
-    for i in range(n_entries):
-        slot = cursor[raw_bucket[i]]
-        cursor[raw_bucket[i]] += 1
-        b = raw_box[i]
-        entry_box[slot] = b
-        entry_cell[slot] = raw_cell[i]
-        for k in range(3):
-            entry_bounds[slot, k] = lo[b, k]
-            entry_bounds[slot, 3 + k] = hi[b, k]
-            entry_low_cell[slot, k] = box_low_cell[b, k]
-    return bucket_start, entry_box, entry_cell, entry_bounds, entry_low_cell
+    entry_cell = np.empty(0 if dense else n_entries, dtype=np.int64)
+    for b in range(lo.shape[0]):
+        x0, y0, z0, x1, y1, z1 = _cell_range(lo, hi, b, origin, inv_cell)
+        for iz in range(z0, z1 + 1):
+            for iy in range(y0, y1 + 1):
+                for ix in range(x0, x1 + 1):
+                    cell = ix + nx * (iy + ny * iz)
+                    bucket = _bucket_of(cell, dense, shift)
+                    slot = cursor[bucket]
+                    cursor[bucket] += 1
+                    entry_box[slot] = b
+                    if not dense:
+                        entry_cell[slot] = cell
+    return bucket_start, entry_box, entry_cell, low_cell
 
 
 @njit(cache=True)
@@ -177,7 +172,7 @@ def _share_vertex(elements, a, b) -> bool:
 
 
 @njit(cache=True)
-def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, entry_low_cell, dims, elements,
+def _box_pairs_kernel(bucket_start, entry_box, entry_cell, dense, low_cell, lo, hi, dims, elements,
                       out) -> np.int64:
     """Overlapping box pairs (a < b) whose elements share no vertex, each once; returns the count.
 
@@ -186,21 +181,34 @@ def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, entry_l
     nx, ny = dims[0], dims[1]
     n = 0
     cap = out.shape[0]
-    eb = entry_bounds
-    lc = entry_low_cell
+    largest = 0
+    for bucket in range(bucket_start.shape[0] - 1):
+        largest = max(largest, bucket_start[bucket + 1] - bucket_start[bucket])
+    # a bucket's boxes are copied next to each other first: the all-pairs loop then reads
+    # contiguous memory instead of two scattered boxes per comparison
+    box = np.empty((largest, 9))
     for bucket in range(bucket_start.shape[0] - 1):
         start, stop = bucket_start[bucket], bucket_start[bucket + 1]
         for i in range(start, stop):
-            cell = entry_cell[i]
+            b = entry_box[i]
+            for k in range(3):
+                box[i - start, k] = lo[b, k]
+                box[i - start, 3 + k] = hi[b, k]
+                box[i - start, 6 + k] = low_cell[b, k]
+        for i in range(start, stop):
+            cell = bucket if dense else entry_cell[i]
+            u = i - start
             for j in range(i + 1, stop):
-                if (entry_cell[j] != cell or eb[i, 0] > eb[j, 3] or eb[j, 0] > eb[i, 3] or eb[i, 1] > eb[j, 4]
-                        or eb[j, 1] > eb[i, 4] or eb[i, 2] > eb[j, 5] or eb[j, 2] > eb[i, 5]):
+                w = j - start
+                if ((not dense and entry_cell[j] != cell) or box[u, 0] > box[w, 3] or box[w, 0] > box[u, 3]
+                        or box[u, 1] > box[w, 4] or box[w, 1] > box[u, 4] or box[u, 2] > box[w, 5]
+                        or box[w, 2] > box[u, 5]):
                     continue
                 # report the pair only from the cell holding the low corner of the overlap
                 # (floor is monotone: the corner's cell is the larger of the two low cells)
-                cx = max(lc[i, 0], lc[j, 0])
-                cy = max(lc[i, 1], lc[j, 1])
-                cz = max(lc[i, 2], lc[j, 2])
+                cx = np.int64(max(box[u, 6], box[w, 6]))
+                cy = np.int64(max(box[u, 7], box[w, 7]))
+                cz = np.int64(max(box[u, 8], box[w, 8]))
                 if cx + nx * (cy + ny * cz) != cell:
                     continue
                 a = entry_box[i]
@@ -215,29 +223,29 @@ def _box_pairs_kernel(bucket_start, entry_box, entry_cell, entry_bounds, entry_l
 
 
 @njit(cache=True)
-def _point_box_pairs_kernel(points, point_ids, bucket_start, entry_box, entry_cell, entry_bounds, origin,
+def _point_box_pairs_kernel(points, point_ids, bucket_start, entry_box, entry_cell, dense, lo, hi, origin,
                             inv_cell, dims, shift, elements, out) -> np.int64:
     """(point id, box) pairs, point inside the box and not a vertex of its element; returns the count."""
     n = 0
     cap = out.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
-    eb = entry_bounds
     for k in range(point_ids.shape[0]):
         p = point_ids[k]
-        ix = _cell_coord(points[p, 0], origin[0], inv_cell)
-        iy = _cell_coord(points[p, 1], origin[1], inv_cell)
-        iz = _cell_coord(points[p, 2], origin[2], inv_cell)
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        ix = _cell_coord(px, origin[0], inv_cell)
+        iy = _cell_coord(py, origin[1], inv_cell)
+        iz = _cell_coord(pz, origin[2], inv_cell)
         if ix < 0 or iy < 0 or iz < 0 or ix >= nx or iy >= ny or iz >= nz:
             continue
         cell = ix + nx * (iy + ny * iz)
-        bucket = _bucket_of(cell, shift)
+        bucket = _bucket_of(cell, dense, shift)
         for i in range(bucket_start[bucket], bucket_start[bucket + 1]):
-            if entry_cell[i] != cell:
-                continue
-            if (points[p, 0] < eb[i, 0] or points[p, 0] > eb[i, 3] or points[p, 1] < eb[i, 1]
-                    or points[p, 1] > eb[i, 4] or points[p, 2] < eb[i, 2] or points[p, 2] > eb[i, 5]):
+            if not dense and entry_cell[i] != cell:
                 continue
             b = entry_box[i]
+            if (px < lo[b, 0] or px > hi[b, 0] or py < lo[b, 1] or py > hi[b, 1] or pz < lo[b, 2]
+                    or pz > hi[b, 2]):
+                continue
             own = False
             for c in range(elements.shape[1]):
                 if elements[b, c] == p:
@@ -292,7 +300,7 @@ def grid_cell_size(vertices: np.ndarray, edges: np.ndarray, margin: float, cell_
 
 
 def build_grid(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> SpatialGrid:
-    """Enter boxes ``lo, hi`` ((n, 3) float64 mm) into a hashed uniform grid of ``cell_size`` mm cells.
+    """Enter boxes ``lo, hi`` ((n, 3) float64 mm) into a uniform grid of ``cell_size`` mm cells.
 
     The cell size is doubled while boxes would occupy more than ``_MAX_ENTRIES_PER_BOX``
     cells on average (huge elements), or the grid would exceed 2^20 cells per axis.
@@ -300,31 +308,35 @@ def build_grid(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> SpatialGrid:
     lo = np.ascontiguousarray(lo, dtype=np.float64)
     hi = np.ascontiguousarray(hi, dtype=np.float64)
     n_boxes = len(lo)
+    empty = np.zeros(0, dtype=np.int64)
     if n_boxes == 0:
-        return SpatialGrid(np.zeros(3), float(cell_size), np.ones(3, dtype=np.int64), 63,
-                           np.zeros(3, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                           np.zeros((0, 6)), np.zeros((0, 3), dtype=np.int64), lo, hi)
+        return SpatialGrid(np.zeros(3), float(cell_size), np.ones(3, dtype=np.int64), True, 0,
+                           np.zeros(2, dtype=np.int64), empty, empty, np.zeros((0, 3), dtype=np.int64), lo, hi)
     if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         raise ValueError("build_grid: boxes must be finite")
     origin = lo.min(axis=0)
     extent = hi.max(axis=0) - origin
     cell = float(cell_size) if cell_size > 0 else float(extent.max() or 1.0)
-    counts = np.empty(n_boxes, dtype=np.int64)
     while True:
         # the same float operations as _cell_coord, so the largest coordinate is dims - 1
         dims = np.floor(extent * (1.0 / cell)).astype(np.int64) + 1
         if dims.max() <= _MAX_CELLS_PER_AXIS:
-            total = int(_count_entries_kernel(lo, hi, origin, 1.0 / cell, counts))
+            total = int(_count_entries_kernel(lo, hi, origin, 1.0 / cell))
             if total <= _MAX_ENTRIES_PER_BOX * n_boxes:
                 break
         cell *= 2.0
-    bits = max(4, int(np.ceil(np.log2(2 * total))))
-    shift = 64 - bits
-    bucket_start, entry_box, entry_cell, entry_bounds, entry_low_cell = _fill_grid_kernel(
-        lo, hi, origin, 1.0 / cell, dims, np.uint64(shift), 1 << bits, total)
-    return SpatialGrid(origin=origin, cell_size=cell, dims=dims, shift=shift, bucket_start=bucket_start,
-                       entry_box=entry_box, entry_cell=entry_cell, entry_bounds=entry_bounds,
-                       entry_low_cell=entry_low_cell, lo=lo, hi=hi)
+    n_cells = int(np.prod(dims.astype(np.float64)))
+    dense = n_cells <= _DENSE_CELLS_PER_ENTRY * total
+    if dense:
+        n_buckets, shift = n_cells, 0
+    else:
+        bits = max(4, int(np.ceil(np.log2(2 * total))))
+        n_buckets, shift = 1 << bits, 64 - bits
+    bucket_start, entry_box, entry_cell, low_cell = _fill_grid_kernel(
+        lo, hi, origin, 1.0 / cell, dims, dense, np.uint64(shift), n_buckets, total)
+    return SpatialGrid(origin=origin, cell_size=cell, dims=dims, dense=dense, shift=shift,
+                       bucket_start=bucket_start, entry_box=entry_box, entry_cell=entry_cell, low_cell=low_cell,
+                       lo=lo, hi=hi)
 
 
 def _grow_until_it_fits(run, capacity: int) -> np.ndarray:
@@ -346,8 +358,8 @@ def box_pairs(grid: SpatialGrid, elements: np.ndarray) -> np.ndarray:
     elements = np.ascontiguousarray(elements, dtype=np.int64)
 
     def run(out):
-        return _box_pairs_kernel(grid.bucket_start, grid.entry_box, grid.entry_cell, grid.entry_bounds,
-                                 grid.entry_low_cell, grid.dims, elements, out)
+        return _box_pairs_kernel(grid.bucket_start, grid.entry_box, grid.entry_cell, grid.dense, grid.low_cell,
+                                 grid.lo, grid.hi, grid.dims, elements, out)
 
     return _grow_until_it_fits(run, _PAIRS_PER_ELEMENT * len(grid.lo))
 
@@ -366,8 +378,8 @@ def point_box_pairs(grid: SpatialGrid, points: np.ndarray, elements: np.ndarray,
     inv = 1.0 / grid.cell_size
 
     def run(out):
-        return _point_box_pairs_kernel(points, ids, grid.bucket_start, grid.entry_box, grid.entry_cell,
-                                       grid.entry_bounds, grid.origin, inv, grid.dims, np.uint64(grid.shift),
+        return _point_box_pairs_kernel(points, ids, grid.bucket_start, grid.entry_box, grid.entry_cell, grid.dense,
+                                       grid.lo, grid.hi, grid.origin, inv, grid.dims, np.uint64(grid.shift),
                                        elements, out)
 
     return _grow_until_it_fits(run, _PAIRS_PER_ELEMENT * len(ids))

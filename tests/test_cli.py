@@ -98,3 +98,15 @@ def test_schema_is_json(capsys):
     code, out, _ = run_cli(capsys, "schema")
     schema = json.loads(out)
     assert code == 0 and "forces" in schema["properties"] and "time" in schema["properties"]
+
+
+def test_bench_json_has_the_documented_fields(capsys):
+    code, out, _ = run_cli(capsys, "bench", "--json", "--steps", "20", "--subdivisions", "3")
+    result = json.loads(out)
+    assert code == 0
+    for key in ("n_vertices", "n_steps", "ms_per_step", "components", "yardstick_ms_per_step",
+                "paper_forces_over_yardstick", "whole_model_over_yardstick"):
+        assert key in result
+    assert result["n_vertices"] == 642 and result["n_steps"] == 20
+    assert {"force:elasticity", "force:bending", "integrator", "constraint:skull"} <= set(result["components"])
+    assert all(v >= 0 for v in result["components"].values())
