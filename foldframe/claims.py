@@ -18,7 +18,11 @@ The map measure ``mean_curvature`` with ``op = "!="`` asks whether two runs'
 curvature maps differ by more than run-to-run noise: the RMS difference of the
 maps (restricted to ``where = "inside"`` or ``"outside"`` the scene region
 ``region``) must exceed the largest RMS difference between runs that differ
-only in their seed.
+only in their seed, in the baseline run's group (same skull mode and so on).
+Maps are first smoothed with a Gaussian of ``smooth`` mm (default 5 mm, on the
+surface at t = 0): a different seed moves individual folds (a few mm wide)
+anywhere they form, so unsmoothed maps of chaotic fold patterns decorrelate
+everywhere; the claim is about the pattern at the scale of the region.
 """
 from __future__ import annotations
 
@@ -140,40 +144,71 @@ def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.mean(values ** 2))) if values.size else float("nan")
 
 
-def _map_difference(a: RunRecord, b: RunRecord, at, where: np.ndarray | None) -> float:
-    ha = np.asarray(_at(a.dataset, at)["mean_curvature"].values)
-    hb = np.asarray(_at(b.dataset, at)["mean_curvature"].values)
-    diff = ha - hb
-    return _rms(diff if where is None else diff[where])
+def smoothing_matrix(positions: np.ndarray, sigma: float):
+    """Row-normalised Gaussian smoothing over vertices within 3 sigma, (n, n) scipy CSR; sigma in mm."""
+    from scipy.sparse import diags
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(positions)
+    dist = tree.sparse_distance_matrix(tree, 3.0 * sigma, output_type="coo_matrix")
+    dist.data = np.exp(-0.5 * (dist.data / sigma) ** 2)
+    weights = dist.tocsr()
+    weights.setdiag(1.0)
+    return diags(1.0 / np.asarray(weights.sum(axis=1)).ravel()) @ weights
 
 
-def _seed_noise(runs: Sequence[RunRecord], at, where: np.ndarray | None) -> tuple[float, int]:
-    """Largest map difference between runs that differ only in their seed (and variant name)."""
-    groups: dict[tuple, list[RunRecord]] = {}
-    for run in runs:
-        key = tuple(sorted((k, str(v)) for k, v in run.coords.items() if k not in ("seed", "variant")))
-        groups.setdefault(key, []).append(run)
-    diffs = [_map_difference(g[i], g[j], at, where) for g in groups.values()
-             for i in range(len(g)) for j in range(i + 1, len(g))]
+class _Maps:
+    """Smoothed curvature maps at one time, computed once per run."""
+
+    def __init__(self, runs: Sequence[RunRecord], at, sigma: float) -> None:
+        self.at, self.sigma, self._cache = at, sigma, {}
+        first = runs[0].dataset
+        self.smoother = smoothing_matrix(np.asarray(first.position.isel(time=0).values), sigma) if sigma > 0 else None
+
+    def __call__(self, run: RunRecord) -> np.ndarray:
+        if run.name not in self._cache:
+            h = np.asarray(_at(run.dataset, self.at)["mean_curvature"].values)
+            self._cache[run.name] = h if self.smoother is None else self.smoother @ h
+        return self._cache[run.name]
+
+    def difference(self, a: RunRecord, b: RunRecord, where: np.ndarray | None) -> float:
+        diff = self(a) - self(b)
+        return _rms(diff if where is None else diff[where])
+
+
+def _noise_key(run: RunRecord) -> tuple:
+    return tuple(sorted((k, str(v)) for k, v in run.coords.items() if k not in ("seed", "variant")))
+
+
+def _seed_noise(baseline: RunRecord, runs: Sequence[RunRecord], maps: _Maps,
+                where: np.ndarray | None) -> tuple[float, int]:
+    """Largest map difference between runs of the baseline's group that differ only in seed."""
+    group = [r for r in runs if _noise_key(r) == _noise_key(baseline)]
+    diffs = [maps.difference(group[i], group[j], where) for i in range(len(group))
+             for j in range(i + 1, len(group))]
     return (max(diffs), len(diffs)) if diffs else (float("nan"), 0)
 
 
 def _evaluate_map_claim(claim: Claim, pairs, runs, regions) -> ClaimResult:
     where = None
-    region = getattr(claim, "region", None)
+    region = claim.region
     if region is not None:
         mask = regions[region]
         where = mask if claim.where == "inside" else ~mask if claim.where == "outside" else None
-    noise, n_noise = _seed_noise(runs, claim.at, where)
-    if n_noise == 0:
-        return ClaimResult(claim, False, ["no pair of runs differing only in seed: add sweep.seeds to measure noise"])
-    lines, ok = [f"seed noise (largest RMS map difference over {n_noise} seed pairs): {noise:.4f} 1/mm"], True
+    maps = _Maps(runs, claim.at, claim.smooth)
+    place = "" if where is None else f" ({claim.where} {region})"
+    lines, ok = [f"maps smoothed over {claim.smooth:g} mm; noise = largest RMS difference between seeds"], True
     for a, b in pairs:
-        d = _map_difference(a, b, claim.at, where)
+        noise, n_noise = _seed_noise(b, runs, maps, where)
+        if n_noise == 0:
+            ok = False
+            lines.append(f"NO  {b.name}: no runs differing from it only in seed; add sweep.seeds or a seed variant")
+            continue
+        d = maps.difference(a, b, where)
         holds = d > noise
         ok &= holds
-        lines.append(f"{'ok ' if holds else 'NO '} RMS difference {a.name} vs {b.name}"
-                     f"{'' if where is None else f' ({claim.where} {region})'}: {d:.4f} 1/mm")
+        lines.append(f"{'ok ' if holds else 'NO '} {a.name} vs {b.name}{place}: {d:.4f} 1/mm, "
+                     f"seed noise {noise:.4f} 1/mm")
     return ClaimResult(claim, ok, lines)
 
 

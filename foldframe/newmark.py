@@ -11,13 +11,27 @@ With ``gamma = 0`` this is the paper's corner (forces at ``(x_n, v_n)``), with
 ``gamma = 1/2`` the central-difference / velocity-Verlet scheme.  Damping forces
 read ``v_pred``, which makes the scheme explicit for any ``gamma``; the stability
 bound in :mod:`foldframe.stability` is derived for exactly this update.
+
+It is the core's built-in integrator, registered as ``"newmark"`` (the spec's
+default) and the one :class:`~foldframe.simulation.Simulation` uses when given none.
+The implicit family (``beta > 0``) is the ``implicit-newmark`` plugin.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
+from typing import TYPE_CHECKING
+
+from pydantic import field_validator
+
 from foldframe.errors import InstabilityError
+from foldframe.integrator_api import ExplicitIntegrator, StepContext
+from foldframe.plugin_api import Params, param
+
+if TYPE_CHECKING:
+    from foldframe.stability import StabilityReport
+    from foldframe.state import State
 
 
 @njit(cache=True)
@@ -55,47 +69,79 @@ def correct_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: 
             v[i, k] = v_pred[i, k] + w * a[i, k]
 
 
-class NewmarkIntegrator:
-    """Explicit Newmark integrator (``beta = 0``, any ``gamma`` in [0, 1]).
+class NewmarkParams(Params):
+    beta: float = param(0.0, "", "Newmark beta; this integrator is the explicit scheme, beta = 0 "
+                        "(beta > 0: name = 'implicit-newmark')", ge=0, le=0.5)
+    gamma: float = param(0.5, "", "Newmark gamma (0 = the paper's corner, 0.5 = central difference)", ge=0, le=1)
 
-    The implicit family (``beta > 0``) needs a linear solve per step and is not
-    built yet; asking for it is a clear error rather than a silent fallback.
+    @field_validator("beta")
+    @classmethod
+    def _explicit_only(cls, beta: float) -> float:
+        if beta != 0.0:
+            raise ValueError("'newmark' is the explicit scheme (beta = 0); for beta > 0 use "
+                             "name = 'implicit-newmark'")
+        return beta
+
+
+class NewmarkIntegrator(ExplicitIntegrator):
+    """Explicit Newmark integrator (``beta = 0``, any ``gamma`` in [0, 1]): the paper's scheme.
+
+    ``beta > 0`` needs a linear solve per step: that is the ``implicit-newmark``
+    integrator; asking this one for it is a clear error rather than a silent fallback.
     """
 
     name = "newmark"
+    Params = NewmarkParams
 
     def __init__(self, beta: float = 0.0, gamma: float = 0.5) -> None:
         if beta != 0.0:
-            raise InstabilityError(f"integrator.beta = {beta}: only the explicit Newmark scheme (beta = 0) "
-                                   "is implemented so far; set beta = 0")
+            raise InstabilityError(f"integrator.beta = {beta}: 'newmark' is the explicit scheme (beta = 0); "
+                                   "set beta = 0, or use the 'implicit-newmark' integrator for beta > 0")
         if not 0.0 <= gamma <= 1.0:
             raise InstabilityError(f"integrator.gamma = {gamma}: expected a value in [0, 1]")
+        super().__init__(NewmarkParams(beta=beta, gamma=gamma))
         self.beta = beta
         self.gamma = gamma
         self._x_new: np.ndarray | None = None
         self._x_old: np.ndarray | None = None
         self._v_pred: np.ndarray | None = None
 
+    @classmethod
+    def from_params(cls, params: NewmarkParams) -> "NewmarkIntegrator":
+        return cls(beta=params.beta, gamma=params.gamma)
+
     def allocate(self, n_vertices: int) -> None:
+        """Buffers for ``x_new``, ``x_old``, ``v_pred``: (n_vertices, 3) float64 each."""
         self._x_new = np.zeros((n_vertices, 3))
         self._x_old = np.zeros((n_vertices, 3))
         self._v_pred = np.zeros((n_vertices, 3))
 
-    def propose(self, state, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def setup(self, ctx: StepContext) -> None:
+        n = ctx.state.position.shape[0]
+        if self._x_new is None or self._x_new.shape[0] != n:
+            self.allocate(n)
+
+    def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Write the proposed move; return ``(x_old, x_new)`` buffers, (n_vertices, 3) each."""
         np.copyto(self._x_old, state.position)
         predict_kernel(state.position, state.velocity, state.acceleration, dt, self.gamma,
                        self._x_new, self._v_pred)
         return self._x_old, self._x_new
 
-    def accept(self, state, dt: float) -> None:
+    def accept(self, state: "State", dt: float) -> None:
         """Take the (possibly restricted) move: positions, and velocities forces will see."""
         if state.restricted.any():
             take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, self._v_pred)
         np.copyto(state.position, self._x_new)
         np.copyto(state.velocity, self._v_pred)
 
-    def finish(self, state, dt: float) -> None:
+    def finish(self, state: "State", dt: float) -> None:
         """After forces were summed at the new positions: accelerations and velocities."""
         correct_kernel(state.force, state.mass, self._v_pred, dt, self.gamma,
                        state.acceleration, state.velocity)
+
+    def check_stability(self, ctx: StepContext, dt: float) -> "StabilityReport":
+        """The spectral bound of this explicit step on the mesh (MODEL.md "Stability")."""
+        from foldframe.stability import explicit_newmark_report
+
+        return explicit_newmark_report(ctx.forces, ctx.state, dt, self.gamma)

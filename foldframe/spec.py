@@ -87,6 +87,7 @@ class Claim(_Strict):
     at: float | Literal["end"] = "end"
     region: str | None = Field(None, description="map claims: a scene region")
     where: Literal["all", "inside", "outside"] = Field("all", description="map claims: where to compare")
+    smooth: float = Field(5.0, description="map claims: Gaussian smoothing of the maps, mm (0: none)", ge=0)
     description: str = ""
 
 

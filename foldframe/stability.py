@@ -11,12 +11,22 @@ Relative (edge-wise) damping acts like stiffness-proportional damping: a mode
 whose stiffness is a fraction ``s`` of the highest also gets about that fraction
 of its damping.  So the check scans ``(s w_i^2, s c_rel_i + c_abs)`` for ``s`` in
 (0, 1], not only the highest mode.
+
+The bound is about the explicit family only (``beta = 0``); implicit and
+quasi-static integrators skip it (:attr:`Integrator.explicit`).  They may still
+use :func:`gershgorin_w_max` to pick an inner step (FIRE) or a ``dt_max``.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from foldframe.plugin_api import Force
+    from foldframe.state import State
 
 MODE_FRACTIONS = np.concatenate([np.logspace(-4, 0, 25), [0.0]])
 
@@ -91,3 +101,28 @@ def check_stability(stiffness: np.ndarray, damping_rel: np.ndarray, c_abs: np.nd
     return StabilityReport(w_max=float(np.sqrt(w2.max())), worst_vertex=int(worst_v), amplification=top,
                            c_abs=float(c_abs[worst_v]), c_rel_at_worst=float(c_rel[worst_v]), dt=dt,
                            gamma=gamma, stable=top <= 1.0 + tol)
+
+
+def gershgorin_rates(forces: Sequence["Force"], state: "State") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-vertex ``(stiffness row sums S_i force/mm, relative damping D_i mass/time, c_abs_i 1/time)``,
+    (n_vertices,) each, summed over the force plugins' ``add_stiffness`` / ``add_damping`` /
+    ``add_absolute_damping`` at the current state."""
+    n = state.position.shape[0]
+    stiffness, d_rel, c_abs = np.zeros(n), np.zeros(n), np.zeros(n)
+    for force in forces:
+        force.add_stiffness(state, stiffness)
+        force.add_damping(state, d_rel)
+        force.add_absolute_damping(state, c_abs)
+    return stiffness, d_rel, c_abs
+
+
+def gershgorin_w_max(forces: Sequence["Force"], state: "State") -> float:
+    """Gershgorin bound of the highest angular frequency, ``sqrt(max 2 S_i / m_i)``, 1/time."""
+    stiffness, _, _ = gershgorin_rates(forces, state)
+    return float(np.sqrt(np.max(2.0 * stiffness / state.mass)))
+
+
+def explicit_newmark_report(forces: Sequence["Force"], state: "State", dt: float, gamma: float) -> StabilityReport:
+    """:func:`check_stability` for the explicit Newmark step at ``dt`` and ``gamma`` on the current state."""
+    stiffness, d_rel, c_abs = gershgorin_rates(forces, state)
+    return check_stability(stiffness, d_rel, c_abs, state.mass, dt, gamma)

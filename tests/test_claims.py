@@ -8,9 +8,13 @@ from foldframe.errors import SpecError
 from foldframe.spec import Claim
 
 
+POSITIONS = np.random.default_rng(1).uniform(0.0, 20.0, (100, 3))  # mm, the same "mesh" in every run
+
+
 def fake_run(name, gi, curvature, **coords):
     ds = xr.Dataset({"gyrification_index": ("time", [1.0, gi]),
-                     "mean_curvature": (("time", "vertex"), np.stack([np.zeros_like(curvature), curvature]))},
+                     "mean_curvature": (("time", "vertex"), np.stack([np.zeros_like(curvature), curvature])),
+                     "position": (("time", "vertex", "xyz"), np.stack([POSITIONS, POSITIONS]))},
                     coords={"time": [0.0, 200.0]})
     return RunRecord(name, coords, ds)
 
@@ -47,13 +51,24 @@ def test_a_claim_that_fails_for_one_pair_is_not_supported(table_runs):
 def test_map_claim_compares_against_seed_noise(table_runs):
     region = np.zeros(100, dtype=bool)
     region[:30] = True
-    claim = Claim(measure="mean_curvature", left={"variant": "b"}, op="!=", right={"variant": "a"},
-                  region="central", where="inside")
-    result = evaluate_claim(claim, table_runs, {"central": region})
-    assert result.supported
-    assert "seed noise" in result.lines[0]
-    same = Claim(measure="mean_curvature", left={"variant": "a_seed1"}, op="!=", right={"variant": "a"})
-    assert not evaluate_claim(same, table_runs, {}).supported  # a seed change is the noise itself
+    for smooth in (0.0, 5.0):
+        claim = Claim(measure="mean_curvature", left={"variant": "b"}, op="!=", right={"variant": "a"},
+                      region="central", where="inside", smooth=smooth)
+        result = evaluate_claim(claim, table_runs, {"central": region})
+        assert result.supported, result.lines
+        assert all("seed noise" in line for line in result.lines[1:])  # noise per skull mode
+        same = Claim(measure="mean_curvature", left={"variant": "a_seed1"}, op="!=", right={"variant": "a"},
+                     smooth=smooth)
+        assert not evaluate_claim(same, table_runs, {}).supported  # a seed change is the noise itself
+
+
+def test_smoothing_averages_out_small_scale_noise_but_keeps_a_shift():
+    from foldframe.claims import smoothing_matrix
+
+    smoother = smoothing_matrix(POSITIONS, 5.0)
+    noise = np.random.default_rng(2).normal(size=100)
+    assert np.std(smoother @ noise) < 0.5 * np.std(noise)
+    np.testing.assert_allclose(smoother @ np.ones(100), 1.0)
 
 
 def test_unknown_measure_is_a_one_line_spec_error():

@@ -12,7 +12,7 @@ import trimesh
 from foldframe.intersections import (IntersectionReport, check_surface_positions, find_self_intersections,
                                      has_self_intersections, intersecting_pairs_among, vertices_in_mask)
 from foldframe.mask import SKULL, VoxelMask
-from foldframe.spatial_grid import (build_grid, candidate_triangle_pairs, element_boxes, near_pairs,
+from foldframe.spatial_grid import (box_pairs, build_grid, candidate_triangle_pairs, element_boxes, near_pairs,
                                     point_box_pairs, vertex_face_adjacency)
 from foldframe.surface import Surface
 from foldframe.triangle_geometry import (point_triangle_closest, point_triangle_sq_distance,
@@ -219,6 +219,22 @@ def test_candidates_cover_every_close_pair(sphere):
     faces_at = [set(idx[ptr[i]:ptr[i + 1]].tolist()) for i in range(len(x))]
     for vertex, face in near.vt[:200].tolist():
         assert any((min(g, face), max(g, face)) in candidates for g in faces_at[vertex])
+
+
+@pytest.mark.parametrize("spread", [1.0, 1e4])
+def test_box_pairs_match_brute_force_in_dense_and_hashed_grids(spread):
+    rng = np.random.default_rng(6)
+    centres = rng.uniform(0, 10, size=(400, 3))
+    centres[200:] += spread  # far apart: a sparse grid, stored hashed
+    lo = centres - rng.uniform(0.1, 1.0, size=(400, 3))
+    hi = centres + rng.uniform(0.1, 1.0, size=(400, 3))
+    grid = build_grid(lo, hi, 1.0)
+    assert grid.dense == (spread == 1.0)
+    elements = np.arange(400, dtype=np.int64)[:, None]  # no shared vertices
+    found = sorted(map(tuple, box_pairs(grid, elements).tolist()))
+    overlap = ((lo[:, None, :] <= hi[None]) & (lo[None] <= hi[:, None, :])).all(axis=2)
+    a, b = np.nonzero(np.triu(overlap, k=1))
+    assert found == sorted(zip(a.tolist(), b.tolist()))
 
 
 def test_point_queries_find_points_in_boxes_once():

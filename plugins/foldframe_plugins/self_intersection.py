@@ -34,8 +34,11 @@ a wall it already touches is withdrawn in one round instead of ``halvings``.  Af
 violates; only pairs with a vertex moved in the previous round are measured again.
 Every round cuts at least one vertex that has not withdrawn yet (a pair whose four
 vertices all withdrew is at its ``x_old`` distance, which satisfies I2), so the loop
-ends after at most ``(halvings + 1) n`` rounds; in practice two or three.  After
+ends after at most ``(halvings + 1) n`` rounds; in practice a few.  After
 ``max_rounds`` the whole step is withdrawn (``x_new = x_old``), valid by assumption.
+Distances are compared in float64: pairs pressed together settle at their threshold
+from above, and the gap holds to within rounding (about 1e-15 relative); the one-step
+argument has a 10% margin for that.
 
 Working only where the surface is near itself
 ---------------------------------------------
@@ -60,6 +63,30 @@ one-step argument above holds for it too.  Those vertices move slowly (a pair at
 ``s = 0.01 h`` lets its vertices move ``0.00225 h`` per step at the defaults); a start
 whose triangles intersect (or touch) is refused with a :class:`ConstraintError`
 naming the first pair.
+
+Defaults
+--------
+* ``min_separation = 0.1`` mean initial edge lengths h.  On a regular mesh the nearest
+  pair on vertex-disjoint triangles is about 0.87 h apart (0.5-0.8 h on an icosphere),
+  so a smooth start has no close pairs; the step cap it implies, 0.045 h, is tens of
+  times the per-step motion of the paper's regime (area x1.28 over 4,000 steps moves
+  a vertex about 0.001 h per step); it is 10^13 times the float64 rounding band of the
+  checker; and walls 0.1 h apart look closed at mesh resolution.  A larger value keeps
+  sulci visibly open and slows fast motion; a smaller one tightens the cap.
+* ``skin = 0.3`` h: the list distance, 0.4 h, stays below the gaps of a smooth mesh
+  (the list is empty on icospheres of 10k-160k vertices), and walls approaching at the
+  cap speed rebuild it only every third step.
+* ``max_move = 0.45``: the one-step argument needs < 1/2; the rest is margin.
+* ``halvings = 4``, ``close_start_fraction = 0.5``, ``max_rounds = 200``: the loop's
+  safety nets; measured rounds per step are 1 with nothing near and 4-6 with a whole
+  groove pressing shut at the cap speed.
+
+Costs
+-----
+Nothing near: one pass over the vertices, about 7 ns per vertex per step.  A list
+rebuild costs about 5-6 us per vertex (two grids, vertex-triangle and edge-edge
+queries, exact distances).  Walls pressing: the first round measures every listed
+pair (about 50 ns each), later rounds only the pairs of moved vertices.
 
 Interplay with other constraints
 --------------------------------

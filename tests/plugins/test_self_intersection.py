@@ -24,7 +24,20 @@ from foldframe.surface import Surface
 from foldframe_plugins import self_intersection
 from foldframe_plugins.self_intersection import SelfIntersection, SelfIntersectionParams
 
+try:  # the IPC toolkit, a second judge that also sees crossings between triangles sharing a vertex
+    import ipctk
+except ImportError:  # pragma: no cover - ipctk is a test-only extra
+    ipctk = None
+
 Move = Callable[[np.ndarray, int], np.ndarray]
+
+
+def ipctk_crosses(x: np.ndarray, surface: Surface) -> bool:
+    if ipctk is None:
+        return False
+    mesh = ipctk.CollisionMesh(np.asfortranarray(x), np.asfortranarray(surface.edges.astype(np.int32)),
+                               np.asfortranarray(surface.faces.astype(np.int32)))
+    return bool(ipctk.has_intersections(mesh, np.asfortranarray(x)))
 
 
 def icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -66,6 +79,8 @@ def drive(plugin: SelfIntersection, state: State, move: Move, n_steps: int) -> d
         pairs = find_self_intersections(x_new, state.surface.faces)
         assert len(pairs) == 0, f"step {step}: triangles {pairs[0].tolist()} intersect"
         assert gap_violations(plugin, state, x_new) == 0, f"step {step}: gap not kept"
+        if step % 20 == 19 or step == n_steps - 1:
+            assert not ipctk_crosses(x_new, state.surface), f"step {step}: ipctk finds a crossing"
         restricted += n
         x_old[:] = x_new
     return {"restricted": restricted}
