@@ -9,7 +9,6 @@ import numpy as np
 
 import foldframe
 from foldframe.errors import FoldframeError, SpecError
-from foldframe.newmark import NewmarkIntegrator
 from foldframe.output import RunWriter, load_checkpoint
 from foldframe.registry import PluginRegistry, discover
 from foldframe.scene import Scene
@@ -66,14 +65,19 @@ def region_weight(x: np.ndarray, region: np.ndarray, smooth: float) -> np.ndarra
 
 def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_dir: Path | None = None,
                      scene: Scene | None = None) -> Simulation:
-    """Instantiate scene, plugins and integrator, in spec order."""
+    """Instantiate scene, plugins and integrator, in spec order.
+
+    The integrator is the registry's ``spec.integrator.name`` built from its validated
+    parameters (``spec.integrator.params``); the default is the explicit ``newmark``.
+    """
     registry = registry or discover()
     scene = scene or build_scene(spec, base_dir)
     forces = [registry.force(name).cls(registry.force(name).cls.Params(**params))
               for name, params in spec.forces.items()]
     constraints = [registry.constraint(name).cls(registry.constraint(name).cls.Params(**params))
                    for name, params in spec.constraints.items()]
-    integrator = NewmarkIntegrator(beta=spec.integrator.beta, gamma=spec.integrator.gamma)
+    integrator_cls = registry.integrator(spec.integrator.name).cls
+    integrator = integrator_cls.from_params(integrator_cls.Params(**spec.integrator.params))
     ts = TimeSettings(t_end=spec.time.t_end, dt=spec.time.dt, snapshot_every=spec.time.snapshot_every,
                       check_every=spec.time.check_every)
     return Simulation(scene, forces, constraints, integrator, ts, positions=initial_positions(spec, scene),

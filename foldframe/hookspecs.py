@@ -24,3 +24,11 @@ def foldframe_register_forces() -> list[type]:
 @hookspec
 def foldframe_register_constraints() -> list[type]:
     """Return constraint plugin classes (subclasses of :class:`foldframe.plugin_api.Constraint`)."""
+
+
+@hookspec
+def foldframe_register_integrators() -> list[type]:
+    """Return integrator classes (subclasses of :class:`foldframe.integrator_api.Integrator`).
+
+    The explicit ``newmark`` integrator is built into the core and always registered.
+    """

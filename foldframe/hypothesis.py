@@ -25,10 +25,12 @@ def summary_table(records: list[RunRecord]) -> str:
 
     names = list(dict.fromkeys(k for r in records for k in r.coords if k != "seed"))
     varying = [k for k in names if len({str(r.coords.get(k)) for r in records}) > 1]
-    if "skull_mode" in varying and "variant" in varying:
-        return pivot_table(records, "skull_mode", "variant")
+    if "variant" in varying:  # a variant's own parameters follow its name: not axes of their own
+        varying = [k for k in varying if k == "variant" or not _follows(records, k, "variant")]
     if len(varying) == 2:
-        return pivot_table(records, varying[0], varying[1])
+        rows, columns = (varying if varying[1] == "variant" or "skull_mode" not in varying
+                         else [varying[1], varying[0]])
+        return pivot_table(records, rows, columns)
     df = final_measures({r.name: r.dataset for r in records})
     return format_table(with_coordinates(df, {r.name: r.coords for r in records}))
 
@@ -63,6 +65,14 @@ def report(spec: Spec, sweep_dir: str | Path, base_dir: Path | None = None,
         lines.append("")
         lines.append("figures: " + ", ".join(str(p) for p in paths if p.suffix == ".png"))
     return "\n".join(lines), results
+
+
+def _follows(records: list[RunRecord], key: str, by: str) -> bool:
+    """True when every value of coordinate ``by`` goes with one value of ``key``."""
+    seen: dict[str, set[str]] = {}
+    for r in records:
+        seen.setdefault(str(r.coords.get(by)), set()).add(str(r.coords.get(key)))
+    return all(len(values) == 1 for values in seen.values())
 
 
 def _plain(coords: dict[str, Any]) -> dict[str, Any]:

@@ -18,6 +18,7 @@ The order inside one step is fixed (see ``docs/architecture.md``):
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -45,6 +46,30 @@ def param_units(model: type[BaseModel], name: str) -> str:
     """The units declared for parameter ``name`` of ``model`` ("" when none)."""
     extra = model.model_fields[name].json_schema_extra
     return extra.get("units", "") if isinstance(extra, dict) else ""
+
+
+@dataclass(frozen=True)
+class MatrixBlocks:
+    """A force's contribution to a symmetric (3 n_vertices)^2 matrix, in 3x3 blocks.
+
+    Used by implicit integrators for the stiffness ``K = -dF/dx`` (force/mm) and the
+    damping matrix ``C = -dF/dv`` (mass/time).  Two kinds of terms, both optional:
+
+    pairs : (n_pairs, 2) int64, vertices ``(i, j)`` of two-body terms; with
+    blocks : (n_pairs, 3, 3) float64, symmetric ``B_s``: the term adds ``B_s`` to the
+        blocks ``(i, i)`` and ``(j, j)`` and ``-B_s`` to ``(i, j)`` and ``(j, i)`` (a spring's
+        or a dashpot's Hessian);
+    diagonal : (n_vertices,) float64 ``d_i``: adds ``d_i I_3`` to the block ``(i, i)``
+        (absolute drag ``c m_i``).
+
+    A plugin should return the same ``pairs`` array object every call (a surface
+    array, or one made at setup): the core builds the sparsity pattern once per
+    ``pairs`` object and only refills the numbers afterwards.
+    """
+
+    pairs: np.ndarray | None = None
+    blocks: np.ndarray | None = None
+    diagonal: np.ndarray | None = None
 
 
 class Plugin:
@@ -110,6 +135,18 @@ class Force(Plugin):
 
     def energy(self, state: "State") -> float | None:  # noqa: F821
         """Potential energy of this force at the current state, or None if it has none."""
+        return None
+
+    def stiffness_blocks(self, state: "State") -> MatrixBlocks | None:  # noqa: F821
+        """Optional, for implicit integrators: the stiffness ``K = -dF/dx`` at the current state,
+        force/mm, as :class:`MatrixBlocks` (symmetric; positive semi-definite is best for the
+        solver).  None (the default): the integrator treats this force explicitly (it is
+        evaluated at the predicted state and left out of the matrix)."""
+        return None
+
+    def damping_blocks(self, state: "State") -> MatrixBlocks | None:  # noqa: F821
+        """Optional, for implicit integrators: the damping matrix ``C = -dF/dv`` at the current
+        state, mass/time, as :class:`MatrixBlocks`.  None (the default): not in the matrix."""
         return None
 
 

@@ -3,6 +3,10 @@
 The core never imports ``plugins/`` by name: the standard plugins are found
 like any third-party one.  A plugin module that fails to import is recorded in
 :attr:`PluginRegistry.broken` (name and one-line reason) and the others still work.
+
+Three kinds are registered: forces, constraints and integrators.  The core's
+explicit :class:`~foldframe.newmark.NewmarkIntegrator` (``"newmark"``) is in every
+registry, discovered or built by hand, so the default spec always runs.
 """
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import pluggy
 
 from foldframe import hookspecs
 from foldframe.errors import PluginError
+from foldframe.integrator_api import Integrator
 from foldframe.plugin_api import Constraint, Force, Plugin
 
 ENTRY_POINT_GROUP = "foldframe"
@@ -20,9 +25,9 @@ ENTRY_POINT_GROUP = "foldframe"
 
 @dataclass(frozen=True)
 class PluginInfo:
-    """A registered plugin class and where it came from."""
+    """A registered plugin class (force, constraint or integrator) and where it came from."""
 
-    cls: type[Plugin]
+    cls: type[Plugin] | type[Integrator]
     distribution: str
     version: str
 
@@ -35,22 +40,35 @@ class PluginInfo:
         return self.cls.kind
 
 
+def _builtin_integrators() -> dict[str, PluginInfo]:
+    """The core's own integrator, ``newmark``, present in every registry."""
+    import foldframe
+    from foldframe.newmark import NewmarkIntegrator
+
+    return {NewmarkIntegrator.name: PluginInfo(cls=NewmarkIntegrator, distribution="foldframe",
+                                               version=foldframe.__version__)}
+
+
 @dataclass
 class PluginRegistry:
     """All plugins found, by kind and name."""
 
     forces: dict[str, PluginInfo] = field(default_factory=dict)
     constraints: dict[str, PluginInfo] = field(default_factory=dict)
+    integrators: dict[str, PluginInfo] = field(default_factory=_builtin_integrators)
     broken: dict[str, str] = field(default_factory=dict)
 
     def all(self) -> list[PluginInfo]:
-        return [*self.forces.values(), *self.constraints.values()]
+        return [*self.forces.values(), *self.constraints.values(), *self.integrators.values()]
 
     def force(self, name: str) -> PluginInfo:
         return self._get(self.forces, name, "force")
 
     def constraint(self, name: str) -> PluginInfo:
         return self._get(self.constraints, name, "constraint")
+
+    def integrator(self, name: str) -> PluginInfo:
+        return self._get(self.integrators, name, "integrator")
 
     def _get(self, table: dict[str, PluginInfo], name: str, kind: str) -> PluginInfo:
         if name in table:
@@ -69,6 +87,9 @@ class PluginRegistry:
         for classes in pm.hook.foldframe_register_constraints():
             for cls in classes:
                 self._add(self.constraints, cls, Constraint, distribution, version)
+        for classes in pm.hook.foldframe_register_integrators():
+            for cls in classes:
+                self._add(self.integrators, cls, Integrator, distribution, version)
 
     def _add(self, table: dict[str, PluginInfo], cls: type, base: type, dist: str, version: str) -> None:
         if not (isinstance(cls, type) and issubclass(cls, base)):

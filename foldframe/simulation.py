@@ -1,4 +1,10 @@
-"""`Simulation`: one run of the model, in the fixed stage order of :mod:`foldframe.plugin_api`."""
+"""`Simulation`: one run of the model, in the fixed stage order of :mod:`foldframe.integrator_api`.
+
+The Simulation is the :class:`~foldframe.integrator_api.StepContext` the integrator
+works in: it owns the force sum (:meth:`Simulation.sum_forces`) and the constraint
+manager (:meth:`Simulation.constrain`); the integrator plugin decides how often to
+call them within a step.
+"""
 from __future__ import annotations
 
 import time
@@ -9,10 +15,11 @@ import numpy as np
 
 from foldframe.errors import ConstraintError, InstabilityError
 from foldframe.health import HealthLimits, diagnose
+from foldframe.integrator_api import Integrator
 from foldframe.newmark import NewmarkIntegrator
 from foldframe.plugin_api import Constraint, Force
 from foldframe.scene import Scene
-from foldframe.stability import StabilityReport, check_stability
+from foldframe.stability import StabilityReport
 from foldframe.state import State
 
 
@@ -48,12 +55,15 @@ class Simulation:
 
     Construction runs every plugin's ``setup`` (forces first, then constraints, each in
     the order given), checks that the start satisfies every constraint, computes the
-    initial accelerations and checks the stability bound (``stability = "error"`` stops
-    with the bound named; ``"warn"`` records it in :attr:`stability`; ``"off"`` skips).
+    initial accelerations, sets up the integrator (default: explicit
+    :class:`~foldframe.newmark.NewmarkIntegrator`) and, for the explicit family,
+    checks the stability bound (``stability = "error"`` stops with the bound named;
+    ``"warn"`` records it in :attr:`stability`; ``"off"`` skips).  For other
+    integrators :attr:`stability` stays None and :attr:`stability_note` says why.
     """
 
     def __init__(self, scene: Scene, forces: Sequence[Force], constraints: Sequence[Constraint] = (),
-                 integrator: NewmarkIntegrator | None = None, time_settings: TimeSettings = TimeSettings(),
+                 integrator: Integrator | None = None, time_settings: TimeSettings = TimeSettings(),
                  *, positions: np.ndarray | None = None, density: float = 1.0, stability: str = "error",
                  health: HealthLimits = HealthLimits()) -> None:
         if time_settings.dt <= 0:
@@ -67,39 +77,55 @@ class Simulation:
         self.time = time_settings
         self.health = health
         self.state = State.initial(scene, density=density, positions=positions)
-        self.integrator.allocate(self.state.surface.n_vertices)
         self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
         self.timings: dict[str, list[float]] | None = None
+        self._timing = False  # set by timed_step: sum_forces / constrain time each plugin
         for plugin in [*self.forces, *self.constraints]:
             plugin.setup(self.state)
         for constraint in self.constraints:
             problem = constraint.check(self.state, self.state.position)
             if problem:
                 raise ConstraintError(f"the start violates constraint '{constraint.name}': {problem}")
-        self._sum_forces()
+        self.sum_forces()
         np.divide(self.state.force, self.state.mass[:, None], out=self.state.acceleration)
+        self.integrator.setup(self)
         self.stability: StabilityReport | None = None
+        self.stability_note = ""
         if stability != "off":
-            self.stability = self.check_stability()
-            if not self.stability.stable and stability == "error":
-                raise InstabilityError(self.stability.explain())
+            if self.integrator.explicit:
+                self.stability = self.check_stability()
+                if not self.stability.stable and stability == "error":
+                    raise InstabilityError(self.stability.explain())
+            else:
+                self.stability_note = self.integrator.stability_note()
 
-    # -- one step -----------------------------------------------------------------------------
-    def _sum_forces(self) -> None:
+    # -- the step context the integrator works in ---------------------------------------------
+    def sum_forces(self) -> None:
+        """Zero ``state.force``; every force plugin adds its force, in spec order."""
+        if self._timing:
+            self._timed_sum_forces()
+            return
         self.state.force.fill(0.0)
         for force in self.forces:
             force.add_force(self.state)
 
-    def step(self) -> None:
-        """Advance one step of ``dt`` (the stage order of :mod:`foldframe.plugin_api`)."""
-        state, dt = self.state, self.time.dt
-        x_old, x_new = self.integrator.propose(state, dt)
+    def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        """The constraint manager: clear ``state.restricted``; every constraint, in spec order,
+        restricts ``x_new`` (n_vertices, 3) mm in place.  Returns the sum of their counts."""
+        if self._timing:
+            return self._timed_constrain(x_old, x_new)
+        state = self.state
         state.restricted.fill(False)
+        moved = 0
         for constraint in self.constraints:
-            constraint.restrict(state, x_old, x_new)
-        self.integrator.accept(state, dt)
-        self._sum_forces()
-        self.integrator.finish(state, dt)
+            moved += constraint.restrict(state, x_old, x_new) or 0
+        return moved
+
+    # -- one step -----------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance one step of ``dt`` (the stage order of :mod:`foldframe.integrator_api`)."""
+        state, dt = self.state, self.time.dt
+        self.integrator.step(self, dt)
         for plugin in self.forces:
             plugin.update(state, dt)
         for plugin in self.constraints:
@@ -108,48 +134,59 @@ class Simulation:
         state.t = state.step * dt
 
     def timed_step(self) -> None:
-        """:meth:`step` with each component timed into :attr:`timings` (seconds per call)."""
+        """:meth:`step` with each component timed into :attr:`timings` (seconds per call):
+        ``force:NAME`` and ``constraint:NAME`` (summed over the calls within the step),
+        ``integrator`` (the rest of the integrator's step) and ``update:NAME``."""
         if self.timings is None:
             self.timings = {}
         clock = time.perf_counter
         state, dt, out = self.state, self.time.dt, self.timings
-
-        def record(key: str, t0: float) -> float:
+        self._inner: dict[str, float] = {}
+        self._timing = True
+        try:
+            t0 = clock()
+            self.integrator.step(self, dt)
             t1 = clock()
-            out.setdefault(key, []).append(t1 - t0)
-            return t1
-
-        t = clock()
-        x_old, x_new = self.integrator.propose(state, dt)
-        t = record("integrator", t)
-        state.restricted.fill(False)
-        for constraint in self.constraints:
-            constraint.restrict(state, x_old, x_new)
-            t = record(f"constraint:{constraint.name}", t)
-        self.integrator.accept(state, dt)
-        state.force.fill(0.0)
-        t = record("integrator", t)
-        for force in self.forces:
-            force.add_force(state)
-            t = record(f"force:{force.name}", t)
-        self.integrator.finish(state, dt)
-        t = record("integrator", t)
+        finally:
+            self._timing = False
+        inner = self._inner
+        out.setdefault("integrator", []).append(t1 - t0 - sum(inner.values()))
+        for key, value in inner.items():
+            out.setdefault(key, []).append(value)
+        t = t1
         for plugin in [*self.forces, *self.constraints]:
             plugin.update(state, dt)
-            t = record(f"update:{plugin.name}", t)
+            t2 = clock()
+            out.setdefault(f"update:{plugin.name}", []).append(t2 - t)
+            t = t2
         state.step += 1
         state.t = state.step * dt
 
-    # -- checks -------------------------------------------------------------------------------
-    def check_stability(self) -> StabilityReport:
-        """The stability bound at the current state (MODEL.md "Stability")."""
-        n = self.state.surface.n_vertices
-        stiffness, d_rel, c_abs = np.zeros(n), np.zeros(n), np.zeros(n)
+    def _timed_sum_forces(self) -> None:
+        clock, inner = time.perf_counter, self._inner
+        self.state.force.fill(0.0)
         for force in self.forces:
-            force.add_stiffness(self.state, stiffness)
-            force.add_damping(self.state, d_rel)
-            force.add_absolute_damping(self.state, c_abs)
-        return check_stability(stiffness, d_rel, c_abs, self.state.mass, self.time.dt, self.integrator.gamma)
+            t = clock()
+            force.add_force(self.state)
+            key = f"force:{force.name}"
+            inner[key] = inner.get(key, 0.0) + clock() - t
+
+    def _timed_constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        clock, inner, state = time.perf_counter, self._inner, self.state
+        state.restricted.fill(False)
+        moved = 0
+        for constraint in self.constraints:
+            t = clock()
+            moved += constraint.restrict(state, x_old, x_new) or 0
+            key = f"constraint:{constraint.name}"
+            inner[key] = inner.get(key, 0.0) + clock() - t
+        return moved
+
+    # -- checks -------------------------------------------------------------------------------
+    def check_stability(self) -> StabilityReport | None:
+        """The integrator's start-of-run stability bound at the current state (MODEL.md "Stability");
+        None for integrators outside the explicit family."""
+        return self.integrator.check_stability(self, self.time.dt)
 
     def diagnose(self) -> str | None:
         """A one-line cause if the run has blown up now, else None."""
@@ -162,6 +199,8 @@ class Simulation:
         if self.stability is not None:
             bound = (f"; start-of-run bound: w_max = {self.stability.w_max:.3g} 1/time, "
                      f"amplification {self.stability.amplification:.6f} per step")
+        elif not self.integrator.explicit:
+            bound = f"; integrator '{self.integrator.name}' (no explicit step bound applies)"
         return InstabilityError(f"stopped at t = {self.state.t:g} (step {self.state.step}): {cause}{bound}; "
                                 "nothing after the last good snapshot was written")
 

@@ -51,6 +51,8 @@ __all__ = [
     "vertex_face_adjacency",
     "NearPairs",
     "near_pairs",
+    "similarity_drift",
+    "near_list_is_complete",
 ]
 
 _MAX_ENTRIES_PER_BOX = 27  # average cells per box above which the cell size is doubled
@@ -522,3 +524,54 @@ def near_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_
     ee_dist = np.empty(len(ee_cand))
     n_ee = int(_filter_edge_edge_kernel(vertices, edges, edge_faces, faces, ee_cand, limit2, ee, ee_dist))
     return NearPairs(vt=vt[:n_vt], vt_distance=vt_dist[:n_vt], ee=ee[:n_ee], ee_distance=ee_dist[:n_ee])
+
+
+# --------------------------------------------------------------------------
+# when a near-pair list built at x_ref is still complete
+# --------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def similarity_drift(y: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> tuple[float, float]:
+    """How far ``y`` and ``z`` are from a scaled, shifted copy of ``x_ref``: ``(scale, R)``.
+
+    y, z, x_ref : (n, 3) float64 mm.  The similarity ``phi(x) = mean(y) + scale (x - mean(x_ref))``
+    is fitted to ``y`` by least squares; ``R`` (mm) is the largest distance of a vertex of ``y``
+    or ``z`` from its image under ``phi``.  For any positions between ``y`` and ``z`` vertex by
+    vertex, two vertex-disjoint parts of the surface are then at least
+    ``scale * (their distance at x_ref) - 2 R`` apart (a point of a triangle or edge is off by
+    a convex combination of its corners' offsets).  Growth is close to a similarity, so a
+    growing surface keeps its near-pair list far longer than a plain drift bound allows.
+    """
+    n = y.shape[0]
+    cy = np.zeros(3)
+    cr = np.zeros(3)
+    for i in range(n):
+        for k in range(3):
+            cy[k] += y[i, k]
+            cr[k] += x_ref[i, k]
+    cy /= n
+    cr /= n
+    num = 0.0
+    den = 0.0
+    for i in range(n):
+        for k in range(3):
+            r = x_ref[i, k] - cr[k]
+            num += (y[i, k] - cy[k]) * r
+            den += r * r
+    scale = num / den if den > 0.0 else 1.0
+    worst = 0.0
+    for i in range(n):
+        for arr in (y, z):
+            d2 = 0.0
+            for k in range(3):
+                e = arr[i, k] - cy[k] - scale * (x_ref[i, k] - cr[k])
+                d2 += e * e
+            worst = max(worst, d2)
+    return scale, np.sqrt(worst)
+
+
+def near_list_is_complete(scale: float, drift: float, distance: float, skin: float) -> bool:
+    """A list of the pairs closer than ``distance + skin`` at x_ref still holds every pair closer than
+    ``distance`` (mm) when ``scale (distance + skin) - 2 drift >= distance`` (see :func:`similarity_drift`)."""
+    return scale > 0.0 and scale * (distance + skin) - 2.0 * drift >= distance

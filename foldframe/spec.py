@@ -68,13 +68,65 @@ class TimeSpec(_Strict):
         return self
 
 
-class IntegratorSpec(_Strict):
-    name: Literal["newmark"] = "newmark"
-    beta: float = Field(0.0, description="Newmark beta (0 = explicit)", ge=0, le=0.5)
-    gamma: float = Field(0.5, description="Newmark gamma (0 = the paper's corner, 0.5 = central difference)",
-                         ge=0, le=1)
+class IntegratorSpec(BaseModel):
+    """The integrator: a registered one by ``name``; every other key is one of its parameters.
+
+    ``beta`` and ``gamma`` are declared here (the Newmark family's parameters, sweepable as
+    ``integrator.beta`` / ``integrator.gamma``); an integrator without such a parameter
+    (``quasi-static``) ignores them, so a spec may switch integrators over a base spec that
+    sets them.  Any other key must be a parameter of the named integrator's ``Params``;
+    after validation every parameter, defaults included, is in :attr:`params`.
+    """
+
+    model_config = ConfigDict(extra="allow")
+
+    name: str = Field("newmark", description="a registered integrator ('newmark', 'implicit-newmark', "
+                      "'quasi-static', ...; `foldframe plugins` lists them)")
+    beta: float | None = Field(None, description="Newmark beta (0 = explicit; 'newmark' default 0, "
+                               "'implicit-newmark' default 0.25)", ge=0, le=0.5)
+    gamma: float | None = Field(None, description="Newmark gamma (0 = the paper's corner, 0.5 = central "
+                                "difference / average acceleration)", ge=0, le=1)
     stability: Literal["error", "warn", "off"] = Field(
-        "error", description="what to do when the start-of-run stability bound is not met")
+        "error", description="what to do when the start-of-run stability bound (explicit family) is not met")
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """The integrator's validated parameters (defaults filled in), for its ``Params`` model."""
+        out = {k: v for k, v in (("beta", self.beta), ("gamma", self.gamma)) if v is not None}
+        out.update(self.__pydantic_extra__ or {})
+        return out
+
+    @model_validator(mode="after")
+    def _integrator_params(self) -> "IntegratorSpec":
+        from pydantic_core import PydanticCustomError
+
+        from foldframe.registry import discover
+
+        def fail(loc: str, kind: str, message: str, value: Any) -> ValidationError:
+            return ValidationError.from_exception_data(
+                "IntegratorSpec", [{"type": PydanticCustomError(kind, message), "loc": (loc,), "input": value}])
+
+        try:
+            info = discover().integrator(self.name)
+        except PluginError as exc:
+            raise fail("name", "unknown_integrator", str(exc).replace("{", "(").replace("}", ")"),
+                       self.name) from None
+        model = info.cls.Params
+        given = dict(self.__pydantic_extra__ or {})
+        for key in ("beta", "gamma"):
+            value = getattr(self, key)
+            if value is not None and key in model.model_fields:
+                given[key] = value
+        unknown = [key for key in given if key not in model.model_fields]
+        if unknown:
+            allowed = ", ".join(model.model_fields) or "none"
+            raise fail(unknown[0], "unknown_parameter",
+                       f"unknown parameter of integrator '{self.name}'; allowed: {allowed}", given[unknown[0]])
+        validated = model(**given).model_dump()
+        for key in ("beta", "gamma"):
+            object.__setattr__(self, key, validated.pop(key, None))
+        self.__pydantic_extra__ = validated
+        return self
 
 
 class Claim(_Strict):

@@ -55,7 +55,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Force, Params, param
+from foldframe.plugin_api import Force, MatrixBlocks, Params, param
 
 if TYPE_CHECKING:
     from foldframe.state import State
@@ -110,6 +110,29 @@ def add_pair_damping_rates(mass: np.ndarray, pairs: np.ndarray, c: float, out: n
         out[j] += rate
 
 
+@njit(cache=True)
+def pair_damping_blocks(x: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: float, out: np.ndarray) -> None:
+    """Each dashpot's block of the damping matrix ``C = -dF/dv``: ``c m_ij u_ij u_ij^T``, mass/time.
+
+    x (n_vertices, 3) mm; mass (n_vertices,); pairs (n_pairs, 2) int64; out (n_pairs, 3, 3).
+    Coincident vertices (no direction) get a zero block, as they get no force.
+    """
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        scale = 0.0 if d2 == 0.0 else c * 0.5 * (mass[i] + mass[j]) / d2
+        out[s, 0, 0] = scale * dx * dx
+        out[s, 1, 1] = scale * dy * dy
+        out[s, 2, 2] = scale * dz * dz
+        out[s, 0, 1] = out[s, 1, 0] = scale * dx * dy
+        out[s, 0, 2] = out[s, 2, 0] = scale * dx * dz
+        out[s, 1, 2] = out[s, 2, 1] = scale * dy * dz
+
+
 class DampingParams(Params):
     mode: Literal["relative", "absolute"] = param(
         "relative", "", "'relative': dashpots along edges (no drag on rigid motion or uniform growth); "
@@ -152,6 +175,20 @@ class Damping(Force):
         """Absolute mode: the drag rate c (1/time), which damps every mode alike."""
         if self.params.mode == "absolute":
             out += float(self.params.c)
+
+    _blocks: np.ndarray | None = None  # (n_dashpots, 3, 3) buffer, allocated on first use
+
+    def damping_blocks(self, state: State) -> MatrixBlocks:
+        """``C = -dF/dv`` for implicit integrators: ``c m_ij u u^T`` per dashpot (relative) or
+        the diagonal ``c m_i`` (absolute), mass/time.  The force's dependence on positions
+        (through ``u``) is left out of the stiffness: it is treated explicitly."""
+        c = float(self.params.c)
+        if self.params.mode == "absolute":
+            return MatrixBlocks(diagonal=c * state.mass)
+        if self._blocks is None or self._blocks.shape[0] != self.dashpots.shape[0]:
+            self._blocks = np.zeros((self.dashpots.shape[0], 3, 3))
+        pair_damping_blocks(state.position, state.mass, self.dashpots, c, self._blocks)
+        return MatrixBlocks(pairs=self.dashpots, blocks=self._blocks)
 
 
 @hookimpl

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.errors import InstabilityError, PluginError
-from foldframe.plugin_api import Force
+from foldframe.plugin_api import Force, MatrixBlocks
 
 if TYPE_CHECKING:
     from foldframe.state import State
@@ -115,6 +115,48 @@ def add_spring_stiffness(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: 
         weight = ks * max(1.0, abs(1.0 - r / d))
         out[i] += weight
         out[j] += weight
+
+
+@njit(cache=True)
+def spring_hessian_blocks(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, strain_form: bool,
+                          out: np.ndarray) -> None:
+    """Write each spring's Hessian block, clamped to be positive semi-definite, into ``out``.
+
+    ``out`` (n_springs, 3, 3) float64, force/mm:
+    ``B_s = k_s [u u^T + max(0, 1 - r/d) (I - u u^T)]`` with ``k_s = k`` (length form) or
+    ``k / r`` (strain form).  The exact Hessian has ``1 - r/d`` there, negative for a
+    compressed spring (``d < r``): clamping that geometric part at 0 keeps every block,
+    and so the assembled stiffness, positive semi-definite, which the conjugate-gradient
+    solve of an implicit integrator needs; the force is still exact, only its
+    linearisation is approximate in compression.  A degenerate spring
+    (``d <= LENGTH_GUARD r``, no force, no direction) gets a zero block.
+    """
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        r = rest[s]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d <= LENGTH_GUARD * r:
+            for a in range(3):
+                for b in range(3):
+                    out[s, a, b] = 0.0
+            continue
+        ks = k / r if strain_form else k
+        g = max(0.0, 1.0 - r / d)
+        u0 = dx / d
+        u1 = dy / d
+        u2 = dz / d
+        axial = ks * (1.0 - g)
+        geometric = ks * g
+        out[s, 0, 0] = geometric + axial * u0 * u0
+        out[s, 1, 1] = geometric + axial * u1 * u1
+        out[s, 2, 2] = geometric + axial * u2 * u2
+        out[s, 0, 1] = out[s, 1, 0] = axial * u0 * u1
+        out[s, 0, 2] = out[s, 2, 0] = axial * u0 * u2
+        out[s, 1, 2] = out[s, 2, 1] = axial * u1 * u2
 
 
 @njit(cache=True)
@@ -208,3 +250,13 @@ class SpringForce(Force):
     def energy(self, state: State) -> float:
         pairs, rest = self._arrays(state)
         return float(spring_energy(state.position, pairs, rest, self.spring_constant, self.strain_form))
+
+    _hessian: np.ndarray | None = None  # (n_springs, 3, 3) buffer, allocated on first use
+
+    def stiffness_blocks(self, state: State) -> MatrixBlocks:
+        """The springs' Hessian blocks (PSD-clamped in compression, see :func:`spring_hessian_blocks`)."""
+        pairs, rest = self._arrays(state)
+        if self._hessian is None or self._hessian.shape[0] != pairs.shape[0]:
+            self._hessian = np.zeros((pairs.shape[0], 3, 3))
+        spring_hessian_blocks(state.position, pairs, rest, self.spring_constant, self.strain_form, self._hessian)
+        return MatrixBlocks(pairs=pairs, blocks=self._hessian)

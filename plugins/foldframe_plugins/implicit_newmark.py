@@ -1,0 +1,330 @@
+"""The `implicit-newmark` integrator: average acceleration with one linearised (Newton) solve per step.
+
+Newmark (MODEL.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
+average-acceleration (trapezoidal) rule: unconditionally stable and energy-conserving for a
+linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there).  One step of
+``dt`` from ``(x, v, a)``:
+
+1. predict with the old acceleration: ``x0 = x + dt v + dt^2/2 a``, ``v0 = v + dt a``
+   (Newmark's ``x_{n+1}``, ``v_{n+1}`` at ``a_{n+1} = a``), written into the state;
+2. forces at ``(x0, v0)`` (``ctx.sum_forces``); residual ``R = F(x0, v0) - M a``, force;
+3. matrix ``A = M + gamma dt C + beta dt^2 K``, with ``K = -dF/dx`` and ``C = -dF/dv`` from the
+   force plugins that provide them (:meth:`Force.stiffness_blocks`, :meth:`Force.damping_blocks`),
+   assembled by numba kernels into a block-sparse (BSR, 3x3) scipy matrix whose pattern is
+   built once;
+4. solve ``A da = R`` (one Newton iteration on ``M a_{n+1} = F(x_{n+1}, v_{n+1})``): conjugate
+   gradients with a block-Jacobi (3x3) preconditioner, started from the previous step's
+   ``da`` (``solver = "cg"``, default), or a sparse LU factorisation (``"splu"``);
+5. ``a_new = a + da``, ``x_new = x0 + beta dt^2 da``, ``v_new = v0 + gamma dt da``;
+6. the constraints restrict ``x_old -> x_new`` (``ctx.constrain``); a restricted vertex gets the
+   velocity ``(x_taken - x_old) / dt``; the state takes ``x_new``.
+
+What is implicit and what is not:
+
+* the stiffness of every force that provides :meth:`stiffness_blocks` (elasticity and
+  bending springs) and the damping matrix of :meth:`damping_blocks` (the damping plugin)
+  are in the matrix;
+* forces that provide neither (growth adds none; axon tension, contact, a user's plugin)
+  are **treated explicitly**: evaluated at the predicted state ``(x0, v0)``, in the
+  residual, but not in the matrix;  so are the position derivatives of the dashpots;
+* the springs' geometric stiffness is clamped at 0 in compression
+  (:func:`foldframe_plugins.spring_kernels.spring_hessian_blocks`), which keeps ``K``
+  positive semi-definite and ``A`` symmetric positive definite for CG; the force stays
+  exact, only the linearisation is approximate there (one Newton step with an
+  approximate Jacobian keeps the scheme second-order accurate: the residual it leaves is
+  ``O(dt^2 |da|)``);
+* ``state.force`` holds ``F(x0, v0)`` after a step (the forces the step used).
+
+The core's start-of-run stability bound is about the explicit step and is skipped; the
+blow-up checks of :mod:`foldframe.health` run as for any integrator.  Large steps still
+meet the other limits of MODEL.md "Stability": the self-intersection constraint caps
+every vertex's move per step, so at large ``dt`` it restricts (slows) fast motion.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numba import njit
+from pydantic import field_validator
+
+from foldframe.errors import InstabilityError
+from foldframe.hookspecs import hookimpl
+from foldframe.integrator_api import Integrator, StepContext
+from foldframe.newmark import take_restricted_kernel
+from foldframe.plugin_api import MatrixBlocks, Params, param
+
+if TYPE_CHECKING:
+    from foldframe.plugin_api import Force
+    from foldframe.state import State
+
+
+# -- kernels ------------------------------------------------------------------------------------
+@njit(cache=True)
+def implicit_predict_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float) -> None:
+    """In place: ``x += dt v + dt^2/2 a``, ``v += dt a``.  All (n_vertices, 3)."""
+    half_dt2 = 0.5 * dt * dt
+    for i in range(x.shape[0]):
+        for k in range(3):
+            x[i, k] += dt * v[i, k] + half_dt2 * a[i, k]
+            v[i, k] += dt * a[i, k]
+
+
+@njit(cache=True)
+def residual_kernel(force: np.ndarray, mass: np.ndarray, a: np.ndarray, out: np.ndarray) -> None:
+    """``out = F - M a`` (n_vertices, 3), force units."""
+    for i in range(force.shape[0]):
+        for k in range(3):
+            out[i, k] = force[i, k] - mass[i] * a[i, k]
+
+
+@njit(cache=True)
+def implicit_correct_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, da: np.ndarray, dt: float,
+                            beta: float, gamma: float, x_new: np.ndarray) -> None:
+    """``x_new = x + beta dt^2 da``; in place ``v += gamma dt da``, ``a += da``.  All (n_vertices, 3)."""
+    wx = beta * dt * dt
+    wv = gamma * dt
+    for i in range(x.shape[0]):
+        for k in range(3):
+            x_new[i, k] = x[i, k] + wx * da[i, k]
+            v[i, k] += wv * da[i, k]
+            a[i, k] += da[i, k]
+
+
+@njit(cache=True)
+def add_diagonal_kernel(data: np.ndarray, diag_pos: np.ndarray, values: np.ndarray, coef: float) -> None:
+    """Add ``coef values_i I_3`` to the diagonal block of every vertex i. data (n_blocks, 3, 3)."""
+    for i in range(diag_pos.shape[0]):
+        p = diag_pos[i]
+        w = coef * values[i]
+        data[p, 0, 0] += w
+        data[p, 1, 1] += w
+        data[p, 2, 2] += w
+
+
+@njit(cache=True)
+def scatter_pair_blocks_kernel(data: np.ndarray, positions: np.ndarray, blocks: np.ndarray, coef: float) -> None:
+    """Add ``coef B_s`` at (i, i) and (j, j), ``-coef B_s`` at (i, j) and (j, i).
+
+    data (n_blocks, 3, 3); positions (n_pairs, 4) int64: block indices of (i,i), (j,j), (i,j), (j,i);
+    blocks (n_pairs, 3, 3).
+    """
+    for s in range(positions.shape[0]):
+        pii = positions[s, 0]
+        pjj = positions[s, 1]
+        pij = positions[s, 2]
+        pji = positions[s, 3]
+        for a in range(3):
+            for b in range(3):
+                w = coef * blocks[s, a, b]
+                data[pii, a, b] += w
+                data[pjj, a, b] += w
+                data[pij, a, b] -= w
+                data[pji, a, b] -= w
+
+
+@njit(cache=True)
+def invert_diagonal_blocks_kernel(data: np.ndarray, diag_pos: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] = inverse of the diagonal block of vertex i`` (3x3 adjugate / determinant)."""
+    for i in range(diag_pos.shape[0]):
+        m = data[diag_pos[i]]
+        c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+        c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+        c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+        det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+        inv = 1.0 / det
+        out[i, 0, 0] = c00 * inv
+        out[i, 1, 0] = c01 * inv
+        out[i, 2, 0] = c02 * inv
+        out[i, 0, 1] = (m[0, 2] * m[2, 1] - m[0, 1] * m[2, 2]) * inv
+        out[i, 1, 1] = (m[0, 0] * m[2, 2] - m[0, 2] * m[2, 0]) * inv
+        out[i, 2, 1] = (m[0, 1] * m[2, 0] - m[0, 0] * m[2, 1]) * inv
+        out[i, 0, 2] = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]) * inv
+        out[i, 1, 2] = (m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]) * inv
+        out[i, 2, 2] = (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]) * inv
+
+
+@njit(cache=True)
+def apply_block_diagonal_kernel(inv: np.ndarray, r: np.ndarray, out: np.ndarray) -> None:
+    """``out_i = inv_i r_i`` per vertex; r, out flat (3 n_vertices,); inv (n_vertices, 3, 3)."""
+    for i in range(inv.shape[0]):
+        r0 = r[3 * i]
+        r1 = r[3 * i + 1]
+        r2 = r[3 * i + 2]
+        for a in range(3):
+            out[3 * i + a] = inv[i, a, 0] * r0 + inv[i, a, 1] * r1 + inv[i, a, 2] * r2
+
+
+# -- the matrix ---------------------------------------------------------------------------------
+class BlockMatrix:
+    """``M + sum of coef * MatrixBlocks`` as a scipy BSR matrix (3x3 blocks), pattern built once.
+
+    n_vertices : the number of block rows; pair_arrays : the ``pairs`` arrays (n_pairs, 2)
+    int64 of every two-body term the matrix will hold.  :meth:`fill` refills the numbers
+    in place (numba kernels); :attr:`matrix` is the (3n, 3n) scipy BSR matrix.
+    """
+
+    def __init__(self, n_vertices: int, pair_arrays: list[np.ndarray]) -> None:
+        n = n_vertices
+        diag = np.arange(n, dtype=np.int64)
+        rows = [diag]
+        cols = [diag]
+        for pairs in pair_arrays:
+            rows += [pairs[:, 0], pairs[:, 1]]
+            cols += [pairs[:, 1], pairs[:, 0]]
+        keys = np.unique(np.concatenate(rows).astype(np.int64) * n + np.concatenate(cols).astype(np.int64))
+        block_rows, block_cols = keys // n, keys % n
+        self.n_vertices = n
+        self.indices = np.ascontiguousarray(block_cols, dtype=np.int32)
+        self.indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(np.bincount(block_rows, minlength=n), out=self.indptr[1:])
+        self.diag_pos = np.searchsorted(keys, diag * n + diag).astype(np.int64)
+        self.positions: dict[int, np.ndarray] = {}
+        for pairs in pair_arrays:
+            i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+            pos = np.stack([np.searchsorted(keys, k) for k in (i * n + i, j * n + j, i * n + j, j * n + i)], axis=1)
+            self.positions[id(pairs)] = np.ascontiguousarray(pos, dtype=np.int64)
+        self.matrix = sp.bsr_matrix((np.zeros((len(keys), 3, 3)), self.indices, self.indptr),
+                                    shape=(3 * n, 3 * n))
+        self.data = self.matrix.data
+        self.inverse_diagonal = np.zeros((n, 3, 3))
+
+    def fill(self, mass: np.ndarray, terms: list[tuple[MatrixBlocks, float]]) -> None:
+        """``data = diag(mass) + sum coef * term`` (terms: (MatrixBlocks, coef)); then the
+        inverse diagonal blocks for the preconditioner."""
+        self.data.fill(0.0)
+        add_diagonal_kernel(self.data, self.diag_pos, mass, 1.0)
+        for blocks, coef in terms:
+            if blocks.diagonal is not None:
+                add_diagonal_kernel(self.data, self.diag_pos, np.ascontiguousarray(blocks.diagonal), coef)
+            if blocks.pairs is not None:
+                scatter_pair_blocks_kernel(self.data, self.positions[id(blocks.pairs)], blocks.blocks, coef)
+        invert_diagonal_blocks_kernel(self.data, self.diag_pos, self.inverse_diagonal)
+
+    def preconditioner(self) -> spla.LinearOperator:
+        """Block-Jacobi: the inverse 3x3 diagonal blocks, as a scipy LinearOperator."""
+        inv = self.inverse_diagonal
+        size = 3 * self.n_vertices
+
+        def apply(r: np.ndarray) -> np.ndarray:
+            out = np.empty(size)
+            apply_block_diagonal_kernel(inv, np.ascontiguousarray(r, dtype=np.float64).reshape(-1), out)
+            return out
+
+        return spla.LinearOperator((size, size), matvec=apply, dtype=np.float64)
+
+
+# -- the integrator -----------------------------------------------------------------------------
+class ImplicitNewmarkParams(Params):
+    beta: float = param(0.25, "", "Newmark beta (1/4: average acceleration); unconditionally stable for "
+                        "linear systems when 2 beta >= gamma >= 1/2", ge=0, le=0.5)
+    gamma: float = param(0.5, "", "Newmark gamma (1/2: no numerical damping; > 1/2 damps high modes)",
+                         ge=0, le=1)
+    solver: Literal["cg", "splu"] = param("cg", "", "'cg': conjugate gradients, block-Jacobi preconditioner; "
+                                          "'splu': sparse LU factorisation every step")
+    rtol: float = param(1e-8, "", "CG: relative residual at which the solve stops", gt=0, lt=1)
+    max_iterations: int = param(1000, "", "CG: iterations after which a step is refused", ge=1)
+
+    @field_validator("beta")
+    @classmethod
+    def _implicit(cls, beta: float) -> float:
+        if beta == 0.0:
+            raise ValueError("beta = 0 is the explicit scheme: use name = 'newmark', or set beta > 0 "
+                             "(0.25: average acceleration; a base spec's beta = 0 is inherited when only "
+                             "the name changes)")
+        return beta
+
+
+class ImplicitNewmark(Integrator):
+    """Implicit Newmark (average acceleration by default): one linearised sparse solve per step."""
+
+    name = "implicit-newmark"
+    Params = ImplicitNewmarkParams
+    explicit: ClassVar[bool] = False
+
+    def setup(self, ctx: StepContext) -> None:
+        n = ctx.state.position.shape[0]
+        self._x_old = np.zeros((n, 3))
+        self._x_new = np.zeros((n, 3))
+        self._residual = np.zeros((n, 3))
+        self._da = np.zeros((n, 3))
+        self._matrix: BlockMatrix | None = None
+        self._pattern_key: tuple[int, ...] = ()
+        self.stats = {"steps": 0, "solver_iterations": 0, "max_solver_iterations": 0}
+
+    def stability_note(self) -> str:
+        p = self.params
+        note = ("implicit-newmark: the start-of-run bound is about the explicit step and does not apply "
+                f"(beta = {p.beta:g}, gamma = {p.gamma:g}")
+        if 2 * p.beta >= p.gamma >= 0.5:
+            return note + ": unconditionally stable for the linearised system); the blow-up checks still run"
+        return note + ": NOT unconditionally stable, 2 beta >= gamma >= 1/2 fails); the blow-up checks still run"
+
+    def _terms(self, forces: list["Force"], state: "State", dt: float) -> list[tuple[MatrixBlocks, float]]:
+        p = self.params
+        terms: list[tuple[MatrixBlocks, float]] = []
+        for force in forces:
+            k = force.stiffness_blocks(state)
+            if k is not None:
+                terms.append((k, p.beta * dt * dt))
+            c = force.damping_blocks(state)
+            if c is not None:
+                terms.append((c, p.gamma * dt))
+        return terms
+
+    def _assemble(self, state: "State", terms: list[tuple[MatrixBlocks, float]]) -> BlockMatrix:
+        pair_arrays = [blocks.pairs for blocks, _ in terms if blocks.pairs is not None]
+        key = tuple(id(a) for a in pair_arrays)
+        if self._matrix is None or key != self._pattern_key:
+            unique = list({id(a): a for a in pair_arrays}.values())
+            self._matrix = BlockMatrix(state.position.shape[0], unique)
+            self._pattern_key = key
+            self._keep = pair_arrays  # keep the arrays alive: the pattern is keyed on their ids
+        self._matrix.fill(state.mass, terms)
+        return self._matrix
+
+    def _solve(self, matrix: BlockMatrix, rhs: np.ndarray, dt: float) -> int:
+        """Solve ``A da = rhs`` into ``self._da``; returns the iterations (1 for splu)."""
+        p = self.params
+        b = rhs.reshape(-1)
+        if p.solver == "splu":
+            self._da.reshape(-1)[:] = spla.splu(matrix.matrix.tocsc()).solve(b)
+            return 1
+        count = [0]
+
+        def tick(_: np.ndarray) -> None:
+            count[0] += 1
+
+        x, info = spla.cg(matrix.matrix, b, x0=self._da.reshape(-1).copy(), rtol=p.rtol, atol=0.0,
+                          maxiter=p.max_iterations, M=matrix.preconditioner(), callback=tick)
+        if info != 0 or not np.isfinite(x).all():
+            raise InstabilityError(f"implicit-newmark: the conjugate-gradient solve did not converge in "
+                                   f"{p.max_iterations} iterations (dt = {dt:g}); lower time.dt or raise "
+                                   "integrator.max_iterations")
+        self._da.reshape(-1)[:] = x
+        return count[0]
+
+    def step(self, ctx: StepContext, dt: float) -> None:
+        state, p = ctx.state, self.params
+        np.copyto(self._x_old, state.position)
+        implicit_predict_kernel(state.position, state.velocity, state.acceleration, dt)
+        ctx.sum_forces()
+        residual_kernel(state.force, state.mass, state.acceleration, self._residual)
+        matrix = self._assemble(state, self._terms(list(ctx.forces), state, dt))
+        iterations = self._solve(matrix, self._residual, dt)
+        implicit_correct_kernel(state.position, state.velocity, state.acceleration, self._da, dt, p.beta, p.gamma,
+                                self._x_new)
+        ctx.constrain(self._x_old, self._x_new)
+        if state.restricted.any():
+            take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, state.velocity)
+        np.copyto(state.position, self._x_new)
+        self.stats["steps"] += 1
+        self.stats["solver_iterations"] += iterations
+        self.stats["max_solver_iterations"] = max(self.stats["max_solver_iterations"], iterations)
+
+
+@hookimpl
+def foldframe_register_integrators() -> list[type]:
+    return [ImplicitNewmark]
