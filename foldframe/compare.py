@@ -109,6 +109,9 @@ def _join(cells: list[str], widths: list[int], right: list[bool]) -> str:
     return "  ".join(c.rjust(w) if r else c.ljust(w) for c, w, r in zip(cells, widths, right)).rstrip()
 
 
+MAX_RUNS_WITH_TIME_SERIES = 6  # more runs than this: snapshots.png shows the final time only
+
+
 def write_comparison(runs: Mapping[str, xr.Dataset], out_dir: str | Path,
                      coords: Mapping[str, Mapping[str, Any]] | None = None) -> list[Path]:
     """Write the comparison of ``runs`` into ``out_dir`` (created); returns the paths written.
@@ -126,9 +129,12 @@ def write_comparison(runs: Mapping[str, xr.Dataset], out_dir: str | Path,
     if coords:
         table = with_coordinates(table, coords)
     table.to_csv(out_dir / "final_measures.csv")
+    # a large sweep shows only its final snapshots: 6 times x 21 runs would take half a minute
+    final_only = len(runs) > MAX_RUNS_WITH_TIME_SERIES
+    last = [float(next(iter(runs.values())).time[-1])] if final_only else None
     written = [out_dir / "final_measures.csv",
                figures.plot_measures_over_time(runs, out_dir / "measures.png"),
-               figures.render_snapshot_grid(runs, out_dir / "snapshots.png")]
+               figures.render_snapshot_grid(runs, out_dir / "snapshots.png", times=last)]
     for name in _coordinate_names(coords or {}):
         written.append(figures.plot_gi_bars(table, out_dir / f"gi_bars_{file_part(name)}.png", by=name))
     return written

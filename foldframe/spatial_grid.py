@@ -51,7 +51,7 @@ __all__ = [
     "vertex_face_adjacency",
     "NearPairs",
     "near_pairs",
-    "similarity_drift",
+    "affine_drift",
     "near_list_is_complete",
 ]
 
@@ -532,17 +532,8 @@ def near_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, edge_
 
 
 @njit(cache=True)
-def similarity_drift(y: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> tuple[float, float]:
-    """How far ``y`` and ``z`` are from a scaled, shifted copy of ``x_ref``: ``(scale, R)``.
-
-    y, z, x_ref : (n, 3) float64 mm.  The similarity ``phi(x) = mean(y) + scale (x - mean(x_ref))``
-    is fitted to ``y`` by least squares; ``R`` (mm) is the largest distance of a vertex of ``y``
-    or ``z`` from its image under ``phi``.  For any positions between ``y`` and ``z`` vertex by
-    vertex, two vertex-disjoint parts of the surface are then at least
-    ``scale * (their distance at x_ref) - 2 R`` apart (a point of a triangle or edge is off by
-    a convex combination of its corners' offsets).  Growth is close to a similarity, so a
-    growing surface keeps its near-pair list far longer than a plain drift bound allows.
-    """
+def _affine_moments(y, x_ref):
+    """Centroids of y and x_ref and the moments M = sum dy dr^T, S = sum dr dr^T (3x3)."""
     n = y.shape[0]
     cy = np.zeros(3)
     cr = np.zeros(3)
@@ -552,26 +543,55 @@ def similarity_drift(y: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> tuple[f
             cr[k] += x_ref[i, k]
     cy /= n
     cr /= n
-    num = 0.0
-    den = 0.0
+    m = np.zeros((3, 3))
+    sr = np.zeros((3, 3))
     for i in range(n):
-        for k in range(3):
-            r = x_ref[i, k] - cr[k]
-            num += (y[i, k] - cy[k]) * r
-            den += r * r
-    scale = num / den if den > 0.0 else 1.0
+        for a in range(3):
+            dy = y[i, a] - cy[a]
+            for b in range(3):
+                r = x_ref[i, b] - cr[b]
+                m[a, b] += dy * r
+                sr[a, b] += (x_ref[i, a] - cr[a]) * r
+    return cy, cr, m, sr
+
+
+@njit(cache=True)
+def _affine_residual(y, z, x_ref, cy, cr, a) -> float:
+    """Largest distance (mm) of a vertex of y or z from its image ``cy + a (x_ref - cr)``."""
     worst = 0.0
-    for i in range(n):
+    for i in range(y.shape[0]):
+        r0, r1, r2 = x_ref[i, 0] - cr[0], x_ref[i, 1] - cr[1], x_ref[i, 2] - cr[2]
         for arr in (y, z):
             d2 = 0.0
             for k in range(3):
-                e = arr[i, k] - cy[k] - scale * (x_ref[i, k] - cr[k])
+                e = arr[i, k] - cy[k] - (a[k, 0] * r0 + a[k, 1] * r1 + a[k, 2] * r2)
                 d2 += e * e
             worst = max(worst, d2)
-    return scale, np.sqrt(worst)
+    return np.sqrt(worst)
 
 
-def near_list_is_complete(scale: float, drift: float, distance: float, skin: float) -> bool:
+def affine_drift(y: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> tuple[float, float]:
+    """How far ``y`` and ``z`` are from an affine image of ``x_ref``: ``(stretch, R)``.
+
+    y, z, x_ref : (n, 3) float64 mm.  The affine map ``phi(x) = mean(y) + A (x - mean(x_ref))`` is
+    fitted to ``y`` by least squares; ``stretch`` is the smallest singular value of ``A`` and
+    ``R`` (mm) the largest distance of a vertex of ``y`` or ``z`` from its image.  For any positions
+    between ``y`` and ``z`` vertex by vertex, two vertex-disjoint parts of the surface are then at
+    least ``stretch * (their distance at x_ref) - 2 R`` apart (``phi`` shrinks no distance by more
+    than ``stretch``; a point of a triangle or edge is off by a convex combination of its corners'
+    offsets).  Growth, even anisotropic, and rigid motion are close to affine, so a growing
+    surface keeps its near-pair list far longer than a plain drift bound allows.
+    """
+    cy, cr, m, sr = _affine_moments(y, x_ref)
+    try:
+        a = np.linalg.solve(sr.T, m.T).T  # A = M S^-1
+    except np.linalg.LinAlgError:  # a flat or degenerate reference: no affine fit, no help
+        return 0.0, np.inf
+    stretch = float(np.linalg.svd(a, compute_uv=False).min())
+    return stretch, float(_affine_residual(y, z, x_ref, cy, cr, a))
+
+
+def near_list_is_complete(stretch: float, drift: float, distance: float, skin: float) -> bool:
     """A list of the pairs closer than ``distance + skin`` at x_ref still holds every pair closer than
-    ``distance`` (mm) when ``scale (distance + skin) - 2 drift >= distance`` (see :func:`similarity_drift`)."""
-    return scale > 0.0 and scale * (distance + skin) - 2.0 * drift >= distance
+    ``distance`` (mm) when ``stretch (distance + skin) - 2 drift >= distance`` (see :func:`affine_drift`)."""
+    return stretch > 0.0 and stretch * (distance + skin) - 2.0 * drift >= distance

@@ -15,7 +15,8 @@ has to keep the walls apart smoothly, before the constraint has to act.
 
 The pairs come from a Verlet list like the constraint's: every pair closer than
 ``delta + skin`` at reference positions, rebuilt when a vertex has drifted more
-than ``skin / 2``; a step with no wall near another costs one pass over the vertices.
+than ``skin / 2`` from them, or from their best affine image for a growing surface;
+a step with no wall near another costs one pass over the vertices.
 
 Stiffness (for the stability bound at the start of a run): the contact pairs present
 *now* add ``2 k w_i max(1, delta / r - 1)`` to each of their vertices (the Hessian of
@@ -27,13 +28,18 @@ from __future__ import annotations
 
 import math
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit
 
 from foldframe.hookspecs import hookimpl
 from foldframe.plugin_api import Force, Params, param
-from foldframe.spatial_grid import near_pairs, vertex_face_adjacency
+from foldframe.spatial_grid import affine_drift, near_list_is_complete, near_pairs, vertex_face_adjacency
 from foldframe.triangle_geometry import point, point_triangle_closest
+
+if TYPE_CHECKING:
+    from foldframe.state import State
 
 __all__ = ["ContactParams", "Contact"]
 
@@ -128,7 +134,7 @@ class Contact(Force):
     reads = ("position",)
     writes = ("force",)
 
-    def setup(self, state) -> None:
+    def setup(self, state: "State") -> None:
         p: ContactParams = self.params
         surface = state.surface
         h = surface.mean_edge_length(state.position)
@@ -149,7 +155,8 @@ class Contact(Force):
         self.n_rebuilds += 1
 
     def _pairs(self, x: np.ndarray) -> np.ndarray:
-        if max_drift_sq(x, self._x_ref) > (0.5 * self.skin_distance) ** 2:
+        if max_drift_sq(x, self._x_ref) > (0.5 * self.skin_distance) ** 2 and not near_list_is_complete(
+                *affine_drift(x, x, self._x_ref), self.contact_distance, self.skin_distance):
             self._rebuild(x)
         return self._vt
 
@@ -157,7 +164,7 @@ class Contact(Force):
     def n_near_pairs(self) -> int:
         return len(self._vt)
 
-    def add_force(self, state) -> None:
+    def add_force(self, state: "State") -> None:
         vt = self._pairs(state.position)
         if len(vt):
             self.n_contacts = add_contact_forces(state.position, self._faces, vt, self.params.stiffness,
@@ -165,18 +172,18 @@ class Contact(Force):
         else:
             self.n_contacts = 0
 
-    def add_stiffness(self, state, out: np.ndarray) -> None:
+    def add_stiffness(self, state: "State", out: np.ndarray) -> None:
         vt = self._pairs(state.position)
         if len(vt):
             add_contact_stiffness(state.position, self._faces, vt, self.params.stiffness, self.contact_distance,
                                   out)
 
-    def energy(self, state) -> float:
+    def energy(self, state: "State") -> float:
         vt = self._pairs(state.position)
         return float(contact_energy(state.position, self._faces, vt, self.params.stiffness,
                                     self.contact_distance)) if len(vt) else 0.0
 
-    def report(self, state) -> dict[str, float]:
+    def report(self, state: "State") -> dict[str, float]:
         return {"contact_pairs": float(self.n_contacts)}
 
 

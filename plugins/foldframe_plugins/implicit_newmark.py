@@ -3,21 +3,32 @@
 Newmark (MODEL.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
 average-acceleration (trapezoidal) rule: unconditionally stable and energy-conserving for a
 linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there).  One step of
-``dt`` from ``(x, v, a)``:
+``dt`` from ``(x, v, a)`` (``x`` satisfies the constraints):
 
-1. predict with the old acceleration: ``x0 = x + dt v + dt^2/2 a``, ``v0 = v + dt a``
-   (Newmark's ``x_{n+1}``, ``v_{n+1}`` at ``a_{n+1} = a``), written into the state;
-2. forces at ``(x0, v0)`` (``ctx.sum_forces``); residual ``R = F(x0, v0) - M a``, force;
-3. matrix ``A = M + gamma dt C + beta dt^2 K``, with ``K = -dF/dx`` and ``C = -dF/dv`` from the
-   force plugins that provide them (:meth:`Force.stiffness_blocks`, :meth:`Force.damping_blocks`),
+1. forces at the current state, ``F = F(x, v)`` (``ctx.sum_forces``), and from the force
+   plugins that provide them the stiffness ``K = -dF/dx`` (:meth:`Force.stiffness_blocks`)
+   and damping matrix ``C = -dF/dv`` (:meth:`Force.damping_blocks`), all at ``x``;
+2. the explicit predictor's increments ``dx = dt v + dt^2/2 a``, ``dv = dt a`` (Newmark's
+   ``x_{n+1} - x``, ``v_{n+1} - v`` at ``a_{n+1} = a``);
+3. one Newton iteration on ``M a_{n+1} = F(x_{n+1}, v_{n+1})``, linearised about the current
+   state: ``A da = R`` with ``A = M + gamma dt C + beta dt^2 K`` and
+   ``R = F - M a - K dx - C dv`` (``F - M a`` carries the residual the previous step left
+   and the change the plugins' updates made, so errors do not accumulate);  ``A`` is
    assembled by numba kernels into a block-sparse (BSR, 3x3) scipy matrix whose pattern is
-   built once;
-4. solve ``A da = R`` (one Newton iteration on ``M a_{n+1} = F(x_{n+1}, v_{n+1})``): conjugate
-   gradients with a block-Jacobi (3x3) preconditioner, started from the previous step's
-   ``da`` (``solver = "cg"``, default), or a sparse LU factorisation (``"splu"``);
-5. ``a_new = a + da``, ``x_new = x0 + beta dt^2 da``, ``v_new = v0 + gamma dt da``;
-6. the constraints restrict ``x_old -> x_new`` (``ctx.constrain``); a restricted vertex gets the
-   velocity ``(x_taken - x_old) / dt``; the state takes ``x_new``.
+   built once; ``K dx`` and ``C dv`` are applied block by block without assembly;
+4. solve: conjugate gradients with a block-Jacobi (3x3) preconditioner, in numba, started
+   from the previous step's ``da`` (``solver = "cg"``, default); ``"scipy-cg"`` is the same
+   with ``scipy.sparse.linalg.cg``, ``"splu"`` a sparse LU factorisation;
+5. ``a_new = a + da``, ``x_new = x + dx + beta dt^2 da``, ``v_new = v + dv + gamma dt da``;
+6. the constraints restrict ``x -> x_new`` (``ctx.constrain``); a restricted vertex gets the
+   velocity ``(x_taken - x) / dt``; the state takes ``x_new``.
+
+Linearising about the current (valid) state rather than about the predicted one matters at
+large ``dt``: the predictor ``x + dx`` can be far off (springs turned inside out), and forces
+evaluated there would make the one Newton step meaningless.  For a linear system the step is
+exactly Newmark's.  Measured on the default scene (``solver`` choice): ``splu`` took seconds
+per step (fill-in of the 30k x 30k factor), ``scipy-cg`` 3-4x the numba CG (BLAS threads and
+Python per iteration on shared cores).
 
 What is implicit and what is not:
 
@@ -25,15 +36,17 @@ What is implicit and what is not:
   bending springs) and the damping matrix of :meth:`damping_blocks` (the damping plugin)
   are in the matrix;
 * forces that provide neither (growth adds none; axon tension, contact, a user's plugin)
-  are **treated explicitly**: evaluated at the predicted state ``(x0, v0)``, in the
-  residual, but not in the matrix;  so are the position derivatives of the dashpots;
+  are **treated explicitly**: evaluated at the start of the step, in ``R``, but not in the
+  matrix (their change over the step is ignored);  so are the position derivatives of the
+  dashpots;
 * the springs' geometric stiffness is clamped at 0 in compression
   (:func:`foldframe_plugins.spring_kernels.spring_hessian_blocks`), which keeps ``K``
   positive semi-definite and ``A`` symmetric positive definite for CG; the force stays
   exact, only the linearisation is approximate there (one Newton step with an
   approximate Jacobian keeps the scheme second-order accurate: the residual it leaves is
   ``O(dt^2 |da|)``);
-* ``state.force`` holds ``F(x0, v0)`` after a step (the forces the step used).
+* ``state.force`` holds ``F(x, v)`` at the start of the step after a step (the forces the
+  step used); ``state.acceleration`` is the ``a_new`` of the solve.
 
 The core's start-of-run stability bound is about the explicit step and is skipped; the
 blow-up checks of :mod:`foldframe.health` run as for any integrator.  Large steps still
@@ -63,13 +76,13 @@ if TYPE_CHECKING:
 
 # -- kernels ------------------------------------------------------------------------------------
 @njit(cache=True)
-def implicit_predict_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float) -> None:
-    """In place: ``x += dt v + dt^2/2 a``, ``v += dt a``.  All (n_vertices, 3)."""
+def predict_increments_kernel(v: np.ndarray, a: np.ndarray, dt: float, dx: np.ndarray, dv: np.ndarray) -> None:
+    """The explicit predictor's increments: ``dx = dt v + dt^2/2 a``, ``dv = dt a``.  All (n_vertices, 3)."""
     half_dt2 = 0.5 * dt * dt
-    for i in range(x.shape[0]):
+    for i in range(v.shape[0]):
         for k in range(3):
-            x[i, k] += dt * v[i, k] + half_dt2 * a[i, k]
-            v[i, k] += dt * a[i, k]
+            dx[i, k] = dt * v[i, k] + half_dt2 * a[i, k]
+            dv[i, k] = dt * a[i, k]
 
 
 @njit(cache=True)
@@ -81,15 +94,40 @@ def residual_kernel(force: np.ndarray, mass: np.ndarray, a: np.ndarray, out: np.
 
 
 @njit(cache=True)
-def implicit_correct_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, da: np.ndarray, dt: float,
-                            beta: float, gamma: float, x_new: np.ndarray) -> None:
-    """``x_new = x + beta dt^2 da``; in place ``v += gamma dt da``, ``a += da``.  All (n_vertices, 3)."""
+def subtract_pair_product_kernel(pairs: np.ndarray, blocks: np.ndarray, vec: np.ndarray, out: np.ndarray) -> None:
+    """``out -= B vec`` for a two-body :class:`MatrixBlocks` term, without assembling it:
+    ``w = B_s (vec_i - vec_j)``, ``out_i -= w``, ``out_j += w``.  vec, out (n_vertices, 3)."""
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        d0 = vec[i, 0] - vec[j, 0]
+        d1 = vec[i, 1] - vec[j, 1]
+        d2 = vec[i, 2] - vec[j, 2]
+        for a in range(3):
+            w = blocks[s, a, 0] * d0 + blocks[s, a, 1] * d1 + blocks[s, a, 2] * d2
+            out[i, a] -= w
+            out[j, a] += w
+
+
+@njit(cache=True)
+def subtract_diagonal_product_kernel(diagonal: np.ndarray, vec: np.ndarray, out: np.ndarray) -> None:
+    """``out_i -= d_i vec_i`` (a diagonal :class:`MatrixBlocks` term).  vec, out (n_vertices, 3)."""
+    for i in range(vec.shape[0]):
+        for k in range(3):
+            out[i, k] -= diagonal[i] * vec[i, k]
+
+
+@njit(cache=True)
+def implicit_correct_kernel(x_old: np.ndarray, dx: np.ndarray, v: np.ndarray, dv: np.ndarray, a: np.ndarray,
+                            da: np.ndarray, dt: float, beta: float, gamma: float, x_new: np.ndarray) -> None:
+    """``x_new = x_old + dx + beta dt^2 da``; in place ``v += dv + gamma dt da``, ``a += da``.
+    All (n_vertices, 3)."""
     wx = beta * dt * dt
     wv = gamma * dt
-    for i in range(x.shape[0]):
+    for i in range(x_old.shape[0]):
         for k in range(3):
-            x_new[i, k] = x[i, k] + wx * da[i, k]
-            v[i, k] += wv * da[i, k]
+            x_new[i, k] = x_old[i, k] + dx[i, k] + wx * da[i, k]
+            v[i, k] += dv[i, k] + wv * da[i, k]
             a[i, k] += da[i, k]
 
 
@@ -157,6 +195,97 @@ def apply_block_diagonal_kernel(inv: np.ndarray, r: np.ndarray, out: np.ndarray)
             out[3 * i + a] = inv[i, a, 0] * r0 + inv[i, a, 1] * r1 + inv[i, a, 2] * r2
 
 
+@njit(cache=True)
+def bsr_matvec_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, x: np.ndarray,
+                      y: np.ndarray) -> None:
+    """``y = A x`` for a block-sparse matrix with 3x3 blocks (scipy BSR arrays); x, y (n_vertices, 3)."""
+    for i in range(indptr.shape[0] - 1):
+        y0 = 0.0
+        y1 = 0.0
+        y2 = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            x0 = x[j, 0]
+            x1 = x[j, 1]
+            x2 = x[j, 2]
+            y0 += data[p, 0, 0] * x0 + data[p, 0, 1] * x1 + data[p, 0, 2] * x2
+            y1 += data[p, 1, 0] * x0 + data[p, 1, 1] * x1 + data[p, 1, 2] * x2
+            y2 += data[p, 2, 0] * x0 + data[p, 2, 1] * x1 + data[p, 2, 2] * x2
+        y[i, 0] = y0
+        y[i, 1] = y1
+        y[i, 2] = y2
+
+
+@njit(cache=True)
+def _apply_inverse(inv: np.ndarray, r: np.ndarray, z: np.ndarray) -> float:
+    """``z_i = inv_i r_i``; returns ``r . z``."""
+    rz = 0.0
+    for i in range(r.shape[0]):
+        r0 = r[i, 0]
+        r1 = r[i, 1]
+        r2 = r[i, 2]
+        for a in range(3):
+            z[i, a] = inv[i, a, 0] * r0 + inv[i, a, 1] * r1 + inv[i, a, 2] * r2
+            rz += r[i, a] * z[i, a]
+    return rz
+
+
+@njit(cache=True)
+def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: np.ndarray, b: np.ndarray,
+               x: np.ndarray, rtol: float, max_iterations: int, r: np.ndarray, z: np.ndarray, p: np.ndarray,
+               q: np.ndarray) -> tuple:
+    """Preconditioned conjugate gradients for ``A x = b`` (A symmetric positive definite, BSR 3x3),
+    block-Jacobi preconditioner ``inv`` (n_vertices, 3, 3); ``x`` holds the start and the result.
+
+    b, x, r, z, p, q : (n_vertices, 3) float64 (r, z, p, q are scratch).  Stops when
+    ``|b - A x| <= rtol |b|``.  Returns ``(iterations, |b - A x| / |b|)``; the iterations
+    equal ``max_iterations`` when it did not converge.
+    """
+    n = b.shape[0]
+    bsr_matvec_kernel(indptr, indices, data, x, q)
+    b2 = 0.0
+    r2 = 0.0
+    for i in range(n):
+        for a in range(3):
+            r[i, a] = b[i, a] - q[i, a]
+            b2 += b[i, a] * b[i, a]
+            r2 += r[i, a] * r[i, a]
+    if b2 == 0.0:
+        for i in range(n):
+            for a in range(3):
+                x[i, a] = 0.0
+        return 0, 0.0
+    stop2 = rtol * rtol * b2
+    if r2 <= stop2:
+        return 0, np.sqrt(r2 / b2)
+    rz = _apply_inverse(inv, r, z)
+    for i in range(n):
+        for a in range(3):
+            p[i, a] = z[i, a]
+    for it in range(1, max_iterations + 1):
+        bsr_matvec_kernel(indptr, indices, data, p, q)
+        pq = 0.0
+        for i in range(n):
+            for a in range(3):
+                pq += p[i, a] * q[i, a]
+        alpha = rz / pq
+        r2 = 0.0
+        for i in range(n):
+            for a in range(3):
+                x[i, a] += alpha * p[i, a]
+                r[i, a] -= alpha * q[i, a]
+                r2 += r[i, a] * r[i, a]
+        if r2 <= stop2 or not np.isfinite(r2):
+            return it, np.sqrt(r2 / b2)
+        rz_new = _apply_inverse(inv, r, z)
+        beta = rz_new / rz
+        rz = rz_new
+        for i in range(n):
+            for a in range(3):
+                p[i, a] = z[i, a] + beta * p[i, a]
+    return max_iterations, np.sqrt(r2 / b2)
+
+
 # -- the matrix ---------------------------------------------------------------------------------
 class BlockMatrix:
     """``M + sum of coef * MatrixBlocks`` as a scipy BSR matrix (3x3 blocks), pattern built once.
@@ -222,9 +351,10 @@ class ImplicitNewmarkParams(Params):
                         "linear systems when 2 beta >= gamma >= 1/2", ge=0, le=0.5)
     gamma: float = param(0.5, "", "Newmark gamma (1/2: no numerical damping; > 1/2 damps high modes)",
                          ge=0, le=1)
-    solver: Literal["cg", "splu"] = param("cg", "", "'cg': conjugate gradients, block-Jacobi preconditioner; "
-                                          "'splu': sparse LU factorisation every step")
-    rtol: float = param(1e-8, "", "CG: relative residual at which the solve stops", gt=0, lt=1)
+    solver: Literal["cg", "scipy-cg", "splu"] = param(
+        "cg", "", "'cg': conjugate gradients with a block-Jacobi preconditioner in numba; 'scipy-cg': the same "
+        "with scipy.sparse.linalg.cg; 'splu': scipy's sparse LU factorisation every step")
+    rtol: float = param(1e-8, "", "CG: relative residual |b - A x| / |b| at which the solve stops", gt=0, lt=1)
     max_iterations: int = param(1000, "", "CG: iterations after which a step is refused", ge=1)
 
     @field_validator("beta")
@@ -248,8 +378,11 @@ class ImplicitNewmark(Integrator):
         n = ctx.state.position.shape[0]
         self._x_old = np.zeros((n, 3))
         self._x_new = np.zeros((n, 3))
+        self._dx = np.zeros((n, 3))
+        self._dv = np.zeros((n, 3))
         self._residual = np.zeros((n, 3))
         self._da = np.zeros((n, 3))
+        self._scratch = [np.zeros((n, 3)) for _ in range(4)]
         self._matrix: BlockMatrix | None = None
         self._pattern_key: tuple[int, ...] = ()
         self.stats = {"steps": 0, "solver_iterations": 0, "max_solver_iterations": 0}
@@ -262,27 +395,40 @@ class ImplicitNewmark(Integrator):
             return note + ": unconditionally stable for the linearised system); the blow-up checks still run"
         return note + ": NOT unconditionally stable, 2 beta >= gamma >= 1/2 fails); the blow-up checks still run"
 
-    def _terms(self, forces: list["Force"], state: "State", dt: float) -> list[tuple[MatrixBlocks, float]]:
+    def _terms(self, forces: list["Force"], state: "State", dt: float) -> list[tuple[MatrixBlocks, str, float]]:
+        """``(blocks, "K" or "C", coefficient in A)`` of every force that provides a matrix."""
         p = self.params
-        terms: list[tuple[MatrixBlocks, float]] = []
+        terms: list[tuple[MatrixBlocks, str, float]] = []
         for force in forces:
             k = force.stiffness_blocks(state)
             if k is not None:
-                terms.append((k, p.beta * dt * dt))
+                terms.append((k, "K", p.beta * dt * dt))
             c = force.damping_blocks(state)
             if c is not None:
-                terms.append((c, p.gamma * dt))
+                terms.append((c, "C", p.gamma * dt))
         return terms
 
-    def _assemble(self, state: "State", terms: list[tuple[MatrixBlocks, float]]) -> BlockMatrix:
-        pair_arrays = [blocks.pairs for blocks, _ in terms if blocks.pairs is not None]
+    def _rhs(self, state: "State", terms: list[tuple[MatrixBlocks, str, float]]) -> np.ndarray:
+        """``R = F - M a - K dx - C dv`` into the residual buffer, (n_vertices, 3)."""
+        r = self._residual
+        residual_kernel(state.force, state.mass, state.acceleration, r)
+        for blocks, kind, _ in terms:
+            vec = self._dx if kind == "K" else self._dv
+            if blocks.pairs is not None:
+                subtract_pair_product_kernel(blocks.pairs, blocks.blocks, vec, r)
+            if blocks.diagonal is not None:
+                subtract_diagonal_product_kernel(np.ascontiguousarray(blocks.diagonal, dtype=np.float64), vec, r)
+        return r
+
+    def _assemble(self, state: "State", terms: list[tuple[MatrixBlocks, str, float]]) -> BlockMatrix:
+        pair_arrays = [blocks.pairs for blocks, _, _ in terms if blocks.pairs is not None]
         key = tuple(id(a) for a in pair_arrays)
         if self._matrix is None or key != self._pattern_key:
             unique = list({id(a): a for a in pair_arrays}.values())
             self._matrix = BlockMatrix(state.position.shape[0], unique)
             self._pattern_key = key
             self._keep = pair_arrays  # keep the arrays alive: the pattern is keyed on their ids
-        self._matrix.fill(state.mass, terms)
+        self._matrix.fill(state.mass, [(blocks, coef) for blocks, _, coef in terms])
         return self._matrix
 
     def _solve(self, matrix: BlockMatrix, rhs: np.ndarray, dt: float) -> int:
@@ -292,6 +438,14 @@ class ImplicitNewmark(Integrator):
         if p.solver == "splu":
             self._da.reshape(-1)[:] = spla.splu(matrix.matrix.tocsc()).solve(b)
             return 1
+        if p.solver == "cg":
+            iterations, rel = pcg_kernel(matrix.indptr, matrix.indices, matrix.data, matrix.inverse_diagonal, rhs,
+                                         self._da, p.rtol, p.max_iterations, *self._scratch)
+            if not (rel <= p.rtol and np.isfinite(rel)):
+                raise InstabilityError(f"implicit-newmark: the conjugate-gradient solve did not converge in "
+                                       f"{p.max_iterations} iterations (relative residual {rel:.3g}, dt = {dt:g}); "
+                                       "lower time.dt or raise integrator.max_iterations")
+            return int(iterations)
         count = [0]
 
         def tick(_: np.ndarray) -> None:
@@ -309,13 +463,14 @@ class ImplicitNewmark(Integrator):
     def step(self, ctx: StepContext, dt: float) -> None:
         state, p = ctx.state, self.params
         np.copyto(self._x_old, state.position)
-        implicit_predict_kernel(state.position, state.velocity, state.acceleration, dt)
         ctx.sum_forces()
-        residual_kernel(state.force, state.mass, state.acceleration, self._residual)
-        matrix = self._assemble(state, self._terms(list(ctx.forces), state, dt))
-        iterations = self._solve(matrix, self._residual, dt)
-        implicit_correct_kernel(state.position, state.velocity, state.acceleration, self._da, dt, p.beta, p.gamma,
-                                self._x_new)
+        terms = self._terms(list(ctx.forces), state, dt)
+        predict_increments_kernel(state.velocity, state.acceleration, dt, self._dx, self._dv)
+        rhs = self._rhs(state, terms)
+        matrix = self._assemble(state, terms)
+        iterations = self._solve(matrix, rhs, dt)
+        implicit_correct_kernel(self._x_old, self._dx, state.velocity, self._dv, state.acceleration, self._da, dt,
+                                p.beta, p.gamma, self._x_new)
         ctx.constrain(self._x_old, self._x_new)
         if state.restricted.any():
             take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, state.velocity)

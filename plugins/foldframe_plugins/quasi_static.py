@@ -32,10 +32,14 @@ vertex pressed on the skull keeps an unbalanced force that the constraint carrie
 ``max_iterations`` moves (``unconverged = "continue"`` goes on and counts it in
 :attr:`Integrator.stats`; ``"error"`` stops the run).
 
-After a macro step ``state.velocity`` is the mean velocity over it, ``(x_end - x_start) / dt``
-(so the blow-up checks of :mod:`foldframe.health` see how far vertices moved per step),
-``state.acceleration`` and ``state.force`` the residual at the equilibrium reached.  The
-core's start-of-run stability bound is skipped (no explicit time step at ``dt``).
+After a macro step the state is static: ``state.velocity = 0``; ``state.acceleration`` and
+``state.force`` are the residual at the equilibrium reached.  The blow-up checks of
+:mod:`foldframe.health` run as for every integrator: non-finite values and crumpled edges
+are caught; their runaway-motion test sees ``v = 0`` and so never fires (a buckling
+snap-through legitimately moves vertices far within one macro step; the largest move is in
+``stats["max_move_in_a_step"]``).  FIRE's own moves are bounded by the stable MD step, and a
+non-finite force during relaxation stops the run.  The core's start-of-run stability bound
+is skipped (no explicit time step at ``dt``).
 """
 from __future__ import annotations
 
@@ -118,15 +122,30 @@ def fire_take_kernel(x_old: np.ndarray, x_new: np.ndarray, restricted: np.ndarra
 
 
 @njit(cache=True)
-def mean_velocity_kernel(x_start: np.ndarray, x: np.ndarray, force: np.ndarray, mass: np.ndarray, dt: float,
-                         v: np.ndarray, a: np.ndarray) -> None:
-    """``v = (x - x_start) / dt``, ``a = F / m`` at the end of a macro step.  (n_vertices, 3) each."""
-    inv_dt = 1.0 / dt
+def extrapolate_kernel(x: np.ndarray, x_previous: np.ndarray, out: np.ndarray) -> None:
+    """``out = 2 x - x_previous``: the equilibrium path extrapolated one macro step. (n_vertices, 3)."""
+    for i in range(x.shape[0]):
+        for k in range(3):
+            out[i, k] = 2.0 * x[i, k] - x_previous[i, k]
+
+
+@njit(cache=True)
+def static_end_kernel(x_start: np.ndarray, x: np.ndarray, force: np.ndarray, mass: np.ndarray, v: np.ndarray,
+                      a: np.ndarray) -> float:
+    """End of a macro step: ``v = 0``, ``a = F / m`` (the residual); returns the largest
+    displacement over the macro step, mm.  (n_vertices, 3) each."""
+    largest = 0.0
     for i in range(x.shape[0]):
         inv_m = 1.0 / mass[i]
+        d2 = 0.0
         for k in range(3):
-            v[i, k] = (x[i, k] - x_start[i, k]) * inv_dt
+            d = x[i, k] - x_start[i, k]
+            d2 += d * d
+            v[i, k] = 0.0
             a[i, k] = force[i, k] * inv_m
+        if d2 > largest:
+            largest = d2
+    return math.sqrt(largest)
 
 
 class QuasiStaticParams(Params):
@@ -144,6 +163,10 @@ class QuasiStaticParams(Params):
     f_dec: float = param(0.5, "", "FIRE: step shrink factor when P <= 0", gt=0, lt=1)
     alpha_start: float = param(0.1, "", "FIRE: initial velocity mixing", gt=0, lt=1)
     f_alpha: float = param(0.99, "", "FIRE: mixing decay while P > 0", gt=0, le=1)
+    extrapolate: bool = param(True, "", "start each relaxation from the equilibrium path extrapolated "
+                              "linearly from the last two macro steps (a move the constraints restrict)")
+    extrapolate_limit: float = param(0.25, "edge lengths", "no extrapolation after a macro step in which a "
+                                     "vertex moved more than this (a snap-through is not a trend)", gt=0)
     hold_window: int = param(20, "moves", "a vertex restricted within this many moves is held by a constraint "
                              "and left out of the convergence test", ge=1)
 
@@ -158,12 +181,16 @@ class QuasiStatic(Integrator):
     def setup(self, ctx: StepContext) -> None:
         n = ctx.state.position.shape[0]
         self._x_start = np.zeros((n, 3))
+        self._x_previous = np.zeros((n, 3))
+        self._have_previous = False
+        self._last_move = 0.0
+        self._mean_edge = float(ctx.state.surface.mean_edge_length(ctx.state.position))
         self._x_old = np.zeros((n, 3))
         self._x_new = np.zeros((n, 3))
         self._v = np.zeros((n, 3))
         self._held = np.zeros(n, dtype=np.int64)
         self.stats = {"macro_steps": 0, "iterations": 0, "max_iterations_in_a_step": 0, "unconverged_steps": 0,
-                      "last_residual": float("nan"), "last_held": 0}
+                      "last_residual": float("nan"), "last_held": 0, "max_move_in_a_step": 0.0}
 
     def stability_note(self) -> str:
         return ("quasi-static: no explicit step at time.dt, the start-of-run bound does not apply (FIRE's inner "
@@ -208,17 +235,30 @@ class QuasiStatic(Integrator):
             ctx.sum_forces()
         return p.max_iterations, residual, False
 
+    def _extrapolate(self, ctx: StepContext) -> None:
+        """Propose ``x + (x - x_previous)`` (the last macro step's move once more), constrained, and take it."""
+        state = ctx.state
+        extrapolate_kernel(self._x_start, self._x_previous, self._x_new)
+        ctx.constrain(self._x_start, self._x_new)
+        np.copyto(state.position, self._x_new)
+
     def step(self, ctx: StepContext, dt: float) -> None:
         state, p = ctx.state, self.params
         np.copyto(self._x_start, state.position)
+        if p.extrapolate and self._have_previous and self._last_move <= p.extrapolate_limit * self._mean_edge:
+            self._extrapolate(ctx)
         moves, residual, converged = self.relax(ctx)
+        np.copyto(self._x_previous, self._x_start)
+        self._have_previous = True
         if not converged and p.unconverged == "error":
             raise InstabilityError(f"quasi-static: relaxation at t = {state.t:g} did not reach tol = {p.tol:g} "
                                    f"mm/time^2 in {p.max_iterations} moves (residual {residual:.3g}); raise "
                                    "integrator.max_iterations or tol, or lower time.dt")
-        mean_velocity_kernel(self._x_start, state.position, state.force, state.mass, dt, state.velocity,
-                             state.acceleration)
+        moved = static_end_kernel(self._x_start, state.position, state.force, state.mass, state.velocity,
+                                  state.acceleration)
         s = self.stats
+        s["max_move_in_a_step"] = max(s["max_move_in_a_step"], moved)
+        self._last_move = moved
         s["macro_steps"] += 1
         s["iterations"] += moves
         s["max_iterations_in_a_step"] = max(s["max_iterations_in_a_step"], moves)

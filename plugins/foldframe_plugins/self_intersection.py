@@ -46,10 +46,13 @@ The near pairs are a Verlet list: every pair closer than ``d + skin`` at referen
 positions ``x_ref`` (found with :func:`foldframe.spatial_grid.near_pairs`).  While
 every vertex stays within ``skin/2`` of ``x_ref`` a pair closer than d must be on that
 list.  Each step the cap kernel also measures the largest drift from ``x_ref`` of
-``x_old`` and the capped ``x_new``; only when it exceeds ``skin/2`` is the list rebuilt,
-at ``x_old`` (``skin >= 2 max_move min_separation`` makes the capped step fit).  A step
-with nothing near costs one pass over the vertices (cap and drift) and no narrow-phase
-pair.  Python cost per step does not depend on the mesh size.
+``x_old`` and the capped ``x_new``.  Beyond ``skin/2`` the drift is measured again
+from the best affine image of ``x_ref`` (:func:`foldframe.spatial_grid.affine_drift`):
+a growing surface drifts a lot but mostly by (anisotropic) scaling, which brings
+nothing closer than its smallest stretch says.  Only when that bound fails too is
+the list rebuilt, at ``x_old`` (``skin >= 2 max_move min_separation`` makes the capped
+step fit).  A step with nothing near costs one pass over the vertices (cap and drift)
+and no narrow-phase pair.  Python cost per step does not depend on the mesh size.
 
 Pairs already closer than d at setup
 ------------------------------------
@@ -101,6 +104,8 @@ reports them.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit
 from pydantic import model_validator
@@ -109,8 +114,12 @@ from foldframe.errors import ConstraintError
 from foldframe.hookspecs import hookimpl
 from foldframe.intersections import find_self_intersections
 from foldframe.plugin_api import Constraint, Params, param
-from foldframe.spatial_grid import NearPairs, near_pairs, vertex_face_adjacency
+from foldframe.spatial_grid import (NearPairs, affine_drift, near_list_is_complete, near_pairs,
+                                   vertex_face_adjacency)
 from foldframe.triangle_geometry import point, point_triangle_sq_distance, segment_segment_sq_distance
+
+if TYPE_CHECKING:
+    from foldframe.state import State
 
 __all__ = ["SelfIntersectionParams", "SelfIntersection"]
 
@@ -329,6 +338,7 @@ def back_off_kernel(x_old, x_new, move, scale, level, marked, n_marked, factor, 
 
 @njit(cache=True)
 def _withdraw_all_kernel(x_old, x_new, restricted, changed, step_id):
+    """Set every moved vertex back to ``x_old`` (the last resort); returns how many were newly changed."""
     newly = 0
     for i in range(x_old.shape[0]):
         if x_new[i, 0] != x_old[i, 0] or x_new[i, 1] != x_old[i, 1] or x_new[i, 2] != x_old[i, 2]:
@@ -405,7 +415,7 @@ class SelfIntersection(Constraint):
     writes = ("position",)
 
     # -- setup ---------------------------------------------------------------------------
-    def setup(self, state) -> None:
+    def setup(self, state: "State") -> None:
         p: SelfIntersectionParams = self.params
         surface = state.surface
         x = np.ascontiguousarray(state.position, dtype=np.float64)
@@ -480,7 +490,7 @@ class SelfIntersection(Constraint):
         return len(self._quads)
 
     # -- the contract --------------------------------------------------------------------
-    def check(self, state, positions: np.ndarray) -> str | None:
+    def check(self, state: "State", positions: np.ndarray) -> str | None:
         """One line naming the first intersecting pair of vertex-disjoint triangles, or None."""
         faces = state.surface.faces
         pairs = find_self_intersections(positions, faces, state.surface.edges)
@@ -490,14 +500,15 @@ class SelfIntersection(Constraint):
         return (f"triangles {a} {faces[a].tolist()} and {b} {faces[b].tolist()} intersect "
                 f"({len(pairs)} intersecting triangle pairs at these positions)")
 
-    def restrict(self, state, x_old: np.ndarray, x_new: np.ndarray) -> int:
+    def restrict(self, state: "State", x_old: np.ndarray, x_new: np.ndarray) -> int:
         """Cap, then back off the moves of vertices that come too close (module docstring); in place."""
         p: SelfIntersectionParams = self.params
         self._step_id += 1
         step = self._step_id
         n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._x_ref, state.restricted,
                                              self._changed, step)
-        if drift2 > (0.5 * self.skin_distance) ** 2:
+        if drift2 > (0.5 * self.skin_distance) ** 2 and not near_list_is_complete(
+                *affine_drift(x_old, x_new, self._x_ref), self.min_distance, self.skin_distance):
             self._rebuild(x_old)
         if self.n_near_pairs == 0:
             return int(n_changed)
@@ -529,7 +540,8 @@ class SelfIntersection(Constraint):
         self._scale[touched] = 1.0
         return int(n_changed)
 
-    def report(self, state) -> dict[str, float]:
+    def report(self, state: "State") -> dict[str, float]:
+        """Near-list size and rebuild count, for snapshots."""
         return {"self_intersection_near_pairs": float(self.n_near_pairs),
                 "self_intersection_rebuilds": float(self.n_rebuilds)}
 

@@ -228,6 +228,19 @@ def test_a_step_with_nothing_near_tests_no_pairs():
     assert plugin.n_rebuilds == 1  # the build at setup; 20 small steps stay within skin / 2
 
 
+def test_uniform_growth_keeps_the_near_list():
+    """Growth drifts every vertex far from the list's reference but brings nothing closer."""
+    v, f = icosphere(4)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    rng = np.random.default_rng(3)
+    grow = lambda x, step: 0.001 * x + rng.normal(0.0, 0.002 * h, x.shape)  # noqa: E731
+    drive(plugin, state, grow, 300)
+    assert np.linalg.norm(state.position - v, axis=1).min() > 5 * plugin.skin_distance
+    assert plugin.n_rebuilds == 1 and plugin.n_pair_tests == 0
+
+
 def test_the_plugin_is_found_through_the_registry():
     registry = PluginRegistry()
     registry.add_module(self_intersection)
