@@ -2,8 +2,8 @@
 
 The yardstick (:func:`fused_paper_step`) is one numba function doing the same
 arithmetic as the plugin pipeline (explicit Newmark, edge and hinge springs with
-exponential plasticity, relative edge damping, logistic growth of the rest
-state and the masses) in the fewest passes over memory.  It is what a
+exponential plasticity, relative damping along edges and hinges, logistic growth
+of the rest state and the masses) in the fewest passes over memory.  It is what a
 hand-written, non-extensible simulator would cost; the framework's overhead is
 the ratio to it.
 """
@@ -56,7 +56,8 @@ def fused_paper_step(x, v, a, f, mass, edges, hinges, edge_faces, faces, rest_e,
         p, q = hinges[e, 0], hinges[e, 1]
         h0, h1, h2 = x[p, 0] - x[q, 0], x[p, 1] - x[q, 1], x[p, 2] - x[q, 2]
         dh = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-        sh = -kb * (dh - rest_h[e]) / dh
+        rel_h = ((v[p, 0] - v[q, 0]) * h0 + (v[p, 1] - v[q, 1]) * h1 + (v[p, 2] - v[q, 2]) * h2) / dh
+        sh = (-kb * (dh - rest_h[e]) - c * 0.5 * (mass[p] + mass[q]) * rel_h) / dh
         f[p, 0] += sh * h0
         f[p, 1] += sh * h1
         f[p, 2] += sh * h2
@@ -131,6 +132,12 @@ def time_simulation(sim, n_steps: int) -> tuple[float, dict[str, float]]:
     return _median_ms(samples), components
 
 
+def stable_dt(subdivisions: int) -> float:
+    """The paper's dt = 0.05 up to 5 subdivisions, halved per finer level: halving the edge length
+    quarters the masses and doubles w_max, so the explicit bound w_max dt < 2 halves too."""
+    return 0.05 * 2.0 ** min(0, 5 - subdivisions)
+
+
 def build_bench_simulation(subdivisions: int, constraints: dict, skull_mode: str = "static"):
     from foldframe.experiment import build_simulation
     from foldframe.registry import discover
@@ -140,7 +147,9 @@ def build_bench_simulation(subdivisions: int, constraints: dict, skull_mode: str
     cons = {name: dict(p) for name, p in constraints.items() if name in registry.constraints}
     if "skull" in cons:
         cons["skull"]["mode"] = skull_mode
+    dt = stable_dt(subdivisions)
     spec = spec_from_dict({"scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}},
+                           "time": {"dt": dt, "snapshot_every": 200 * dt},
                            "forces": PAPER_FORCES, "constraints": cons}, "bench")
     return build_simulation(spec, registry)
 
@@ -181,7 +190,7 @@ def run_scaling(subdivisions: tuple[int, ...] = (4, 5, 6, 7), target_vertex_step
         steps = int(max(20, min(400, target_vertex_steps / n)))
         ms, components = time_simulation(sim, steps)
         constraint_ms = sum(v for k, v in components.items() if k.startswith("constraint:"))
-        rows.append({"n_vertices": n, "n_steps": steps, "ms_per_step": round(ms, 4),
+        rows.append({"n_vertices": n, "n_steps": steps, "dt": stable_dt(sub), "ms_per_step": round(ms, 4),
                      "us_per_vertex_step": round(1e3 * ms / n, 4),
                      "constraint_share": round(constraint_ms / max(sum(components.values()), 1e-12), 3)})
     return rows

@@ -137,11 +137,13 @@ class Force(Plugin):
         """Potential energy of this force at the current state, or None if it has none."""
         return None
 
-    def stiffness_blocks(self, state: "State") -> MatrixBlocks | None:  # noqa: F821
+    def stiffness_blocks(self, state: "State", psd: bool = False) -> MatrixBlocks | None:  # noqa: F821
         """Optional, for implicit integrators: the stiffness ``K = -dF/dx`` at the current state,
-        force/mm, as :class:`MatrixBlocks` (symmetric; positive semi-definite is best for the
-        solver).  None (the default): the integrator treats this force explicitly (it is
-        evaluated at the predicted state and left out of the matrix)."""
+        force/mm, as symmetric :class:`MatrixBlocks`.  With ``psd = True`` a positive
+        semi-definite approximation of it (springs drop their geometric stiffness in
+        compression), which an integrator asks for when the exact one makes its matrix
+        indefinite.  None (the default): the integrator treats this force explicitly (its force
+        is in the right-hand side, its stiffness is not in the matrix)."""
         return None
 
     def damping_blocks(self, state: "State") -> MatrixBlocks | None:  # noqa: F821

@@ -238,8 +238,9 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
     block-Jacobi preconditioner ``inv`` (n_vertices, 3, 3); ``x`` holds the start and the result.
 
     b, x, r, z, p, q : (n_vertices, 3) float64 (r, z, p, q are scratch).  Stops when
-    ``|b - A x| <= rtol |b|``.  Returns ``(iterations, |b - A x| / |b|)``; the iterations
-    equal ``max_iterations`` when it did not converge.
+    ``|b - A x| <= rtol |b|``.  Returns ``(iterations, |b - A x| / |b|, status)``: status 0
+    converged, 1 ``max_iterations`` reached, 2 breakdown (a direction of non-positive
+    curvature ``p . A p <= 0``: A is not positive definite, or values became non-finite).
     """
     n = b.shape[0]
     bsr_matvec_kernel(indptr, indices, data, x, q)
@@ -254,10 +255,10 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
         for i in range(n):
             for a in range(3):
                 x[i, a] = 0.0
-        return 0, 0.0
+        return 0, 0.0, 0
     stop2 = rtol * rtol * b2
     if r2 <= stop2:
-        return 0, np.sqrt(r2 / b2)
+        return 0, np.sqrt(r2 / b2), 0
     rz = _apply_inverse(inv, r, z)
     for i in range(n):
         for a in range(3):
@@ -268,6 +269,8 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
         for i in range(n):
             for a in range(3):
                 pq += p[i, a] * q[i, a]
+        if not (pq > 0.0):
+            return it, np.sqrt(r2 / b2), 2
         alpha = rz / pq
         r2 = 0.0
         for i in range(n):
@@ -275,15 +278,17 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
                 x[i, a] += alpha * p[i, a]
                 r[i, a] -= alpha * q[i, a]
                 r2 += r[i, a] * r[i, a]
-        if r2 <= stop2 or not np.isfinite(r2):
-            return it, np.sqrt(r2 / b2)
+        if not np.isfinite(r2):
+            return it, np.inf, 2
+        if r2 <= stop2:
+            return it, np.sqrt(r2 / b2), 0
         rz_new = _apply_inverse(inv, r, z)
         beta = rz_new / rz
         rz = rz_new
         for i in range(n):
             for a in range(3):
                 p[i, a] = z[i, a] + beta * p[i, a]
-    return max_iterations, np.sqrt(r2 / b2)
+    return max_iterations, np.sqrt(r2 / b2), 1
 
 
 # -- the matrix ---------------------------------------------------------------------------------
@@ -351,6 +356,10 @@ class ImplicitNewmarkParams(Params):
                         "linear systems when 2 beta >= gamma >= 1/2", ge=0, le=0.5)
     gamma: float = param(0.5, "", "Newmark gamma (1/2: no numerical damping; > 1/2 damps high modes)",
                          ge=0, le=1)
+    tangent: Literal["auto", "exact", "clamped"] = param(
+        "auto", "", "stiffness in the matrix: 'exact' Hessian; 'clamped': compressed springs' geometric part "
+        "set to 0 (positive semi-definite); 'auto': exact, and the step is solved again clamped when CG "
+        "meets non-positive curvature or does not converge")
     solver: Literal["cg", "scipy-cg", "splu"] = param(
         "cg", "", "'cg': conjugate gradients with a block-Jacobi preconditioner in numba; 'scipy-cg': the same "
         "with scipy.sparse.linalg.cg; 'splu': scipy's sparse LU factorisation every step")
@@ -365,6 +374,10 @@ class ImplicitNewmarkParams(Params):
                              "(0.25: average acceleration; a base spec's beta = 0 is inherited when only "
                              "the name changes)")
         return beta
+
+
+Terms = list[tuple[MatrixBlocks, str, float]]
+"""``(blocks, "K" or "C", coefficient in A)`` per force that provides a matrix."""
 
 
 class ImplicitNewmark(Integrator):
@@ -385,7 +398,7 @@ class ImplicitNewmark(Integrator):
         self._scratch = [np.zeros((n, 3)) for _ in range(4)]
         self._matrix: BlockMatrix | None = None
         self._pattern_key: tuple[int, ...] = ()
-        self.stats = {"steps": 0, "solver_iterations": 0, "max_solver_iterations": 0}
+        self.stats = {"steps": 0, "solver_iterations": 0, "max_solver_iterations": 0, "clamped_solves": 0}
 
     def stability_note(self) -> str:
         p = self.params
@@ -395,12 +408,11 @@ class ImplicitNewmark(Integrator):
             return note + ": unconditionally stable for the linearised system); the blow-up checks still run"
         return note + ": NOT unconditionally stable, 2 beta >= gamma >= 1/2 fails); the blow-up checks still run"
 
-    def _terms(self, forces: list["Force"], state: "State", dt: float) -> list[tuple[MatrixBlocks, str, float]]:
-        """``(blocks, "K" or "C", coefficient in A)`` of every force that provides a matrix."""
+    def _terms(self, forces: list["Force"], state: "State", dt: float, psd: bool) -> Terms:
         p = self.params
-        terms: list[tuple[MatrixBlocks, str, float]] = []
+        terms: Terms = []
         for force in forces:
-            k = force.stiffness_blocks(state)
+            k = force.stiffness_blocks(state, psd=psd)
             if k is not None:
                 terms.append((k, "K", p.beta * dt * dt))
             c = force.damping_blocks(state)
@@ -408,7 +420,7 @@ class ImplicitNewmark(Integrator):
                 terms.append((c, "C", p.gamma * dt))
         return terms
 
-    def _rhs(self, state: "State", terms: list[tuple[MatrixBlocks, str, float]]) -> np.ndarray:
+    def _rhs(self, state: "State", terms: Terms) -> np.ndarray:
         """``R = F - M a - K dx - C dv`` into the residual buffer, (n_vertices, 3)."""
         r = self._residual
         residual_kernel(state.force, state.mass, state.acceleration, r)
@@ -420,7 +432,7 @@ class ImplicitNewmark(Integrator):
                 subtract_diagonal_product_kernel(np.ascontiguousarray(blocks.diagonal, dtype=np.float64), vec, r)
         return r
 
-    def _assemble(self, state: "State", terms: list[tuple[MatrixBlocks, str, float]]) -> BlockMatrix:
+    def _assemble(self, state: "State", terms: Terms) -> BlockMatrix:
         pair_arrays = [blocks.pairs for blocks, _, _ in terms if blocks.pairs is not None]
         key = tuple(id(a) for a in pair_arrays)
         if self._matrix is None or key != self._pattern_key:
@@ -431,21 +443,24 @@ class ImplicitNewmark(Integrator):
         self._matrix.fill(state.mass, [(blocks, coef) for blocks, _, coef in terms])
         return self._matrix
 
-    def _solve(self, matrix: BlockMatrix, rhs: np.ndarray, dt: float) -> int:
-        """Solve ``A da = rhs`` into ``self._da``; returns the iterations (1 for splu)."""
+    def _solve(self, matrix: BlockMatrix, rhs: np.ndarray) -> tuple[int, float, int]:
+        """Solve ``A da = rhs`` into ``self._da``: ``(iterations, relative residual, status)``,
+        status 0 converged, 1 not within max_iterations, 2 breakdown (see :func:`pcg_kernel`)."""
         p = self.params
         b = rhs.reshape(-1)
         if p.solver == "splu":
-            self._da.reshape(-1)[:] = spla.splu(matrix.matrix.tocsc()).solve(b)
-            return 1
+            x = spla.splu(matrix.matrix.tocsc()).solve(b)
+            ok = bool(np.isfinite(x).all())
+            if ok:
+                self._da.reshape(-1)[:] = x
+            return 1, 0.0 if ok else np.inf, 0 if ok else 2
         if p.solver == "cg":
-            iterations, rel = pcg_kernel(matrix.indptr, matrix.indices, matrix.data, matrix.inverse_diagonal, rhs,
-                                         self._da, p.rtol, p.max_iterations, *self._scratch)
-            if not (rel <= p.rtol and np.isfinite(rel)):
-                raise InstabilityError(f"implicit-newmark: the conjugate-gradient solve did not converge in "
-                                       f"{p.max_iterations} iterations (relative residual {rel:.3g}, dt = {dt:g}); "
-                                       "lower time.dt or raise integrator.max_iterations")
-            return int(iterations)
+            start = self._da.copy()
+            iterations, rel, status = pcg_kernel(matrix.indptr, matrix.indices, matrix.data, matrix.inverse_diagonal,
+                                                 rhs, self._da, p.rtol, p.max_iterations, *self._scratch)
+            if status != 0:
+                np.copyto(self._da, start)
+            return int(iterations), float(rel), int(status)
         count = [0]
 
         def tick(_: np.ndarray) -> None:
@@ -453,31 +468,45 @@ class ImplicitNewmark(Integrator):
 
         x, info = spla.cg(matrix.matrix, b, x0=self._da.reshape(-1).copy(), rtol=p.rtol, atol=0.0,
                           maxiter=p.max_iterations, M=matrix.preconditioner(), callback=tick)
-        if info != 0 or not np.isfinite(x).all():
-            raise InstabilityError(f"implicit-newmark: the conjugate-gradient solve did not converge in "
-                                   f"{p.max_iterations} iterations (dt = {dt:g}); lower time.dt or raise "
-                                   "integrator.max_iterations")
-        self._da.reshape(-1)[:] = x
-        return count[0]
+        ok = info == 0 and bool(np.isfinite(x).all())
+        if ok:
+            self._da.reshape(-1)[:] = x
+        return count[0], 0.0 if ok else np.inf, 0 if ok else 1
 
     def step(self, ctx: StepContext, dt: float) -> None:
         state, p = ctx.state, self.params
         np.copyto(self._x_old, state.position)
         ctx.sum_forces()
-        terms = self._terms(list(ctx.forces), state, dt)
         predict_increments_kernel(state.velocity, state.acceleration, dt, self._dx, self._dv)
-        rhs = self._rhs(state, terms)
-        matrix = self._assemble(state, terms)
-        iterations = self._solve(matrix, rhs, dt)
+        forces = list(ctx.forces)
+        psd = p.tangent == "clamped"
+        total = 0
+        while True:
+            terms = self._terms(forces, state, dt, psd)
+            rhs = self._rhs(state, terms)
+            iterations, rel, status = self._solve(self._assemble(state, terms), rhs)
+            total += iterations
+            if status == 0:
+                break
+            if p.tangent == "auto" and not psd:
+                psd = True
+                continue
+            why = ("met non-positive curvature (the matrix is not positive definite: use tangent = 'clamped' "
+                   "or 'auto', or lower time.dt)" if status == 2 else
+                   f"did not converge in {p.max_iterations} iterations (relative residual {rel:.3g}; lower "
+                   "time.dt or raise integrator.max_iterations)")
+            raise InstabilityError(f"implicit-newmark at t = {state.t:g}, dt = {dt:g}: the {p.solver} solve {why}")
         implicit_correct_kernel(self._x_old, self._dx, state.velocity, self._dv, state.acceleration, self._da, dt,
                                 p.beta, p.gamma, self._x_new)
         ctx.constrain(self._x_old, self._x_new)
         if state.restricted.any():
             take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, state.velocity)
         np.copyto(state.position, self._x_new)
-        self.stats["steps"] += 1
-        self.stats["solver_iterations"] += iterations
-        self.stats["max_solver_iterations"] = max(self.stats["max_solver_iterations"], iterations)
+        s = self.stats
+        s["steps"] += 1
+        s["solver_iterations"] += total
+        s["max_solver_iterations"] = max(s["max_solver_iterations"], total)
+        s["clamped_solves"] += int(psd)
 
 
 @hookimpl

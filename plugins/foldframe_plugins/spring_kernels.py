@@ -119,16 +119,16 @@ def add_spring_stiffness(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: 
 
 @njit(cache=True)
 def spring_hessian_blocks(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, strain_form: bool,
-                          out: np.ndarray) -> None:
-    """Write each spring's Hessian block, clamped to be positive semi-definite, into ``out``.
+                          out: np.ndarray, clamp: bool) -> None:
+    """Write each spring's Hessian block into ``out`` (with ``clamp``: positive semi-definite).
 
     ``out`` (n_springs, 3, 3) float64, force/mm:
-    ``B_s = k_s [u u^T + max(0, 1 - r/d) (I - u u^T)]`` with ``k_s = k`` (length form) or
-    ``k / r`` (strain form).  The exact Hessian has ``1 - r/d`` there, negative for a
-    compressed spring (``d < r``): clamping that geometric part at 0 keeps every block,
-    and so the assembled stiffness, positive semi-definite, which the conjugate-gradient
-    solve of an implicit integrator needs; the force is still exact, only its
-    linearisation is approximate in compression.  A degenerate spring
+    ``B_s = k_s [u u^T + (1 - r/d) (I - u u^T)]`` with ``k_s = k`` (length form) or
+    ``k / r`` (strain form): the exact Hessian of the spring's energy.  Its geometric part
+    ``1 - r/d`` is negative for a compressed spring (``d < r``), which can make an implicit
+    integrator's matrix indefinite; ``clamp`` sets it to ``max(0, 1 - r/d)``, which keeps
+    every block, and so the assembled stiffness, positive semi-definite (the force stays
+    exact, only its linearisation is approximate in compression).  A degenerate spring
     (``d <= LENGTH_GUARD r``, no force, no direction) gets a zero block.
     """
     for s in range(pairs.shape[0]):
@@ -145,7 +145,9 @@ def spring_hessian_blocks(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k:
                     out[s, a, b] = 0.0
             continue
         ks = k / r if strain_form else k
-        g = max(0.0, 1.0 - r / d)
+        g = 1.0 - r / d
+        if clamp and g < 0.0:
+            g = 0.0
         u0 = dx / d
         u1 = dy / d
         u2 = dz / d
@@ -253,10 +255,11 @@ class SpringForce(Force):
 
     _hessian: np.ndarray | None = None  # (n_springs, 3, 3) buffer, allocated on first use
 
-    def stiffness_blocks(self, state: State) -> MatrixBlocks:
-        """The springs' Hessian blocks (PSD-clamped in compression, see :func:`spring_hessian_blocks`)."""
+    def stiffness_blocks(self, state: State, psd: bool = False) -> MatrixBlocks:
+        """The springs' Hessian blocks; ``psd``: the geometric part of compressed springs clamped at 0
+        (see :func:`spring_hessian_blocks`)."""
         pairs, rest = self._arrays(state)
         if self._hessian is None or self._hessian.shape[0] != pairs.shape[0]:
             self._hessian = np.zeros((pairs.shape[0], 3, 3))
-        spring_hessian_blocks(state.position, pairs, rest, self.spring_constant, self.strain_form, self._hessian)
+        spring_hessian_blocks(state.position, pairs, rest, self.spring_constant, self.strain_form, self._hessian, psd)
         return MatrixBlocks(pairs=pairs, blocks=self._hessian)
