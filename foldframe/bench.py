@@ -92,8 +92,8 @@ def _median_ms(samples: list[float]) -> float:
     return 1e3 * statistics.median(samples)
 
 
-def time_yardstick(sim, n_steps: int) -> float:
-    """Median ms per step of :func:`fused_paper_step` on a copy of ``sim``'s state."""
+def yardstick_for(sim):
+    """A closure running one :func:`fused_paper_step` on a private copy of ``sim``'s state."""
     s = sim.state
     surf = s.surface
     args = [s.position.copy(), s.velocity.copy(), s.acceleration.copy(), np.zeros_like(s.force), s.mass.copy(),
@@ -103,33 +103,49 @@ def time_yardstick(sim, n_steps: int) -> float:
     dt = sim.time.dt
     alpha = 1.0 - math.exp(-dt / 1000.0)
     params = (1.0, 5.0, 0.5, alpha, alpha, 3.0, 1.0, dt, 0.5)
-    fused_paper_step(*args, *params)  # compile / warm up
-    samples = []
-    for _ in range(n_steps):
-        t0 = time.perf_counter()
+
+    def step() -> None:
         fused_paper_step(*args, *params)
-        samples.append(time.perf_counter() - t0)
-    return _median_ms(samples)
+
+    return step
 
 
-def time_simulation(sim, n_steps: int) -> tuple[float, dict[str, float]]:
-    """Median ms per whole step, and median ms per component (from :meth:`Simulation.timed_step`)."""
-    for _ in range(5):
-        sim.step()  # warm up caches and any lazy compilation
-    samples = []
+def time_interleaved(steps: dict, n_steps: int) -> dict[str, float]:
+    """Median ms per call of each step function, timed in turn within one loop.
+
+    Interleaving makes the ratios robust on a shared machine: a burst of load hits
+    every candidate alike instead of whichever happened to be running.
+    """
+    for step in steps.values():
+        for _ in range(5):
+            step()  # compile, warm caches
+    samples: dict[str, list[float]] = {name: [] for name in steps}
+    clock = time.perf_counter
     for _ in range(n_steps):
-        t0 = time.perf_counter()
-        sim.step()
-        samples.append(time.perf_counter() - t0)
+        for name, step in steps.items():
+            t0 = clock()
+            step()
+            samples[name].append(clock() - t0)
+    return {name: _median_ms(values) for name, values in samples.items()}
+
+
+def time_components(sim, n_steps: int) -> dict[str, float]:
+    """Median ms per step of each component (from :meth:`Simulation.timed_step`)."""
     sim.timings = {}
-    for _ in range(max(20, n_steps // 4)):
+    for _ in range(n_steps):
         sim.timed_step()
     components: dict[str, float] = {}
     for key, values in sim.timings.items():
-        per_step = len(values) // max(20, n_steps // 4)
-        steps = [sum(values[k * per_step:(k + 1) * per_step]) for k in range(len(values) // per_step)]
+        per_step = len(values) // n_steps
+        steps = [sum(values[k * per_step:(k + 1) * per_step]) for k in range(n_steps)]
         components[key] = round(_median_ms(steps), 4)
-    return _median_ms(samples), components
+    return components
+
+
+def time_simulation(sim, n_steps: int) -> tuple[float, dict[str, float]]:
+    """Median ms per whole step, and median ms per component."""
+    ms = time_interleaved({"step": sim.step}, n_steps)["step"]
+    return ms, time_components(sim, max(20, n_steps // 4))
 
 
 def stable_dt(subdivisions: int) -> float:
@@ -155,28 +171,32 @@ def build_bench_simulation(subdivisions: int, constraints: dict, skull_mode: str
 
 
 def run_bench(n_steps: int = 400, subdivisions: int = 5) -> dict:
-    """Time the paper's force set and the whole model (with constraints) on the default scene."""
+    """Time the paper's force set and the whole model (with constraints) on the default scene,
+    interleaved with the fused yardstick so that the ratios survive a noisy machine."""
     forces_only = build_bench_simulation(subdivisions, {})
     whole = build_bench_simulation(subdivisions, PAPER_CONSTRAINTS)
-    yard = time_yardstick(forces_only, n_steps)
-    f_ms, f_components = time_simulation(forces_only, n_steps)
-    w_ms, w_components = time_simulation(whole, n_steps)
+    ms = time_interleaved({"yardstick": yardstick_for(forces_only), "paper_forces": forces_only.step,
+                           "whole_model": whole.step}, n_steps)
+    w_components = time_components(whole, max(20, n_steps // 4))
+    f_components = time_components(forces_only, max(20, n_steps // 4))
     n = forces_only.state.surface.n_vertices
+    constraint_ms = sum(v for k, v in w_components.items() if k.startswith("constraint:"))
     return {
         "n_vertices": n,
         "n_steps": n_steps,
-        "ms_per_step": round(w_ms, 4),
+        "ms_per_step": round(ms["whole_model"], 4),
         "components": w_components,
-        "model": {"forces": list(PAPER_FORCES), "constraints": list(whole.constraints and
-                                                                   [c.name for c in whole.constraints])},
-        "paper_forces_ms_per_step": round(f_ms, 4),
+        "constraint_share": round(constraint_ms / max(sum(w_components.values()), 1e-12), 3),
+        "model": {"forces": list(PAPER_FORCES), "constraints": [c.name for c in whole.constraints]},
+        "paper_forces_ms_per_step": round(ms["paper_forces"], 4),
         "paper_forces_components": f_components,
-        "yardstick_ms_per_step": round(yard, 4),
-        "paper_forces_over_yardstick": round(f_ms / yard, 3),
-        "whole_model_over_yardstick": round(w_ms / yard, 3),
-        "us_per_vertex_step": round(1e3 * w_ms / n, 4),
+        "yardstick_ms_per_step": round(ms["yardstick"], 4),
+        "paper_forces_over_yardstick": round(ms["paper_forces"] / ms["yardstick"], 3),
+        "whole_model_over_yardstick": round(ms["whole_model"] / ms["yardstick"], 3),
+        "us_per_vertex_step": round(1e3 * ms["whole_model"] / n, 4),
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
-                    "processor": platform.processor() or platform.machine()},
+                    "processor": platform.processor() or platform.machine(),
+                    "load_average_1min": round(os.getloadavg()[0], 2)},
     }
 
 
@@ -202,6 +222,7 @@ def format_bench(result: dict) -> str:
              f"  whole model      {result['ms_per_step']:8.3f} ms/step  ({result['whole_model_over_yardstick']:.2f}x yardstick)",
              f"  paper forces     {result['paper_forces_ms_per_step']:8.3f} ms/step  ({result['paper_forces_over_yardstick']:.2f}x yardstick)",
              f"  fused yardstick  {result['yardstick_ms_per_step']:8.3f} ms/step",
+             f"  constraints' share of a whole-model step: {100 * result['constraint_share']:.0f}%",
              "  components of the whole model (ms/step):"]
     for key, value in sorted(result["components"].items(), key=lambda kv: -kv[1]):
         lines.append(f"    {key:32s} {value:8.4f}")

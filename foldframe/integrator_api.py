@@ -42,6 +42,10 @@ The contract of ``step``
   a restricted vertex is ``(x_taken - x_old) / dt_move``) and ``state.force`` holds
   the last forces the integrator evaluated;
 * it never calls ``update`` of a plugin and never changes ``state.t`` / ``state.step``;
+* whatever it carries from one step to the next besides position, velocity and
+  acceleration lives in ``state.extra`` arrays declared in ``provides`` (made in
+  ``setup`` with ``state.extra.setdefault``, updated in place), so checkpoints hold it
+  and a resumed run continues exactly;
 * a user mistake in its parameters raises a one-line
   :class:`~foldframe.errors.FoldframeError`; a step that cannot be completed
   (a solver that diverged) raises :class:`~foldframe.errors.InstabilityError`.
@@ -57,6 +61,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, Sequence
 import numpy as np
 
 from foldframe.plugin_api import Params
+from foldframe.variables import Variable
 
 if TYPE_CHECKING:
     from foldframe.plugin_api import Constraint, Force
@@ -88,12 +93,14 @@ class Integrator:
     Params : its parameter model, a subclass of :class:`~foldframe.plugin_api.Params`
     explicit : True when the start-of-run stability bound (:mod:`foldframe.stability`)
         applies; the core then calls :meth:`check_stability`
+    provides : arrays it keeps in ``state.extra`` between steps, with their declarations
     """
 
     kind: ClassVar[str] = "integrator"
     name: ClassVar[str]
     Params: ClassVar[type[Params]] = Params
     explicit: ClassVar[bool] = False
+    provides: ClassVar[dict[str, Variable]] = {}
 
     def __init__(self, params: Params | None = None) -> None:
         self.params = params if params is not None else self.Params()

@@ -48,6 +48,17 @@ What is implicit and what is not:
 * ``state.force`` holds ``F(x, v)`` at the start of the step after a step (the forces the
   step used); ``state.acceleration`` is the ``a_new`` of the solve.
 
+Stability, measured (``tests/plugins/test_implicit_newmark.py``; a 162-vertex perturbed
+icosphere with edge and hinge springs, ``2 / w_max`` its Gershgorin explicit bound):
+
+* linear (an oscillator along its spring): stable at 10 x the explicit bound, energy
+  conserved to 1e-9 over 2000 steps; second order (error ratio 3.96-3.99 per halving of dt);
+* nonlinear mesh, no damping, ``gamma = 1/2``: the energy grows (x1.2 in 300 steps at 2 x the
+  bound, blow-up at 5 x), also with ``newton_iterations`` up to 5: the trapezoidal rule is not
+  energy-stable for geometrically nonlinear springs (an energy-momentum scheme would be);
+* with the model's relative dashpots (``damping``, c = 0.5), or numerical damping
+  ``gamma = 0.6, beta = (gamma + 1/2)^2 / 4 = 0.3025``, it settles at 10 x and 20 x the bound.
+
 The core's start-of-run stability bound is about the explicit step and is skipped; the
 blow-up checks of :mod:`foldframe.health` run as for any integrator.  Large steps still
 meet the other limits of MODEL.md "Stability": the self-intersection constraint caps
@@ -68,6 +79,7 @@ from foldframe.hookspecs import hookimpl
 from foldframe.integrator_api import Integrator, StepContext
 from foldframe.newmark import take_restricted_kernel
 from foldframe.plugin_api import MatrixBlocks, Params, param
+from foldframe.variables import Variable
 
 if TYPE_CHECKING:
     from foldframe.plugin_api import Force
@@ -129,6 +141,21 @@ def implicit_correct_kernel(x_old: np.ndarray, dx: np.ndarray, v: np.ndarray, dv
             x_new[i, k] = x_old[i, k] + dx[i, k] + wx * da[i, k]
             v[i, k] += dv[i, k] + wv * da[i, k]
             a[i, k] += da[i, k]
+
+
+@njit(cache=True)
+def newton_update_kernel(x_new: np.ndarray, v: np.ndarray, a: np.ndarray, da: np.ndarray, dda: np.ndarray,
+                         dt: float, beta: float, gamma: float) -> None:
+    """A further Newton correction ``dda``: ``x_new += beta dt^2 dda``, ``v += gamma dt dda``,
+    ``a += dda``, ``da += dda``.  All (n_vertices, 3), in place."""
+    wx = beta * dt * dt
+    wv = gamma * dt
+    for i in range(x_new.shape[0]):
+        for k in range(3):
+            x_new[i, k] += wx * dda[i, k]
+            v[i, k] += wv * dda[i, k]
+            a[i, k] += dda[i, k]
+            da[i, k] += dda[i, k]
 
 
 @njit(cache=True)
@@ -365,6 +392,9 @@ class ImplicitNewmarkParams(Params):
         "with scipy.sparse.linalg.cg; 'splu': scipy's sparse LU factorisation every step")
     rtol: float = param(1e-8, "", "CG: relative residual |b - A x| / |b| at which the solve stops", gt=0, lt=1)
     max_iterations: int = param(1000, "", "CG: iterations after which a step is refused", ge=1)
+    newton_iterations: int = param(1, "", "linearised solves per step: 1 is the linearly implicit scheme; more "
+                                   "iterate Newton on the step's equations (forces and matrices at each iterate)",
+                                   ge=1, le=20)
 
     @field_validator("beta")
     @classmethod
@@ -386,6 +416,8 @@ class ImplicitNewmark(Integrator):
     name = "implicit-newmark"
     Params = ImplicitNewmarkParams
     explicit: ClassVar[bool] = False
+    provides = {"implicit_newmark_da": Variable(("vertex", "xyz"), "mm/time^2",
+                                                "the last step's acceleration change da: the next solve's start")}
 
     def setup(self, ctx: StepContext) -> None:
         n = ctx.state.position.shape[0]
@@ -394,7 +426,8 @@ class ImplicitNewmark(Integrator):
         self._dx = np.zeros((n, 3))
         self._dv = np.zeros((n, 3))
         self._residual = np.zeros((n, 3))
-        self._da = np.zeros((n, 3))
+        self._da = ctx.state.extra.setdefault("implicit_newmark_da", np.zeros((n, 3)))
+        self._dda = np.zeros((n, 3))
         self._scratch = [np.zeros((n, 3)) for _ in range(4)]
         self._matrix: BlockMatrix | None = None
         self._pattern_key: tuple[int, ...] = ()
@@ -443,51 +476,52 @@ class ImplicitNewmark(Integrator):
         self._matrix.fill(state.mass, [(blocks, coef) for blocks, _, coef in terms])
         return self._matrix
 
-    def _solve(self, matrix: BlockMatrix, rhs: np.ndarray) -> tuple[int, float, int]:
-        """Solve ``A da = rhs`` into ``self._da``: ``(iterations, relative residual, status)``,
-        status 0 converged, 1 not within max_iterations, 2 breakdown (see :func:`pcg_kernel`)."""
+    def _solve(self, matrix: BlockMatrix, rhs: np.ndarray, out: np.ndarray) -> tuple[int, float, int]:
+        """Solve ``A x = rhs`` into ``out`` (its values are the start): ``(iterations, relative residual,
+        status)``, status 0 converged, 1 not within max_iterations, 2 breakdown (see :func:`pcg_kernel`);
+        ``out`` is left unchanged unless the solve converged."""
         p = self.params
         b = rhs.reshape(-1)
         if p.solver == "splu":
             x = spla.splu(matrix.matrix.tocsc()).solve(b)
             ok = bool(np.isfinite(x).all())
             if ok:
-                self._da.reshape(-1)[:] = x
+                out.reshape(-1)[:] = x
             return 1, 0.0 if ok else np.inf, 0 if ok else 2
         if p.solver == "cg":
-            start = self._da.copy()
+            start = out.copy()
             iterations, rel, status = pcg_kernel(matrix.indptr, matrix.indices, matrix.data, matrix.inverse_diagonal,
-                                                 rhs, self._da, p.rtol, p.max_iterations, *self._scratch)
+                                                 rhs, out, p.rtol, p.max_iterations, *self._scratch)
             if status != 0:
-                np.copyto(self._da, start)
+                np.copyto(out, start)
             return int(iterations), float(rel), int(status)
         count = [0]
 
         def tick(_: np.ndarray) -> None:
             count[0] += 1
 
-        x, info = spla.cg(matrix.matrix, b, x0=self._da.reshape(-1).copy(), rtol=p.rtol, atol=0.0,
+        x, info = spla.cg(matrix.matrix, b, x0=out.reshape(-1).copy(), rtol=p.rtol, atol=0.0,
                           maxiter=p.max_iterations, M=matrix.preconditioner(), callback=tick)
         ok = info == 0 and bool(np.isfinite(x).all())
         if ok:
-            self._da.reshape(-1)[:] = x
+            out.reshape(-1)[:] = x
         return count[0], 0.0 if ok else np.inf, 0 if ok else 1
 
-    def step(self, ctx: StepContext, dt: float) -> None:
-        state, p = ctx.state, self.params
-        np.copyto(self._x_old, state.position)
-        ctx.sum_forces()
-        predict_increments_kernel(state.velocity, state.acceleration, dt, self._dx, self._dv)
-        forces = list(ctx.forces)
+    def _linear_solve(self, state: "State", forces: list["Force"], dt: float, out: np.ndarray,
+                      with_increments: bool) -> int:
+        """Matrices at the current state, right-hand side, solve into ``out``; the tangent fallback of
+        ``tangent = "auto"``.  Returns the CG iterations; raises InstabilityError when it cannot solve."""
+        p = self.params
         psd = p.tangent == "clamped"
         total = 0
         while True:
             terms = self._terms(forces, state, dt, psd)
-            rhs = self._rhs(state, terms)
-            iterations, rel, status = self._solve(self._assemble(state, terms), rhs)
+            rhs = self._rhs(state, terms if with_increments else [])
+            iterations, rel, status = self._solve(self._assemble(state, terms), rhs, out)
             total += iterations
             if status == 0:
-                break
+                self.stats["clamped_solves"] += int(psd and p.tangent == "auto")
+                return total
             if p.tangent == "auto" and not psd:
                 psd = True
                 continue
@@ -496,8 +530,25 @@ class ImplicitNewmark(Integrator):
                    f"did not converge in {p.max_iterations} iterations (relative residual {rel:.3g}; lower "
                    "time.dt or raise integrator.max_iterations)")
             raise InstabilityError(f"implicit-newmark at t = {state.t:g}, dt = {dt:g}: the {p.solver} solve {why}")
+
+    def step(self, ctx: StepContext, dt: float) -> None:
+        state, p = ctx.state, self.params
+        forces = list(ctx.forces)
+        np.copyto(self._x_old, state.position)
+        ctx.sum_forces()
+        predict_increments_kernel(state.velocity, state.acceleration, dt, self._dx, self._dv)
+        total = self._linear_solve(state, forces, dt, self._da, with_increments=True)
         implicit_correct_kernel(self._x_old, self._dx, state.velocity, self._dv, state.acceleration, self._da, dt,
                                 p.beta, p.gamma, self._x_new)
+        for _ in range(p.newton_iterations - 1):  # further Newton iterations, at the unconstrained iterate
+            np.copyto(state.position, self._x_new)
+            ctx.sum_forces()
+            self._dda.fill(0.0)
+            total += self._linear_solve(state, forces, dt, self._dda, with_increments=False)
+            newton_update_kernel(self._x_new, state.velocity, state.acceleration, self._da, self._dda, dt, p.beta,
+                                 p.gamma)
+        if p.newton_iterations > 1:
+            np.copyto(state.position, self._x_old)
         ctx.constrain(self._x_old, self._x_new)
         if state.restricted.any():
             take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, state.velocity)
@@ -506,7 +557,6 @@ class ImplicitNewmark(Integrator):
         s["steps"] += 1
         s["solver_iterations"] += total
         s["max_solver_iterations"] = max(s["max_solver_iterations"], total)
-        s["clamped_solves"] += int(psd)
 
 
 @hookimpl

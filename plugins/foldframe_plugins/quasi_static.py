@@ -54,6 +54,7 @@ from foldframe.hookspecs import hookimpl
 from foldframe.integrator_api import Integrator, StepContext
 from foldframe.plugin_api import Params, param
 from foldframe.stability import gershgorin_w_max
+from foldframe.variables import Variable
 
 
 @njit(cache=True)
@@ -177,13 +178,18 @@ class QuasiStatic(Integrator):
     name = "quasi-static"
     Params = QuasiStaticParams
     explicit: ClassVar[bool] = False
+    provides = {
+        "quasi_static_previous": Variable(("vertex", "xyz"), "mm", "the equilibrium one macro step before "
+                                          "(NaN until there is one): the extrapolation's base"),
+        "quasi_static_last_move": Variable(("one",), "mm", "the largest vertex move of the last macro step"),
+    }
 
     def setup(self, ctx: StepContext) -> None:
         n = ctx.state.position.shape[0]
         self._x_start = np.zeros((n, 3))
-        self._x_previous = np.zeros((n, 3))
-        self._have_previous = False
-        self._last_move = 0.0
+        extra = ctx.state.extra
+        self._x_previous = extra.setdefault("quasi_static_previous", np.full((n, 3), np.nan))
+        self._last_move = extra.setdefault("quasi_static_last_move", np.zeros(1))
         self._mean_edge = float(ctx.state.surface.mean_edge_length(ctx.state.position))
         self._x_old = np.zeros((n, 3))
         self._x_new = np.zeros((n, 3))
@@ -245,11 +251,11 @@ class QuasiStatic(Integrator):
     def step(self, ctx: StepContext, dt: float) -> None:
         state, p = ctx.state, self.params
         np.copyto(self._x_start, state.position)
-        if p.extrapolate and self._have_previous and self._last_move <= p.extrapolate_limit * self._mean_edge:
+        have_previous = not np.isnan(self._x_previous[0, 0])
+        if p.extrapolate and have_previous and self._last_move[0] <= p.extrapolate_limit * self._mean_edge:
             self._extrapolate(ctx)
         moves, residual, converged = self.relax(ctx)
         np.copyto(self._x_previous, self._x_start)
-        self._have_previous = True
         if not converged and p.unconverged == "error":
             raise InstabilityError(f"quasi-static: relaxation at t = {state.t:g} did not reach tol = {p.tol:g} "
                                    f"mm/time^2 in {p.max_iterations} moves (residual {residual:.3g}); raise "
@@ -258,7 +264,7 @@ class QuasiStatic(Integrator):
                                   state.acceleration)
         s = self.stats
         s["max_move_in_a_step"] = max(s["max_move_in_a_step"], moved)
-        self._last_move = moved
+        self._last_move[0] = moved
         s["macro_steps"] += 1
         s["iterations"] += moves
         s["max_iterations_in_a_step"] = max(s["max_iterations_in_a_step"], moves)
