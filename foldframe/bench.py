@@ -200,18 +200,34 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5) -> dict:
     }
 
 
-def run_scaling(subdivisions: tuple[int, ...] = (4, 5, 6, 7), target_vertex_steps: float = 4e6) -> list[dict]:
+def run_scaling(subdivisions: tuple[int, ...] = (4, 5, 6, 7), rounds: int = 40) -> list[dict]:
     """Cost per vertex-step of the whole model (static skull, self-intersection) on finer subdivisions
-    of the default scene (2,562 / 10,242 / 40,962 / 163,842 vertices)."""
+    of the default scene (2,562 / 10,242 / 40,962 / 163,842 vertices).
+
+    The sizes are timed in turn within each round (smaller meshes several steps a round), so
+    load on a shared machine hits every size alike.
+    """
+    sims = {sub: build_bench_simulation(sub, PAPER_CONSTRAINTS) for sub in subdivisions}
+    n_max = max(sim.state.surface.n_vertices for sim in sims.values())
+    samples: dict[int, list[float]] = {sub: [] for sub in sims}
+    for sim in sims.values():
+        for _ in range(5):
+            sim.step()
+    clock = time.perf_counter
+    for _ in range(rounds):
+        for sub, sim in sims.items():
+            for _ in range(max(1, n_max // (8 * sim.state.surface.n_vertices))):
+                t0 = clock()
+                sim.step()
+                samples[sub].append(clock() - t0)
     rows = []
-    for sub in subdivisions:
-        sim = build_bench_simulation(sub, PAPER_CONSTRAINTS)
+    for sub, sim in sims.items():
         n = sim.state.surface.n_vertices
-        steps = int(max(20, min(400, target_vertex_steps / n)))
-        ms, components = time_simulation(sim, steps)
+        ms = _median_ms(samples[sub])
+        components = time_components(sim, 10)
         constraint_ms = sum(v for k, v in components.items() if k.startswith("constraint:"))
-        rows.append({"n_vertices": n, "n_steps": steps, "dt": stable_dt(sub), "ms_per_step": round(ms, 4),
-                     "us_per_vertex_step": round(1e3 * ms / n, 4),
+        rows.append({"n_vertices": n, "n_steps": len(samples[sub]), "dt": stable_dt(sub),
+                     "ms_per_step": round(ms, 4), "us_per_vertex_step": round(1e3 * ms / n, 4),
                      "constraint_share": round(constraint_ms / max(sum(components.values()), 1e-12), 3)})
     return rows
 

@@ -14,8 +14,9 @@ linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there). 
    state: ``A da = R`` with ``A = M + gamma dt C + beta dt^2 K`` and
    ``R = F - M a - K dx - C dv`` (``F - M a`` carries the residual the previous step left
    and the change the plugins' updates made, so errors do not accumulate);  ``A`` is
-   assembled by numba kernels into a block-sparse (BSR, 3x3) scipy matrix whose pattern is
-   built once; ``K dx`` and ``C dv`` are applied block by block without assembly;
+   assembled by numba kernels into 3x3 blocks in a symmetric storage (diagonal blocks and one
+   block per vertex pair, pattern built once; :meth:`BlockMatrix.scipy_matrix` gives it as a
+   scipy BSR matrix); ``K dx`` and ``C dv`` are applied block by block without assembly;
 4. solve: conjugate gradients with a block-Jacobi (3x3) preconditioner, in numba, started
    from the previous step's ``da`` (``solver = "cg"``, default); ``"scipy-cg"`` is the same
    with ``scipy.sparse.linalg.cg``, ``"splu"`` a sparse LU factorisation;
@@ -159,42 +160,41 @@ def newton_update_kernel(x_new: np.ndarray, v: np.ndarray, a: np.ndarray, da: np
 
 
 @njit(cache=True)
-def add_diagonal_kernel(data: np.ndarray, diag_pos: np.ndarray, values: np.ndarray, coef: float) -> None:
-    """Add ``coef values_i I_3`` to the diagonal block of every vertex i. data (n_blocks, 3, 3)."""
-    for i in range(diag_pos.shape[0]):
-        p = diag_pos[i]
+def add_diagonal_kernel(diag: np.ndarray, values: np.ndarray, coef: float) -> None:
+    """Add ``coef values_i I_3`` to the diagonal block of every vertex i. diag (n_vertices, 3, 3)."""
+    for i in range(diag.shape[0]):
         w = coef * values[i]
-        data[p, 0, 0] += w
-        data[p, 1, 1] += w
-        data[p, 2, 2] += w
+        diag[i, 0, 0] += w
+        diag[i, 1, 1] += w
+        diag[i, 2, 2] += w
 
 
 @njit(cache=True)
-def scatter_pair_blocks_kernel(data: np.ndarray, positions: np.ndarray, blocks: np.ndarray, coef: float) -> None:
-    """Add ``coef B_s`` at (i, i) and (j, j), ``-coef B_s`` at (i, j) and (j, i).
+def scatter_pair_blocks_kernel(diag: np.ndarray, off: np.ndarray, pairs: np.ndarray, slots: np.ndarray,
+                               blocks: np.ndarray, coef: float) -> None:
+    """Add a two-body term ``coef B_s``: ``+`` at the diagonal blocks (i, i), (j, j) and ``-`` at the
+    off-diagonal block of the pair, stored once (``off[slots[s]]``, B_s symmetric).
 
-    data (n_blocks, 3, 3); positions (n_pairs, 4) int64: block indices of (i,i), (j,j), (i,j), (j,i);
+    diag (n_vertices, 3, 3); off (n_unique_pairs, 3, 3); pairs (n_pairs, 2), slots (n_pairs,) int64;
     blocks (n_pairs, 3, 3).
     """
-    for s in range(positions.shape[0]):
-        pii = positions[s, 0]
-        pjj = positions[s, 1]
-        pij = positions[s, 2]
-        pji = positions[s, 3]
+    for s in range(pairs.shape[0]):
+        i = pairs[s, 0]
+        j = pairs[s, 1]
+        u = slots[s]
         for a in range(3):
             for b in range(3):
                 w = coef * blocks[s, a, b]
-                data[pii, a, b] += w
-                data[pjj, a, b] += w
-                data[pij, a, b] -= w
-                data[pji, a, b] -= w
+                diag[i, a, b] += w
+                diag[j, a, b] += w
+                off[u, a, b] -= w
 
 
 @njit(cache=True)
-def invert_diagonal_blocks_kernel(data: np.ndarray, diag_pos: np.ndarray, out: np.ndarray) -> None:
-    """``out[i] = inverse of the diagonal block of vertex i`` (3x3 adjugate / determinant)."""
-    for i in range(diag_pos.shape[0]):
-        m = data[diag_pos[i]]
+def invert_blocks_kernel(diag: np.ndarray, out: np.ndarray) -> None:
+    """``out[i] = diag[i]^-1`` for every 3x3 block (adjugate / determinant)."""
+    for i in range(diag.shape[0]):
+        m = diag[i]
         c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
         c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
         c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
@@ -223,24 +223,28 @@ def apply_block_diagonal_kernel(inv: np.ndarray, r: np.ndarray, out: np.ndarray)
 
 
 @njit(cache=True)
-def bsr_matvec_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, x: np.ndarray,
-                      y: np.ndarray) -> None:
-    """``y = A x`` for a block-sparse matrix with 3x3 blocks (scipy BSR arrays); x, y (n_vertices, 3)."""
-    for i in range(indptr.shape[0] - 1):
-        y0 = 0.0
-        y1 = 0.0
-        y2 = 0.0
-        for p in range(indptr[i], indptr[i + 1]):
-            j = indices[p]
-            x0 = x[j, 0]
-            x1 = x[j, 1]
-            x2 = x[j, 2]
-            y0 += data[p, 0, 0] * x0 + data[p, 0, 1] * x1 + data[p, 0, 2] * x2
-            y1 += data[p, 1, 0] * x0 + data[p, 1, 1] * x1 + data[p, 1, 2] * x2
-            y2 += data[p, 2, 0] * x0 + data[p, 2, 1] * x1 + data[p, 2, 2] * x2
-        y[i, 0] = y0
-        y[i, 1] = y1
-        y[i, 2] = y2
+def symmetric_matvec_kernel(diag: np.ndarray, pairs: np.ndarray, off: np.ndarray, x: np.ndarray,
+                            y: np.ndarray) -> None:
+    """``y = A x`` for A stored as diagonal blocks and one off-diagonal block per unordered pair
+    (block (i, j) = off[u], block (j, i) = off[u]^T).  x, y (n_vertices, 3)."""
+    for i in range(diag.shape[0]):
+        x0 = x[i, 0]
+        x1 = x[i, 1]
+        x2 = x[i, 2]
+        for a in range(3):
+            y[i, a] = diag[i, a, 0] * x0 + diag[i, a, 1] * x1 + diag[i, a, 2] * x2
+    for u in range(pairs.shape[0]):
+        i = pairs[u, 0]
+        j = pairs[u, 1]
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        xj0 = x[j, 0]
+        xj1 = x[j, 1]
+        xj2 = x[j, 2]
+        for a in range(3):
+            y[i, a] += off[u, a, 0] * xj0 + off[u, a, 1] * xj1 + off[u, a, 2] * xj2
+            y[j, a] += off[u, 0, a] * xi0 + off[u, 1, a] * xi1 + off[u, 2, a] * xi2
 
 
 @njit(cache=True)
@@ -258,11 +262,12 @@ def _apply_inverse(inv: np.ndarray, r: np.ndarray, z: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: np.ndarray, b: np.ndarray,
+def pcg_kernel(diag: np.ndarray, pairs: np.ndarray, off: np.ndarray, inv: np.ndarray, b: np.ndarray,
                x: np.ndarray, rtol: float, max_iterations: int, r: np.ndarray, z: np.ndarray, p: np.ndarray,
                q: np.ndarray) -> tuple:
-    """Preconditioned conjugate gradients for ``A x = b`` (A symmetric positive definite, BSR 3x3),
-    block-Jacobi preconditioner ``inv`` (n_vertices, 3, 3); ``x`` holds the start and the result.
+    """Preconditioned conjugate gradients for ``A x = b``, A symmetric positive definite in the
+    storage of :func:`symmetric_matvec_kernel`, block-Jacobi preconditioner ``inv`` (n_vertices, 3, 3);
+    ``x`` holds the start and the result.
 
     b, x, r, z, p, q : (n_vertices, 3) float64 (r, z, p, q are scratch).  Stops when
     ``|b - A x| <= rtol |b|``.  Returns ``(iterations, |b - A x| / |b|, status)``: status 0
@@ -270,7 +275,7 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
     curvature ``p . A p <= 0``: A is not positive definite, or values became non-finite).
     """
     n = b.shape[0]
-    bsr_matvec_kernel(indptr, indices, data, x, q)
+    symmetric_matvec_kernel(diag, pairs, off, x, q)
     b2 = 0.0
     r2 = 0.0
     for i in range(n):
@@ -291,7 +296,7 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
         for a in range(3):
             p[i, a] = z[i, a]
     for it in range(1, max_iterations + 1):
-        bsr_matvec_kernel(indptr, indices, data, p, q)
+        symmetric_matvec_kernel(diag, pairs, off, p, q)
         pq = 0.0
         for i in range(n):
             for a in range(3):
@@ -320,49 +325,57 @@ def pcg_kernel(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, inv: n
 
 # -- the matrix ---------------------------------------------------------------------------------
 class BlockMatrix:
-    """``M + sum of coef * MatrixBlocks`` as a scipy BSR matrix (3x3 blocks), pattern built once.
+    """``M + sum of coef * MatrixBlocks`` in 3x3 blocks, symmetric storage, pattern built once.
 
-    n_vertices : the number of block rows; pair_arrays : the ``pairs`` arrays (n_pairs, 2)
-    int64 of every two-body term the matrix will hold.  :meth:`fill` refills the numbers
-    in place (numba kernels); :attr:`matrix` is the (3n, 3n) scipy BSR matrix.
+    Storage: ``diag`` (n_vertices, 3, 3), the diagonal blocks, and ``off`` (n_unique_pairs, 3, 3),
+    one block per unordered vertex pair ``pairs[u] = (i, j)``, ``i < j`` (block (j, i) is its
+    transpose): half the memory traffic of a full block-CSR matrix in the CG matrix-vector
+    products.  ``n_vertices``: block rows; ``pair_arrays``: the ``pairs`` arrays (n, 2) int64 of
+    every two-body term.  :meth:`fill` refills the numbers in place (numba kernels);
+    :meth:`scipy_matrix` gives the same matrix as a scipy BSR (3x3 blocks) for scipy's solvers.
     """
 
     def __init__(self, n_vertices: int, pair_arrays: list[np.ndarray]) -> None:
         n = n_vertices
-        diag = np.arange(n, dtype=np.int64)
-        rows = [diag]
-        cols = [diag]
-        for pairs in pair_arrays:
-            rows += [pairs[:, 0], pairs[:, 1]]
-            cols += [pairs[:, 1], pairs[:, 0]]
-        keys = np.unique(np.concatenate(rows).astype(np.int64) * n + np.concatenate(cols).astype(np.int64))
-        block_rows, block_cols = keys // n, keys % n
-        self.n_vertices = n
-        self.indices = np.ascontiguousarray(block_cols, dtype=np.int32)
-        self.indptr = np.zeros(n + 1, dtype=np.int32)
-        np.cumsum(np.bincount(block_rows, minlength=n), out=self.indptr[1:])
-        self.diag_pos = np.searchsorted(keys, diag * n + diag).astype(np.int64)
-        self.positions: dict[int, np.ndarray] = {}
+        keys_of = []
         for pairs in pair_arrays:
             i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
-            pos = np.stack([np.searchsorted(keys, k) for k in (i * n + i, j * n + j, i * n + j, j * n + i)], axis=1)
-            self.positions[id(pairs)] = np.ascontiguousarray(pos, dtype=np.int64)
-        self.matrix = sp.bsr_matrix((np.zeros((len(keys), 3, 3)), self.indices, self.indptr),
-                                    shape=(3 * n, 3 * n))
-        self.data = self.matrix.data
+            keys_of.append(np.minimum(i, j) * n + np.maximum(i, j))
+        keys = np.unique(np.concatenate(keys_of)) if keys_of else np.zeros(0, dtype=np.int64)
+        self.n_vertices = n
+        self.pairs = np.ascontiguousarray(np.stack([keys // n, keys % n], axis=1), dtype=np.int64)
+        if np.any(self.pairs[:, 0] == self.pairs[:, 1]):
+            raise ValueError("a two-body matrix term joins a vertex to itself")
+        self.slots = {id(pairs): np.searchsorted(keys, k).astype(np.int64) for pairs, k in zip(pair_arrays, keys_of)}
+        self.diag = np.zeros((n, 3, 3))
+        self.off = np.zeros((len(keys), 3, 3))
         self.inverse_diagonal = np.zeros((n, 3, 3))
 
     def fill(self, mass: np.ndarray, terms: list[tuple[MatrixBlocks, float]]) -> None:
-        """``data = diag(mass) + sum coef * term`` (terms: (MatrixBlocks, coef)); then the
-        inverse diagonal blocks for the preconditioner."""
-        self.data.fill(0.0)
-        add_diagonal_kernel(self.data, self.diag_pos, mass, 1.0)
+        """``A = diag(mass) + sum coef * term`` (terms: (MatrixBlocks, coef)); then the inverse
+        diagonal blocks for the preconditioner."""
+        self.diag.fill(0.0)
+        self.off.fill(0.0)
+        add_diagonal_kernel(self.diag, mass, 1.0)
         for blocks, coef in terms:
             if blocks.diagonal is not None:
-                add_diagonal_kernel(self.data, self.diag_pos, np.ascontiguousarray(blocks.diagonal), coef)
+                add_diagonal_kernel(self.diag, np.ascontiguousarray(blocks.diagonal, dtype=np.float64), coef)
             if blocks.pairs is not None:
-                scatter_pair_blocks_kernel(self.data, self.positions[id(blocks.pairs)], blocks.blocks, coef)
-        invert_diagonal_blocks_kernel(self.data, self.diag_pos, self.inverse_diagonal)
+                scatter_pair_blocks_kernel(self.diag, self.off, blocks.pairs, self.slots[id(blocks.pairs)],
+                                           blocks.blocks, coef)
+        invert_blocks_kernel(self.diag, self.inverse_diagonal)
+
+    def scipy_matrix(self) -> sp.bsr_matrix:
+        """The (3n, 3n) matrix as a scipy BSR matrix with 3x3 blocks (built on each call)."""
+        n = self.n_vertices
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        rows = np.concatenate([np.arange(n), i, j])
+        cols = np.concatenate([np.arange(n), j, i])
+        blocks = np.concatenate([self.diag, self.off, self.off.transpose(0, 2, 1)])
+        order = np.lexsort((cols, rows))
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        return sp.bsr_matrix((blocks[order], cols[order], indptr), shape=(3 * n, 3 * n))
 
     def preconditioner(self) -> spla.LinearOperator:
         """Block-Jacobi: the inverse 3x3 diagonal blocks, as a scipy LinearOperator."""
@@ -390,7 +403,9 @@ class ImplicitNewmarkParams(Params):
     solver: Literal["cg", "scipy-cg", "splu"] = param(
         "cg", "", "'cg': conjugate gradients with a block-Jacobi preconditioner in numba; 'scipy-cg': the same "
         "with scipy.sparse.linalg.cg; 'splu': scipy's sparse LU factorisation every step")
-    rtol: float = param(1e-8, "", "CG: relative residual |b - A x| / |b| at which the solve stops", gt=0, lt=1)
+    rtol: float = param(1e-6, "", "CG: relative residual |b - A x| / |b| at which the solve stops (each step's "
+                        "right-hand side carries the last step's residual, so solve errors do not accumulate)",
+                        gt=0, lt=1)
     max_iterations: int = param(1000, "", "CG: iterations after which a step is refused", ge=1)
     newton_iterations: int = param(1, "", "linearised solves per step: 1 is the linearly implicit scheme; more "
                                    "iterate Newton on the step's equations (forces and matrices at each iterate)",
@@ -483,15 +498,15 @@ class ImplicitNewmark(Integrator):
         p = self.params
         b = rhs.reshape(-1)
         if p.solver == "splu":
-            x = spla.splu(matrix.matrix.tocsc()).solve(b)
+            x = spla.splu(matrix.scipy_matrix().tocsc()).solve(b)
             ok = bool(np.isfinite(x).all())
             if ok:
                 out.reshape(-1)[:] = x
             return 1, 0.0 if ok else np.inf, 0 if ok else 2
         if p.solver == "cg":
             start = out.copy()
-            iterations, rel, status = pcg_kernel(matrix.indptr, matrix.indices, matrix.data, matrix.inverse_diagonal,
-                                                 rhs, out, p.rtol, p.max_iterations, *self._scratch)
+            iterations, rel, status = pcg_kernel(matrix.diag, matrix.pairs, matrix.off, matrix.inverse_diagonal, rhs,
+                                                 out, p.rtol, p.max_iterations, *self._scratch)
             if status != 0:
                 np.copyto(out, start)
             return int(iterations), float(rel), int(status)
@@ -500,7 +515,7 @@ class ImplicitNewmark(Integrator):
         def tick(_: np.ndarray) -> None:
             count[0] += 1
 
-        x, info = spla.cg(matrix.matrix, b, x0=out.reshape(-1).copy(), rtol=p.rtol, atol=0.0,
+        x, info = spla.cg(matrix.scipy_matrix(), b, x0=out.reshape(-1).copy(), rtol=p.rtol, atol=0.0,
                           maxiter=p.max_iterations, M=matrix.preconditioner(), callback=tick)
         ok = info == 0 and bool(np.isfinite(x).all())
         if ok:

@@ -78,11 +78,11 @@ def test_the_block_matrix_and_the_numba_cg_solve_agree_with_dense_algebra(make_s
     matrix = BlockMatrix(n, [t.pairs for t, _ in terms[:2]] + [terms[2][0].pairs])
     matrix.fill(state.mass, terms)
     expected = np.diag(np.repeat(state.mass, 3)) + sum(c * dense(t, n) for t, c in terms)
-    assert np.allclose(matrix.matrix.toarray(), expected)
+    assert np.allclose(matrix.scipy_matrix().toarray(), expected)
     b = np.random.default_rng(0).normal(size=(n, 3))
     x = np.zeros((n, 3))
     scratch = [np.zeros((n, 3)) for _ in range(4)]
-    iterations, rel, status = pcg_kernel(matrix.indptr, matrix.indices, matrix.data, matrix.inverse_diagonal, b, x,
+    iterations, rel, status = pcg_kernel(matrix.diag, matrix.pairs, matrix.off, matrix.inverse_diagonal, b, x,
                                          1e-10, 500, *scratch)
     assert status == 0 and rel <= 1e-10 and 0 < iterations < 100
     assert np.allclose(x.reshape(-1), np.linalg.solve(expected, b.reshape(-1)), rtol=1e-7, atol=1e-9)
