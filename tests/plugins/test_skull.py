@@ -1,0 +1,120 @@
+"""The skull constraint: static, none and dynamic (eq. 7), on a hand-made voxel mask."""
+import numpy as np
+import pytest
+import trimesh
+
+from foldframe.errors import PluginError
+from foldframe.mask import BASAL_GANGLIA_THALAMI, SKULL, VoxelMask
+from foldframe.scene import Scene
+from foldframe.state import State
+from foldframe.surface import Surface
+from foldframe_plugins.skull import SkullConstraint, SkullParams
+
+
+def sphere_scene(with_mask=True):
+    """A 10 mm sphere inside a skull shell beyond 12 mm, with inner tissue inside 4 mm; 1 mm voxels."""
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=10.0)
+    surface = Surface.from_arrays(mesh.vertices, mesh.faces)
+    if not with_mask:
+        return Scene(surface=surface)
+    n = 31
+    centres = np.arange(n) - 15.0  # voxel centres at -15..15 mm
+    gx, gy, gz = np.meshgrid(centres, centres, centres, indexing="ij")
+    r = np.sqrt(gx ** 2 + gy ** 2 + gz ** 2)
+    labels = np.zeros((n, n, n), dtype=np.uint8)
+    labels[r > 12.0] = SKULL
+    labels[r < 4.0] = BASAL_GANGLIA_THALAMI
+    affine = np.eye(4)
+    affine[:3, 3] = -15.0
+    return Scene(surface=surface, mask=VoxelMask(labels=labels, affine=affine, source="test-mask"))
+
+
+def constraint(scene, **params):
+    state = State.initial(scene)
+    plugin = SkullConstraint(SkullParams(**params))
+    plugin.setup(state)
+    return plugin, state
+
+
+def push(plugin, state, radius):
+    """Propose moving every vertex radially to ``radius`` mm and let the constraint restrict it."""
+    x_old = state.position.copy()
+    x_new = x_old / np.linalg.norm(x_old, axis=1, keepdims=True) * radius
+    state.restricted[:] = False
+    moved = plugin.restrict(state, x_old, x_new)
+    return x_new, moved
+
+
+def blocked_at(plugin, state, points):
+    from foldframe.mask import lookup_labels
+
+    out = np.empty(len(points), dtype=np.uint8)
+    lookup_labels(np.ascontiguousarray(points), state.scene.mask.inverse_affine, plugin.blocked, out)
+    return out != 0
+
+
+def test_static_skull_stops_every_vertex_outside_the_intracranial_space():
+    plugin, state = constraint(sphere_scene(), mode="static")
+    x_new, moved = push(plugin, state, 14.0)
+    assert moved == state.surface.n_vertices and state.restricted.all()
+    assert (state.scene.mask.lookup(x_new) == 0).all()
+    assert np.linalg.norm(x_new, axis=1).max() < 12.6  # no further than the skull's voxels allow
+
+
+def test_a_move_along_the_skull_is_kept_not_cancelled():
+    plugin, state = constraint(sphere_scene(), mode="static")
+    state.position[:] *= 11.5 / 10.0   # against the skull
+    x_old = state.position.copy()
+    tangent = np.cross(x_old, [0.0, 0.0, 1.0])
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
+    x_new = x_old + 0.3 * tangent + 0.5 * x_old / np.linalg.norm(x_old, axis=1, keepdims=True)
+    plugin.restrict(state, x_old, x_new)
+    assert (state.scene.mask.lookup(x_new) == 0).all()
+    slid = np.einsum("ij,ij->i", x_new - x_old, tangent)
+    assert np.median(slid) > 0.15  # the outward part is removed, the tangential part kept
+
+
+def test_no_skull_lets_the_surface_out_but_inner_tissue_still_holds():
+    plugin, state = constraint(sphere_scene(), mode="none")
+    x_new, moved = push(plugin, state, 14.0)
+    assert moved == 0 and np.allclose(np.linalg.norm(x_new, axis=1), 14.0)
+    x_new, moved = push(plugin, state, 2.0)
+    assert moved == state.surface.n_vertices
+    assert (state.scene.mask.lookup(x_new) == 0).all()
+
+
+def test_dynamic_skull_opens_a_voxel_after_one_over_lambda_pushes_and_reports_the_volume():
+    plugin, state = constraint(sphere_scene(), mode="dynamic", lambda_L=0.25, update_interval=1.0)
+    volume0 = plugin.report(state)["intracranial_volume"]
+    dt = 0.5
+    radii = []
+    for update in range(12):
+        for _ in range(2):  # two steps of dt = 0.5 per skull update
+            x_new, _ = push(plugin, state, 14.0)
+            assert not blocked_at(plugin, state, x_new).any()  # never inside a voxel blocking now
+            state.position[:] = x_new
+            plugin.update(state, dt)
+        radii.append(np.linalg.norm(state.position, axis=1).max())
+    assert radii[2] < 12.6            # held for the first 1/lambda = 4 updates
+    assert radii[-1] > radii[2] + 0.5  # then the skull gives way, layer by layer
+    assert plugin.report(state)["intracranial_volume"] > volume0
+    level = state.extra["skull_level"]
+    assert level.min() <= 0 and (level[state.scene.mask.labels == BASAL_GANGLIA_THALAMI] == 0).all()
+    x_new, _ = push(plugin, state, 2.0)  # inner tissue never opens
+    assert (state.scene.mask.lookup(x_new) != BASAL_GANGLIA_THALAMI).all()
+
+
+def test_a_scene_without_a_mask_costs_nothing_in_none_mode_and_is_refused_otherwise():
+    plugin, state = constraint(sphere_scene(with_mask=False), mode="none")
+    x_new, moved = push(plugin, state, 20.0)
+    assert moved == 0 and not plugin.active
+    with pytest.raises(PluginError, match="needs a scene with a voxel mask"):
+        constraint(sphere_scene(with_mask=False), mode="static")
+
+
+def test_a_start_inside_the_mask_is_reported_in_one_line():
+    plugin, state = constraint(sphere_scene(), mode="static")
+    inside = state.position * 1.3
+    message = plugin.check(state, inside)
+    assert message and "inside a 'skull' voxel of test-mask" in message and "\n" not in message
+    assert plugin.check(state, state.position) is None
