@@ -18,11 +18,10 @@ The implicit family (``beta > 0``) is the ``implicit-newmark`` plugin.
 """
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
-
 from typing import TYPE_CHECKING
 
+import numpy as np
+from numba import njit
 from pydantic import field_validator
 
 from foldframe.errors import InstabilityError

@@ -80,6 +80,7 @@ class Simulation:
         self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
         self.timings: dict[str, list[float]] | None = None
         self._timing = False  # set by timed_step: sum_forces / constrain time each plugin
+        self._inner: dict[str, float] = {}
         for plugin in [*self.forces, *self.constraints]:
             plugin.setup(self.state)
         for constraint in self.constraints:
@@ -141,7 +142,7 @@ class Simulation:
             self.timings = {}
         clock = time.perf_counter
         state, dt, out = self.state, self.time.dt, self.timings
-        self._inner: dict[str, float] = {}
+        self._inner = {}
         self._timing = True
         try:
             t0 = clock()

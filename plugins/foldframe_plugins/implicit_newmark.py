@@ -40,12 +40,17 @@ What is implicit and what is not:
   are **treated explicitly**: evaluated at the start of the step, in ``R``, but not in the
   matrix (their change over the step is ignored);  so are the position derivatives of the
   dashpots;
-* the springs' geometric stiffness is clamped at 0 in compression
-  (:func:`foldframe_plugins.spring_kernels.spring_hessian_blocks`), which keeps ``K``
-  positive semi-definite and ``A`` symmetric positive definite for CG; the force stays
-  exact, only the linearisation is approximate there (one Newton step with an
-  approximate Jacobian keeps the scheme second-order accurate: the residual it leaves is
-  ``O(dt^2 |da|)``);
+* the springs' geometric stiffness ``k (1 - r/d)`` is negative in compression and can make
+  ``A`` indefinite at large ``dt``.  ``tangent = "auto"`` (default) uses the exact Hessian
+  and, when CG meets non-positive curvature or does not converge, solves the step again
+  with the geometric part of compressed springs clamped at 0
+  (``Force.stiffness_blocks(state, psd=True)``, see
+  :func:`foldframe_plugins.spring_kernels.spring_hessian_blocks`), which keeps ``K``
+  positive semi-definite and ``A`` positive definite (counted in ``stats["clamped_solves"]``);
+  ``"clamped"`` always clamps, ``"exact"`` never does.  The force stays exact; only the
+  linearisation is approximate, which keeps the scheme consistent but (measured on the
+  2,562-vertex scene at dt = 1) folds less than the exact tangent: GI 1.054 clamped, 1.066
+  exact, against 1.061 explicit;
 * ``state.force`` holds ``F(x, v)`` at the start of the step after a step (the forces the
   step used); ``state.acceleration`` is the ``a_new`` of the solve.
 
