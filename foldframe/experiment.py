@@ -100,6 +100,8 @@ def provenance(spec: Spec, registry: PluginRegistry) -> dict:
     for name in spec.constraints:
         info = registry.constraint(name)
         used[name] = f"{info.distribution} {info.version}"
+    info = registry.integrator(spec.integrator.name)
+    used[f"integrator {spec.integrator.name}"] = f"{info.distribution} {info.version}"
     import numba
     return {
         "title": spec.name,

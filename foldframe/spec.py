@@ -209,9 +209,19 @@ def read_spec_dict(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
             raise SpecError(f"{path}:{find_line(path, ['extends'])}: extends = {base_name!r}: file not found")
         base = read_spec_dict(base_path, (*_seen, base_path))
         base.pop("extends", None)
+        _drop_other_integrators_params(base, data)
         data = deep_merge(base, {k: v for k, v in data.items() if k != "extends"})
         _resolve_paths(data, path.parent, base_path.parent, base)
     return data
+
+
+def _drop_other_integrators_params(base: dict, child: dict) -> None:
+    """A child naming another integrator does not inherit the base integrator's parameters
+    (only ``stability``): ``beta = 0`` of the explicit Newmark is no parameter of an implicit one."""
+    base_integrator = base.get("integrator", {})
+    new_name = child.get("integrator", {}).get("name")
+    if new_name is not None and new_name != base_integrator.get("name", "newmark"):
+        base["integrator"] = {k: v for k, v in base_integrator.items() if k == "stability"}
 
 
 def _resolve_paths(data: dict, here: Path, base_dir: Path, base: dict) -> None:

@@ -78,3 +78,15 @@ def test_snapshot_interval_must_be_whole_steps(write_spec):
     path = write_spec(_override(write_spec().read_text(), "[time]\ndt = 0.05\nsnapshot_every = 0.125\n"))
     with pytest.raises(SpecError, match="whole number of steps"):
         load_spec(path)
+
+
+def test_a_child_switching_integrator_does_not_inherit_the_base_integrators_parameters(write_spec):
+    write_spec(name="base.toml")  # gamma = 0.5 for the explicit Newmark
+    child = write_spec("""
+        extends = "base.toml"
+        [integrator]
+        name = "implicit-newmark"
+        """, name="child.toml")
+    spec = load_spec(child)
+    assert spec.integrator.name == "implicit-newmark"
+    assert spec.integrator.params["beta"] == 0.25  # the implicit scheme's own default, not base's 0
