@@ -64,6 +64,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--subdivisions", type=int, default=5)
     bench.add_argument("--scaling", action="store_true",
                        help="also time 2.5k / 10k / 40k / 160k vertices (a few minutes)")
+    bench.add_argument("--precision", action="store_true",
+                       help="the work-precision study instead: wall time against error per integrator and dt")
+    bench.add_argument("--plot", type=Path, help="with --precision: write the work-precision plot here (PNG)")
     bench.set_defaults(func=_cmd_bench)
 
     check = sub.add_parser("check", help="report self-intersections and vertices inside the mask")
@@ -162,6 +165,14 @@ def _cmd_scene(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from foldframe.bench import run_bench
 
+    if args.precision:
+        from foldframe.precision import format_precision, plot_precision, precision_study
+
+        study = precision_study(subdivisions=args.subdivisions)
+        if args.plot:
+            plot_precision(study, args.plot)
+        print(json.dumps(study) if args.json else format_precision(study))
+        return 0
     result = run_bench(n_steps=args.steps, subdivisions=args.subdivisions)
     if args.scaling:
         from foldframe.bench import run_scaling

@@ -1,0 +1,154 @@
+"""The work-precision study: wall time against error for each integrator and step size.
+
+Every configuration runs the paper model (``foldframe.bench.PAPER_FORCES`` with
+the static skull and self-intersection) on the default scene from the same start
+to ``t_end``; its error is measured against a reference run (the explicit
+scheme at a small step) with :mod:`foldframe.accuracy`: the shape after rigid
+alignment at half time and at the end, and the final GI and mean |K|.  A
+Richardson-style check says whether the reference is converged: the errors of
+the explicit scheme at dt and dt/2 should shrink by the scheme's order.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from foldframe.accuracy import relative_shape_error
+
+# (label, integrator table, dt, stability policy)
+DEFAULT_CONFIGS: list[tuple[str, dict, float]] = [
+    ("explicit", {"name": "newmark", "gamma": 0.5}, 0.025),
+    ("explicit", {"name": "newmark", "gamma": 0.5}, 0.05),
+    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "warn"}, 0.1),
+    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "warn"}, 0.2),
+    ("implicit", {"name": "implicit-newmark"}, 0.25),
+    ("implicit", {"name": "implicit-newmark"}, 0.5),
+    ("implicit", {"name": "implicit-newmark"}, 1.0),
+    ("implicit", {"name": "implicit-newmark"}, 2.0),
+    ("quasi-static", {"name": "quasi-static"}, 5.0),
+    ("quasi-static", {"name": "quasi-static"}, 10.0),
+]
+REFERENCE = ("explicit", {"name": "newmark", "gamma": 0.5}, 0.0125)
+
+
+@dataclass
+class PrecisionRow:
+    """One configuration: its cost and its errors against the reference."""
+
+    integrator: str
+    dt: float
+    wall_s: float
+    status: str
+    shape_error_mid: float | None = None
+    shape_error_end: float | None = None
+    gi: float | None = None
+    gi_error: float | None = None
+    mean_abs_k_error: float | None = None
+
+
+def _spec(integrator: dict, dt: float, subdivisions: int, t_end: float):
+    from foldframe.bench import PAPER_CONSTRAINTS, PAPER_FORCES
+    from foldframe.spec import spec_from_dict
+
+    return spec_from_dict({
+        "scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}, "noise": 0.01},
+        "time": {"t_end": t_end, "dt": dt, "snapshot_every": t_end / 2},
+        "integrator": integrator, "forces": PAPER_FORCES, "constraints": PAPER_CONSTRAINTS,
+    }, "precision")
+
+
+def run_config(integrator: dict, dt: float, subdivisions: int, t_end: float) -> tuple[float, str, dict]:
+    """Run one configuration; returns wall time of the run (s), status and positions by time."""
+    from foldframe.errors import FoldframeError
+    from foldframe.experiment import build_simulation
+
+    positions: dict[float, np.ndarray] = {}
+    try:
+        sim = build_simulation(_spec(integrator, dt, subdivisions, t_end))
+    except FoldframeError as exc:
+        return 0.0, f"refused: {exc}", positions
+    faces = sim.state.surface.faces
+    t0 = time.perf_counter()
+    try:
+        sim.run(on_snapshot=lambda s: positions.__setitem__(round(s.t, 6), s.position.copy()), progress=False)
+        status = "complete"
+    except FoldframeError as exc:
+        status = f"failed: {exc}"
+    wall = time.perf_counter() - t0
+    positions["faces"] = faces
+    return wall, status, positions
+
+
+def precision_study(subdivisions: int = 4, t_end: float = 200.0, configs=None) -> dict:
+    """Run the reference and every configuration; return rows, the reference and the Richardson check."""
+    from foldframe.measures import measure_snapshot
+
+    configs = configs or DEFAULT_CONFIGS
+    mid, end = round(t_end / 2, 6), round(t_end, 6)
+    ref_wall, ref_status, ref = run_config(REFERENCE[1], REFERENCE[2], subdivisions, t_end)
+    if ref_status != "complete":
+        raise RuntimeError(f"reference run did not complete: {ref_status}")
+    faces = ref["faces"]
+    ref_measures = measure_snapshot(ref[end], faces)
+    rows = []
+    for label, integrator, dt in configs:
+        wall, status, pos = run_config(integrator, dt, subdivisions, t_end)
+        row = PrecisionRow(integrator=label, dt=dt, wall_s=round(wall, 3), status=status.split(";")[0][:160])
+        if end in pos:
+            m = measure_snapshot(pos[end], faces)
+            row.shape_error_mid = relative_shape_error(pos[mid], ref[mid])
+            row.shape_error_end = relative_shape_error(pos[end], ref[end])
+            row.gi = m.gyrification_index
+            row.gi_error = abs(m.gyrification_index - ref_measures.gyrification_index)
+            row.mean_abs_k_error = abs(m.mean_abs_gaussian_curvature - ref_measures.mean_abs_gaussian_curvature)
+        rows.append(row)
+    explicit = {r.dt: r for r in rows if r.integrator == "explicit" and r.shape_error_mid is not None}
+    richardson = None
+    if 0.05 in explicit and 0.025 in explicit and explicit[0.025].shape_error_mid:
+        richardson = explicit[0.05].shape_error_mid / explicit[0.025].shape_error_mid
+    return {"n_vertices": int(ref[end].shape[0]), "t_end": t_end,
+            "reference": {"integrator": REFERENCE[0], "dt": REFERENCE[2], "wall_s": round(ref_wall, 3),
+                          "gi": ref_measures.gyrification_index},
+            "richardson_ratio_mid": richardson, "rows": [asdict(r) for r in rows]}
+
+
+def plot_precision(result: dict, path) -> None:
+    """Wall time against the shape error at half time, one marker series per integrator (log-log)."""
+    from foldframe.figures import _matplotlib
+
+    _, plt = _matplotlib()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
+    for label in dict.fromkeys(r["integrator"] for r in result["rows"]):
+        rows = [r for r in result["rows"] if r["integrator"] == label and r["shape_error_mid"]]
+        for ax, key in zip(axes, ("shape_error_mid", "shape_error_end")):
+            ax.loglog([r[key] for r in rows], [r["wall_s"] for r in rows], "o-", label=label)
+            for r in rows:
+                ax.annotate(f"dt={r['dt']:g}", (r[key], r["wall_s"]), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+    for ax, when in zip(axes, ("t = t_end / 2", "t = t_end")):
+        ax.set_xlabel(f"relative shape error at {when} (RMS / RMS radius)")
+        ax.set_ylabel("wall time of the run (s)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"work-precision, paper model, {result['n_vertices']} vertices, "
+                 f"reference: explicit dt = {result['reference']['dt']}")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def format_precision(result: dict) -> str:
+    lines = [f"{result['n_vertices']} vertices, t = 0..{result['t_end']:g}; reference explicit dt = "
+             f"{result['reference']['dt']} ({result['reference']['wall_s']:.1f} s, GI {result['reference']['gi']:.4f})",
+             f"Richardson ratio of the explicit shape errors at half time, dt 0.05 / 0.025: "
+             f"{result['richardson_ratio_mid']}",
+             f"{'integrator':<13}{'dt':>7}{'wall s':>9}{'shape err mid':>15}{'shape err end':>15}{'GI':>8}{'GI err':>9}  status"]
+    for r in result["rows"]:
+        def f(v, fmt):
+            return format(v, fmt) if v is not None else "-"
+        lines.append(f"{r['integrator']:<13}{r['dt']:>7g}{r['wall_s']:>9.2f}{f(r['shape_error_mid'], '.2e'):>15}"
+                     f"{f(r['shape_error_end'], '.2e'):>15}{f(r['gi'], '.4f'):>8}{f(r['gi_error'], '.4f'):>9}  "
+                     f"{r['status'][:60]}")
+    return "\n".join(lines)
