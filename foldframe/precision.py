@@ -41,6 +41,7 @@ class PrecisionRow:
     dt: float
     wall_s: float
     status: str
+    shape_error_early: float | None = None
     shape_error_mid: float | None = None
     shape_error_end: float | None = None
     gi: float | None = None
@@ -54,7 +55,7 @@ def _spec(integrator: dict, dt: float, subdivisions: int, t_end: float):
 
     return spec_from_dict({
         "scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}, "noise": 0.01},
-        "time": {"t_end": t_end, "dt": dt, "snapshot_every": t_end / 2},
+        "time": {"t_end": t_end, "dt": dt, "snapshot_every": t_end / 4},
         "integrator": integrator, "forces": PAPER_FORCES, "constraints": PAPER_CONSTRAINTS,
     }, "precision")
 
@@ -86,7 +87,7 @@ def precision_study(subdivisions: int = 4, t_end: float = 200.0, configs=None) -
     from foldframe.measures import measure_snapshot
 
     configs = configs or DEFAULT_CONFIGS
-    mid, end = round(t_end / 2, 6), round(t_end, 6)
+    early, mid, end = round(t_end / 4, 6), round(t_end / 2, 6), round(t_end, 6)
     ref_wall, ref_status, ref = run_config(REFERENCE[1], REFERENCE[2], subdivisions, t_end)
     if ref_status != "complete":
         raise RuntimeError(f"reference run did not complete: {ref_status}")
@@ -98,6 +99,7 @@ def precision_study(subdivisions: int = 4, t_end: float = 200.0, configs=None) -
         row = PrecisionRow(integrator=label, dt=dt, wall_s=round(wall, 3), status=status.split(";")[0][:160])
         if end in pos:
             m = measure_snapshot(pos[end], faces)
+            row.shape_error_early = relative_shape_error(pos[early], ref[early])
             row.shape_error_mid = relative_shape_error(pos[mid], ref[mid])
             row.shape_error_end = relative_shape_error(pos[end], ref[end])
             row.gi = m.gyrification_index
@@ -105,29 +107,32 @@ def precision_study(subdivisions: int = 4, t_end: float = 200.0, configs=None) -
             row.mean_abs_k_error = abs(m.mean_abs_gaussian_curvature - ref_measures.mean_abs_gaussian_curvature)
         rows.append(row)
     explicit = {r.dt: r for r in rows if r.integrator == "explicit" and r.shape_error_mid is not None}
-    richardson = None
-    if 0.05 in explicit and 0.025 in explicit and explicit[0.025].shape_error_mid:
-        richardson = explicit[0.05].shape_error_mid / explicit[0.025].shape_error_mid
+    richardson = {}
+    if 0.05 in explicit and 0.025 in explicit:
+        for when in ("early", "mid", "end"):
+            fine = getattr(explicit[0.025], f"shape_error_{when}")
+            if fine:
+                richardson[when] = getattr(explicit[0.05], f"shape_error_{when}") / fine
     return {"n_vertices": int(ref[end].shape[0]), "t_end": t_end,
             "reference": {"integrator": REFERENCE[0], "dt": REFERENCE[2], "wall_s": round(ref_wall, 3),
                           "gi": ref_measures.gyrification_index},
-            "richardson_ratio_mid": richardson, "rows": [asdict(r) for r in rows]}
+            "richardson_ratios": richardson, "rows": [asdict(r) for r in rows]}
 
 
 def plot_precision(result: dict, path) -> None:
-    """Wall time against the shape error at half time, one marker series per integrator (log-log)."""
+    """Wall time against the shape error at a quarter, half and all of the run, per integrator (log-log)."""
     from foldframe.figures import _matplotlib
 
     _, plt = _matplotlib()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4), dpi=110)
     for label in dict.fromkeys(r["integrator"] for r in result["rows"]):
         rows = [r for r in result["rows"] if r["integrator"] == label and r["shape_error_mid"]]
-        for ax, key in zip(axes, ("shape_error_mid", "shape_error_end")):
+        for ax, key in zip(axes, ("shape_error_early", "shape_error_mid", "shape_error_end")):
             ax.loglog([r[key] for r in rows], [r["wall_s"] for r in rows], "o-", label=label)
             for r in rows:
                 ax.annotate(f"dt={r['dt']:g}", (r[key], r["wall_s"]), fontsize=7, xytext=(3, 3),
                             textcoords="offset points")
-    for ax, when in zip(axes, ("t = t_end / 2", "t = t_end")):
+    for ax, when in zip(axes, ("t = t_end / 4", "t = t_end / 2", "t = t_end")):
         ax.set_xlabel(f"relative shape error at {when} (RMS / RMS radius)")
         ax.set_ylabel("wall time of the run (s)")
         ax.grid(True, which="both", alpha=0.3)
@@ -142,13 +147,15 @@ def plot_precision(result: dict, path) -> None:
 def format_precision(result: dict) -> str:
     lines = [f"{result['n_vertices']} vertices, t = 0..{result['t_end']:g}; reference explicit dt = "
              f"{result['reference']['dt']} ({result['reference']['wall_s']:.1f} s, GI {result['reference']['gi']:.4f})",
-             f"Richardson ratio of the explicit shape errors at half time, dt 0.05 / 0.025: "
-             f"{result['richardson_ratio_mid']}",
-             f"{'integrator':<13}{'dt':>7}{'wall s':>9}{'shape err mid':>15}{'shape err end':>15}{'GI':>8}{'GI err':>9}  status"]
+             "Richardson ratios of the explicit shape errors, dt 0.05 / 0.025 (3: first order, 5: second): "
+             + ", ".join(f"t_end/{ {'early': 4, 'mid': 2, 'end': 1}[k] }: {v:.2f}"
+                         for k, v in result["richardson_ratios"].items()),
+             f"{'integrator':<13}{'dt':>7}{'wall s':>9}{'err t/4':>11}{'err t/2':>11}{'err end':>11}{'GI':>8}"
+             f"{'GI err':>9}  status"]
     for r in result["rows"]:
         def f(v, fmt):
             return format(v, fmt) if v is not None else "-"
-        lines.append(f"{r['integrator']:<13}{r['dt']:>7g}{r['wall_s']:>9.2f}{f(r['shape_error_mid'], '.2e'):>15}"
-                     f"{f(r['shape_error_end'], '.2e'):>15}{f(r['gi'], '.4f'):>8}{f(r['gi_error'], '.4f'):>9}  "
-                     f"{r['status'][:60]}")
+        lines.append(f"{r['integrator']:<13}{r['dt']:>7g}{r['wall_s']:>9.2f}{f(r['shape_error_early'], '.2e'):>11}"
+                     f"{f(r['shape_error_mid'], '.2e'):>11}{f(r['shape_error_end'], '.2e'):>11}"
+                     f"{f(r['gi'], '.4f'):>8}{f(r['gi_error'], '.4f'):>9}  {r['status'][:60]}")
     return "\n".join(lines)
