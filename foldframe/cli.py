@@ -201,18 +201,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from foldframe.hypothesis import load_records, summary_table
     from foldframe.runs import open_run
 
-    records = []
+    sourced = []  # (folder or store the run came from, run)
     for path in args.results:
         if (path / "sweep.json").exists():
-            records.extend(load_records(path))
+            sourced.extend((path.name, r) for r in load_records(path))
         elif path.exists():
-            records.append(RunRecord(path.stem, {}, open_run(path)))
+            sourced.append((path.parent.name, RunRecord(path.stem, {}, open_run(path))))
         else:
             raise FoldframeError(f"{path}: no such result store or sweep folder")
-    names = [r.name for r in records]
-    if len(set(names)) != len(names):  # the same run name in two sweeps: prefix the folder
-        records = [RunRecord(f"{p.parent.name}/{r.name}", r.coords, r.dataset) for p, r in
-                   zip(args.results, records)] if len(records) == len(args.results) else records
+    names = [r.name for _, r in sourced]
+    if len(set(names)) != len(names):  # the same run name from two places: prefix where it came from
+        sourced = [(src, RunRecord(f"{src}/{r.name}", r.coords, r.dataset)) for src, r in sourced]
+    records = [r for _, r in sourced]
     print(summary_table(records))
     coords = {r.name: r.coords for r in records} if any(r.coords for r in records) else None
     paths = write_comparison({r.name: r.dataset for r in records}, args.out, coords=coords)

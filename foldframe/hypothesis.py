@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 from foldframe.claims import ClaimResult, RunRecord, evaluate_claim, pivot_table
 from foldframe.spec import Spec
@@ -61,7 +60,7 @@ def report(spec: Spec, sweep_dir: str | Path, base_dir: Path | None = None,
         from foldframe.compare import write_comparison
 
         paths = write_comparison({r.name: r.dataset for r in records}, Path(sweep_dir) / "compare",
-                                 coords={r.name: _plain(r.coords) for r in records})
+                                 coords={r.name: r.coords for r in records})
         lines.append("")
         lines.append("figures: " + ", ".join(str(p) for p in paths if p.suffix == ".png"))
     return "\n".join(lines), results
@@ -73,7 +72,3 @@ def _follows(records: list[RunRecord], key: str, by: str) -> bool:
     for r in records:
         seen.setdefault(str(r.coords.get(by)), set()).add(str(r.coords.get(key)))
     return all(len(values) == 1 for values in seen.values())
-
-
-def _plain(coords: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in coords.items()}

@@ -62,7 +62,6 @@ class RunWriter:
         self.attrs = {k: _attr_value(v) for k, v in attrs.items()}
         self.started = time.perf_counter()
         self.n_written = 0
-        self._resumed = False
 
     @classmethod
     def resume(cls, path: str | Path) -> "RunWriter":
