@@ -4,18 +4,21 @@ A spec names the scene, the model time, the integrator, the force and
 constraint plugins with their parameters, a seed, and (for hypotheses) a sweep
 and claims.  ``extends = "base.toml"`` merges the spec over a base spec, so a
 hypothesis file lists only what differs.  Plugin parameters are validated
-against each plugin's own parameter model when the spec loads; every error is
-one line naming the file, the line where it can be found, and the key.
+against each plugin's own parameter model when the spec loads, and so is every
+run of its sweep (each as the spec that extends this one with the run's values
+would be); every error is one line naming the file, the line where it can be
+found, and the key (:class:`Origin`).
 """
 from __future__ import annotations
 
 import copy
 import re
 import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from foldframe.errors import PluginError, SpecError
 
@@ -166,6 +169,8 @@ class Spec(_Strict):
     constraints: dict[str, dict[str, Any]] = Field(default_factory=dict)
     sweep: SweepSpec | None = None
     claims: list[Claim] = Field(default_factory=list)
+    #: the file (or label) the spec was loaded from, named by the errors of its sweep's runs
+    _source: str | None = PrivateAttr(None)
 
     @field_validator("forces", "constraints", mode="before")
     @classmethod
@@ -206,18 +211,19 @@ def read_spec_dict(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
         if base_path in _seen:
             raise SpecError(f"{path}: extends = {base_name!r} makes a cycle")
         if not base_path.exists():
-            raise SpecError(f"{path}:{find_line(path, ['extends'])}: extends = {base_name!r}: file not found")
+            raise SpecError(Origin(path).error(["extends"], "file not found", key=f"extends = {base_name!r}"))
         base = read_spec_dict(base_path, (*_seen, base_path))
         base.pop("extends", None)
-        _drop_other_integrators_params(base, data)
+        drop_other_integrators_params(base, data)
         data = deep_merge(base, {k: v for k, v in data.items() if k != "extends"})
         _resolve_paths(data, path.parent, base_path.parent, base)
     return data
 
 
-def _drop_other_integrators_params(base: dict, child: dict) -> None:
+def drop_other_integrators_params(base: dict, child: dict) -> None:
     """A child naming another integrator does not inherit the base integrator's parameters
-    (only ``stability``): ``beta = 0`` of the explicit Newmark is no parameter of an implicit one."""
+    (only ``stability``): ``beta = 0`` of the explicit Newmark is no parameter of an implicit one.
+    ``base`` is changed in place; the same rule holds for a sweep's runs over their spec."""
     base_integrator = base.get("integrator", {})
     new_name = child.get("integrator", {}).get("name")
     if new_name is not None and new_name != base_integrator.get("name", "newmark"):
@@ -251,37 +257,95 @@ def find_line(path: Path, loc: list[str | int]) -> int | str:
             if current == keys and best == "?":
                 best = number
             continue
-        m = re.match(r"^\s*\"?([A-Za-z0-9_\-]+)\"?\s*=", line)
-        if m and current + [m.group(1)] == keys:
+        m = _KEY_RE.match(line)
+        name = next((g for g in m.groups() if g is not None), None) if m else None
+        if name is not None and current + [name] == keys:
             return number
-        if (m and len(current) < len(keys) and current == keys[: len(current)]
-                and m.group(1) == keys[len(current)] and best == "?"):
+        if (name is not None and len(current) < len(keys) and current == keys[: len(current)]
+                and name == keys[len(current)] and best == "?"):
             best = number
     return best
 
 
-def _format_validation_error(path: Path, exc: ValidationError, prefix: list[str] | None = None) -> str:
+#: a TOML key at the start of a line: bare, or quoted (``"integrator.tol" = [...]`` in ``[sweep.grid]``)
+_KEY_RE = re.compile(r"""^\s*(?:"([^"]*)"|'([^']*)'|([A-Za-z0-9_\-]+))\s*=""")
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Where a spec's keys were written: every spec error is made here, as one line
+    ``file:line: dotted.key: message`` (``file: ...`` when the line is not found).
+
+    file : the spec file, or a label for a spec given as a dict (None: no ``file:line:`` part)
+    run : for one run of a sweep, its name (``file:line: sweep run 'NAME': dotted.key: ...``)
+    entries : for one run of a sweep, dotted path -> TOML location of the sweep entry that set it
+        (``"integrator.tol" -> ("sweep", "grid", "integrator.tol")``): an error at that path, inside
+        it or at a table holding it gives the entry's line, not that of the spec's own table
+    """
+
+    file: str | Path | None
+    run: str | None = None
+    entries: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """The file, else the sweep run, for messages made elsewhere (claims)."""
+        if self.file is not None:
+            return str(self.file)
+        return f"sweep run '{self.run}'" if self.run else "<dict>"
+
+    def line(self, loc: list[str | int] | tuple) -> int | str:
+        """The line of ``loc`` (a dotted key as a list) in the file, "?" when not found."""
+        if self.file is None:
+            return "?"
+        dotted = ".".join(str(p) for p in loc)
+        for path, entry in self.entries.items():
+            if dotted and (dotted == path or dotted.startswith(path + ".") or path.startswith(dotted + ".")):
+                return find_line(Path(self.file), list(entry))
+        return find_line(Path(self.file), list(loc))
+
+    def error(self, loc: list[str | int] | tuple, message: str, key: str | None = None) -> str:
+        """One error line about ``loc``; ``key`` is written instead of the dotted ``loc`` when given."""
+        line = self.line(loc)
+        where = "" if self.file is None else f"{self.file}: " if line == "?" else f"{self.file}:{line}: "
+        run = f"sweep run '{self.run}': " if self.run else ""
+        return f"{where}{run}{'.'.join(str(p) for p in loc) if key is None else key}: {message}"
+
+
+def _origin(source: "str | Path | Origin") -> Origin:
+    return source if isinstance(source, Origin) else Origin(source)
+
+
+def _format_validation_error(origin: Origin, exc: ValidationError, prefix: list[str] | None = None) -> str:
     err = exc.errors()[0]
     loc = [*(prefix or []), *[str(p) for p in err["loc"]]]
-    key = ".".join(loc)
-    line = find_line(path, loc)
     msg = err["msg"]
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
     more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
     value = f" (got {err['input']!r})" if err["type"] not in ("extra_forbidden", "missing") else ""
-    return f"{path}:{line}: {key}: {msg}{value}{more}"
+    return origin.error(loc, f"{msg}{value}{more}")
 
 
 def load_spec(path: str | Path, registry=None) -> Spec:
-    """Read, merge, validate a spec file, including every plugin's parameters."""
+    """Read, merge, validate a spec file: every plugin's parameters, and every run of its sweep."""
     path = Path(path)
-    data = read_spec_dict(path)
+    return _validated(read_spec_dict(path), Origin(path), registry)
+
+
+def _validated(data: dict, origin: Origin, registry=None) -> Spec:
+    """``data`` as a Spec, checked through and through; every mistake is one SpecError line."""
     try:
         spec = Spec.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(_format_validation_error(path, exc)) from None
-    validate_plugins(spec, path, registry)
+        raise SpecError(_format_validation_error(origin, exc)) from None
+    validate_plugins(spec, origin, registry)
+    if origin.file is not None:
+        spec._source = str(origin.file)
+    if spec.sweep is not None:  # every run, validated before anything runs
+        from foldframe.sweep import expand_sweep
+
+        expand_sweep(spec, registry)
     return spec
 
 
@@ -294,17 +358,18 @@ def reported_measures(spec: Spec, registry) -> list[str]:
     return names
 
 
-def validate_plugins(spec: Spec, path: Path | str, registry=None) -> None:
+def validate_plugins(spec: Spec, path: "Path | str | Origin", registry=None) -> None:
     """Check every plugin name and its parameters against the plugin's own model."""
     from foldframe.registry import discover
 
+    origin = _origin(path)
     registry = registry or discover()
     for section, lookup in (("forces", registry.force), ("constraints", registry.constraint)):
         for name, params in getattr(spec, section).items():
             try:
                 info = lookup(name)
             except PluginError as exc:
-                raise SpecError(f"{path}:{find_line(Path(path), [section, name])}: {section}.{name}: {exc}") from None
+                raise SpecError(origin.error([section, name], str(exc))) from None
             try:
                 info.cls.Params(**params)
             except ValidationError as exc:
@@ -315,17 +380,12 @@ def validate_plugins(spec: Spec, path: Path | str, registry=None) -> None:
                     msg = f"unknown parameter of '{name}'; allowed: {allowed}"
                 else:
                     msg = f"{err['msg']} (got {err['input']!r})"
-                raise SpecError(f"{path}:{find_line(Path(path), loc)}: {'.'.join(loc)}: {msg}") from None
+                raise SpecError(origin.error(loc, msg)) from None
     from foldframe.claims import validate_claims
 
-    validate_claims(spec.claims, reported_measures(spec, registry), str(path))
+    validate_claims(spec.claims, reported_measures(spec, registry), origin.label)
 
 
-def spec_from_dict(data: dict, source: str = "<dict>", registry=None) -> Spec:
-    """Validate a spec given as a dict (for the Python API and sweeps)."""
-    try:
-        spec = Spec.model_validate(data)
-    except ValidationError as exc:
-        raise SpecError(_format_validation_error(Path(source), exc)) from None
-    validate_plugins(spec, source, registry)
-    return spec
+def spec_from_dict(data: dict, source: "str | Origin" = "<dict>", registry=None) -> Spec:
+    """Validate a spec given as a dict (for the Python API and sweeps); ``source`` names it in errors."""
+    return _validated(data, _origin(source), registry)

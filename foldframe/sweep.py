@@ -17,7 +17,18 @@ Grid and variants together give grid x variants runs; ``seeds`` multiplies that.
 A path addresses ``forces.<plugin>.<param>`` / ``constraints.<plugin>.<param>``
 (the plugin must be in the spec, the parameter one of the plugin's),
 ``scene.<key>`` (``scene.params.<x>``, ``scene.push.depth``, ``scene.noise``),
-``time.<key>``, ``integrator.<key>``, ``seed`` or ``density``.
+``time.<key>``, ``integrator.<key>`` (``name``, ``stability`` or a parameter of the
+run's integrator: ``integrator.gamma``, ``integrator.tol`` of ``quasi-static``),
+``seed`` or ``density``.
+
+Every run is validated, when the spec loads, exactly as the spec that extends
+this one and sets the run's values would be (:func:`foldframe.spec.load_spec`):
+plugin and integrator parameters against their own models, and a mistake is one
+line naming the file, the line of the sweep entry, the run, the key and the
+value.  As with ``extends``, a run naming another integrator (``integrator.name``
+swept) does not inherit the spec's integrator parameters, only ``stability``;
+the integrator parameters swept with it are the run's own and must be
+parameters of each integrator named.
 
 Coordinate names (the ``coords`` of each run, the ``run`` coordinates of
 :func:`foldframe.runs.open_runs`): the last two parts of the path joined by
@@ -50,7 +61,7 @@ from pathlib import Path
 from typing import Any
 
 from foldframe.errors import FoldframeError, SpecError
-from foldframe.spec import Spec, spec_from_dict
+from foldframe.spec import Origin, Spec, drop_other_integrators_params, spec_from_dict
 
 SWEEP_INDEX = "sweep.json"
 #: coordinate names a swept parameter may not take (dims, variables and per-run coords of a combined Dataset)
@@ -90,7 +101,9 @@ def expand_sweep(spec: Spec, registry=None) -> list[RunPlan]:
 
     A spec without a sweep gives one run named after the spec.  Every dotted path is
     checked against the spec and the plugins' parameter models, and every run's spec
-    is validated, before anything runs: a mistake is one :class:`SpecError` line.
+    is validated as the spec extending ``spec`` with the run's values would be, before
+    anything runs: a mistake is one :class:`SpecError` line naming the spec's file
+    (``spec`` loaded by :func:`foldframe.spec.load_spec`) and the sweep entry's line.
     """
     from foldframe.registry import discover
 
@@ -98,7 +111,7 @@ def expand_sweep(spec: Spec, registry=None) -> list[RunPlan]:
     base = spec.model_dump(mode="json", exclude={"sweep"})
     sweep = spec.sweep
     if sweep is None or not (sweep.grid or sweep.variants or sweep.seeds):
-        return [_plan(base, {}, {}, spec.name, registry)]
+        return [RunPlan(spec.name, {}, _run_spec(base, {}, spec.name, Origin(spec._source), registry))]
     names = sweep_coordinates(spec, registry)
     path_of = {path: name for name, path in names.items()}
     plans = []
@@ -107,12 +120,19 @@ def expand_sweep(spec: Spec, registry=None) -> list[RunPlan]:
             for seed in sweep.seeds or [None]:
                 axes = {**point, **({} if seed is None else {"seed": seed})}
                 values = {**overrides, **axes}
-                coords: dict[str, Any] = {} if variant is None else {"variant": variant}
-                coords.update({name: values[path] if path in values else get_path(base, path, registry)
-                               for name, path in names.items() if name != "variant"})
                 label = run_name(variant, {path_of[p]: v for p, v in axes.items()})
-                plans.append(_plan(base, values, coords, label, registry))
-    _check_unique_stores(plans)
+                entries = {path: ("sweep", "variants", str(variant), path) for path in overrides}
+                entries.update({path: ("sweep", "grid", path) for path in point})
+                if seed is not None:
+                    entries["seed"] = ("sweep", "seeds")
+                run_spec = _run_spec(base, values, label, Origin(spec._source, label, entries), registry)
+                coords: dict[str, Any] = {} if variant is None else {"variant": variant}
+                # a parameter the run does not set: its value in the run (a default of the run's integrator)
+                run_data = run_spec.model_dump(mode="json")
+                coords.update({name: values[path] if path in values else get_path(run_data, path, registry)
+                               for name, path in names.items() if name != "variant"})
+                plans.append(RunPlan(label, coords, run_spec))
+    _check_unique_stores(plans, Origin(spec._source))
     return plans
 
 
@@ -127,7 +147,7 @@ def sweep_coordinates(spec: Spec, registry=None) -> dict[str, str]:
     if sweep is None:
         return {}
     base = spec.model_dump(mode="json", exclude={"sweep"})
-    _check_sweep(base, sweep, registry)
+    _check_sweep(base, sweep, registry, Origin(spec._source))
     variant_paths = list(dict.fromkeys(p for overrides in sweep.variants.values() for p in overrides))
     differing = _differing_paths(base, sweep.variants, variant_paths, registry)
     paths = [*differing, *sweep.grid, *(["seed"] if sweep.seeds else [])]
@@ -136,21 +156,22 @@ def sweep_coordinates(spec: Spec, registry=None) -> dict[str, str]:
     return names
 
 
-def _plan(base: dict, values: dict[str, Any], coords: dict[str, Any], name: str, registry) -> RunPlan:
-    """A RunPlan: ``values`` (dotted path -> value) set on a copy of ``base`` and validated."""
+def _run_spec(base: dict, values: dict[str, Any], name: str, origin: Origin, registry) -> Spec:
+    """The validated spec of one run: ``values`` (dotted path -> value) set on a copy of ``base``
+    as a spec extending ``base`` would set them (a run naming another integrator drops ``base``'s
+    integrator parameters), then validated as that spec would be; errors name ``origin``."""
     from foldframe.spec import deep_merge
 
     data = deep_merge(base, {})
+    point: dict[str, Any] = {}
+    for path, value in values.items():
+        set_path(point, path, value)
+    drop_other_integrators_params(data, point)
     for path, value in values.items():
         set_path(data, path, value)
     if values:
         data["name"] = f"{base.get('name', 'experiment')}/{name}"
-    source = f"sweep run '{name}'"
-    try:
-        spec = spec_from_dict(data, source, registry)
-    except SpecError as exc:  # spec_from_dict names a file line; a sweep run has none
-        raise SpecError(str(exc).replace(f"{source}:?:", f"{source}:", 1)) from None
-    return RunPlan(name, coords, spec)
+    return spec_from_dict(data, origin, registry)
 
 
 def run_name(variant: str | None, axes: dict[str, Any]) -> str:
@@ -179,13 +200,13 @@ def safe_filename(name: str, max_length: int = 150) -> str:
     return safe
 
 
-def _check_unique_stores(plans: list[RunPlan]) -> None:
+def _check_unique_stores(plans: list[RunPlan], origin: Origin) -> None:
     seen: dict[str, str] = {}
     for plan in plans:
         other = seen.setdefault(plan.store_name, plan.name)
         if other != plan.name:
-            raise SpecError(f"sweep: runs '{other}' and '{plan.name}' would write the same store "
-                            f"'{plan.store_name}'; rename a variant")
+            raise SpecError(origin.error(["sweep"], f"runs '{other}' and '{plan.name}' would write the same "
+                                         f"store '{plan.store_name}'; rename a variant"))
 
 
 def _grid_points(grid: dict[str, list[Any]]) -> Iterator[dict[str, Any]]:
@@ -221,60 +242,76 @@ def coordinate_names(paths: list[str]) -> dict[str, str]:
 
 # ---------------------------------------------------------------------------------------------
 # dotted paths
-def _check_sweep(base: dict, sweep, registry) -> None:
+def _check_sweep(base: dict, sweep, registry, origin: Origin) -> None:
     """Every sweep key is a known path; grid lists are not empty; no path is swept twice."""
     for key, values in sweep.grid.items():
-        check_path(base, key, registry)
+        check_path(base, key, registry, origin=origin)
         if not values:
-            raise SpecError(f"sweep.grid.{key}: the list of values is empty")
+            raise SpecError(origin.error(["sweep", "grid", key], "the list of values is empty",
+                                         key=f"sweep.grid.{key}"))
     for variant, overrides in sweep.variants.items():
         for key in overrides:
-            check_path(base, key, registry, where=f"sweep.variants.{variant}")
+            where = f"sweep.variants.{variant}"
+            check_path(base, key, registry, where=where, origin=origin)
             if key in sweep.grid:
-                raise SpecError(f"sweep.variants.{variant}: '{key}' is also in sweep.grid; sweep it in one place")
+                raise SpecError(origin.error(["sweep", "variants", variant, key],
+                                             f"'{key}' is also in sweep.grid; sweep it in one place", key=where))
     if sweep.seeds and ("seed" in sweep.grid or any("seed" in o for o in sweep.variants.values())):
-        raise SpecError("sweep.seeds: 'seed' is also set in sweep.grid or a variant; sweep it in one place")
+        raise SpecError(origin.error(["sweep", "seeds"], "'seed' is also set in sweep.grid or a variant; "
+                                     "sweep it in one place"))
 
 
-def check_path(base: dict, key: str, registry, where: str = "sweep.grid") -> None:
-    """Raise a one-line SpecError naming ``key`` and what is known when ``key`` addresses nothing."""
+def check_path(base: dict, key: str, registry, where: str = "sweep.grid", origin: Origin | None = None) -> None:
+    """Raise a one-line SpecError naming ``key`` and what is known when ``key`` addresses nothing
+    (``origin``: the spec's file, whose line of the sweep entry the error names).
+
+    Paths into a table of free keys (``scene.params.<x>``, ``integrator.<param>``) are checked
+    when each run's spec is validated, against the scene's or the run's integrator's parameters.
+    """
     parts = key.split(".")
+    origin = origin or Origin(None)
+
+    def fail(text: str) -> SpecError:
+        return SpecError(origin.error([*where.split("."), key], f"'{key}': {text}", key=where))
+
     if parts[0] in _PLUGIN_SECTIONS:
-        _check_plugin_path(base, key, parts, registry, where)
+        _check_plugin_path(base, parts, registry, fail)
     else:
-        _check_model_path(key, parts, where)
+        _check_model_path(parts, fail)
 
 
-def _check_plugin_path(base: dict, key: str, parts: list[str], registry, where: str) -> None:
+def _check_plugin_path(base: dict, parts: list[str], registry, fail) -> None:
     section = parts[0]
     in_spec = base.get(section, {})
     if len(parts) < 3:
-        raise SpecError(f"{where}: '{key}': expected {section}.<plugin>.<parameter>; "
-                        f"plugins in the spec: {', '.join(in_spec) or 'none'}")
+        raise fail(f"expected {section}.<plugin>.<parameter>; "
+                   f"plugins in the spec: {', '.join(in_spec) or 'none'}")
     if parts[1] not in in_spec:
-        raise SpecError(f"{where}: '{key}': {section[:-1]} plugin '{parts[1]}' is not in the spec; "
-                        f"in the spec: {', '.join(in_spec) or 'none'}")
+        raise fail(f"{section[:-1]} plugin '{parts[1]}' is not in the spec; "
+                   f"in the spec: {', '.join(in_spec) or 'none'}")
     lookup = registry.force if section == "forces" else registry.constraint
     fields = lookup(parts[1]).cls.Params.model_fields
     if parts[2] not in fields:
-        raise SpecError(f"{where}: '{key}': unknown parameter of '{parts[1]}'; allowed: {', '.join(fields)}")
+        raise fail(f"unknown parameter of '{parts[1]}'; allowed: {', '.join(fields)}")
     # deeper parts (a nested parameter model) are checked when each run's spec is validated
 
 
-def _check_model_path(key: str, parts: list[str], where: str) -> None:
-    """Walk the pydantic models of the core spec along ``parts``."""
+def _check_model_path(parts: list[str], fail) -> None:
+    """Walk the pydantic models of the core spec along ``parts``; a model taking other keys
+    (the integrator's parameters) leaves the rest of the path to each run's validation."""
     model: Any = Spec
     for i, part in enumerate(parts):
         fields = {k: f for k, f in model.model_fields.items() if not (model is Spec and k in _NOT_SWEPT)}
         if part not in fields:
+            if model.model_config.get("extra") == "allow":
+                return
             known = ", ".join(f"{k}.<plugin>.<param>" if k in _PLUGIN_SECTIONS else k for k in fields)
             prefix = ".".join(parts[:i])
-            raise SpecError(f"{where}: '{key}': unknown key '{part}'{f' in {prefix}' if prefix else ''}; "
-                            f"known: {known}")
+            raise fail(f"unknown key '{part}'{f' in {prefix}' if prefix else ''}; known: {known}")
         sub = _submodel(fields[part].annotation)
         if sub is None:
             if i + 1 < len(parts) and not _is_table(fields[part].annotation):
-                raise SpecError(f"{where}: '{key}': '{'.'.join(parts[:i + 1])}' is a value, not a table")
+                raise fail(f"'{'.'.join(parts[:i + 1])}' is a value, not a table")
             return
         model = sub
 

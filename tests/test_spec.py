@@ -90,3 +90,15 @@ def test_a_child_switching_integrator_does_not_inherit_the_base_integrators_para
     spec = load_spec(child)
     assert spec.integrator.name == "implicit-newmark"
     assert spec.integrator.params["beta"] == 0.25  # the implicit scheme's own default, not base's 0
+
+
+def test_a_sweep_is_validated_run_by_run_when_the_spec_loads(write_spec):
+    """A run's mistake names the file and the line of its sweep entry (a quoted dotted key)."""
+    path = write_spec(t_end=2.0, extra='[sweep.grid]\n"constraints.skull.mode" = ["static", "rubber"]\n')
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    message = str(info.value)
+    line = next(i for i, text in enumerate(path.read_text().splitlines(), 1) if '"constraints.skull.mode"' in text)
+    assert "\n" not in message
+    assert message.startswith(f"{path}:{line}: sweep run 'skull_mode=rubber': constraints.skull.mode: "), message
+    assert "(got 'rubber')" in message

@@ -101,11 +101,100 @@ def test_coordinate_names_are_the_last_two_path_parts():
      "sweep run 'time_dt=-1.0': time.dt: Input should be greater than 0 (got -1.0)"),
 ])
 def test_bad_sweep_keys_are_one_line_errors(write_spec, extra, expected):
-    spec = sweep_spec(write_spec, extra)
-    with pytest.raises(SpecError) as info:
-        expand_sweep(spec)
+    path = write_spec(t_end=2.0, extra=extra)
+    with pytest.raises(SpecError) as info:  # when the spec loads, before anything runs
+        load_spec(path)
     message = str(info.value)
     assert "\n" not in message and expected in message, message
+    assert message.startswith(f"{path}:") and message.split(":")[1].isdigit(), message
+
+
+def test_a_sweep_of_a_spec_given_in_python_names_the_run(write_spec):
+    from foldframe.spec import Spec
+
+    spec = load_spec(write_spec(t_end=2.0))
+    spec = Spec.model_validate({**spec.model_dump(), "sweep": {"grid": {"time.dt": [0.05, -1.0]}}})
+    with pytest.raises(SpecError) as info:
+        expand_sweep(spec)
+    assert str(info.value) == "sweep run 'time_dt=-1.0': time.dt: Input should be greater than 0 (got -1.0)"
+
+
+QUASI_STATIC = """
+extends = "base.toml"
+[integrator]
+name = "quasi-static"
+"""
+
+
+def quasi_static_spec(write_spec, extra):
+    """A spec on the small scene with the quasi-static integrator, and ``extra`` (a sweep)."""
+    write_spec(t_end=2.0, name="base.toml")
+    return write_spec(QUASI_STATIC + extra, name="child.toml")
+
+
+def _line_of(path, text):
+    return next(i for i, line in enumerate(path.read_text().splitlines(), start=1) if text in line)
+
+
+def test_a_sweep_over_an_integrator_parameter_expands_and_every_run_carries_its_value(write_spec):
+    from foldframe.spec import Spec
+
+    path = quasi_static_spec(write_spec, '[sweep.grid]\n"integrator.tol" = [1e-3, 1e-5]\n'
+                                         '"integrator.unconverged" = ["error"]\n')
+    plans = expand_sweep(load_spec(path))
+    assert [p.name for p in plans] == ["integrator_tol=0.001,integrator_unconverged=error",
+                                       "integrator_tol=1e-05,integrator_unconverged=error"]
+    assert plans[1].coords == {"integrator_tol": 1e-5, "integrator_unconverged": "error"}
+    for plan, tol in zip(plans, [1e-3, 1e-5]):
+        assert plan.spec.integrator.name == "quasi-static"
+        assert plan.spec.integrator.params["tol"] == tol and plan.spec.integrator.params["unconverged"] == "error"
+        assert plan.spec.integrator.params["max_iterations"] == 5000  # the integrator's default
+        worker = Spec.model_validate_json(plan.spec.model_dump_json())  # what run_one gets
+        assert worker.integrator.params["tol"] == tol
+
+
+@pytest.mark.parametrize("extra, where, expected", [
+    ('[sweep.grid]\n"integrator.toll" = [1e-3]\n', '"integrator.toll"',
+     "sweep run 'integrator_toll=0.001': integrator.toll: unknown parameter of integrator 'quasi-static'; "
+     "allowed: tol, max_iterations, "),
+    ('[sweep.grid]\n"integrator.tol" = [1e-3, -1.0]\n', '"integrator.tol"',
+     "sweep run 'integrator_tol=-1.0': integrator.tol: Input should be greater than 0 (got -1.0)"),
+    ('[sweep.variants]\nok = {}\nnever = { "integrator.max_iterations" = 0 }\n', "never =",
+     "sweep run 'never': integrator.max_iterations: Input should be greater than or equal to 1 (got 0)"),
+    ('[sweep.grid]\n"integrator.unconverged" = ["stop"]\n', '"integrator.unconverged"',
+     "integrator.unconverged: Input should be 'continue' or 'error' (got 'stop')"),
+    # every other swept integrator key is checked against each integrator the sweep names
+    ('[sweep.grid]\n"integrator.name" = ["quasi-static", "newmark"]\n"integrator.tol" = [1e-3]\n',
+     '"integrator.tol"', "sweep run 'integrator_name=newmark,integrator_tol=0.001': integrator.tol: "
+     "unknown parameter of integrator 'newmark'; allowed: beta, gamma (got 0.001)"),
+    ('[sweep.grid]\n"integrator.name" = ["quasi-static", "newmarc"]\n', '"integrator.name"',
+     "sweep run 'integrator_name=newmarc': integrator.name: unknown integrator plugin 'newmarc'; known: "),
+])
+def test_bad_swept_integrator_parameters_are_one_line_errors_at_load(write_spec, extra, where, expected):
+    path = quasi_static_spec(write_spec, extra)
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith(f"{path}:{_line_of(path, where)}: "), message
+    assert expected in message, message
+
+
+def test_a_sweep_over_the_integrator_name_gives_each_run_its_own_integrators_parameters(write_spec):
+    # from the explicit Newmark (beta = 0 filled in): the implicit run gets its own beta = 0.25
+    path = write_spec(t_end=2.0, extra='[sweep.grid]\n"integrator.name" = '
+                                       '["newmark", "implicit-newmark", "quasi-static"]\n')
+    newmark, implicit, quasi_static = expand_sweep(load_spec(path))
+    assert newmark.spec.integrator.params == {"beta": 0.0, "gamma": 0.5}
+    assert implicit.spec.integrator.name == "implicit-newmark" and implicit.spec.integrator.params["beta"] == 0.25
+    assert "beta" not in quasi_static.spec.integrator.params and "tol" in quasi_static.spec.integrator.params
+    # from quasi-static (tol filled in): the Newmark run does not inherit tol; a swept gamma is the run's own
+    path = quasi_static_spec(write_spec, '[sweep.variants]\nqs = {}\n'
+                                         'nm = { "integrator.name" = "newmark", "integrator.gamma" = 0.6 }\n')
+    qs, nm = expand_sweep(load_spec(path))
+    assert qs.spec.integrator.params["tol"] == 1e-4
+    assert nm.spec.integrator.params == {"beta": 0.0, "gamma": 0.6}
+    assert nm.coords == {"variant": "nm", "integrator_name": "newmark", "integrator_gamma": 0.6}
+    assert qs.coords == {"variant": "qs", "integrator_name": "quasi-static", "integrator_gamma": None}
 
 
 def test_a_failed_run_is_reported_while_the_others_complete_and_reruns_skip_or_resume(write_spec, tmp_path,
