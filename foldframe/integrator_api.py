@@ -41,7 +41,11 @@ The contract of ``step``
 * on exit ``state.velocity`` agrees with the positions taken (the core's rule for
   a restricted vertex is ``(x_taken - x_old) / dt_move``) and ``state.force`` holds
   the last forces the integrator evaluated;
-* it never calls ``update`` of a plugin and never changes ``state.t`` / ``state.step``;
+* it never calls ``update`` of a plugin and never changes ``state.t`` / ``state.step``, except
+  that an integrator which sub-steps (``updates_rest_state = True``) calls
+  ``ctx.update_rest_state(h)`` after each sub-step it accepts, the ``h`` summing to ``dt``;
+  the core then skips stage 2 (the rest state follows the mechanics at the sub-step,
+  not only at ``dt``);
 * whatever it carries from one step to the next besides position, velocity and
   acceleration lives in ``state.extra`` arrays declared in ``provides`` (made in
   ``setup`` with ``state.extra.setdefault``, updated in place), so checkpoints hold it
@@ -84,6 +88,10 @@ class StepContext(Protocol):
         """Clear ``state.restricted``; every constraint restricts ``x_new`` (n_vertices, 3) mm in place,
         given ``x_old`` (which satisfies every constraint).  Returns the number of restrictions made."""
 
+    def update_rest_state(self, dt: float) -> None:
+        """Every plugin's ``update(state, dt)`` (forces first, then constraints, in spec order): only
+        for integrators with :attr:`Integrator.updates_rest_state`, once per accepted sub-step."""
+
 
 class Integrator:
     """Base of every integrator plugin (see the module docstring for the contract of :meth:`step`).
@@ -94,6 +102,7 @@ class Integrator:
     explicit : True when the start-of-run stability bound (:mod:`foldframe.stability`)
         applies; the core then calls :meth:`check_stability`
     provides : arrays it keeps in ``state.extra`` between steps, with their declarations
+    updates_rest_state : True when :meth:`step` calls ``ctx.update_rest_state`` itself (sub-steps)
     """
 
     kind: ClassVar[str] = "integrator"
@@ -101,6 +110,7 @@ class Integrator:
     Params: ClassVar[type[Params]] = Params
     explicit: ClassVar[bool] = False
     provides: ClassVar[dict[str, Variable]] = {}
+    updates_rest_state: ClassVar[bool] = False
 
     def __init__(self, params: Params | None = None) -> None:
         self.params = params if params is not None else self.Params()
@@ -119,6 +129,11 @@ class Integrator:
     def step(self, ctx: StepContext, dt: float) -> None:
         """Advance positions, velocities and accelerations by ``dt`` (model time)."""
         raise NotImplementedError
+
+    def move_time(self, dt: float) -> float:
+        """Model time of the longest single move within a step of ``dt`` (the blow-up checks
+        compare a vertex's speed times this with the mesh size); ``dt`` unless it sub-steps."""
+        return dt
 
     def check_stability(self, ctx: StepContext, dt: float) -> "StabilityReport | None":
         """The start-of-run stability report, or None when no such bound applies (the default)."""

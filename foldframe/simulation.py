@@ -19,7 +19,7 @@ from foldframe.integrator_api import Integrator
 from foldframe.newmark import NewmarkIntegrator
 from foldframe.plugin_api import Constraint, Force
 from foldframe.scene import Scene
-from foldframe.stability import StabilityReport
+from foldframe.stability import StabilityReport, with_measured_bound
 from foldframe.state import State
 
 
@@ -48,6 +48,8 @@ class TimeSettings:
 
 
 SnapshotCallback = Callable[[State], None]
+STABILITY_POLICIES = ("error", "measured", "warn", "off")
+"""What the start-of-run check of the explicit family does (:mod:`foldframe.stability`)."""
 
 
 class Simulation:
@@ -57,8 +59,9 @@ class Simulation:
     the order given), checks that the start satisfies every constraint, computes the
     initial accelerations, sets up the integrator (default: explicit
     :class:`~foldframe.newmark.NewmarkIntegrator`) and, for the explicit family,
-    checks the stability bound (``stability = "error"`` stops with the bound named;
-    ``"warn"`` records it in :attr:`stability`; ``"off"`` skips).  For other
+    checks the stability bound (``stability = "error"`` stops with the bound named when
+    Gershgorin's fails; ``"measured"`` only when the measured one fails too; ``"warn"``
+    records it in :attr:`stability`; ``"off"`` skips).  For other
     integrators :attr:`stability` stays None and :attr:`stability_note` says why.
     """
 
@@ -92,11 +95,11 @@ class Simulation:
         self.integrator.setup(self)
         self.stability: StabilityReport | None = None
         self.stability_note = ""
+        if stability not in STABILITY_POLICIES:
+            raise InstabilityError(f"integrator.stability = {stability!r}: expected one of {STABILITY_POLICIES}")
         if stability != "off":
             if self.integrator.explicit:
-                self.stability = self.check_stability()
-                if not self.stability.stable and stability == "error":
-                    raise InstabilityError(self.stability.explain())
+                self.stability = self._start_check(stability)
             else:
                 self.stability_note = self.integrator.stability_note()
 
@@ -122,15 +125,23 @@ class Simulation:
             moved += constraint.restrict(state, x_old, x_new) or 0
         return moved
 
+    def update_rest_state(self, dt: float) -> None:
+        """Every plugin's ``update(state, dt)``: forces first, then constraints, in spec order."""
+        if self._timing:
+            self._timed_update_rest_state(dt)
+            return
+        for plugin in self.forces:
+            plugin.update(self.state, dt)
+        for plugin in self.constraints:
+            plugin.update(self.state, dt)
+
     # -- one step -----------------------------------------------------------------------------
     def step(self) -> None:
         """Advance one step of ``dt`` (the stage order of :mod:`foldframe.integrator_api`)."""
         state, dt = self.state, self.time.dt
         self.integrator.step(self, dt)
-        for plugin in self.forces:
-            plugin.update(state, dt)
-        for plugin in self.constraints:
-            plugin.update(state, dt)
+        if not self.integrator.updates_rest_state:
+            self.update_rest_state(dt)
         state.step += 1
         state.t = state.step * dt
 
@@ -147,21 +158,24 @@ class Simulation:
         try:
             t0 = clock()
             self.integrator.step(self, dt)
-            t1 = clock()
+            out.setdefault("integrator", []).append(clock() - t0 - sum(self._inner.values()))
+            if not self.integrator.updates_rest_state:
+                self._timed_update_rest_state(dt)
         finally:
             self._timing = False
         inner = self._inner
-        out.setdefault("integrator", []).append(t1 - t0 - sum(inner.values()))
         for key, value in inner.items():
             out.setdefault(key, []).append(value)
-        t = t1
-        for plugin in [*self.forces, *self.constraints]:
-            plugin.update(state, dt)
-            t2 = clock()
-            out.setdefault(f"update:{plugin.name}", []).append(t2 - t)
-            t = t2
         state.step += 1
         state.t = state.step * dt
+
+    def _timed_update_rest_state(self, dt: float) -> None:
+        clock, inner = time.perf_counter, self._inner
+        for plugin in [*self.forces, *self.constraints]:
+            t = clock()
+            plugin.update(self.state, dt)
+            key = f"update:{plugin.name}"
+            inner[key] = inner.get(key, 0.0) + clock() - t
 
     def _timed_sum_forces(self) -> None:
         clock, inner = time.perf_counter, self._inner
@@ -184,6 +198,16 @@ class Simulation:
         return moved
 
     # -- checks -------------------------------------------------------------------------------
+    def _start_check(self, policy: str) -> StabilityReport:
+        """Gershgorin first (microseconds); only when it fails, the measured bound (Lanczos)."""
+        report = self.check_stability()
+        if report.stable:
+            return report
+        report = with_measured_bound(report, self)
+        if policy == "error" or (policy == "measured" and not report.stable_measured):
+            raise InstabilityError(report.explain())
+        return report
+
     def check_stability(self) -> StabilityReport | None:
         """The integrator's start-of-run stability bound at the current state (MODEL.md "Stability");
         None for integrators outside the explicit family."""
@@ -192,8 +216,8 @@ class Simulation:
     def diagnose(self) -> str | None:
         """A one-line cause if the run has blown up now, else None."""
         s = self.state
-        return diagnose(s.position, s.velocity, s.surface.edges, s.rest_edge_length, self.time.dt,
-                        self.mean_edge, self.health)
+        return diagnose(s.position, s.velocity, s.surface.edges, s.rest_edge_length,
+                        self.integrator.move_time(self.time.dt), self.mean_edge, self.health)
 
     def _fail(self, cause: str) -> InstabilityError:
         bound = ""

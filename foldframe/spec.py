@@ -89,7 +89,7 @@ class IntegratorSpec(BaseModel):
                                "'implicit-newmark' default 0.25)", ge=0, le=0.5)
     gamma: float | None = Field(None, description="Newmark gamma (0 = the paper's corner, 0.5 = central "
                                 "difference / average acceleration)", ge=0, le=1)
-    stability: Literal["error", "warn", "off"] = Field(
+    stability: Literal["error", "measured", "warn", "off"] = Field(
         "error", description="what to do when the start-of-run stability bound (explicit family) is not met")
 
     @property

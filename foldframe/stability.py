@@ -12,19 +12,34 @@ whose stiffness is a fraction ``s`` of the highest also gets about that fraction
 of its damping.  So the check scans ``(s w_i^2, s c_rel_i + c_abs)`` for ``s`` in
 (0, 1], not only the highest mode.
 
+Gershgorin overestimates ``w_max`` (11.1 against a true 7.39 on the default scene), so
+the check can refuse a stable step.  When it fails, the core also measures the mesh's
+top rates by Lanczos (:func:`measured_rates`: ``M^-1 K`` and ``M^-1 C`` through finite
+differences of the force sum, so every plugin counts) and names the largest dt they
+allow; the spec's ``integrator.stability`` decides what runs:
+
+* ``"error"`` (default): Gershgorin must pass (safe for every mode, cheap);
+* ``"measured"``: the measured bound at t = 0 must pass (tight; stiffening later in the
+  run is left to the blow-up checks of :mod:`foldframe.health`);
+* ``"warn"``: run anyway and record the report; ``"off"``: no check.
+
 The bound is about the explicit family only (``beta = 0``); implicit and
 quasi-static integrators skip it (:attr:`Integrator.explicit`).  They may still
 use :func:`gershgorin_w_max` to pick an inner step (FIRE) or a ``dt_max``.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import math
+
 import numpy as np
+from numba import njit
 
 if TYPE_CHECKING:
+    from foldframe.integrator_api import StepContext
     from foldframe.plugin_api import Force
     from foldframe.state import State
 
@@ -44,9 +59,38 @@ def step_matrices(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float) -> np.
     return m
 
 
+@njit(cache=True)
+def _amplification_kernel(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float, out: np.ndarray) -> None:
+    """Spectral radius of the step matrix of every (w2[i], c[i]), flat arrays; see :func:`amplification`."""
+    for i in range(w2.shape[0]):
+        x1 = (1.0, dt, 0.5 * dt * dt)
+        vp = (0.0, 1.0, (1.0 - gamma) * dt)
+        a1 = (-w2[i] * x1[0] - c[i] * vp[0], -w2[i] * x1[1] - c[i] * vp[1], -w2[i] * x1[2] - c[i] * vp[2])
+        v1 = (vp[0] + gamma * dt * a1[0], vp[1] + gamma * dt * a1[1], vp[2] + gamma * dt * a1[2])
+        trace = x1[0] + v1[1] + a1[2]
+        minors = (x1[0] * v1[1] - x1[1] * v1[0] + x1[0] * a1[2] - x1[2] * a1[0]
+                  + v1[1] * a1[2] - v1[2] * a1[1])
+        disc = trace * trace - 4.0 * minors
+        if disc >= 0.0:
+            root = math.sqrt(disc)
+            out[i] = max(abs(trace + root), abs(trace - root)) / 2.0
+        else:
+            out[i] = math.sqrt(abs(minors))
+
+
 def amplification(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float) -> np.ndarray:
-    """Spectral radius of the step matrix: > 1 means the mode grows every step."""
-    return np.abs(np.linalg.eigvals(step_matrices(w2, c, dt, gamma))).max(axis=-1)
+    """Spectral radius of the step matrix: > 1 means the mode grows every step.
+
+    The step matrix of :func:`step_matrices` has rank 2 (the new acceleration is a
+    combination of the new position and the predicted velocity), so its eigenvalues are 0
+    and the roots of ``z^2 - T z + D``, ``T`` its trace and ``D`` the sum of its principal
+    2x2 minors: closed form, one numba pass (equal to ``np.linalg.eigvals``, tested).
+    """
+    w2, c = np.broadcast_arrays(np.asarray(w2, float), np.asarray(c, float))
+    out = np.empty(w2.shape)
+    _amplification_kernel(np.ascontiguousarray(w2).reshape(-1), np.ascontiguousarray(c).reshape(-1), float(dt),
+                          float(gamma), out.reshape(-1))
+    return out
 
 
 @dataclass(frozen=True)
@@ -57,7 +101,11 @@ class StabilityReport:
     worst_vertex : vertex with the largest amplification
     amplification : the largest spectral radius found (<= 1 + tol is stable)
     c_abs, c_rel_at_worst : damping rates, 1/time
-    dt_max : largest stable dt for the undamped central-difference scheme, 2 / w_max
+    stable : whether the Gershgorin rates pass (the default policy, safe for every mode)
+    measured_w_max, measured_c_max : the mesh's highest frequency and relative-damping rate
+        measured by Lanczos (:func:`measured_rates`), 1/time; None when not measured
+    measured_dt_max : the largest stable dt with the measured rates (None when not measured)
+    gershgorin_dt_max : the largest stable dt with Gershgorin's rates (filled in with the measured ones)
     """
 
     w_max: float
@@ -68,6 +116,15 @@ class StabilityReport:
     dt: float
     gamma: float
     stable: bool
+    measured_w_max: float | None = None
+    measured_c_max: float | None = None
+    measured_dt_max: float | None = None
+    gershgorin_dt_max: float | None = None
+
+    @property
+    def stable_measured(self) -> bool:
+        """Whether ``dt`` is within the measured bound (the ``"measured"`` policy)."""
+        return self.measured_dt_max is not None and self.dt <= self.measured_dt_max
 
     def explain(self) -> str:
         """One line naming the bound and the setting to change."""
@@ -77,10 +134,18 @@ class StabilityReport:
             fix = "add the 'damping' force with c in that range, or use integrator.gamma = 0.5"
         else:
             need = f"w_max dt < 2 (w_max = {self.w_max:.3g} 1/time, so dt < {2 / self.w_max:.3g})"
+            if self.gershgorin_dt_max is not None and self.gershgorin_dt_max < 0.99 * 2 / self.w_max:
+                need += f", and less with this damping (the rates pass for dt <= {self.gershgorin_dt_max:.3g})"
             fix = "lower time.dt, soften the springs, or add damping"
-        return (f"Newmark beta=0 gamma={self.gamma:g} dt={self.dt:g} is unstable on this mesh: amplification "
-                f"{self.amplification:.6f} per step at vertex {self.worst_vertex} (c_abs={self.c_abs:.3g}, "
-                f"c_rel={self.c_rel_at_worst:.3g}); it needs {need}; {fix}")
+        measured = ""
+        if self.measured_dt_max is not None:
+            verdict = ("so integrator.stability = 'measured' runs it" if self.stable_measured
+                       else "so this dt is unstable on this mesh, not only by the bound")
+            measured = (f"; measured at t = 0 (Lanczos): w_max = {self.measured_w_max:.3g}, c_max = "
+                        f"{self.measured_c_max:.3g} 1/time, stable for dt <= {self.measured_dt_max:.3g}, {verdict}")
+        return (f"Newmark beta=0 gamma={self.gamma:g} dt={self.dt:g} is unstable on this mesh by Gershgorin's bound: "
+                f"amplification {self.amplification:.6f} per step at vertex {self.worst_vertex} (c_abs={self.c_abs:.3g}, "
+                f"c_rel={self.c_rel_at_worst:.3g}); it needs {need}; {fix}{measured}")
 
 
 def check_stability(stiffness: np.ndarray, damping_rel: np.ndarray, c_abs: np.ndarray, mass: np.ndarray,
@@ -122,7 +187,155 @@ def gershgorin_w_max(forces: Sequence["Force"], state: "State") -> float:
     return float(np.sqrt(np.max(2.0 * stiffness / state.mass)))
 
 
+LANCZOS_STEPS = 24
+"""Lanczos steps of :func:`measured_rates`: on the default scene the top Ritz value after 10 / 20
+steps is 0.25% / 0.13% below the converged 7.392 (100 steps), so 24 steps and a 2% margin."""
+
+
+@njit(cache=True)
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    total = 0.0
+    for i in range(a.shape[0]):
+        total += a[i] * b[i]
+    return total
+
+
+@njit(cache=True)
+def _orthogonalise(basis: np.ndarray, k: int, w: np.ndarray) -> None:
+    """Modified Gram-Schmidt of ``w`` against the first ``k`` rows of ``basis``, in place (single
+    thread: a BLAS call per row contends for the cores of a shared machine)."""
+    for j in range(k):
+        d = _dot(w, basis[j])
+        for i in range(w.shape[0]):
+            w[i] -= d * basis[j, i]
+
+
+def lanczos_top_eigenvalue(matvec: Callable[[np.ndarray], np.ndarray], size: int, steps: int = LANCZOS_STEPS,
+                           seed: int = 0) -> float:
+    """Largest Ritz value of a symmetric operator after ``steps`` Lanczos steps (full
+    re-orthogonalisation), a lower bound of its largest eigenvalue.
+
+    Written here rather than calling ``scipy.sparse.linalg.eigsh``: ARPACK's stopping test is
+    on the Ritz *vector*, which converges slowly when the top eigenvalues cluster (a mesh's
+    highest modes do), so it took 300-600 products where 20 fix the value to 0.2%.
+    """
+    from scipy.linalg import eigh_tridiagonal
+
+    steps = min(steps, size)
+    basis = np.zeros((steps + 1, size))
+    q = np.random.default_rng(seed).standard_normal(size)  # fixed: the estimate is reproducible
+    basis[0] = q / np.linalg.norm(q)
+    alpha, beta = np.zeros(steps), np.zeros(steps)
+    k = 0
+    for k in range(steps):
+        w = matvec(basis[k])
+        alpha[k] = _dot(w, basis[k])
+        _orthogonalise(basis, k + 1, w)  # full re-orthogonalisation, twice (enough in floating point)
+        _orthogonalise(basis, k + 1, w)
+        beta[k] = math.sqrt(_dot(w, w))
+        if beta[k] <= 1e-12 * max(abs(alpha[k]), 1e-300):
+            break  # an invariant subspace: the Ritz values are exact
+        basis[k + 1] = w / beta[k]
+    m = k + 1
+    if m == 1:
+        return float(alpha[0])
+    return float(eigh_tridiagonal(alpha[:m], beta[: m - 1], eigvals_only=True)[-1])
+
+
+def _top_eigenvalue(ctx: "StepContext", perturbed: np.ndarray, step: float) -> float:
+    """Largest eigenvalue of ``M^-1/2 J M^-1/2``, ``J = -dF/d(perturbed)``, by Lanczos on finite
+    differences of :meth:`StepContext.sum_forces`; ``perturbed`` is ``state.position`` or
+    ``state.velocity`` (n_vertices, 3), restored on return, as is ``state.force``."""
+    state = ctx.state
+    y0 = perturbed.copy()
+    f0 = state.force.copy()
+    n = y0.shape[0]
+    scale = 1.0 / np.sqrt(state.mass)[:, None]
+    try:
+        ctx.sum_forces()
+        f_ref = state.force.copy()
+
+        def matvec(y: np.ndarray) -> np.ndarray:
+            dy = y.reshape(n, 3) * scale
+            eps = step / max(float(np.abs(dy).max()), 1e-300)
+            np.add(y0, eps * dy, out=perturbed)
+            ctx.sum_forces()
+            return ((f_ref - state.force) * (scale / eps)).ravel()
+
+        top = lanczos_top_eigenvalue(matvec, 3 * n)
+    finally:
+        np.copyto(perturbed, y0)
+        np.copyto(state.force, f0)
+    return max(top, 0.0)
+
+
+def measured_rates(ctx: "StepContext") -> tuple[float, float]:
+    """``(w_max, c_max)`` of the mesh now, 1/time: ``w_max^2`` the largest eigenvalue of ``M^-1 K``
+    (``K = -dF/dx``) and ``c_max`` that of ``M^-1 C`` (``C = -dF/dv``), of all force plugins together,
+    as Lanczos lower bounds (:data:`LANCZOS_STEPS`).
+
+    The matrices are never formed, so any plugin counts (the user's too): Lanczos on the
+    symmetric ``M^-1/2 K M^-1/2``, each product one finite difference of the force sum;
+    about 50 force sums, against Gershgorin's one pass, but tight: w_max 7.39 against
+    Gershgorin's 11.08 on the default scene at t = 0.  It holds for the state it is measured
+    at; stiffening under compression can raise it later.
+    """
+    mean_edge = ctx.state.surface.mean_edge_length(ctx.state.position)
+    w2 = _top_eigenvalue(ctx, ctx.state.position, 1e-7 * mean_edge)
+    c = _top_eigenvalue(ctx, ctx.state.velocity, 1e-7 * mean_edge)
+    return float(np.sqrt(w2)), c
+
+
+def largest_stable_dt(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray, mass: np.ndarray,
+                      gamma: float, dt_hi: float) -> float:
+    """The largest ``dt <= dt_hi`` at which :func:`check_stability` passes for these per-vertex
+    rates ((n_vertices,) each, as :func:`gershgorin_rates` returns), by bisection; 0 if none."""
+    def stable(dt: float) -> bool:
+        return check_stability(stiffness, d_rel, c_abs, mass, dt, gamma).stable
+
+    if stable(dt_hi):
+        return dt_hi
+    lo, hi = 0.0, dt_hi
+    while hi - lo > 1e-4 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
 def explicit_newmark_report(forces: Sequence["Force"], state: "State", dt: float, gamma: float) -> StabilityReport:
     """:func:`check_stability` for the explicit Newmark step at ``dt`` and ``gamma`` on the current state."""
     stiffness, d_rel, c_abs = gershgorin_rates(forces, state)
     return check_stability(stiffness, d_rel, c_abs, state.mass, dt, gamma)
+
+
+def measured_rates_scaled(ctx: "StepContext") -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """Per-vertex rates as :func:`gershgorin_rates`, rescaled so that their largest values are the
+    measured ones (:func:`measured_rates`): ``(stiffness, d_rel, c_abs, w_max, c_max)``.
+
+    The rescaling keeps Gershgorin's picture of which vertices are stiffest and assumes the
+    damping of a mode follows its stiffness (relative damping does), as :func:`check_stability`
+    does.  Lanczos' Ritz value lies below the true eigenvalue: 2% is added to both.
+    """
+    state = ctx.state
+    stiffness, d_rel, c_abs = gershgorin_rates(ctx.forces, state)
+    w_max, c_max = measured_rates(ctx)
+    w_max, c_max = 1.02 * w_max, 1.02 * c_max
+    w2_g = float(np.max(2.0 * stiffness / state.mass))
+    c_g = float(np.max(d_rel / state.mass))
+    if w2_g > 0:
+        stiffness = stiffness * (w_max ** 2 / w2_g)
+    if c_g > 0:
+        d_rel = d_rel * (c_max / c_g)
+    return stiffness, d_rel, c_abs, w_max, c_max
+
+
+def with_measured_bound(report: StabilityReport, ctx: "StepContext") -> StabilityReport:
+    """``report`` with the measured rates and the largest dt they allow filled in."""
+    from dataclasses import replace
+
+    mass, gamma, dt_hi = ctx.state.mass, report.gamma, 4.0 * max(report.dt, 1.0)
+    gershgorin_dt = largest_stable_dt(*gershgorin_rates(ctx.forces, ctx.state), mass, gamma, dt_hi)
+    stiffness, d_rel, c_abs, w_max, c_max = measured_rates_scaled(ctx)
+    dt_max = largest_stable_dt(stiffness, d_rel, c_abs, mass, gamma, dt_hi)
+    return replace(report, measured_w_max=w_max, measured_c_max=c_max, measured_dt_max=dt_max,
+                   gershgorin_dt_max=gershgorin_dt)

@@ -152,7 +152,7 @@ class SkullConstraint(Constraint):
         self._level = level
         self.blocked = np.zeros(mask.shape, dtype=np.uint8)
         self._refresh_blocked(state)
-        self._steps_since_update = 0
+        self._time_since_update = 0.0
 
     def _refresh_blocked(self, state) -> None:
         mode = self.params.mode
@@ -184,10 +184,10 @@ class SkullConstraint(Constraint):
     def update(self, state, dt: float) -> None:
         if not self.active or self.params.mode != "dynamic":
             return
-        self._steps_since_update += 1
-        if self._steps_since_update * dt + 1e-9 < self.params.update_interval:
+        self._time_since_update += dt  # model time, not steps: sub-stepping integrators pass varying dt
+        if self._time_since_update + 1e-9 < self.params.update_interval:
             return
-        self._steps_since_update = 0
+        self._time_since_update = 0.0
         attempts = state.extra["skull_attempts"]
         pushed = (attempts != 0) & self.is_skull
         if pushed.any():

@@ -1,0 +1,136 @@
+"""The start-of-run bound: closed-form amplification, the measured (Lanczos) rates, and the policies."""
+import numpy as np
+import pytest
+
+from foldframe.errors import InstabilityError
+from foldframe.scene import Scene
+from foldframe.scenes import builtin_scene
+from foldframe.surface import Surface
+from foldframe.simulation import Simulation, TimeSettings
+from foldframe.stability import (amplification, gershgorin_rates, largest_stable_dt, measured_rates, step_matrices,
+                                 with_measured_bound)
+from foldframe_plugins.bending import Bending, BendingParams
+from foldframe_plugins.damping import Damping, DampingParams
+from foldframe_plugins.elasticity import Elasticity, ElasticityParams
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return builtin_scene("fetal22", subdivisions=3)
+
+
+@pytest.fixture(scope="module")
+def small_sphere():
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=10.0)
+    return Scene(surface=Surface.from_arrays(np.array(mesh.vertices), mesh.faces))
+
+
+def springs(c=None):
+    forces = [Elasticity(ElasticityParams()), Bending(BendingParams())]
+    if c is not None:
+        forces.append(Damping(DampingParams(mode="relative", c=c)))
+    return forces
+
+
+@pytest.mark.parametrize("dt,gamma", [(0.05, 0.5), (0.05, 0.0), (0.3, 0.7), (0.01, 1.0)])
+def test_closed_form_amplification_equals_the_eigenvalues_of_the_step_matrix(dt, gamma):
+    rng = np.random.default_rng(1)
+    w2, c = rng.uniform(0, 500, 5000), rng.uniform(0, 50, 5000)
+    dense = np.abs(np.linalg.eigvals(step_matrices(w2, c, dt, gamma))).max(axis=-1)
+    np.testing.assert_allclose(amplification(w2, c, dt, gamma), dense, rtol=1e-10, atol=1e-12)
+
+
+def dense_top_rates(sim):
+    """Top eigenvalues of M^-1/2 (-dF/dx) M^-1/2 and of M^-1/2 (-dF/dv) M^-1/2 by a full
+    finite-difference Jacobian: the oracle for the Lanczos estimate."""
+    state = sim.state
+    n = state.position.shape[0]
+    scale = 1.0 / np.sqrt(state.mass).repeat(3)
+    tops = []
+    for array in (state.position, state.velocity):
+        sim.sum_forces()
+        f0 = state.force.ravel().copy()
+        jac = np.zeros((3 * n, 3 * n))
+        flat = array.reshape(-1)
+        for j in range(3 * n):
+            flat[j] += 1e-6
+            sim.sum_forces()
+            jac[:, j] = -(state.force.ravel() - f0) / 1e-6
+            flat[j] -= 1e-6
+        sym = scale[:, None] * jac * scale[None, :]
+        tops.append(np.linalg.eigvalsh(0.5 * (sym + sym.T)).max())
+    sim.sum_forces()
+    return np.sqrt(tops[0]), tops[1]
+
+
+def test_measured_rates_match_the_dense_eigenvalues_and_lie_below_gershgorin(small_sphere):
+    sim = Simulation(small_sphere, springs(c=0.5), time_settings=TimeSettings(dt=0.01))
+    sim.state.position += 0.2 * np.random.default_rng(0).normal(size=sim.state.position.shape)
+    sim.sum_forces()
+    force_before, position_before = sim.state.force.copy(), sim.state.position.copy()
+    w_max, c_max = measured_rates(sim)
+    np.testing.assert_array_equal(sim.state.force, force_before)  # the state is left as found
+    np.testing.assert_array_equal(sim.state.position, position_before)
+    w_dense, c_dense = dense_top_rates(sim)
+    # Lanczos' Ritz values approach the top eigenvalue from below
+    assert 0.98 * w_dense <= w_max <= w_dense * (1 + 1e-6)
+    assert 0.98 * c_dense <= c_max <= c_dense * (1 + 1e-6)
+    stiffness, d_rel, _ = gershgorin_rates(sim.forces, sim.state)
+    assert w_max < np.sqrt(np.max(2 * stiffness / sim.state.mass))
+    assert c_max < np.max(d_rel / sim.state.mass)
+
+
+def test_largest_stable_dt_is_the_edge_of_the_check():
+    w2 = np.array([10.0, 400.0, 90.0])
+    stiffness, mass = w2 / 2, np.ones(3)
+    d_rel, c_abs = np.array([1.0, 8.0, 3.0]), np.zeros(3)
+    dt = largest_stable_dt(stiffness, d_rel, c_abs, mass, 0.5, 1.0)
+    assert amplification(400.0 * np.array([1.0]), np.array([8.0]), dt, 0.5).max() <= 1 + 1e-9
+    assert amplification(w2, d_rel, 1.01 * dt, 0.5).max() > 1 + 1e-9
+    assert 0.0 < dt < 2 / 20.0  # damping lag makes it shorter than 2 / w_max
+
+
+def test_the_measured_bound_is_where_the_mesh_really_goes_unstable(scene):
+    """Undamped springs with central difference: a step 5% under the measured bound keeps the
+    energy bounded for 3,000 steps, one 10% over it blows up, though Gershgorin refuses both."""
+    probe = Simulation(scene, springs(), time_settings=TimeSettings(dt=0.01))
+    dt_max = with_measured_bound(probe.check_stability(), probe).measured_dt_max
+    outcomes = {}
+    for factor in (0.95, 1.10):
+        sim = Simulation(scene, springs(), time_settings=TimeSettings(t_end=3000 * factor * dt_max,
+                                                                      dt=factor * dt_max,
+                                                                      snapshot_every=3000 * factor * dt_max),
+                         stability="warn")
+        assert not sim.stability.stable  # Gershgorin refuses both
+        sim.state.position += 1e-4 * np.random.default_rng(0).normal(size=sim.state.position.shape)
+        try:
+            sim.run(progress=False)
+            outcomes[factor] = float(np.abs(sim.state.velocity).max())
+        except InstabilityError:
+            outcomes[factor] = "blew up"
+    assert outcomes[1.10] == "blew up"
+    assert outcomes[0.95] != "blew up" and outcomes[0.95] < 0.1
+
+
+def test_policies_error_refuses_and_points_at_measured_which_runs(scene):
+    probe = Simulation(scene, springs(c=0.1), time_settings=TimeSettings(dt=0.01))
+    bounds = with_measured_bound(probe.check_stability(), probe)
+    assert bounds.gershgorin_dt_max < bounds.measured_dt_max
+    dt = 0.5 * (bounds.gershgorin_dt_max + bounds.measured_dt_max)  # refused by Gershgorin only
+    with pytest.raises(InstabilityError, match="stability = 'measured' runs it") as info:
+        Simulation(scene, springs(c=0.1), time_settings=TimeSettings(dt=dt))
+    assert "\n" not in str(info.value)
+    sim = Simulation(scene, springs(c=0.1), time_settings=TimeSettings(dt=dt), stability="measured")
+    assert sim.stability.measured_dt_max >= dt
+
+
+def test_measured_policy_refuses_a_step_above_the_measured_bound(scene):
+    with pytest.raises(InstabilityError, match="unstable on this mesh, not only by the bound"):
+        Simulation(scene, springs(c=0.1), time_settings=TimeSettings(dt=2.0), stability="measured")
+
+
+def test_an_unknown_policy_is_one_clear_error(scene):
+    with pytest.raises(InstabilityError, match="integrator.stability = 'sometimes': expected one of"):
+        Simulation(scene, springs(), time_settings=TimeSettings(dt=0.01), stability="sometimes")
