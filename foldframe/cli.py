@@ -61,12 +61,17 @@ def _parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="time a step of the paper's model on the default scene")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--steps", type=int, default=400)
-    bench.add_argument("--subdivisions", type=int, default=5)
+    bench.add_argument("--subdivisions", type=int, default=None,
+                       help="icosphere subdivisions of the scene (default 5; with --stability: each case's own)")
     bench.add_argument("--scaling", action="store_true",
                        help="also time 2.5k / 10k / 40k / 160k vertices (a few minutes)")
     bench.add_argument("--precision", action="store_true",
                        help="the work-precision study instead: wall time against error per integrator and dt")
     bench.add_argument("--plot", type=Path, help="with --precision: write the work-precision plot here (PNG)")
+    bench.add_argument("--stability", action="store_true",
+                       help="the stability map instead: hard cases run to the end or refused, with their messages")
+    bench.add_argument("--t-end", type=float, default=None, metavar="T",
+                       help="with --stability: run every case to model time T (default: each case's own)")
     bench.set_defaults(func=_cmd_bench)
 
     check = sub.add_parser("check", help="report self-intersections and vertices inside the mask")
@@ -165,15 +170,29 @@ def _cmd_scene(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from foldframe.bench import run_bench
 
+    if args.stability:
+        from foldframe import stability_map
+
+        done = []
+
+        def progress(row: dict) -> None:
+            done.append(row)
+            print(f"[{len(done)}/{len(stability_map.DEFAULT_CASES)}] {row['case']}: {row['outcome']} "
+                  f"in {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
+
+        rows = stability_map.run_stability_map(subdivisions=args.subdivisions, t_end=args.t_end, on_row=progress)
+        print(json.dumps(rows) if args.json else stability_map.format_stability_map(rows))
+        return 0
+    subdivisions = 5 if args.subdivisions is None else args.subdivisions
     if args.precision:
         from foldframe.precision import format_precision, plot_precision, precision_study
 
-        study = precision_study(subdivisions=args.subdivisions)
+        study = precision_study(subdivisions=subdivisions)
         if args.plot:
             plot_precision(study, args.plot)
         print(json.dumps(study) if args.json else format_precision(study))
         return 0
-    result = run_bench(n_steps=args.steps, subdivisions=args.subdivisions)
+    result = run_bench(n_steps=args.steps, subdivisions=subdivisions)
     if args.scaling:
         from foldframe.bench import run_scaling
 
