@@ -19,7 +19,7 @@ from foldframe.integrator_api import Integrator
 from foldframe.newmark import NewmarkIntegrator
 from foldframe.plugin_api import Constraint, Force
 from foldframe.scene import Scene
-from foldframe.stability import StabilityReport, with_measured_bound
+from foldframe.stability import StabilityReport, measured_stable_dt, with_measured_bound
 from foldframe.state import State
 
 
@@ -50,6 +50,8 @@ class TimeSettings:
 SnapshotCallback = Callable[[State], None]
 STABILITY_POLICIES = ("error", "measured", "warn", "off")
 """What the start-of-run check of the explicit family does (:mod:`foldframe.stability`)."""
+MEASURED_RECHECK_EVERY = 50.0
+"""Model time between re-measurements of the stable step under the ``"measured"`` policy."""
 
 
 class Simulation:
@@ -95,6 +97,8 @@ class Simulation:
         self.integrator.setup(self)
         self.stability: StabilityReport | None = None
         self.stability_note = ""
+        self._recheck_measured = False
+        self._measured_at = self.state.t
         if stability not in STABILITY_POLICIES:
             raise InstabilityError(f"integrator.stability = {stability!r}: expected one of {STABILITY_POLICIES}")
         if stability != "off":
@@ -206,7 +210,22 @@ class Simulation:
         report = with_measured_bound(report, self)
         if policy == "error" or (policy == "measured" and not report.stable_measured):
             raise InstabilityError(report.explain())
+        self._recheck_measured = policy == "measured"
         return report
+
+    def _recheck_measured_bound(self) -> None:
+        """Under the ``"measured"`` policy, with dt past Gershgorin's bound: the measured bound again,
+        every :data:`MEASURED_RECHECK_EVERY` of model time (at snapshots), since a stiffening mesh
+        lowers it.  Refuses to go on, naming the new bound, before the run turns to garbage."""
+        state = self.state
+        if not self._recheck_measured or state.t - self._measured_at < MEASURED_RECHECK_EVERY - 1e-9:
+            return
+        self._measured_at = state.t
+        dt_max = measured_stable_dt(self, self.stability.gamma, 4.0 * max(self.time.dt, 1.0))[0]
+        if self.time.dt > dt_max:
+            raise self._fail(f"the mesh stiffened: the measured stable step is now {dt_max:.3g} < time.dt = "
+                             f"{self.time.dt:g} (integrator.stability = 'measured'); lower time.dt or use the "
+                             "'adaptive-newmark' integrator")
 
     def check_stability(self) -> StabilityReport | None:
         """The integrator's start-of-run stability bound at the current state (MODEL.md "Stability");
@@ -250,6 +269,8 @@ class Simulation:
                     cause = self.diagnose()
                     if cause:
                         raise self._fail(cause)
+                if is_snap:
+                    self._recheck_measured_bound()
                 if is_snap and on_snapshot is not None:
                     self._snapshot(on_snapshot)
                 bar.update(self.state.t)

@@ -329,13 +329,19 @@ def measured_rates_scaled(ctx: "StepContext") -> tuple[np.ndarray, np.ndarray, n
     return stiffness, d_rel, c_abs, w_max, c_max
 
 
+def measured_stable_dt(ctx: "StepContext", gamma: float, dt_hi: float) -> tuple[float, float, float]:
+    """``(dt_max, w_max, c_max)``: the largest stable explicit step ``<= dt_hi`` for the measured
+    rates (:func:`measured_rates_scaled`), and those rates, 1/time."""
+    stiffness, d_rel, c_abs, w_max, c_max = measured_rates_scaled(ctx)
+    return largest_stable_dt(stiffness, d_rel, c_abs, ctx.state.mass, gamma, dt_hi), w_max, c_max
+
+
 def with_measured_bound(report: StabilityReport, ctx: "StepContext") -> StabilityReport:
-    """``report`` with the measured rates and the largest dt they allow filled in."""
+    """``report`` with the measured rates and the largest dt they allow (and Gershgorin's) filled in."""
     from dataclasses import replace
 
-    mass, gamma, dt_hi = ctx.state.mass, report.gamma, 4.0 * max(report.dt, 1.0)
-    gershgorin_dt = largest_stable_dt(*gershgorin_rates(ctx.forces, ctx.state), mass, gamma, dt_hi)
-    stiffness, d_rel, c_abs, w_max, c_max = measured_rates_scaled(ctx)
-    dt_max = largest_stable_dt(stiffness, d_rel, c_abs, mass, gamma, dt_hi)
+    dt_hi = 4.0 * max(report.dt, 1.0)
+    gershgorin_dt = largest_stable_dt(*gershgorin_rates(ctx.forces, ctx.state), ctx.state.mass, report.gamma, dt_hi)
+    dt_max, w_max, c_max = measured_stable_dt(ctx, report.gamma, dt_hi)
     return replace(report, measured_w_max=w_max, measured_c_max=c_max, measured_dt_max=dt_max,
                    gershgorin_dt_max=gershgorin_dt)

@@ -134,3 +134,20 @@ def test_measured_policy_refuses_a_step_above_the_measured_bound(scene):
 def test_an_unknown_policy_is_one_clear_error(scene):
     with pytest.raises(InstabilityError, match="integrator.stability = 'sometimes': expected one of"):
         Simulation(scene, springs(), time_settings=TimeSettings(dt=0.01), stability="sometimes")
+
+
+def test_under_the_measured_policy_a_stiffening_mesh_stops_the_run_naming_the_new_bound(scene, monkeypatch):
+    import foldframe.simulation as simulation
+
+    probe = Simulation(scene, springs(c=0.1), time_settings=TimeSettings(dt=0.01))
+    bounds = with_measured_bound(probe.check_stability(), probe)
+    dt = 0.5 * (bounds.gershgorin_dt_max + bounds.measured_dt_max)
+    ts = TimeSettings(t_end=200 * dt, dt=dt, snapshot_every=10 * dt)
+    monkeypatch.setattr(simulation, "MEASURED_RECHECK_EVERY", 50 * dt)
+    sim = Simulation(scene, springs(c=0.1), time_settings=ts, stability="measured")
+    sim.run(n_steps=60, progress=False)  # re-measured once at t = 50 dt: still stable
+    assert sim._measured_at == pytest.approx(50 * dt)
+    monkeypatch.setattr(simulation, "measured_stable_dt", lambda ctx, gamma, hi: (0.5 * dt, 1.0, 1.0))
+    with pytest.raises(InstabilityError, match=r"the mesh stiffened: the measured stable step is now .* < time.dt"):
+        sim.run(progress=False)
+    assert sim.state.t == pytest.approx(100 * dt)

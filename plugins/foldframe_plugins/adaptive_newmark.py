@@ -42,7 +42,7 @@ from foldframe.hookspecs import hookimpl
 from foldframe.integrator_api import Integrator, StepContext
 from foldframe.newmark import NewmarkIntegrator
 from foldframe.plugin_api import Params, param
-from foldframe.stability import largest_stable_dt, measured_rates_scaled
+from foldframe.stability import measured_stable_dt
 from foldframe.variables import Variable
 
 
@@ -118,9 +118,7 @@ class AdaptiveNewmark(Integrator):
 
     def _measure(self, ctx: StepContext, t_now: float) -> None:
         """Measure the mesh's top rates now (model time ``t_now``) and set the stable sub-step."""
-        state = ctx.state
-        stiffness, d_rel, c_abs, _, _ = measured_rates_scaled(ctx)
-        self._h_stable[0] = largest_stable_dt(stiffness, d_rel, c_abs, state.mass, self.params.gamma, 10.0)
+        self._h_stable[0] = measured_stable_dt(ctx, self.params.gamma, 10.0)[0]
         self._measured_at[0] = t_now
         self.stats["measurements"] += 1
         if self._h_stable[0] < self.params.h_min:
