@@ -9,6 +9,7 @@ import numpy as np
 
 import foldframe
 from foldframe.errors import FoldframeError, SpecError
+from foldframe.health import HealthLimits
 from foldframe.output import RunWriter, load_checkpoint
 from foldframe.registry import PluginRegistry, discover
 from foldframe.scene import Scene
@@ -81,7 +82,8 @@ def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_di
     ts = TimeSettings(t_end=spec.time.t_end, dt=spec.time.dt, snapshot_every=spec.time.snapshot_every,
                       check_every=spec.time.check_every)
     return Simulation(scene, forces, constraints, integrator, ts, positions=initial_positions(spec, scene),
-                      density=spec.density, stability=spec.integrator.stability)
+                      density=spec.density, stability=spec.integrator.stability,
+                      health=HealthLimits(**spec.health.model_dump()))
 
 
 @dataclass

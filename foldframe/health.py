@@ -52,17 +52,40 @@ class HealthLimits:
     min_stretch: float = 1.0 / 3.0
 
 
+@dataclass(frozen=True)
+class Diagnosis:
+    """Why a run counts as blown up.
+
+    kind : ``"non-finite"`` / ``"runaway"`` (symptoms of an unstable step) or ``"crumpled"``
+        (the mesh no longer resolves the shape: a step size does not cause it by itself)
+    message : one line naming the vertex or edge, the value and the spec setting of the limit
+    """
+
+    kind: str
+    message: str
+
+    def __str__(self) -> str:
+        return self.message
+
+
 def diagnose(x: np.ndarray, v: np.ndarray, edges: np.ndarray, rest: np.ndarray, dt: float,
-             mean_edge: float, limits: HealthLimits = HealthLimits()) -> str | None:
-    """A one-line cause if the state has blown up, else None."""
+             mean_edge: float, limits: HealthLimits = HealthLimits()) -> Diagnosis | None:
+    """The cause if the state has blown up, else None.
+
+    x, v : (n_vertices, 3) mm, mm/time; edges (n_edges, 2); rest (n_edges,) mm;
+    dt : model time of one move; mean_edge : mm.
+    """
     finite, speed, fastest, max_r, longest, min_r, shortest = motion_health_kernel(x, v, edges, rest)
     if not finite:
-        return "positions or velocities became non-finite"
+        return Diagnosis("non-finite", "positions or velocities became non-finite")
     if speed * dt > limits.max_step_fraction * mean_edge:
-        return (f"runaway motion: vertex {fastest} moves {speed * dt:.3g} mm per step, more than "
-                f"{limits.max_step_fraction:g} of the mean edge length ({mean_edge:.3g} mm)")
+        return Diagnosis("runaway", f"runaway motion: vertex {fastest} moves {speed * dt:.3g} mm per step, more "
+                         f"than health.max_step_fraction = {limits.max_step_fraction:g} of the mean edge length "
+                         f"({mean_edge:.3g} mm)")
     if max_r > limits.max_stretch:
-        return f"mesh crumpled: edge {longest} is stretched to {max_r:.3g} times its rest length"
+        return Diagnosis("crumpled", f"mesh crumpled: edge {longest} is stretched to {max_r:.3g} times its rest "
+                         f"length (limit health.max_stretch = {limits.max_stretch:g})")
     if min_r < limits.min_stretch:
-        return f"mesh crumpled: edge {shortest} is compressed to {min_r:.3g} of its rest length"
+        return Diagnosis("crumpled", f"mesh crumpled: edge {shortest} is compressed to {min_r:.3g} of its rest "
+                         f"length (limit health.min_stretch = {limits.min_stretch:.3g})")
     return None

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foldframe.errors import ConstraintError, InstabilityError
-from foldframe.health import HealthLimits, diagnose
+from foldframe.health import Diagnosis, HealthLimits, diagnose
 from foldframe.integrator_api import Integrator
 from foldframe.newmark import NewmarkIntegrator
 from foldframe.plugin_api import Constraint, Force
@@ -48,7 +48,7 @@ class TimeSettings:
 
 
 SnapshotCallback = Callable[[State], None]
-STABILITY_POLICIES = ("error", "measured", "warn", "off")
+STABILITY_POLICIES = ("error", "measured", "off")
 """What the start-of-run check of the explicit family does (:mod:`foldframe.stability`)."""
 MEASURED_RECHECK_EVERY = 50.0
 """Model time between re-measurements of the stable step under the ``"measured"`` policy."""
@@ -62,8 +62,8 @@ class Simulation:
     initial accelerations, sets up the integrator (default: explicit
     :class:`~foldframe.newmark.NewmarkIntegrator`) and, for the explicit family,
     checks the stability bound (``stability = "error"`` stops with the bound named when
-    Gershgorin's fails; ``"measured"`` only when the measured one fails too; ``"warn"``
-    records it in :attr:`stability`; ``"off"`` skips).  For other
+    Gershgorin's fails; ``"measured"`` only when the measured one fails too, and
+    re-measures during the run; ``"off"`` skips: no check at all, for studying blow-ups).  For other
     integrators :attr:`stability` stays None and :attr:`stability_note` says why.
     """
 
@@ -208,9 +208,9 @@ class Simulation:
         if report.stable:
             return report
         report = with_measured_bound(report, self)
-        if policy == "error" or (policy == "measured" and not report.stable_measured):
+        if policy == "error" or not report.stable_measured:
             raise InstabilityError(report.explain())
-        self._recheck_measured = policy == "measured"
+        self._recheck_measured = True
         return report
 
     def _recheck_measured_bound(self) -> None:
@@ -232,20 +232,30 @@ class Simulation:
         None for integrators outside the explicit family."""
         return self.integrator.check_stability(self, self.time.dt)
 
-    def diagnose(self) -> str | None:
-        """A one-line cause if the run has blown up now, else None."""
+    def diagnose(self) -> Diagnosis | None:
+        """The cause if the run has blown up now (``str()`` of it is one line), else None."""
         s = self.state
         return diagnose(s.position, s.velocity, s.surface.edges, s.rest_edge_length,
                         self.integrator.move_time(self.time.dt), self.mean_edge, self.health)
 
-    def _fail(self, cause: str) -> InstabilityError:
-        bound = ""
-        if self.stability is not None:
-            bound = (f"; start-of-run bound: w_max = {self.stability.w_max:.3g} 1/time, "
-                     f"amplification {self.stability.amplification:.6f} per step")
-        elif not self.integrator.explicit:
-            bound = f"; integrator '{self.integrator.name}' (no explicit step bound applies)"
-        return InstabilityError(f"stopped at t = {self.state.t:g} (step {self.state.step}): {cause}{bound}; "
+    def _fail(self, cause: "Diagnosis | str") -> InstabilityError:
+        """The one-line error for a run stopped by ``cause``: for an unstable-looking step the
+        bound (measured now, if the start check did not run), for a crumpled mesh what to change."""
+        kind = getattr(cause, "kind", "")
+        checked = self.stability is not None and (self.stability.stable or self.stability.stable_measured)
+        if kind == "crumpled" and (checked or not self.integrator.explicit):
+            # the step passed its bound: the mesh, not the step, is what gave way
+            advice = ("; the step passed its stability bound, so the mesh no longer resolves the folds: refine "
+                      "the mesh, slow the growth, or widen the health limit named")
+        elif self.integrator.explicit:
+            report = self.stability or self.check_stability()
+            advice = (f"; explicit step dt = {self.time.dt:g}, Gershgorin bound w_max = {report.w_max:.3g} 1/time "
+                      f"(amplification {report.amplification:.6f} per step"
+                      f"{'' if self.stability is not None else ' at this state'}): lower time.dt, or use the "
+                      "'adaptive-newmark' or 'implicit-newmark' integrator")
+        else:
+            advice = f"; integrator '{self.integrator.name}' (no explicit step bound applies)"
+        return InstabilityError(f"stopped at t = {self.state.t:g} (step {self.state.step}): {cause}{advice}; "
                                 "nothing after the last good snapshot was written")
 
     # -- a whole run --------------------------------------------------------------------------

@@ -89,8 +89,9 @@ class IntegratorSpec(BaseModel):
                                "'implicit-newmark' default 0.25)", ge=0, le=0.5)
     gamma: float | None = Field(None, description="Newmark gamma (0 = the paper's corner, 0.5 = central "
                                 "difference / average acceleration)", ge=0, le=1)
-    stability: Literal["error", "measured", "warn", "off"] = Field(
-        "error", description="what to do when the start-of-run stability bound (explicit family) is not met")
+    stability: Literal["error", "measured", "off"] = Field(
+        "error", description="start-of-run stability check of the explicit family: 'error' refuses a dt above "
+        "Gershgorin's (safe) bound, 'measured' only above the measured (Lanczos) bound, 'off' does not check")
 
     @property
     def params(self) -> dict[str, Any]:
@@ -146,6 +147,16 @@ class Claim(_Strict):
     description: str = ""
 
 
+class HealthSpec(_Strict):
+    """When a run counts as blown up (:class:`foldframe.health.HealthLimits`); checked every
+    ``time.check_every`` steps and at every snapshot."""
+
+    max_step_fraction: float = Field(0.25, description="a vertex may move at most this fraction of the mean "
+                                     "edge length per step", gt=0)
+    max_stretch: float = Field(3.0, description="largest edge length over rest length", gt=1)
+    min_stretch: float = Field(1.0 / 3.0, description="smallest edge length over rest length", gt=0, lt=1)
+
+
 class SweepSpec(_Strict):
     """A grid over dotted parameter paths and/or a list of named variants."""
 
@@ -165,6 +176,7 @@ class Spec(_Strict):
     scene: SceneSpec = Field(default_factory=SceneSpec)
     time: TimeSpec = Field(default_factory=TimeSpec)
     integrator: IntegratorSpec = Field(default_factory=IntegratorSpec)
+    health: HealthSpec = Field(default_factory=HealthSpec)
     forces: dict[str, dict[str, Any]] = Field(default_factory=dict)
     constraints: dict[str, dict[str, Any]] = Field(default_factory=dict)
     sweep: SweepSpec | None = None

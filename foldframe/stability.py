@@ -21,7 +21,9 @@ allow; the spec's ``integrator.stability`` decides what runs:
 * ``"error"`` (default): Gershgorin must pass (safe for every mode, cheap);
 * ``"measured"``: the measured bound at t = 0 must pass (tight; stiffening later in the
   run is left to the blow-up checks of :mod:`foldframe.health`);
-* ``"warn"``: run anyway and record the report; ``"off"``: no check.
+* ``"off"``: no check at all (for studying the blow-up detection itself: a run past the
+  measured bound can end with finite, intersection-free but wrong folds, which the
+  blow-up checks do not see; docs/stability_map.md).
 
 The bound is about the explicit family only (``beta = 0``); implicit and
 quasi-static integrators skip it (:attr:`Integrator.explicit`).  They may still
@@ -106,6 +108,8 @@ class StabilityReport:
         measured by Lanczos (:func:`measured_rates`), 1/time; None when not measured
     measured_dt_max : the largest stable dt with the measured rates (None when not measured)
     gershgorin_dt_max : the largest stable dt with Gershgorin's rates (filled in with the measured ones)
+    damping_factors : ``(low, high)``: the factors by which scaling every damping force makes
+        Gershgorin's rates pass at this dt (None: not computed, or no damping to scale, or none works)
     """
 
     w_max: float
@@ -120,6 +124,7 @@ class StabilityReport:
     measured_c_max: float | None = None
     measured_dt_max: float | None = None
     gershgorin_dt_max: float | None = None
+    damping_factors: tuple[float, float] | None = None
 
     @property
     def stable_measured(self) -> bool:
@@ -130,8 +135,15 @@ class StabilityReport:
         """One line naming the bound and the setting to change."""
         w2 = self.w_max ** 2
         if self.gamma == 0.0:
-            need = f"damping c with w_max^2 dt/2 = {w2 * self.dt / 2:.3g} < c < 2/dt = {2 / self.dt:.3g} 1/time"
-            fix = "add the 'damping' force with c in that range, or use integrator.gamma = 0.5"
+            need = (f"damping c with w_max^2 dt/2 = {w2 * self.dt / 2:.3g} < c < 2/dt = {2 / self.dt:.3g} 1/time "
+                    "at every vertex (c: the damping forces' per-vertex rate; the 'damping' plugin's relative c "
+                    "gives about 2 c per dashpot at a vertex)")
+            if self.damping_factors is not None:
+                low, high = self.damping_factors
+                fix = (f"multiply the damping coefficients (the 'damping' plugin's c) by a factor between {low:.3g} "
+                       f"and {high:.3g}, or use integrator.gamma = 0.5")
+            else:
+                fix = "add the 'damping' force with c in that range, or use integrator.gamma = 0.5"
         else:
             need = f"w_max dt < 2 (w_max = {self.w_max:.3g} 1/time, so dt < {2 / self.w_max:.3g})"
             if self.gershgorin_dt_max is not None and self.gershgorin_dt_max < 0.99 * 2 / self.w_max:
@@ -141,8 +153,10 @@ class StabilityReport:
         if self.measured_dt_max is not None:
             verdict = ("so integrator.stability = 'measured' runs it" if self.stable_measured
                        else "so this dt is unstable on this mesh, not only by the bound")
+            limit = (f"dt <= {self.measured_dt_max:.3g}" if self.measured_dt_max >= 1e-3 * self.dt
+                     else "no dt")
             measured = (f"; measured at t = 0 (Lanczos): w_max = {self.measured_w_max:.3g}, c_max = "
-                        f"{self.measured_c_max:.3g} 1/time, stable for dt <= {self.measured_dt_max:.3g}, {verdict}")
+                        f"{self.measured_c_max:.3g} 1/time, stable for {limit}, {verdict}")
         return (f"Newmark beta=0 gamma={self.gamma:g} dt={self.dt:g} is unstable on this mesh by Gershgorin's bound: "
                 f"amplification {self.amplification:.6f} per step at vertex {self.worst_vertex} (c_abs={self.c_abs:.3g}, "
                 f"c_rel={self.c_rel_at_worst:.3g}); it needs {need}; {fix}{measured}")
@@ -329,6 +343,34 @@ def measured_rates_scaled(ctx: "StepContext") -> tuple[np.ndarray, np.ndarray, n
     return stiffness, d_rel, c_abs, w_max, c_max
 
 
+def damping_factors(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray, mass: np.ndarray, dt: float,
+                    gamma: float) -> tuple[float, float] | None:
+    """The range ``(low, high)`` of factors ``f`` for which :func:`check_stability` passes with the
+    damping rates ``f d_rel, f c_abs`` ((n_vertices,) each), or None if there is no damping or no
+    factor in 1e-3..1e3 works.  Too little damping fails the paper's ``gamma = 0``, too much
+    fails every explicit gamma (the damping is lagged), so the stable factors form one interval."""
+    if not (np.any(d_rel) or np.any(c_abs)):
+        return None
+    grid = np.logspace(-3, 3, 61)
+    ok = [check_stability(stiffness, f * d_rel, f * c_abs, mass, dt, gamma).stable for f in grid]
+    if not any(ok):
+        return None
+    first, last = ok.index(True), len(ok) - 1 - ok[::-1].index(True)
+
+    def edge(stable_f: float, unstable_f: float) -> float:
+        for _ in range(30):
+            mid = np.sqrt(stable_f * unstable_f)
+            if check_stability(stiffness, mid * d_rel, mid * c_abs, mass, dt, gamma).stable:
+                stable_f = mid
+            else:
+                unstable_f = mid
+        return float(stable_f)
+
+    low = edge(grid[first], grid[first - 1]) if first > 0 else float(grid[0])
+    high = edge(grid[last], grid[last + 1]) if last < len(grid) - 1 else float(grid[-1])
+    return low, high
+
+
 def measured_stable_dt(ctx: "StepContext", gamma: float, dt_hi: float) -> tuple[float, float, float]:
     """``(dt_max, w_max, c_max)``: the largest stable explicit step ``<= dt_hi`` for the measured
     rates (:func:`measured_rates_scaled`), and those rates, 1/time."""
@@ -341,7 +383,9 @@ def with_measured_bound(report: StabilityReport, ctx: "StepContext") -> Stabilit
     from dataclasses import replace
 
     dt_hi = 4.0 * max(report.dt, 1.0)
-    gershgorin_dt = largest_stable_dt(*gershgorin_rates(ctx.forces, ctx.state), ctx.state.mass, report.gamma, dt_hi)
+    rates = gershgorin_rates(ctx.forces, ctx.state)
+    gershgorin_dt = largest_stable_dt(*rates, ctx.state.mass, report.gamma, dt_hi)
+    factors = damping_factors(*rates, ctx.state.mass, report.dt, report.gamma)
     dt_max, w_max, c_max = measured_stable_dt(ctx, report.gamma, dt_hi)
     return replace(report, measured_w_max=w_max, measured_c_max=c_max, measured_dt_max=dt_max,
-                   gershgorin_dt_max=gershgorin_dt)
+                   gershgorin_dt_max=gershgorin_dt, damping_factors=factors)

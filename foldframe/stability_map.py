@@ -52,8 +52,10 @@ GI_TOLERANCE = 0.005
 ``docs/speed_vs_error.md``, finds GI errors of at most 0.001 for explicit steps up to dt = 0.2)."""
 
 PAPER_INTEGRATOR: dict[str, Any] = {"name": "newmark", "gamma": 0.5}
+UNCHECKED_START = "not run (integrator.stability = 'off')"
 NO_START_CHECK = "n/a"  # an integrator outside the explicit family: no start-of-run bound applies
-FORCED = {"stability": "warn"}  # run past a failed start check (the check is recorded, not enforced)
+MEASURED = {"stability": "measured"}  # past Gershgorin's bound, within the measured (Lanczos) one
+UNCHECKED = {"stability": "off"}  # no start check at all: what the checks are there to prevent
 
 
 @dataclass(frozen=True)
@@ -138,8 +140,15 @@ def push_top_into_skull(vertices: np.ndarray, scene: "Scene", depth: float = 3.0
     return x
 
 
-def _forced(integrator: dict[str, Any]) -> dict[str, Any]:
-    return {**integrator, **FORCED}
+def _measured(integrator: dict[str, Any]) -> dict[str, Any]:
+    return {**integrator, **MEASURED}
+
+
+def _unchecked(integrator: dict[str, Any]) -> dict[str, Any]:
+    return {**integrator, **UNCHECKED}
+
+
+ADAPTIVE = {"name": "adaptive-newmark"}
 
 
 GAMMA0 = {"name": "newmark", "gamma": 0.0}
@@ -151,16 +160,24 @@ DEFAULT_CASES: list[HardCase] = [
     HardCase("dt-0.2", "a step above the explicit bound (w_max dt < 2 gives dt < 0.18 here)",
              spec={"time": {"dt": 0.2}}, expect=REFUSED),
     HardCase("dt-0.4", "a step twice further above the bound", spec={"time": {"dt": 0.4}}, expect=REFUSED),
-    HardCase("dt-0.2-forced", "dt = 0.2 run past the start check (integrator.stability = 'warn')",
-             spec={"time": {"dt": 0.2}}, integrator=_forced(PAPER_INTEGRATOR), expect=COMPLETED,
+    HardCase("dt-0.125-measured", "dt = 0.125: past Gershgorin's bound, within the measured one "
+             "(integrator.stability = 'measured')", spec={"time": {"dt": 0.125}}, integrator=_measured(PAPER_INTEGRATOR),
+             expect=COMPLETED, compare_to="baseline"),
+    HardCase("dt-0.2-measured", "dt = 0.2 under the measured bound: just above it, refused",
+             spec={"time": {"dt": 0.2}}, integrator=_measured(PAPER_INTEGRATOR), expect=REFUSED),
+    HardCase("dt-0.4-unchecked", "dt = 0.4 with no check at all (integrator.stability = 'off'): "
+             "what the checks prevent", spec={"time": {"dt": 0.4}}, integrator=_unchecked(PAPER_INTEGRATOR),
              compare_to="baseline"),
-    HardCase("dt-0.4-forced", "dt = 0.4 run past the start check", spec={"time": {"dt": 0.4}},
-             integrator=_forced(PAPER_INTEGRATOR), expect=COMPLETED, compare_to="baseline"),
+    HardCase("dt-0.4-adaptive", "adaptive-newmark with time.dt = 0.4: sub-steps under the measured bound",
+             spec={"time": {"dt": 0.4}}, integrator=ADAPTIVE, expect=COMPLETED, compare_to="baseline"),
     HardCase("gamma0-c0", "the paper's corner beta = gamma = 0 without damping: amplifies at every dt",
              spec={"forces": {"damping": {"c": 0.0}}}, integrator=GAMMA0, expect=REFUSED),
-    HardCase("gamma0-c0-forced", "the same run past the start check",
-             spec={"forces": {"damping": {"c": 0.0}}}, integrator=_forced(GAMMA0), expect=COMPLETED,
-             compare_to="baseline"),
+    HardCase("gamma0-c0-measured", "the same under the measured bound: unstable at every dt, refused",
+             spec={"forces": {"damping": {"c": 0.0}}}, integrator=_measured(GAMMA0), expect=REFUSED),
+    HardCase("gamma0-c0-unchecked", "the same with no check at all",
+             spec={"forces": {"damping": {"c": 0.0}}}, integrator=_unchecked(GAMMA0), compare_to="baseline"),
+    HardCase("gamma0-c0-adaptive", "adaptive-newmark at gamma = 0 without damping: no stable sub-step exists",
+             spec={"forces": {"damping": {"c": 0.0}}}, integrator={**ADAPTIVE, "gamma": 0.0}, expect=STOPPED),
     HardCase("gamma0-c1", "the paper's corner with relative damping c = 1 (inside the damping window)",
              spec={"forces": {"damping": {"c": 1.0}}}, integrator=GAMMA0, expect=COMPLETED, compare_to="baseline"),
     HardCase("gamma0-c3.5", "the paper's corner with too much damping (the window's upper end, 2/dt)",
@@ -170,11 +187,14 @@ DEFAULT_CASES: list[HardCase] = [
     HardCase("Kb100-implicit", "the same with the implicit average-acceleration Newmark at dt = 0.25",
              spec={"forces": {"bending": {"Kb": 100.0}}, "time": {"dt": 0.25}},
              integrator={"name": "implicit-newmark"}, expect=COMPLETED),
-    HardCase("Kb100-forced", "Kb = 100 explicit at dt = 0.05 run past the start check",
-             spec={"forces": {"bending": {"Kb": 100.0}}}, integrator=_forced(PAPER_INTEGRATOR),
+    HardCase("Kb100-measured", "Kb = 100 explicit at dt = 0.05 under the measured bound",
+             spec={"forces": {"bending": {"Kb": 100.0}}}, integrator=_measured(PAPER_INTEGRATOR),
              expect=COMPLETED, compare_to="Kb100-implicit"),
-    HardCase("Kb100-dt-0.1-forced", "Kb = 100 explicit at dt = 0.1 run past the start check",
-             spec={"forces": {"bending": {"Kb": 100.0}}, "time": {"dt": 0.1}}, integrator=_forced(PAPER_INTEGRATOR),
+    HardCase("Kb100-dt-0.1-measured", "Kb = 100 explicit at dt = 0.1 under the measured bound: refused",
+             spec={"forces": {"bending": {"Kb": 100.0}}, "time": {"dt": 0.1}}, integrator=_measured(PAPER_INTEGRATOR),
+             expect=REFUSED),
+    HardCase("Kb100-adaptive", "Kb = 100 with adaptive-newmark (time.dt = 0.25)",
+             spec={"forces": {"bending": {"Kb": 100.0}}, "time": {"dt": 0.25}}, integrator=ADAPTIVE,
              expect=COMPLETED, compare_to="Kb100-implicit"),
     HardCase("slivers", "a user's sphere in which 1 triangle in 85 is a sliver of 1% of its height",
              surface=sliver_sphere, expect=COMPLETED),
@@ -190,8 +210,13 @@ DEFAULT_CASES: list[HardCase] = [
     HardCase("start-in-skull", "a start whose top tenth is pushed 3 mm out, through the skull",
              start=push_top_into_skull, expect=REFUSED),
     HardCase("closing-fold", "the interhemispheric groove's walls grow 50x faster (m = 0.1 within 4 mm of "
-             "x = 0) and close it: self-intersection must hold the walls apart",
-             spec={"forces": {"regional-growth": CLOSING_FOLD_GROWTH}}, expect=COMPLETED),
+             "x = 0) and close it: self-intersection must hold the walls apart; the walls' edges shrink "
+             "below health.min_stretch = 1/3 of their rest length",
+             spec={"forces": {"regional-growth": CLOSING_FOLD_GROWTH}}, expect=STOPPED),
+    HardCase("closing-fold-min-stretch-0.2", "the same with the compression limit the stop names widened "
+             "(health.min_stretch = 0.2)",
+             spec={"forces": {"regional-growth": CLOSING_FOLD_GROWTH}, "health": {"min_stretch": 0.2}},
+             expect=COMPLETED),
 ]
 
 
@@ -231,12 +256,12 @@ def case_spec(case: HardCase, subdivisions: int, t_end: float, workdir: Path) ->
 
 
 def _integrator_label(table: dict[str, Any]) -> str:
-    """``name key=value ...``; ``stability = "warn"`` shows as ``forced``, ``"off"`` as ``unchecked``."""
+    """``name key=value ...``; ``stability = "measured"`` shows as ``measured``, ``"off"`` as ``unchecked``."""
     words = [str(table.get("name", "newmark"))]
     words += [f"{k}={v}" for k, v in table.items() if k not in ("name", "stability")]
     policy = table.get("stability", "error")
     if policy != "error":
-        words.append({"warn": "forced", "off": "unchecked"}.get(policy, str(policy)))
+        words.append({"off": "unchecked"}.get(policy, str(policy)))
     return " ".join(words)
 
 
@@ -257,16 +282,10 @@ def _blocking_mask(sim: "Simulation", spec: "Spec"):
 def _start_check(sim: "Simulation") -> str:
     report = sim.stability
     if report is None:
-        return NO_START_CHECK
+        return UNCHECKED_START if sim.integrator.explicit else NO_START_CHECK
     if report.stable:
         return "passed"
-    measured = getattr(report, "measured_dt_max", None)
-    if getattr(report, "stable_measured", False):
-        return f"Gershgorin's bound failed, the measured one passed (dt_max {measured:.3g})"
-    text = f"failed (amplification {report.amplification:.4f} per step by Gershgorin's bound), forced"
-    if measured is not None:
-        text += f"; measured dt_max {measured:.3g}"
-    return text
+    return f"Gershgorin's bound failed, the measured one passed (dt_max {report.measured_dt_max:.3g})"
 
 
 def _finite(value: float | None) -> float | None:

@@ -75,7 +75,7 @@ def test_small_mesh_shows_the_same_amplification():
     def kinetic_growth(gamma):
         force = Elasticity(ElasticityParams(Kc=1.0, tau_ce=1e12))
         sim = Simulation(scene, [force], time_settings=TimeSettings(t_end=200, dt=0.05),
-                         integrator=NewmarkIntegrator(gamma=gamma), stability="warn")
+                         integrator=NewmarkIntegrator(gamma=gamma), stability="off")
         sim.state.position[:] = start  # rest lengths from the unperturbed sphere: springs now vibrate
         force.add_force(sim.state)
 
@@ -90,7 +90,7 @@ def test_small_mesh_shows_the_same_amplification():
         e0 = energy()
         for _ in range(2000):
             sim.step()
-        return energy() / e0, sim.stability
+        return energy() / e0, sim.check_stability()
 
     growth0, report0 = kinetic_growth(0.0)
     growth_half, report_half = kinetic_growth(0.5)

@@ -76,7 +76,7 @@ def test_paper_corner_runs_when_its_damping_bound_is_met(scene):
 def test_a_run_that_blows_up_stops_with_the_cause_and_writes_no_garbage(scene):
     # undamped paper corner, forced past the start check: the highest modes amplify every step
     sim = Simulation(scene, paper_forces(c=0.0), integrator=NewmarkIntegrator(gamma=0.0),
-                     time_settings=TimeSettings(t_end=2000.0, dt=0.05, snapshot_every=10.0), stability="warn")
+                     time_settings=TimeSettings(t_end=2000.0, dt=0.05, snapshot_every=10.0), stability="off")
     sim.state.position += 0.05 * np.random.default_rng(0).normal(size=sim.state.position.shape)
     snapshots = []
     with pytest.raises(InstabilityError, match=r"stopped at t = .*(runaway|crumpled|non-finite).*bound") as info:
@@ -89,8 +89,8 @@ def test_a_run_that_blows_up_stops_with_the_cause_and_writes_no_garbage(scene):
 def test_step_above_the_bound_also_blows_up_when_forced(scene):
     undamped = paper_forces()[:2]
     sim = Simulation(scene, undamped, time_settings=TimeSettings(t_end=400.0, dt=2.0, snapshot_every=10.0),
-                     stability="warn")
-    assert not sim.stability.stable
+                     stability="off")
+    assert not sim.check_stability().stable
     sim.state.position += 0.01 * np.random.default_rng(0).normal(size=sim.state.position.shape)
     with pytest.raises(InstabilityError):
         sim.run(progress=False)
@@ -98,5 +98,6 @@ def test_step_above_the_bound_also_blows_up_when_forced(scene):
 
 def test_absolute_damping_counts_for_every_mode(scene):
     sim = Simulation(scene, paper_forces(c=1.5, mode="absolute"), integrator=NewmarkIntegrator(gamma=0.0),
-                     time_settings=TimeSettings(dt=0.05), stability="warn")
-    assert sim.stability.c_abs == pytest.approx(1.5)
+                     time_settings=TimeSettings(dt=0.05), stability="off")
+    assert sim.stability is None
+    assert sim.check_stability().c_abs == pytest.approx(1.5)

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
+from foldframe.newmark import NewmarkIntegrator
 from foldframe.scene import Scene
 from foldframe.scenes import builtin_scene
 from foldframe.surface import Surface
@@ -102,8 +103,8 @@ def test_the_measured_bound_is_where_the_mesh_really_goes_unstable(scene):
         sim = Simulation(scene, springs(), time_settings=TimeSettings(t_end=3000 * factor * dt_max,
                                                                       dt=factor * dt_max,
                                                                       snapshot_every=3000 * factor * dt_max),
-                         stability="warn")
-        assert not sim.stability.stable  # Gershgorin refuses both
+                         stability="off")
+        assert not sim.check_stability().stable  # Gershgorin refuses both
         sim.state.position += 1e-4 * np.random.default_rng(0).normal(size=sim.state.position.shape)
         try:
             sim.run(progress=False)
@@ -151,3 +152,22 @@ def test_under_the_measured_policy_a_stiffening_mesh_stops_the_run_naming_the_ne
     with pytest.raises(InstabilityError, match=r"the mesh stiffened: the measured stable step is now .* < time.dt"):
         sim.run(progress=False)
     assert sim.state.t == pytest.approx(100 * dt)
+
+
+def test_the_papers_corner_names_the_factor_to_scale_its_damping_by(scene):
+    # gamma = 0 with too little damping: the message gives the window as factors of the damping in the spec
+    with pytest.raises(InstabilityError, match=r"multiply the damping coefficients .* by a factor between "
+                                               r"([0-9.]+) and ([0-9.]+)") as info:
+        Simulation(scene, springs(c=0.005), integrator=NewmarkIntegrator(gamma=0.0),
+                   time_settings=TimeSettings(dt=0.2))
+    import re
+
+    low, high = map(float, re.search(r"factor between ([0-9.e+-]+) and ([0-9.e+-]+)", str(info.value)).groups())
+    assert 1.0 < low < high
+    for factor, runs in ((1.05 * low, True), (0.95 * low, False), (0.95 * high, True), (1.05 * high, False)):
+        try:
+            Simulation(scene, springs(c=0.005 * factor), integrator=NewmarkIntegrator(gamma=0.0),
+                       time_settings=TimeSettings(dt=0.2))
+            assert runs, factor
+        except InstabilityError:
+            assert not runs, factor

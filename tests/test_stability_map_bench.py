@@ -15,7 +15,7 @@ TINY = {"subdivisions": 3, "t_end": 2.0}  # 642 vertices, 40 steps of the paper'
 
 @pytest.fixture(scope="module")
 def rows():
-    picked = [CASES[name] for name in ("baseline", "dt-0.4", "dt-0.4-forced", "gamma0-c0", "start-in-skull")]
+    picked = [CASES[name] for name in ("baseline", "dt-0.4", "dt-0.4-unchecked", "gamma0-c0", "start-in-skull")]
     return {row["case"]: row for row in run_stability_map(picked, **TINY)}
 
 
@@ -50,16 +50,16 @@ def test_a_start_through_the_skull_is_refused_naming_the_constraint(rows):
     assert "the start violates constraint 'skull'" in row["message"]
 
 
-def test_a_forced_run_records_the_failed_check_and_is_compared_with_its_reference(rows):
-    row = rows["dt-0.4-forced"]
+def test_an_unchecked_run_says_so_and_is_compared_with_its_reference(rows):
+    row = rows["dt-0.4-unchecked"]
     assert row["outcome"] == COMPLETED and row["steps"] == 5
-    assert row["start_check"].startswith("failed (amplification") and "forced" in row["start_check"]
+    assert row["start_check"] == stability_map.UNCHECKED_START
     assert row["gi_delta"] == pytest.approx(row["gi"] - rows["baseline"]["gi"])
     assert abs(row["gi_delta"]) < stability_map.GI_TOLERANCE and row["suspect"] is False
 
 
 def test_a_run_that_blows_up_is_stopped_with_finite_snapshots_and_a_wrong_answer_is_flagged():
-    forced = {"name": "newmark", "gamma": 0.5, "stability": "warn"}
+    forced = {"name": "newmark", "gamma": 0.5, "stability": "off"}
     cases = [HardCase("ref", "reference", expect=COMPLETED),
              HardCase("dt-2-forced", "far above the bound", spec={"time": {"dt": 2.0}}, integrator=forced,
                       expect=STOPPED),

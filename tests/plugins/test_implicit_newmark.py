@@ -170,7 +170,7 @@ def mesh_simulation(sphere, integrator, dt, damping=None):
     if damping is not None:
         forces.append(Damping(DampingParams(c=damping)))
     sim = Simulation(scene, forces, integrator=integrator, time_settings=TimeSettings(t_end=1e6, dt=dt),
-                     stability="warn")
+                     stability="off")
     sim.state.position[:] = start        # rest lengths from the unperturbed sphere: the springs vibrate
     sim.sum_forces()
     sim.state.acceleration[:] = sim.state.force / sim.state.mass[:, None]
