@@ -68,10 +68,14 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--precision", action="store_true",
                        help="the work-precision study instead: wall time against error per integrator and dt")
     bench.add_argument("--plot", type=Path, help="with --precision: write the work-precision plot here (PNG)")
+    bench.add_argument("--mesh", action="store_true",
+                       help="the error against the mesh instead: the paper run on 2.5k / 10k / 41k vertices "
+                       "and the explicit reference on 164k (about half an hour)")
     bench.add_argument("--stability", action="store_true",
                        help="the stability map instead: hard cases run to the end or refused, with their messages")
     bench.add_argument("--t-end", type=float, default=None, metavar="T",
-                       help="with --stability: run every case to model time T (default: each case's own)")
+                       help="with --stability or --mesh: run to model time T (default: each case's own; "
+                       "200 for --mesh)")
     bench.set_defaults(func=_cmd_bench)
 
     check = sub.add_parser("check", help="report self-intersections and vertices inside the mask")
@@ -182,6 +186,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         rows = stability_map.run_stability_map(subdivisions=args.subdivisions, t_end=args.t_end, on_row=progress)
         print(json.dumps(rows) if args.json else stability_map.format_stability_map(rows))
+        return 0
+    if args.mesh:
+        from foldframe.mesh_convergence import format_mesh_study, mesh_study
+
+        study = mesh_study() if args.t_end is None else mesh_study(t_end=args.t_end)
+        print(json.dumps(study) if args.json else format_mesh_study(study))
         return 0
     subdivisions = 5 if args.subdivisions is None else args.subdivisions
     if args.precision:

@@ -17,12 +17,15 @@ import numpy as np
 
 from foldframe.accuracy import relative_shape_error
 
-# (label, integrator table, dt, stability policy)
+# (label, integrator table with its stability policy, dt)
 DEFAULT_CONFIGS: list[tuple[str, dict, float]] = [
     ("explicit", {"name": "newmark", "gamma": 0.5}, 0.025),
     ("explicit", {"name": "newmark", "gamma": 0.5}, 0.05),
-    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "warn"}, 0.1),
-    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "warn"}, 0.2),
+    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "measured"}, 0.1),
+    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "measured"}, 0.125),
+    ("adaptive", {"name": "adaptive-newmark", "tol": 1e-4}, 1.0),
+    ("adaptive", {"name": "adaptive-newmark", "tol": 1e-6}, 1.0),
+    ("adaptive", {"name": "adaptive-newmark", "tol": 1e-7}, 1.0),
     ("implicit", {"name": "implicit-newmark"}, 0.25),
     ("implicit", {"name": "implicit-newmark"}, 0.5),
     ("implicit", {"name": "implicit-newmark"}, 1.0),
