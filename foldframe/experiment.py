@@ -172,3 +172,5 @@ def restore_state(sim: Simulation, arrays: dict[str, np.ndarray]) -> None:
             np.copyto(target, value)
     state.step = int(arrays["step"])
     state.t = float(arrays["t"])
+    for plugin in [*sim.forces, *sim.constraints]:
+        plugin.restored(state)

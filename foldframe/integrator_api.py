@@ -110,7 +110,7 @@ class Integrator:
     Params: ClassVar[type[Params]] = Params
     explicit: ClassVar[bool] = False
     provides: ClassVar[dict[str, Variable]] = {}
-    updates_rest_state: ClassVar[bool] = False
+    updates_rest_state: bool = False
 
     def __init__(self, params: Params | None = None) -> None:
         self.params = params if params is not None else self.Params()
@@ -153,8 +153,12 @@ class ExplicitIntegrator(Integrator):
     1. ``x_old, x_new = propose(state, dt)``: the move, from the current state only;
     2. ``ctx.constrain(x_old, x_new)``: the constraints restrict ``x_new`` in place;
     3. ``accept(state, dt)``: the state takes ``x_new`` and the velocities the forces see;
-    4. ``ctx.sum_forces()``: forces at the new positions;
-    5. ``finish(state, dt)``: accelerations ``F / M`` and the final velocities.
+    4. with :attr:`updates_rest_state`: ``ctx.update_rest_state(dt)``, so that the forces of
+       step 5, which the next step starts from, see the rest state of the new time (else the
+       core updates after the step, and the next step starts from forces of the old rest
+       state: a first-order error, measured in docs/speed_vs_error.md);
+    5. ``ctx.sum_forces()``: forces at the new positions;
+    6. ``finish(state, dt)``: accelerations ``F / M`` and the final velocities.
     """
 
     explicit: ClassVar[bool] = True
@@ -177,5 +181,7 @@ class ExplicitIntegrator(Integrator):
         x_old, x_new = self.propose(state, dt)
         ctx.constrain(x_old, x_new)
         self.accept(state, dt)
+        if self.updates_rest_state:
+            ctx.update_rest_state(dt)
         ctx.sum_forces()
         self.finish(state, dt)

@@ -18,7 +18,7 @@ The implicit family (``beta > 0``) is the ``implicit-newmark`` plugin.
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numba import njit
@@ -72,6 +72,10 @@ class NewmarkParams(Params):
     beta: float = param(0.0, "", "Newmark beta; this integrator is the explicit scheme, beta = 0 "
                         "(beta > 0: name = 'implicit-newmark')", ge=0, le=0.5)
     gamma: float = param(0.5, "", "Newmark gamma (0 = the paper's corner, 0.5 = central difference)", ge=0, le=1)
+    rest_update: Literal["before-forces", "after-step"] = param(
+        "before-forces", "", "when growth and plasticity update the rest state: between the move and the force "
+        "evaluation (second order with the springs' step-average plasticity) or after the step, as the paper "
+        "(first order: the next step starts from forces of the old rest state)")
 
     @field_validator("beta")
     @classmethod
@@ -92,22 +96,23 @@ class NewmarkIntegrator(ExplicitIntegrator):
     name = "newmark"
     Params = NewmarkParams
 
-    def __init__(self, beta: float = 0.0, gamma: float = 0.5) -> None:
+    def __init__(self, beta: float = 0.0, gamma: float = 0.5, rest_update: str = "before-forces") -> None:
         if beta != 0.0:
             raise InstabilityError(f"integrator.beta = {beta}: 'newmark' is the explicit scheme (beta = 0); "
                                    "set beta = 0, or use the 'implicit-newmark' integrator for beta > 0")
         if not 0.0 <= gamma <= 1.0:
             raise InstabilityError(f"integrator.gamma = {gamma}: expected a value in [0, 1]")
-        super().__init__(NewmarkParams(beta=beta, gamma=gamma))
+        super().__init__(NewmarkParams(beta=beta, gamma=gamma, rest_update=rest_update))
         self.beta = beta
         self.gamma = gamma
+        self.updates_rest_state = rest_update == "before-forces"
         self._x_new: np.ndarray | None = None
         self._x_old: np.ndarray | None = None
         self._v_pred: np.ndarray | None = None
 
     @classmethod
     def from_params(cls, params: NewmarkParams) -> "NewmarkIntegrator":
-        return cls(beta=params.beta, gamma=params.gamma)
+        return cls(beta=params.beta, gamma=params.gamma, rest_update=params.rest_update)
 
     def allocate(self, n_vertices: int) -> None:
         """Buffers for ``x_new``, ``x_old``, ``v_pred``: (n_vertices, 3) float64 each."""

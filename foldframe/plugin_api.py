@@ -101,6 +101,10 @@ class Plugin:
     def update(self, state: "State", dt: float) -> None:  # noqa: F821
         """Rest-state update after the step (plasticity, growth, dynamic skull). Default: nothing."""
 
+    def restored(self, state: "State") -> None:  # noqa: F821
+        """The state's arrays were just replaced in place (a checkpoint resumed, a rejected
+        sub-step rolled back): rebuild whatever the plugin derives from them. Default: nothing."""
+
     def report(self, state: "State") -> dict[str, float]:  # noqa: F821
         """Scalars to record at snapshots, ``{name: value}`` (e.g. intracranial volume). Default: none."""
         return {}

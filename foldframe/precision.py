@@ -18,19 +18,23 @@ import numpy as np
 from foldframe.accuracy import relative_shape_error
 
 # (label, integrator table with its stability policy, dt)
+PAPER_SCHEME = {"name": "newmark", "gamma": 0.5, "rest_update": "after-step"}
+"""The paper's order: growth and plasticity after the step (first order)."""
+MEASURED = {"name": "newmark", "gamma": 0.5, "stability": "measured"}
+
 DEFAULT_CONFIGS: list[tuple[str, dict, float]] = [
+    ("paper scheme", PAPER_SCHEME, 0.05),
     ("explicit", {"name": "newmark", "gamma": 0.5}, 0.025),
     ("explicit", {"name": "newmark", "gamma": 0.5}, 0.05),
-    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "measured"}, 0.1),
-    ("explicit", {"name": "newmark", "gamma": 0.5, "stability": "measured"}, 0.125),
+    ("explicit", MEASURED, 0.1),
+    ("explicit", MEASURED, 0.125),
+    ("explicit", MEASURED, 1 / 6),
     ("adaptive", {"name": "adaptive-newmark", "tol": 1e-4}, 1.0),
     ("adaptive", {"name": "adaptive-newmark", "tol": 1e-6}, 1.0),
-    ("adaptive", {"name": "adaptive-newmark", "tol": 1e-7}, 1.0),
     ("implicit", {"name": "implicit-newmark"}, 0.25),
     ("implicit", {"name": "implicit-newmark"}, 0.5),
     ("implicit", {"name": "implicit-newmark"}, 1.0),
     ("implicit", {"name": "implicit-newmark"}, 2.0),
-    ("quasi-static", {"name": "quasi-static"}, 5.0),
     ("quasi-static", {"name": "quasi-static"}, 10.0),
 ]
 REFERENCE = ("explicit", {"name": "newmark", "gamma": 0.5}, 0.0125)

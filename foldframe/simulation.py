@@ -82,6 +82,7 @@ class Simulation:
         self.time = time_settings
         self.health = health
         self.state = State.initial(scene, density=density, positions=positions)
+        self.state.extra["rest_updates"] = np.zeros(1, dtype=np.int64)
         self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
         self.timings: dict[str, list[float]] | None = None
         self._timing = False  # set by timed_step: sum_forces / constrain time each plugin
@@ -130,14 +131,27 @@ class Simulation:
         return moved
 
     def update_rest_state(self, dt: float) -> None:
-        """Every plugin's ``update(state, dt)``: forces first, then constraints, in spec order."""
+        """Every plugin's ``update(state, dt)``: forces first, then constraints, in spec order on odd
+        calls (the first, the third, ...) and in the reverse order on even ones.
+
+        Plasticity and growth both change the rest lengths and do not commute (relaxing towards
+        the current length, then scaling, is not scaling, then relaxing); one fixed order is a
+        first-order splitting error however accurate each update is, alternating the order
+        cancels it over two steps (measured: the error ratio per halving of dt goes from 2.36 to
+        4.20 against dt/8, docs/speed_vs_error.md)."""
         if self._timing:
             self._timed_update_rest_state(dt)
             return
-        for plugin in self.forces:
+        for plugin in self._update_order():
             plugin.update(self.state, dt)
-        for plugin in self.constraints:
-            plugin.update(self.state, dt)
+
+    def _update_order(self) -> list:
+        """The plugins in this update's order; counts the update (``state.extra["rest_updates"]``,
+        so checkpoints and a sub-stepping integrator's roll-back keep the parity)."""
+        count = self.state.extra["rest_updates"]
+        plugins = [*self.forces, *self.constraints]
+        count[0] += 1
+        return plugins[::-1] if count[0] % 2 == 0 else plugins
 
     # -- one step -----------------------------------------------------------------------------
     def step(self) -> None:
@@ -175,7 +189,7 @@ class Simulation:
 
     def _timed_update_rest_state(self, dt: float) -> None:
         clock, inner = time.perf_counter, self._inner
-        for plugin in [*self.forces, *self.constraints]:
+        for plugin in self._update_order():
             t = clock()
             plugin.update(self.state, dt)
             key = f"update:{plugin.name}"

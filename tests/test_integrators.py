@@ -59,7 +59,8 @@ def test_the_spec_selects_the_integrator_by_name_with_its_parameters(write_spec)
 
 def test_the_default_spec_is_the_explicit_newmark_with_its_defaults(write_spec):
     spec = load_spec(write_spec(_with_integrator(write_spec, "")))
-    assert spec.integrator.name == "newmark" and spec.integrator.params == {"beta": 0.0, "gamma": 0.5}
+    assert spec.integrator.name == "newmark" and spec.integrator.params == {"beta": 0.0, "gamma": 0.5,
+                                                                               "rest_update": "before-forces"}
     sim = build_simulation(spec, scene=builtin_scene("fetal22", subdivisions=3))
     assert isinstance(sim.integrator, NewmarkIntegrator) and sim.stability.stable
 
@@ -94,8 +95,8 @@ def _with_integrator(write_spec, body: str) -> str:
     return f"{head}[integrator]\n{body}\n\n{tail}"
 
 
-def test_the_explicit_newmark_plugin_step_is_bitwise_the_old_core_step(scene):
-    """The stage order the core ran before integrators were plugins, replayed by hand."""
+def test_the_explicit_newmark_plugin_step_is_bitwise_the_stage_order_replayed_by_hand(scene):
+    """Move, constraints, rest-state updates (alternating their order), forces, correction."""
     sim = paper_model(scene)
     ref = paper_model(scene)
     rng = np.random.default_rng(3)
@@ -115,12 +116,13 @@ def test_the_explicit_newmark_plugin_step_is_bitwise_the_old_core_step(scene):
             take_restricted_kernel(x_old, x_new, s.restricted, dt, v_pred)
         np.copyto(s.position, x_new)
         np.copyto(s.velocity, v_pred)
+        plugins = [*ref.forces, *ref.constraints]
+        for plugin in plugins if s.step % 2 == 0 else plugins[::-1]:
+            plugin.update(s, dt)
         s.force.fill(0.0)
         for force in ref.forces:
             force.add_force(s)
         correct_kernel(s.force, s.mass, v_pred, dt, 0.5, s.acceleration, s.velocity)
-        for plugin in [*ref.forces, *ref.constraints]:
-            plugin.update(s, dt)
         s.step += 1
     for name in ("position", "velocity", "acceleration", "rest_edge_length", "rest_hinge_length"):
         assert np.array_equal(sim.state.get(name), s.get(name)), name

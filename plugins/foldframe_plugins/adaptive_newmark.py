@@ -2,8 +2,9 @@
 
 The spec's ``time.dt`` becomes the macro step (snapshots and ``t`` stay on its grid); inside
 it the integrator takes explicit Newmark sub-steps ``h`` (the ``newmark`` integrator's own
-step, constraints and all), each followed by the plugins' ``update(state, h)``, so the rest
-state follows the mechanics sub-step by sub-step as in a fixed-step run.
+step, constraints and all, with the plugins' ``update(state, h)`` between the move and the
+forces), so the rest state follows the mechanics sub-step by sub-step as in a fixed-step run.
+A rejected sub-step rolls back every state array (and tells the plugins, ``restored``).
 
 Step size
 ---------
@@ -86,7 +87,7 @@ class AdaptiveNewmark(Integrator):
     name = "adaptive-newmark"
     Params = AdaptiveNewmarkParams
     explicit: ClassVar[bool] = False
-    updates_rest_state: ClassVar[bool] = True
+    updates_rest_state = True
     provides = {
         "adaptive_h": Variable(("one",), "time", "the next sub-step the controller will try"),
         "adaptive_h_stable": Variable(("one",), "time", "the measured stable explicit step (0: not measured)"),
@@ -97,13 +98,14 @@ class AdaptiveNewmark(Integrator):
     def setup(self, ctx: StepContext) -> None:
         state, p = ctx.state, self.params
         n = state.position.shape[0]
-        self._newmark = NewmarkIntegrator(gamma=p.gamma)
+        # each sub-step updates the rest state between its move and its forces (second order)
+        self._newmark = NewmarkIntegrator(gamma=p.gamma, rest_update="before-forces")
         self._newmark.setup(ctx)
-        self._saved = {name: np.zeros((n, 3)) for name in ("position", "velocity", "acceleration", "force")}
         self._h = state.extra.setdefault("adaptive_h", np.array([p.h_start]))
         self._h_stable = state.extra.setdefault("adaptive_h_stable", np.zeros(1))
         self._measured_at = state.extra.setdefault("adaptive_measured_at", np.array([-np.inf]))
         self._rejected_last = state.extra.setdefault("adaptive_rejected_last", np.zeros(1))
+        self._saved = {name: np.empty_like(array) for name, array in state.arrays().items()}
         self._last_h = p.h_start
         self.stats = {"substeps": 0, "rejected": 0, "measurements": 0, "h_smallest": math.inf, "h_largest": 0.0,
                       "limited_by_stability": 0}
@@ -127,12 +129,17 @@ class AdaptiveNewmark(Integrator):
                                    "soften the springs or use the 'implicit-newmark' integrator")
 
     def _save(self, state) -> None:
+        """Every state array (mechanics, rest state, plugins' arrays): a rejected sub-step has
+        already updated the rest state, so all of it is rolled back."""
         for name, buffer in self._saved.items():
-            np.copyto(buffer, getattr(state, name))
+            np.copyto(buffer, state.get(name))
 
-    def _restore(self, state) -> None:
+    def _restore(self, ctx: StepContext) -> None:
+        state = ctx.state
         for name, buffer in self._saved.items():
-            np.copyto(getattr(state, name), buffer)
+            np.copyto(state.get(name), buffer)
+        for plugin in [*ctx.forces, *ctx.constraints]:
+            plugin.restored(state)
 
     def step(self, ctx: StepContext, dt: float) -> None:
         state, p, stats = ctx.state, self.params, self.stats
@@ -153,7 +160,7 @@ class AdaptiveNewmark(Integrator):
             err = local_error_kernel(state.acceleration, self._saved["acceleration"], state.restricted, h)
             factor = p.grow if err == 0.0 else min(p.grow, max(p.shrink, p.safety * (p.tol / err) ** (1 / 3)))
             if err > p.tol:
-                self._restore(state)
+                self._restore(ctx)
                 stats["rejected"] += 1
                 self._rejected_last[0] = 1.0
                 self._h[0] = h * factor
@@ -162,7 +169,6 @@ class AdaptiveNewmark(Integrator):
                         f"adaptive-newmark: at t = {t_now:g} the error estimate {err:.3g} mm needs a sub-step below "
                         f"integrator.h_min = {p.h_min:g}; raise integrator.tol (now {p.tol:g} mm) or lower h_min")
                 continue
-            ctx.update_rest_state(h)
             done += h
             self._last_h = h
             stats["substeps"] += 1

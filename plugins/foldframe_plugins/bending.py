@@ -12,7 +12,8 @@ from __future__ import annotations
 
 from foldframe.hookspecs import hookimpl
 from foldframe.plugin_api import Params, param
-from foldframe_plugins.spring_kernels import PlasticityUpdate, SpringForce, SpringForm
+from foldframe.variables import Variable
+from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 
 class BendingParams(Params):
@@ -22,6 +23,9 @@ class BendingParams(Params):
     plasticity_update: PlasticityUpdate = param(
         "exponential", "", "'exponential': exact r += (1 - exp(-dt/tau)) (d - r); "
         "'euler': r += dt/tau (d - r), refused for dt > tau")
+    plasticity_lengths: PlasticityLength = param(
+        "step-average", "", "length the rest length relaxes towards over a step: 'step-average' of its start "
+        "and end (second order in dt) or 'end' (the paper's, first order)")
 
 
 class Bending(SpringForce):
@@ -31,6 +35,8 @@ class Bending(SpringForce):
     Params = BendingParams
     reads = ("position", "rest_hinge_length")
     writes = ("force", "rest_hinge_length")
+    provides = {"bending_last_length": Variable(("edge",), "mm", "hinge distances at the last plasticity update: the "
+                                              "start of the next step's average")}
     pairs_name = "hinges"
     rest_name = "rest_hinge_length"
     constant_name = "Kb"

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from foldframe.hookspecs import hookimpl
 from foldframe.plugin_api import Params, param
-from foldframe_plugins.spring_kernels import PlasticityUpdate, SpringForce, SpringForm
+from foldframe.variables import Variable
+from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 
 class ElasticityParams(Params):
@@ -20,6 +21,9 @@ class ElasticityParams(Params):
     plasticity_update: PlasticityUpdate = param(
         "exponential", "", "'exponential': exact r += (1 - exp(-dt/tau)) (d - r); "
         "'euler': r += dt/tau (d - r), refused for dt > tau")
+    plasticity_lengths: PlasticityLength = param(
+        "step-average", "", "length the rest length relaxes towards over a step: 'step-average' of its start "
+        "and end (second order in dt) or 'end' (the paper's, first order)")
 
 
 class Elasticity(SpringForce):
@@ -29,6 +33,8 @@ class Elasticity(SpringForce):
     Params = ElasticityParams
     reads = ("position", "rest_edge_length")
     writes = ("force", "rest_edge_length")
+    provides = {"elasticity_last_length": Variable(("edge",), "mm", "edge lengths at the last plasticity update: the "
+                                              "start of the next step's average")}
     pairs_name = "edges"
     rest_name = "rest_edge_length"
     constant_name = "Kc"

@@ -128,6 +128,7 @@ class SkullConstraint(Constraint):
     provides = {
         "skull_level": Variable(("i", "j", "k"), "", "L_v of eq. 7 per voxel; a skull voxel blocks while L_v > 0"),
         "skull_attempts": Variable(("i", "j", "k"), "", "1 where a vertex tried to enter since the last update"),
+        "skull_time_since_update": Variable(("one",), "time", "model time since the last update of L_v"),
     }
     reports = {"intracranial_volume": Variable(("time",), "mm^3", "volume of the mask grid not blocked by skull")}
 
@@ -152,7 +153,11 @@ class SkullConstraint(Constraint):
         self._level = level
         self.blocked = np.zeros(mask.shape, dtype=np.uint8)
         self._refresh_blocked(state)
-        self._time_since_update = 0.0
+        self._time_since_update = state.extra.setdefault("skull_time_since_update", np.zeros(1))
+
+    def restored(self, state) -> None:
+        if self.active:
+            self._refresh_blocked(state)
 
     def _refresh_blocked(self, state) -> None:
         mode = self.params.mode
@@ -184,10 +189,10 @@ class SkullConstraint(Constraint):
     def update(self, state, dt: float) -> None:
         if not self.active or self.params.mode != "dynamic":
             return
-        self._time_since_update += dt  # model time, not steps: sub-stepping integrators pass varying dt
-        if self._time_since_update + 1e-9 < self.params.update_interval:
+        self._time_since_update[0] += dt  # model time, not steps: sub-stepping integrators pass varying dt
+        if self._time_since_update[0] + 1e-9 < self.params.update_interval:
             return
-        self._time_since_update = 0.0
+        self._time_since_update[0] = 0.0
         attempts = state.extra["skull_attempts"]
         pushed = (attempts != 0) & self.is_skull
         if pushed.any():

@@ -43,6 +43,7 @@ LENGTH_GUARD = 1e-12
 
 SpringForm = Literal["length", "strain"]
 PlasticityUpdate = Literal["exponential", "euler"]
+PlasticityLength = Literal["step-average", "end"]
 
 
 @njit(cache=True)
@@ -79,10 +80,14 @@ def add_spring_forces(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: flo
 
 
 @njit(cache=True)
-def relax_rest_lengths(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, alpha: float) -> None:
+def relax_rest_lengths(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, alpha: float,
+                       last_length: np.ndarray, average: bool) -> None:
     """Plasticity: ``rest += alpha (d - rest)`` for every spring, in place (mm).
 
-    ``alpha`` (dimensionless, 0..1) is the fraction of the gap closed in one step.
+    ``alpha`` (dimensionless, 0..1) is the fraction of the gap closed in one step.  With
+    ``average``, ``d`` is the mean of the length at the start of the step (``last_length``)
+    and now (trapezoidal: second order in dt), else the length now (first order); either way
+    ``last_length`` (n_springs,) mm then holds the length now.
     """
     for s in range(pairs.shape[0]):
         i = pairs[s, 0]
@@ -91,7 +96,9 @@ def relax_rest_lengths(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, alpha
         dy = x[i, 1] - x[j, 1]
         dz = x[i, 2] - x[j, 2]
         d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        rest[s] += alpha * (d - rest[s])
+        target = 0.5 * (d + last_length[s]) if average else d
+        rest[s] += alpha * (target - rest[s])
+        last_length[s] = d
 
 
 @njit(cache=True)
@@ -233,6 +240,15 @@ class SpringForce(Force):
         if bad.size:
             raise PluginError(f"{self.name}: {self.rest_name}[{bad[0]}] = {float(rest[bad[0]])!r}, "
                               f"expected a finite length > 0 mm ({bad.size} such springs)")
+        pairs = getattr(state.surface, self.pairs_name)
+        x = state.position
+        self._last_length = state.extra.setdefault(
+            self.last_length_name, np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1))
+
+    @property
+    def last_length_name(self) -> str:
+        """The ``state.extra`` array of the springs' lengths at the last plasticity update, mm."""
+        return f"{self.name}_last_length"
 
     def add_force(self, state: State) -> None:
         pairs, rest = self._arrays(state)
@@ -241,9 +257,9 @@ class SpringForce(Force):
     def update(self, state: State, dt: float) -> None:
         alpha = plasticity_fraction(dt, self.relaxation_time, self.params.plasticity_update,
                                     f"{self.name}.{self.tau_name}")
-        if alpha > 0.0:
-            pairs, rest = self._arrays(state)
-            relax_rest_lengths(state.position, pairs, rest, alpha)
+        pairs, rest = self._arrays(state)
+        relax_rest_lengths(state.position, pairs, rest, alpha, self._last_length,
+                           self.params.plasticity_lengths == "step-average")
 
     def add_stiffness(self, state: State, out: np.ndarray) -> None:
         pairs, rest = self._arrays(state)

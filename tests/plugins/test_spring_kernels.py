@@ -81,8 +81,21 @@ def test_zero_length_spring_is_guarded():
 def test_relaxation_closes_the_given_fraction_of_the_gap(state):
     pairs, rest = state.surface.hinges, state.rest_hinge_length.copy()
     d = np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
-    relax_rest_lengths(state.position, pairs, rest, 0.25)
+    last = d.copy()
+    relax_rest_lengths(state.position, pairs, rest, 0.25, last, False)
     np.testing.assert_allclose(rest, state.rest_hinge_length + 0.25 * (d - state.rest_hinge_length), rtol=1e-14)
+    np.testing.assert_array_equal(last, d)
+
+
+def test_the_step_average_relaxes_towards_the_mean_of_the_start_and_end_lengths(state):
+    pairs, rest = state.surface.edges, state.rest_edge_length.copy()
+    d = np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
+    start = 0.9 * d  # the lengths at the start of the step
+    last = start.copy()
+    relax_rest_lengths(state.position, pairs, rest, 0.25, last, True)
+    expected = state.rest_edge_length + 0.25 * (0.5 * (start + d) - state.rest_edge_length)
+    np.testing.assert_allclose(rest, expected, rtol=1e-14)
+    np.testing.assert_allclose(last, d, rtol=1e-15)  # ready for the next step
 
 
 def test_exponential_plasticity_is_the_exact_step_and_never_overshoots(state):
@@ -90,11 +103,13 @@ def test_exponential_plasticity_is_the_exact_step_and_never_overshoots(state):
     d = np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
     gap0 = d - rest
     # 100 steps of dt = 0.05 at tau = 2 are the exact solution at t = 5: gap * e^(-5/2)
+    last = d.copy()
     for _ in range(100):
-        relax_rest_lengths(state.position, pairs, rest, plasticity_fraction(0.05, 2.0, "exponential", "test"))
+        relax_rest_lengths(state.position, pairs, rest, plasticity_fraction(0.05, 2.0, "exponential", "test"),
+                           last, True)
     np.testing.assert_allclose(d - rest, gap0 * math.exp(-2.5), atol=1e-14)
     # a step far longer than tau lands on d, never beyond it
-    relax_rest_lengths(state.position, pairs, rest, plasticity_fraction(1e4, 2.0, "exponential", "test"))
+    relax_rest_lengths(state.position, pairs, rest, plasticity_fraction(1e4, 2.0, "exponential", "test"), d.copy(), False)
     np.testing.assert_allclose(rest, d, rtol=1e-14)
 
 
