@@ -68,6 +68,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--precision", action="store_true",
                        help="the work-precision study instead: wall time against error per integrator and dt")
     bench.add_argument("--plot", type=Path, help="with --precision: write the work-precision plot here (PNG)")
+    bench.add_argument("--scope", action="store_true",
+                       help="what an idle or unnamed component costs, and self-intersection work against the "
+                       "part of the surface near itself (about a minute)")
     bench.add_argument("--mesh", action="store_true",
                        help="the error against the mesh instead: the paper run on 2.5k / 10k / 41k vertices "
                        "and the explicit reference on 164k (about half an hour)")
@@ -186,6 +189,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         rows = stability_map.run_stability_map(subdivisions=args.subdivisions, t_end=args.t_end, on_row=progress)
         print(json.dumps(rows) if args.json else stability_map.format_stability_map(rows))
+        return 0
+    if args.scope:
+        from foldframe.bench_scope import format_scope_bench, run_scope_bench
+
+        result = run_scope_bench()
+        print(json.dumps(result) if args.json else format_scope_bench(result))
         return 0
     if args.mesh:
         from foldframe.mesh_convergence import format_mesh_study, mesh_study
