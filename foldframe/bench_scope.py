@@ -130,9 +130,9 @@ def build_scope_simulation(subdivisions: int, constraints: dict[str, dict] | Non
     :func:`foldframe.bench.stable_dt`, the spec validated), but ``mask=False`` drops the scene's
     voxel mask and ``positions`` (n_vertices, 3) mm replaces the start (the rest state follows it).
     """
+    from foldframe.experiment import build_simulation
     from foldframe.registry import discover
     from foldframe.scenes import builtin_scene
-    from foldframe.simulation import Simulation, TimeSettings
     from foldframe.spec import spec_from_dict
 
     registry = registry or discover()
@@ -144,15 +144,9 @@ def build_scope_simulation(subdivisions: int, constraints: dict[str, dict] | Non
     scene = scene or builtin_scene("fetal22", subdivisions=subdivisions)
     if not mask:
         scene = scene_without_mask(scene)
-    built_forces = [registry.force(n).cls(registry.force(n).cls.Params(**p)) for n, p in spec.forces.items()]
-    built_constraints = [registry.constraint(n).cls(registry.constraint(n).cls.Params(**p))
-                         for n, p in spec.constraints.items()]
-    integrator_cls = registry.integrator(spec.integrator.name).cls
-    integrator = integrator_cls.from_params(integrator_cls.Params(**spec.integrator.params))
-    ts = TimeSettings(t_end=spec.time.t_end, dt=spec.time.dt, snapshot_every=spec.time.snapshot_every,
-                      check_every=spec.time.check_every)
-    return Simulation(scene, built_forces, built_constraints, integrator, ts, positions=positions,
-                      density=spec.density, stability=spec.integrator.stability)
+    if positions is None:
+        positions = scene.surface.vertices  # the bare start: no noise
+    return build_simulation(spec, registry, scene=scene, positions=positions)
 
 
 def plugin_named(sim: "Simulation", name: str) -> Any:

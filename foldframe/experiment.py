@@ -65,11 +65,13 @@ def region_weight(x: np.ndarray, region: np.ndarray, smooth: float) -> np.ndarra
 
 
 def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_dir: Path | None = None,
-                     scene: Scene | None = None) -> Simulation:
+                     scene: Scene | None = None, positions: np.ndarray | None = None) -> Simulation:
     """Instantiate scene, plugins and integrator, in spec order.
 
     The integrator is the registry's ``spec.integrator.name`` built from its validated
     parameters (``spec.integrator.params``); the default is the explicit ``newmark``.
+    ``scene`` replaces the spec's scene, ``positions`` (n_vertices, 3) mm the start the spec
+    would make (its noise and push); the rest state follows the start.
     """
     registry = registry or discover()
     scene = scene or build_scene(spec, base_dir)
@@ -81,7 +83,8 @@ def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_di
     integrator = integrator_cls.from_params(integrator_cls.Params(**spec.integrator.params))
     ts = TimeSettings(t_end=spec.time.t_end, dt=spec.time.dt, snapshot_every=spec.time.snapshot_every,
                       check_every=spec.time.check_every)
-    return Simulation(scene, forces, constraints, integrator, ts, positions=initial_positions(spec, scene),
+    start = initial_positions(spec, scene) if positions is None else positions
+    return Simulation(scene, forces, constraints, integrator, ts, positions=start,
                       density=spec.density, stability=spec.integrator.stability,
                       health=HealthLimits(**spec.health.model_dump()))
 
