@@ -17,6 +17,10 @@ Queries:
   the low corner of the two boxes' intersection.
 * :func:`point_box_pairs`: (point, box) pairs with the point inside the box and
   not a vertex of the box's element; a point lies in one cell, so no duplicates.
+* :func:`box_query_pairs`: (query box, grid box) pairs of overlapping boxes whose
+  elements share no vertex, for a few query boxes against a grid built earlier
+  (the self-intersection constraint's local near-list updates); each pair once,
+  by the same low-corner rule.
 * :func:`near_pairs`: the proximity query the self-intersection constraint and
   the contact force share: every vertex-triangle and edge-edge pair closer than
   a distance, restricted to pairs that belong to two triangles sharing no
@@ -45,6 +49,7 @@ __all__ = [
     "build_grid",
     "box_pairs",
     "point_box_pairs",
+    "box_query_pairs",
     "element_boxes",
     "grid_cell_size",
     "candidate_triangle_pairs",
@@ -52,6 +57,7 @@ __all__ = [
     "NearPairs",
     "near_pairs",
     "affine_drift",
+    "affine_fit",
     "near_list_is_complete",
 ]
 
@@ -262,6 +268,54 @@ def _point_box_pairs_kernel(points, point_ids, bucket_start, entry_box, entry_ce
 
 
 @njit(cache=True)
+def _box_query_kernel(qlo, qhi, query_ids, query_elements, bucket_start, entry_box, entry_cell, dense, low_cell,
+                      lo, hi, origin, inv_cell, dims, shift, elements, out) -> np.int64:
+    """(query id, box) pairs: query box ``k`` (element ``query_ids[k]``) overlapping grid box ``b``,
+    the two elements sharing no vertex; each pair once (from the cell holding the low corner of
+    the overlap, as in :func:`_box_pairs_kernel`).  Returns the count (may exceed ``len(out)``)."""
+    n = 0
+    cap = out.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for k in range(query_ids.shape[0]):
+        q = query_ids[k]
+        x0 = min(max(_cell_coord(qlo[k, 0], origin[0], inv_cell), 0), nx - 1)
+        y0 = min(max(_cell_coord(qlo[k, 1], origin[1], inv_cell), 0), ny - 1)
+        z0 = min(max(_cell_coord(qlo[k, 2], origin[2], inv_cell), 0), nz - 1)
+        x1 = min(max(_cell_coord(qhi[k, 0], origin[0], inv_cell), 0), nx - 1)
+        y1 = min(max(_cell_coord(qhi[k, 1], origin[1], inv_cell), 0), ny - 1)
+        z1 = min(max(_cell_coord(qhi[k, 2], origin[2], inv_cell), 0), nz - 1)
+        for iz in range(z0, z1 + 1):
+            for iy in range(y0, y1 + 1):
+                for ix in range(x0, x1 + 1):
+                    cell = ix + nx * (iy + ny * iz)
+                    bucket = _bucket_of(cell, dense, shift)
+                    for i in range(bucket_start[bucket], bucket_start[bucket + 1]):
+                        if not dense and entry_cell[i] != cell:
+                            continue
+                        b = entry_box[i]
+                        if (qlo[k, 0] > hi[b, 0] or lo[b, 0] > qhi[k, 0] or qlo[k, 1] > hi[b, 1]
+                                or lo[b, 1] > qhi[k, 1] or qlo[k, 2] > hi[b, 2] or lo[b, 2] > qhi[k, 2]):
+                            continue
+                        # the clamped low cell of the query is the true one wherever an overlap is
+                        # possible (grid boxes lie in cells 0 .. dims - 1)
+                        if (max(x0, low_cell[b, 0]) != ix or max(y0, low_cell[b, 1]) != iy
+                                or max(z0, low_cell[b, 2]) != iz):
+                            continue
+                        shared = False
+                        for u in range(query_elements.shape[1]):
+                            for w in range(elements.shape[1]):
+                                if query_elements[q, u] == elements[b, w]:
+                                    shared = True
+                        if shared:
+                            continue
+                        if n < cap:
+                            out[n, 0] = q
+                            out[n, 1] = b
+                        n += 1
+    return n
+
+
+@njit(cache=True)
 def _element_boxes_kernel(vertices, elements, margin, lo, hi) -> None:
     for e in range(elements.shape[0]):
         for k in range(3):
@@ -385,6 +439,29 @@ def point_box_pairs(grid: SpatialGrid, points: np.ndarray, elements: np.ndarray,
                                        elements, out)
 
     return _grow_until_it_fits(run, _PAIRS_PER_ELEMENT * len(ids))
+
+
+def box_query_pairs(grid: SpatialGrid, qlo: np.ndarray, qhi: np.ndarray, query_ids: np.ndarray,
+                    query_elements: np.ndarray, elements: np.ndarray) -> np.ndarray:
+    """Pairs ``(query_ids[k], b)``: query box ``qlo[k], qhi[k]`` ((k, 3) float64 mm) overlapping box ``b``
+    of ``grid``, element ``query_elements[query_ids[k]]`` sharing no vertex with ``elements[b]``.
+
+    Each pair once; query boxes may reach outside the grid.  Costs the query boxes' cells, not
+    the grid's size.  Returns (n_pairs, 2) int64.
+    """
+    qlo = np.ascontiguousarray(qlo, dtype=np.float64)
+    qhi = np.ascontiguousarray(qhi, dtype=np.float64)
+    ids = np.ascontiguousarray(query_ids, dtype=np.int64)
+    query_elements = np.ascontiguousarray(query_elements, dtype=np.int64)
+    elements = np.ascontiguousarray(elements, dtype=np.int64)
+    inv = 1.0 / grid.cell_size
+
+    def run(out):
+        return _box_query_kernel(qlo, qhi, ids, query_elements, grid.bucket_start, grid.entry_box, grid.entry_cell,
+                                 grid.dense, grid.low_cell, grid.lo, grid.hi, grid.origin, inv, grid.dims,
+                                 np.uint64(grid.shift), elements, out)
+
+    return _grow_until_it_fits(run, 4 * _PAIRS_PER_ELEMENT * len(ids))
 
 
 def candidate_triangle_pairs(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, margin: float = 0.0,
@@ -582,13 +659,28 @@ def affine_drift(y: np.ndarray, z: np.ndarray, x_ref: np.ndarray) -> tuple[float
     offsets).  Growth, even anisotropic, and rigid motion are close to affine, so a growing
     surface keeps its near-pair list far longer than a plain drift bound allows.
     """
+    fit = affine_fit(y, x_ref)
+    if fit is None:  # a flat or degenerate reference: no affine fit, no help
+        return 0.0, np.inf
+    cy, cr, a, stretch = fit
+    return stretch, float(_affine_residual(y, z, x_ref, cy, cr, a))
+
+
+def affine_fit(y: np.ndarray, x_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The least-squares affine map ``phi(x) = cy + A (x - cr)`` taking ``x_ref`` to ``y`` ((n, 3) mm).
+
+    Returns ``(cy, cr, A, stretch)`` (``cy, cr`` (3,) the centroids, ``A`` (3, 3), ``stretch`` its
+    smallest singular value), or None when the reference is flat or degenerate.
+    """
     cy, cr, m, sr = _affine_moments(y, x_ref)
     try:
         a = np.linalg.solve(sr.T, m.T).T  # A = M S^-1
-    except np.linalg.LinAlgError:  # a flat or degenerate reference: no affine fit, no help
-        return 0.0, np.inf
+    except np.linalg.LinAlgError:
+        return None
+    if not np.isfinite(a).all():
+        return None
     stretch = float(np.linalg.svd(a, compute_uv=False).min())
-    return stretch, float(_affine_residual(y, z, x_ref, cy, cr, a))
+    return cy, cr, np.ascontiguousarray(a), stretch
 
 
 def near_list_is_complete(stretch: float, drift: float, distance: float, skin: float) -> bool:

@@ -42,17 +42,51 @@ argument has a 10% margin for that.
 
 Working only where the surface is near itself
 ---------------------------------------------
-The near pairs are a Verlet list: every pair closer than ``d + skin`` at reference
-positions ``x_ref`` (found with :func:`foldframe.spatial_grid.near_pairs`).  While
-every vertex stays within ``skin/2`` of ``x_ref`` a pair closer than d must be on that
-list.  Each step the cap kernel also measures the largest drift from ``x_ref`` of
-``x_old`` and the capped ``x_new``.  Beyond ``skin/2`` the drift is measured again
-from the best affine image of ``x_ref`` (:func:`foldframe.spatial_grid.affine_drift`):
-a growing surface drifts a lot but mostly by (anisotropic) scaling, which brings
-nothing closer than its smallest stretch says.  Only when that bound fails too is
-the list rebuilt, at ``x_old`` (``skin >= 2 max_move min_separation`` makes the capped
-step fit).  A step with nothing near costs one pass over the vertices (cap and drift)
-and no narrow-phase pair.  Python cost per step does not depend on the mesh size.
+The near pairs are a Verlet list.  Invariant (L): the list holds exactly the pairs (on
+disjoint triangles) closer than ``D = d + skin`` at *reference* positions ``x_ref``, one
+per vertex (:func:`foldframe.spatial_grid.near_pairs` would give the same list at ``x_ref``).
+``x_ref`` need not be a configuration the surface ever had: each vertex's reference is
+reset on its own (below).  With an affine map ``phi(x) = cy + A (x - cr)`` whose smallest
+singular value is ``stretch`` and every vertex within ``rho`` of ``phi(x_ref)`` at ``x_old`` and
+at the capped ``x_new`` (hence at every position between, a ball being convex), a pair off
+the list is at least ``stretch D - 2 rho`` apart (``phi`` shrinks no distance by more than
+``stretch``; a point of a triangle or edge is off by a convex combination of its corners'
+offsets).  So while ``rho <= (stretch D - d) / 2`` every pair closer than d, at any
+position the back-off tries, is on the list.  The cap kernel measures each step's
+largest offset from the cached ``phi`` (the identity after a rebuild: then the bound is the
+plain ``skin/2`` drift); only beyond the bound is ``phi`` fitted again by least squares to
+``x_old`` (:func:`foldframe.spatial_grid.affine_fit`): a growing surface drifts a lot but
+mostly by (anisotropic) scaling, which brings nothing closer than its smallest stretch
+says.  A step with nothing near costs one pass over the vertices (cap and drift) and no
+narrow-phase pair.  Python cost per step does not depend on the mesh size.
+
+Local updates
+-------------
+When the refitted ``phi`` still leaves some vertices beyond the bound ``t = (stretch D - d)/2``
+(a sulcus deepening, a pole drifting: non-affine and local), only those vertices and the
+ones beyond ``hot_fraction t`` (which would cross a few steps later) are *re-referenced*:
+``x_ref[i] = phi^-1(x_old[i])``, which puts them at offset 0 at ``x_old`` and at most the step
+cap at ``x_new``.  A pair's distance at ``x_ref`` changed only if it holds a re-referenced
+vertex, so (L) is restored by dropping the listed pairs holding one and adding those
+closer than D at the new ``x_ref``: every such pair lies on two vertex-disjoint triangles
+closer than D, one of which holds a re-referenced vertex; those triangles' boxes (at
+``x_ref``, inflated by D/2) are queried against a grid of all triangles' boxes built at
+``x_grid`` (a past ``x_ref``) inflated by ``D/2 + grid_slack D``, which contains the
+``x_ref`` box inflated by D/2 as long as no reference has moved more than ``grid_slack D``
+from ``x_grid`` (tracked; beyond it the grid, not the list, is built again at ``x_ref``);
+the vertex-triangle and edge-edge pairs on the found triangle pairs that hold a
+re-referenced vertex are measured at ``x_ref``, exactly as a rebuild measures them.  After
+the update every vertex is within ``t`` of ``phi(x_ref)`` (the others were within
+``hot_fraction t``, the re-referenced ones within the cap, which is required to be below
+``t``, and measured), so the list is complete for the step by the bound above.  The
+whole list is rebuilt at ``x_old`` (``x_ref = x_old``, ``phi`` the identity) instead when more
+than ``full_rebuild_fraction`` of the vertices drifted, or when the fit is degenerate or
+its stretch so small that ``t`` would not exceed the cap (``skin >= 2 max_move d``
+makes the capped step fit after a rebuild).  A local update costs the re-referenced
+vertices' triangles' grid queries and pair measurements plus a few numpy passes over
+the list; the fraction 0.15 is where its measured cost (in the paper run about 34 ms for
+1,000 re-referenced vertices of 10,242, about 7x a rebuild's 5 us per vertex) reaches a
+rebuild's (docs/speed.md).
 
 Pairs already closer than d at setup
 ------------------------------------
@@ -78,7 +112,7 @@ Defaults
   sulci visibly open and slows fast motion; a smaller one tightens the cap.
 * ``skin = 0.3`` h: the list distance, 0.4 h, stays below the gaps of a smooth mesh
   (the list is empty on icospheres of 10k-160k vertices), and walls approaching at the
-  cap speed rebuild it only every third step.
+  cap speed re-reference them only every third step.
 * ``max_move = 0.45``: the one-step argument needs < 1/2; the rest is margin.
 * ``halvings = 4``, ``close_start_fraction = 0.5``, ``max_rounds = 200``: the loop's
   safety nets; measured rounds per step are 1 with nothing near and 4-6 with a whole
@@ -86,9 +120,10 @@ Defaults
 
 Costs
 -----
-Nothing near: one pass over the vertices, about 7 ns per vertex per step.  A list
+Nothing near: one pass over the vertices, about 7-10 ns per vertex per step.  A list
 rebuild costs about 5-6 us per vertex (two grids, vertex-triangle and edge-edge
-queries, exact distances).  Walls pressing: the first round measures every listed
+queries, exact distances); a local update costs in proportion to the re-referenced
+vertices, plus a rebuild of the triangle grid alone now and then (grid_slack).  Walls pressing: the first round measures every listed
 pair (about 50 ns each), later rounds only the pairs of moved vertices.
 
 Interplay with other constraints
@@ -114,8 +149,8 @@ from foldframe.errors import ConstraintError
 from foldframe.hookspecs import hookimpl
 from foldframe.intersections import find_self_intersections
 from foldframe.plugin_api import Constraint, Params, param
-from foldframe.spatial_grid import (NearPairs, affine_drift, near_list_is_complete, near_pairs,
-                                   vertex_face_adjacency)
+from foldframe.spatial_grid import (NearPairs, affine_fit, box_query_pairs, build_grid, element_boxes,
+                                   grid_cell_size, near_pairs, vertex_face_adjacency)
 from foldframe.triangle_geometry import point, point_triangle_sq_distance, segment_segment_sq_distance
 
 if TYPE_CHECKING:
@@ -158,12 +193,27 @@ class SelfIntersectionParams(Params):
 
 
 @njit(cache=True)
-def cap_moves_kernel(x_old, x_new, limit, x_ref, restricted, changed, step_id):
-    """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from ``x_ref``.
+def _affine_offset2(x, i, x_ref, cy, cr, a) -> float:
+    """Squared distance (mm^2) of ``x[i]`` from its reference's affine image ``cy + a (x_ref[i] - cr)``."""
+    r0 = x_ref[i, 0] - cr[0]
+    r1 = x_ref[i, 1] - cr[1]
+    r2 = x_ref[i, 2] - cr[2]
+    out = 0.0
+    for k in range(3):
+        e = x[i, k] - cy[k] - (a[k, 0] * r0 + a[k, 1] * r1 + a[k, 2] * r2)
+        out += e * e
+    return out
 
-    x_old, x_new, x_ref : (n, 3) float64 mm; limit : (n,) float64 mm; restricted : (n,) bool;
-    changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this plugin moved).
-    Returns (number of capped vertices, largest squared distance of x_old or x_new from x_ref).
+
+@njit(cache=True)
+def cap_moves_kernel(x_old, x_new, limit, x_ref, cy, cr, a, restricted, changed, step_id):
+    """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from the
+    affine image ``cy + a (x_ref - cr)`` of the reference (the identity right after a rebuild).
+
+    x_old, x_new, x_ref : (n, 3) float64 mm; limit : (n,) float64 mm; cy, cr : (3,) mm, a : (3, 3);
+    restricted : (n,) bool; changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this
+    plugin moved).  Returns (number of capped vertices, largest squared distance of x_old or x_new
+    from the image).
     """
     n_capped = 0
     drift2 = 0.0
@@ -181,14 +231,149 @@ def cap_moves_kernel(x_old, x_new, limit, x_ref, restricted, changed, step_id):
             restricted[i] = True
             changed[i] = step_id
             n_capped += 1
-        for x in (x_old, x_new):
-            r0 = x[i, 0] - x_ref[i, 0]
-            r1 = x[i, 1] - x_ref[i, 1]
-            r2 = x[i, 2] - x_ref[i, 2]
-            r = r0 * r0 + r1 * r1 + r2 * r2
-            if r > drift2:
-                drift2 = r
+        drift2 = max(drift2, _affine_offset2(x_old, i, x_ref, cy, cr, a), _affine_offset2(x_new, i, x_ref, cy, cr, a))
     return n_capped, drift2
+
+
+@njit(cache=True)
+def drifted_vertices_kernel(x_old, x_new, x_ref, cy, cr, a, hot2, out):
+    """Vertices whose x_old or x_new is more than ``sqrt(hot2)`` mm from its reference's affine image.
+
+    Writes them to ``out`` (n,) int64; returns (their number, largest squared offset of any vertex).
+    """
+    n = 0
+    worst = 0.0
+    for i in range(x_old.shape[0]):
+        r = max(_affine_offset2(x_old, i, x_ref, cy, cr, a), _affine_offset2(x_new, i, x_ref, cy, cr, a))
+        worst = max(worst, r)
+        if r > hot2:
+            out[n] = i
+            n += 1
+    return n, worst
+
+
+@njit(cache=True)
+def rereference_kernel(x_old, x_new, x_ref, x_grid, hot, cy, cr, a, a_inv, is_hot):
+    """Move the reference of vertices ``hot`` to the preimage of x_old: ``x_ref = cr + a_inv (x_old - cy)``.
+
+    Marks them in ``is_hot`` (n,) bool.  Returns (largest squared offset of their x_old or x_new from
+    the new image, largest squared distance of their new reference from ``x_grid``).
+    """
+    worst = 0.0
+    shift = 0.0
+    for m in range(hot.shape[0]):
+        i = hot[m]
+        is_hot[i] = True
+        e0 = x_old[i, 0] - cy[0]
+        e1 = x_old[i, 1] - cy[1]
+        e2 = x_old[i, 2] - cy[2]
+        for k in range(3):
+            x_ref[i, k] = cr[k] + a_inv[k, 0] * e0 + a_inv[k, 1] * e1 + a_inv[k, 2] * e2
+        worst = max(worst, _affine_offset2(x_old, i, x_ref, cy, cr, a), _affine_offset2(x_new, i, x_ref, cy, cr, a))
+        g = 0.0
+        for k in range(3):
+            g += (x_ref[i, k] - x_grid[i, k]) ** 2
+        shift = max(shift, g)
+    return worst, shift
+
+
+@njit(cache=True)
+def faces_at_vertices_kernel(vf_ptr, vf_idx, vertices, face_stamp, stamp_id, out) -> np.int64:
+    """The faces holding any of ``vertices``, each once (``face_stamp`` (m,) int64 with ``stamp_id``)."""
+    n = 0
+    for m in range(vertices.shape[0]):
+        v = vertices[m]
+        for j in range(vf_ptr[v], vf_ptr[v + 1]):
+            f = vf_idx[j]
+            if face_stamp[f] != stamp_id:
+                face_stamp[f] = stamp_id
+                out[n] = f
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _elements_gap_sq(x, elems_a, a, elems_b, b) -> float:
+    """Squared gap (mm^2) between the bounding boxes of element ``a`` and element ``b`` at ``x``."""
+    gap2 = 0.0
+    for axis in range(3):
+        lo1 = hi1 = x[elems_a[a, 0], axis]
+        for c in range(1, elems_a.shape[1]):
+            lo1 = min(lo1, x[elems_a[a, c], axis])
+            hi1 = max(hi1, x[elems_a[a, c], axis])
+        lo2 = hi2 = x[elems_b[b, 0], axis]
+        for c in range(1, elems_b.shape[1]):
+            lo2 = min(lo2, x[elems_b[b, c], axis])
+            hi2 = max(hi2, x[elems_b[b, c], axis])
+        g = max(lo2 - hi1, lo1 - hi2)
+        if g > 0.0:
+            gap2 += g * g
+    return gap2
+
+
+@njit(cache=True)
+def _point_box_gap_sq(x, v, faces, t) -> float:
+    """Squared gap (mm^2) between vertex ``v`` and the bounding box of face ``t`` at ``x``."""
+    gap2 = 0.0
+    for axis in range(3):
+        lo = min(x[faces[t, 0], axis], x[faces[t, 1], axis], x[faces[t, 2], axis])
+        hi = max(x[faces[t, 0], axis], x[faces[t, 1], axis], x[faces[t, 2], axis])
+        g = max(lo - x[v, axis], x[v, axis] - hi)
+        if g > 0.0:
+            gap2 += g * g
+    return gap2
+
+
+@njit(cache=True)
+def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, vt, vt_d, ee, ee_d):
+    """Vertex-triangle and edge-edge pairs on the vertex-disjoint triangle pairs ``tri_pairs`` that hold
+    a vertex of ``is_hot`` and are closer than ``sqrt(limit2)`` mm at ``x`` (duplicates possible).
+
+    vt rows ``(vertex, face)``, ee rows ``(edge a, edge b)``, ``a < b``, with their distances; the
+    distances are computed with the same arguments as :func:`foldframe.spatial_grid.near_pairs`.
+    Output room: 6 vt and 9 ee rows per triangle pair.  Returns (n_vt, n_ee).
+    """
+    n_vt = 0
+    n_ee = 0
+    for k in range(tri_pairs.shape[0]):
+        if _elements_gap_sq(x, faces, tri_pairs[k, 0], faces, tri_pairs[k, 1]) >= limit2:
+            continue  # the grid's boxes are loose (slack); the triangles' own boxes at x are apart
+        for side in range(2):
+            s = tri_pairs[k, side]
+            t = tri_pairs[k, 1 - side]
+            t_hot = is_hot[faces[t, 0]] or is_hot[faces[t, 1]] or is_hot[faces[t, 2]]
+            for c in range(3):
+                v = faces[s, c]
+                if not (t_hot or is_hot[v]):
+                    continue
+                if _point_box_gap_sq(x, v, faces, t) >= limit2:
+                    continue
+                d2 = point_triangle_sq_distance(point(x, v), point(x, faces[t, 0]), point(x, faces[t, 1]),
+                                                point(x, faces[t, 2]))
+                if d2 < limit2:
+                    vt[n_vt, 0] = v
+                    vt[n_vt, 1] = t
+                    vt_d[n_vt] = np.sqrt(d2)
+                    n_vt += 1
+        s = tri_pairs[k, 0]
+        t = tri_pairs[k, 1]
+        for i in range(3):
+            for j in range(3):
+                ea = face_edges[s, i]
+                eb = face_edges[t, j]
+                a, b = min(ea, eb), max(ea, eb)
+                if not (is_hot[edges[a, 0]] or is_hot[edges[a, 1]] or is_hot[edges[b, 0]] or is_hot[edges[b, 1]]):
+                    continue
+                if _elements_gap_sq(x, edges, a, edges, b) >= limit2:
+                    continue
+                d2 = segment_segment_sq_distance(point(x, edges[a, 0]), point(x, edges[a, 1]),
+                                                 point(x, edges[b, 0]), point(x, edges[b, 1]))
+                if d2 < limit2:
+                    ee[n_ee, 0] = a
+                    ee[n_ee, 1] = b
+                    ee_d[n_ee] = np.sqrt(d2)
+                    n_ee += 1
+    return n_vt, n_ee
 
 
 @njit(cache=True)
@@ -400,19 +585,35 @@ def _thresholds(keys: np.ndarray, close_keys: np.ndarray, close_min: np.ndarray,
     return out
 
 
+_IDENTITY = np.eye(3)
+_ORIGIN = np.zeros(3)
+
+
 class SelfIntersection(Constraint):
     """No move may make the surface cross itself; vertex-disjoint parts keep ``min_separation`` apart.
 
     See the module docstring for the guarantee and the argument.  Counters for tests and
-    reports: ``n_near_pairs`` (current list), ``n_rebuilds``, ``n_pair_tests`` (narrow-phase
-    pair evaluations, cumulative), ``n_rounds`` (back-off rounds, cumulative),
-    ``n_withdrawn_steps``.
+    reports: ``n_near_pairs`` (current list), ``n_rebuilds`` (whole-list rebuilds, the one at
+    setup included), ``n_local_updates``, ``n_pair_tests`` (narrow-phase pair evaluations,
+    cumulative), ``n_rounds`` (back-off rounds, cumulative), ``n_withdrawn_steps``; ``stats``
+    holds these and the finer ones (``affine_fits``, ``local_vertices`` re-referenced in local
+    updates, ``grid_builds`` of the local-update grid, and why full rebuilds happened).
     """
 
     name = "self-intersection"
     Params = SelfIntersectionParams
     reads = ("position",)
     writes = ("position",)
+
+    full_rebuild_fraction: float = 0.15
+    """A drift past the bound on more than this fraction of the vertices rebuilds the whole list
+    (module docstring, "Local updates")."""
+    hot_fraction: float = 0.5
+    """Vertices whose offset from the affine image exceeds this fraction of the allowed offset are
+    re-referenced with the ones past it (hysteresis: they would cross it a few steps later)."""
+    grid_slack: float = 0.25
+    """How far (in list distances d + skin) a vertex's reference may move from where the local
+    grid was built before the grid is built again."""
 
     # -- setup ---------------------------------------------------------------------------
     def setup(self, state: "State") -> None:
@@ -426,10 +627,13 @@ class SelfIntersection(Constraint):
         self.edge_length = surface.mean_edge_length(x)
         self.min_distance = p.min_separation * self.edge_length
         self.skin_distance = p.skin * self.edge_length
+        self.list_distance = self.min_distance + self.skin_distance
         self._faces, self._edges, self._edge_faces = surface.faces, surface.edges, surface.edge_faces
+        self._face_edges = np.ascontiguousarray(surface.face_edges, dtype=np.int64)
         self._vf_ptr, self._vf_idx = vertex_face_adjacency(surface.faces, n)
         self._limit = np.full(n, p.max_move * self.min_distance)
         self._setup_close_pairs(x)
+        self._max_limit = float(self._limit.max())
         self._x_ref = x.copy()
         self._move = np.zeros((n, 3))
         self._level = np.zeros(n, dtype=np.int64)
@@ -440,12 +644,23 @@ class SelfIntersection(Constraint):
         self._mark_stamp = np.zeros(n, dtype=np.int64)
         self._moved = np.empty(n, dtype=np.int64)
         self._changed = np.zeros(n, dtype=np.int64)
+        self._hot = np.empty(n, dtype=np.int64)
+        self._is_hot = np.zeros(n, dtype=bool)
+        self._face_stamp = np.zeros(len(self._faces), dtype=np.int64)
+        self._face_buf = np.empty(len(self._faces), dtype=np.int64)
+        self._face_stamp_id = 0
+        self._grid = None
+        self._x_grid = np.empty((0, 3))
+        self._grid_shift = np.inf
         self._mark_id = 0
         self._step_id = 0
         self.n_rebuilds = 0
+        self.n_local_updates = 0
         self.n_pair_tests = 0
         self.n_rounds = 0
         self.n_withdrawn_steps = 0
+        self.stats = {"full_rebuilds": 0, "local_updates": 0, "local_vertices": 0, "affine_fits": 0,
+                      "grid_builds": 0, "full_for_fraction": 0, "full_for_stretch": 0}
         self._rebuild(x)
 
     def _near(self, x: np.ndarray, distance: float) -> NearPairs:
@@ -468,21 +683,123 @@ class SelfIntersection(Constraint):
             close_start_limits_kernel(self._faces, self._edge_faces, self._vf_ptr, self._vf_idx, close.vt,
                                       cap * close.vt_distance, close.ee, cap * close.ee_distance, self._limit)
 
-    def _rebuild(self, x_ref: np.ndarray) -> None:
-        near = self._near(x_ref, self.min_distance + self.skin_distance)
-        vt_min = _thresholds(_pair_keys(near.vt, len(self._faces)), self._close_vt_keys, self._close_vt_min,
+    # -- the near list -------------------------------------------------------------------
+    def _allowed_offset(self, stretch: float) -> float:
+        """Largest offset (mm) of a vertex from its reference's image that keeps the list complete."""
+        return 0.5 * (stretch * self.list_distance - self.min_distance)
+
+    def _set_affine(self, cy: np.ndarray, cr: np.ndarray, a: np.ndarray, stretch: float) -> None:
+        self._cy, self._cr, self._a = cy, cr, a
+        self._allowed = self._allowed_offset(stretch)
+
+    def _set_list(self, vt: np.ndarray, ee: np.ndarray) -> None:
+        """Install near pairs ``vt`` (k, 2) (vertex, face) and ``ee`` (l, 2) (edge, edge) as the list."""
+        self._vt, self._ee = vt, ee
+        vt_min = _thresholds(_pair_keys(vt, len(self._faces)), self._close_vt_keys, self._close_vt_min,
                              self.min_distance)
-        ee_min = _thresholds(_pair_keys(near.ee, len(self._edges)), self._close_ee_keys, self._close_ee_min,
+        ee_min = _thresholds(_pair_keys(ee, len(self._edges)), self._close_ee_keys, self._close_ee_min,
                              self.min_distance)
         self._quads = np.ascontiguousarray(np.concatenate([
-            np.column_stack([near.vt[:, :1], self._faces[near.vt[:, 1]]]),
-            self._edges[near.ee].reshape(-1, 4)]), dtype=np.int64)
-        self._n_vt = len(near.vt)
+            np.column_stack([vt[:, :1], self._faces[vt[:, 1]]]), self._edges[ee].reshape(-1, 4)]), dtype=np.int64)
+        self._n_vt = len(vt)
         self._min2 = np.concatenate([vt_min, ee_min]) ** 2
-        self._pair_ptr, self._pair_idx = _vertex_pairs(self._quads, len(x_ref))
+        self._pair_ptr, self._pair_idx = _vertex_pairs(self._quads, len(self._x_ref))
         self._pair_stamp = np.zeros(len(self._quads), dtype=np.int64)
+
+    def _rebuild(self, x_ref: np.ndarray) -> None:
+        """The whole list from scratch at ``x_ref`` (which becomes the reference; the map the identity)."""
+        near = self._near(x_ref, self.list_distance)
         self._x_ref[:] = x_ref
+        self._set_affine(_ORIGIN, _ORIGIN, _IDENTITY, 1.0)
+        self._set_list(np.ascontiguousarray(near.vt, dtype=np.int64), np.ascontiguousarray(near.ee, dtype=np.int64))
+        self._grid = None  # built again at the first local update, at the new reference
         self.n_rebuilds += 1
+        self.stats["full_rebuilds"] = self.n_rebuilds
+
+    def _build_local_grid(self) -> None:
+        """Triangle boxes at the reference, inflated so that references moving up to ``grid_slack``
+        list distances still fall inside (module docstring, "Local updates")."""
+        self._x_grid = self._x_ref.copy()
+        margin = 0.5 * self.list_distance + self.grid_slack * self.list_distance
+        lo, hi = element_boxes(self._x_grid, self._faces, margin)
+        self._grid = build_grid(lo, hi, grid_cell_size(self._x_grid, self._edges, margin))
+        self._grid_shift = 0.0
+        self.stats["grid_builds"] += 1
+
+    def _refresh(self, x_old: np.ndarray, x_new: np.ndarray) -> None:
+        """The list may be incomplete under the cached map: refit the map; re-reference the drifted
+        vertices and update their pairs, or rebuild the whole list (module docstring)."""
+        fit = affine_fit(x_old, self._x_ref)
+        if fit is None or self._allowed_offset(fit[3]) <= 1.01 * self._max_limit:
+            self.stats["full_for_stretch"] += 1
+            self._rebuild(x_old)
+            return
+        cy, cr, a, stretch = fit
+        self.stats["affine_fits"] += 1
+        allowed = self._allowed_offset(stretch)
+        n_hot, worst2 = drifted_vertices_kernel(x_old, x_new, self._x_ref, cy, cr, a,
+                                                (self.hot_fraction * allowed) ** 2, self._hot)
+        if worst2 <= allowed ** 2:
+            self._set_affine(cy, cr, a, stretch)
+            return
+        if n_hot > self.full_rebuild_fraction * len(x_old):
+            self.stats["full_for_fraction"] += 1
+            self._rebuild(x_old)
+            return
+        self._local_update(x_old, x_new, self._hot[:n_hot].copy(), cy, cr, a, stretch)
+
+    def _local_update(self, x_old: np.ndarray, x_new: np.ndarray, hot: np.ndarray, cy: np.ndarray,
+                      cr: np.ndarray, a: np.ndarray, stretch: float) -> None:
+        """Re-reference ``hot`` vertices at x_old (through the map's inverse) and replace the list's pairs
+        holding them by those closer than the list distance at the new reference."""
+        if self._grid is None:
+            self._build_local_grid()
+        x_ref_before = self._x_ref[hot].copy()
+        worst2, shift2 = rereference_kernel(x_old, x_new, self._x_ref, self._x_grid, hot, cy, cr, a,
+                                            np.ascontiguousarray(np.linalg.inv(a)), self._is_hot)
+        allowed = self._allowed_offset(stretch)
+        if not worst2 <= allowed ** 2:  # rounding in the inverse map: never expected; stay safe
+            self._is_hot[hot] = False
+            self._x_ref[hot] = x_ref_before
+            self._rebuild(x_old)
+            return
+        self._grid_shift = max(self._grid_shift, float(np.sqrt(shift2)))
+        if self._grid_shift > self.grid_slack * self.list_distance:
+            self._build_local_grid()
+        D = self.list_distance
+        self._face_stamp_id += 1
+        n_f = faces_at_vertices_kernel(self._vf_ptr, self._vf_idx, hot, self._face_stamp, self._face_stamp_id,
+                                       self._face_buf)
+        hot_faces = self._face_buf[:n_f].copy()
+        lo, hi = element_boxes(self._x_ref, self._faces[hot_faces], 0.5 * D)
+        tri_pairs = box_query_pairs(self._grid, lo, hi, np.arange(n_f, dtype=np.int64), self._faces[hot_faces],
+                                    self._faces)
+        tri_pairs[:, 0] = hot_faces[tri_pairs[:, 0]]
+        m = len(tri_pairs)
+        vt = np.empty((6 * m, 2), dtype=np.int64)
+        vt_d = np.empty(6 * m)
+        ee = np.empty((9 * m, 2), dtype=np.int64)
+        ee_d = np.empty(9 * m)
+        n_vt, n_ee = local_pairs_kernel(self._x_ref, self._faces, self._face_edges, self._edges, tri_pairs,
+                                        self._is_hot, D * D, vt, vt_d, ee, ee_d)
+        n_faces, n_edges = len(self._faces), len(self._edges)
+        vt_keys = np.unique(_pair_keys(vt[:n_vt], n_faces))
+        ee_keys = np.unique(_pair_keys(ee[:n_ee], n_edges))
+        keep_vt = ~self._is_hot[self._quads[:self._n_vt]].any(axis=1)
+        keep_ee = ~self._is_hot[self._quads[self._n_vt:]].any(axis=1)
+        new_vt = np.column_stack([vt_keys // n_faces, vt_keys % n_faces])
+        new_ee = np.column_stack([ee_keys // n_edges, ee_keys % n_edges])
+        self._set_list(np.ascontiguousarray(np.concatenate([self._vt[keep_vt], new_vt]), dtype=np.int64),
+                       np.ascontiguousarray(np.concatenate([self._ee[keep_ee], new_ee]), dtype=np.int64))
+        self._is_hot[hot] = False
+        self._set_affine(cy, cr, a, stretch)
+        self.n_local_updates += 1
+        self.stats["local_updates"] = self.n_local_updates
+        self.stats["local_vertices"] += len(hot)
+
+    def reference_near_pairs(self) -> NearPairs:
+        """What a whole rebuild at the current reference positions would list (for tests)."""
+        return self._near(self._x_ref, self.list_distance)
 
     @property
     def n_near_pairs(self) -> int:
@@ -505,11 +822,10 @@ class SelfIntersection(Constraint):
         p: SelfIntersectionParams = self.params
         self._step_id += 1
         step = self._step_id
-        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._x_ref, state.restricted,
-                                             self._changed, step)
-        if drift2 > (0.5 * self.skin_distance) ** 2 and not near_list_is_complete(
-                *affine_drift(x_old, x_new, self._x_ref), self.min_distance, self.skin_distance):
-            self._rebuild(x_old)
+        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._x_ref, self._cy, self._cr, self._a,
+                                             state.restricted, self._changed, step)
+        if not drift2 <= self._allowed ** 2:
+            self._refresh(x_old, x_new)
         if self.n_near_pairs == 0:
             return int(n_changed)
         n_touched = 0
@@ -543,7 +859,8 @@ class SelfIntersection(Constraint):
     def report(self, state: "State") -> dict[str, float]:
         """Near-list size and rebuild count, for snapshots."""
         return {"self_intersection_near_pairs": float(self.n_near_pairs),
-                "self_intersection_rebuilds": float(self.n_rebuilds)}
+                "self_intersection_rebuilds": float(self.n_rebuilds),
+                "self_intersection_local_updates": float(self.n_local_updates)}
 
 
 @hookimpl

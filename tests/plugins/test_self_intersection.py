@@ -342,3 +342,106 @@ def test_contact_costs_nothing_where_nothing_is_near_and_is_registered():
     registry = PluginRegistry()
     registry.add_module(contact_module)
     assert registry.force("contact").cls is Contact
+
+
+# --------------------------------------------------------------------------
+# local near-list updates
+# --------------------------------------------------------------------------
+
+
+def list_keys(plugin: SelfIntersection) -> tuple[set, set]:
+    """The plugin's near list as sets of (vertex, face) and (edge, edge) pairs."""
+    return set(map(tuple, plugin._vt.tolist())), set(map(tuple, plugin._ee.tolist()))
+
+
+def rebuild_keys(plugin: SelfIntersection) -> tuple[set, set]:
+    """What a whole rebuild at the plugin's reference positions lists."""
+    near = plugin.reference_near_pairs()
+    return set(map(tuple, near.vt.tolist())), set(map(tuple, near.ee.tolist()))
+
+
+def test_a_local_drift_updates_the_list_locally():
+    """A bump rising near one pole (non-affine, 5% of the vertices) on a growing sphere."""
+    v, f = icosphere(4)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    bump = np.clip((v[:, 0] - 0.9) / 0.1, 0.0, 1.0)
+    assert 0 < (bump > 0).mean() < 0.1
+
+    def grow_and_bump(x: np.ndarray, step: int) -> np.ndarray:
+        return 0.001 * x + 0.01 * h * bump[:, None] * v
+
+    drive(plugin, state, grow_and_bump, 150)
+    assert plugin.n_rebuilds == 1 and plugin.stats["full_rebuilds"] == 1
+    assert plugin.n_local_updates >= 2 and plugin.stats["local_updates"] == plugin.n_local_updates
+    assert 0 < plugin.stats["local_vertices"] < 0.2 * len(v) * plugin.n_local_updates
+    assert list_keys(plugin) == rebuild_keys(plugin)
+
+
+def pinched_disc(vertices: np.ndarray, gap: float, radius: float, blend: float) -> np.ndarray:
+    """Sheets of a flattened sphere pinched to ``gap`` within ``radius`` of the z axis (smoothstep blend)."""
+    x = vertices.copy()
+    t = np.clip((np.hypot(x[:, 0], x[:, 1]) - radius) / blend, 0.0, 1.0)
+    w = 1.0 - t * t * (3.0 - 2.0 * t)
+    x[:, 2] = (1.0 - w) * x[:, 2] + w * np.sign(x[:, 2]) * 0.5 * gap
+    return x
+
+
+def test_a_local_update_lists_what_a_rebuild_would():
+    """Near pairs across a pinched disc; the sheets slide past each other there (non-affine), so
+    the pairs holding drifted vertices change; after every local update the list is, pair for pair,
+    what a whole rebuild at the same (reference) positions gives."""
+    v, f = icosphere(4)
+    flat = v * [1.0, 1.0, 0.3]
+    h0 = Surface.from_arrays(flat, f).mean_edge_length()
+    x0 = pinched_disc(flat, 0.25 * h0, 0.25, 0.25)
+    state = make_state(x0, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    assert plugin.n_near_pairs > 50 and plugin.n_close_start_pairs == 0
+    r = np.hypot(x0[:, 0], x0[:, 1])
+    slide = (np.sign(x0[:, 2]) * np.clip(1.0 - r / 0.35, 0.0, 1.0))[:, None] * np.array([1.0, 0.0, 0.0])
+
+    def grow_and_slide(x: np.ndarray, step: int) -> np.ndarray:
+        return 0.0005 * x + 0.01 * h * slide
+
+    x_old = state.position
+    checked = touched = 0
+    for step in range(120):
+        x_new = x_old + grow_and_slide(x_old, step)
+        before = plugin.n_local_updates
+        old_pairs = list_keys(plugin)
+        plugin.restrict(state, x_old, x_new)
+        assert len(find_self_intersections(x_new, f)) == 0
+        if plugin.n_local_updates > before:
+            assert list_keys(plugin) == rebuild_keys(plugin), f"step {step}"
+            checked += 1
+            touched += list_keys(plugin) != old_pairs
+        x_old[:] = x_new
+    assert plugin.n_rebuilds == 1
+    assert checked >= 2 and touched >= 1
+    assert plugin.n_near_pairs > 50
+
+
+def test_a_closing_fold_stays_clean_with_local_updates():
+    """One side of a narrow groove pushed shut onto the other at 5x the step cap while the sphere
+    grows: the drift is local, so the list is updated locally, and nothing ever crosses."""
+    v, f = grooved_sphere(4)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    push = (0.25 * h * np.exp(-((v[:, 0] - 0.06) / 0.06) ** 2) * np.exp(-(v[:, 1] / 0.3) ** 2)
+            * (v[:, 2] > 0))
+
+    def grow_and_close(x: np.ndarray, step: int) -> np.ndarray:
+        move = 0.0005 * x
+        move[:, 0] -= push
+        return move
+
+    assert unconstrained_crossings(make_state(v, f), grow_and_close, 40) > 0
+    counts = drive(plugin, state, grow_and_close, 80)
+    assert counts["restricted"] > 0 and plugin.n_rounds > 0
+    assert plugin.n_local_updates >= 2
+    assert plugin.n_local_updates > plugin.n_rebuilds - 1
+    assert list_keys(plugin) == rebuild_keys(plugin)
