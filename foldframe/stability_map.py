@@ -440,7 +440,9 @@ def _stretch(row: dict[str, Any]) -> str:
 
 def format_stability_map(rows: list[dict[str, Any]]) -> str:
     """A fixed-width table of :func:`run_stability_map`'s rows, then each case's message in full."""
-    header = (f"{'case':<21}{'integrator':<26}{'dt':>6}{'sub':>4}{'verts':>7}{'t_end':>6}  {'outcome':<17}"
+    w = max([len("case")] + [len(r["case"]) for r in rows]) + 1
+    iw = max([len("integrator")] + [len(r["integrator"]) for r in rows]) + 1
+    header = (f"{'case':<{w}}{'integrator':<{iw}}{'dt':>6}{'sub':>4}{'verts':>7}{'t_end':>6}  {'outcome':<17}"
               f"{'wall s':>7}{'steps':>6}{'GI':>8}{'dGI':>8}{'d/r':>11}{'finite':>7}{'pairs':>6}{'mask':>5}"
               f"{'contacts':>9}  flag")
     lines = [header, "-" * len(header)]
@@ -454,7 +456,7 @@ def format_stability_map(rows: list[dict[str, Any]]) -> str:
             flag.append("VIOLATIONS")
         if r["finite"] is False:
             flag.append("NON-FINITE OUTPUT")
-        lines.append(f"{r['case']:<21}{r['integrator'][:25]:<26}{r['dt']:>6g}{r['subdivisions']:>4}"
+        lines.append(f"{r['case']:<{w}}{r['integrator']:<{iw}}{r['dt']:>6g}{r['subdivisions']:>4}"
                      f"{_cell(r['n_vertices']):>7}{r['t_end']:>6g}  {r['outcome']:<17}{r['wall_s']:>7.1f}"
                      f"{r['steps']:>6}{_cell(r['gi'], '.4f'):>8}{_cell(r['gi_delta'], '+.4f'):>8}{_stretch(r):>11}"
                      f"{_cell(r['finite']):>7}{_cell(r['intersecting_pairs']):>6}{_cell(r['mask_vertices']):>5}"
@@ -462,7 +464,7 @@ def format_stability_map(rows: list[dict[str, Any]]) -> str:
     total = sum(r["wall_s"] for r in rows)
     lines.append(f"{len(rows)} cases in {total:.1f} s; dGI: final GI minus the compare_to case's; pairs / mask: "
                  "the exact checker on the last snapshot; d/r: range of edge length over rest length in the snapshots "
-                 "(the blow-up checks stop a run outside 0.33-3); contacts: self-intersection back-off rounds")
+                 "(the blow-up checks stop a run outside health.min_stretch..max_stretch, 0.33-3 by default); contacts: self-intersection back-off rounds")
     notes = [(r["case"], r["message"] or f"start check {r['start_check']}") for r in rows
              if r["message"] or r["start_check"] not in ("passed", "-", NO_START_CHECK)]
     if notes:

@@ -124,9 +124,10 @@ class AdaptiveNewmark(Integrator):
         self._measured_at[0] = t_now
         self.stats["measurements"] += 1
         if self._h_stable[0] < self.params.h_min:
+            fix = ("gamma = 0 needs damping: add the 'damping' force or use integrator.gamma = 0.5"
+                   if self.params.gamma == 0.0 else "soften the springs or use the 'implicit-newmark' integrator")
             raise InstabilityError(f"adaptive-newmark: at t = {t_now:g} the measured stable step "
-                                   f"{self._h_stable[0]:.3g} is below integrator.h_min = {self.params.h_min:g}; "
-                                   "soften the springs or use the 'implicit-newmark' integrator")
+                                   f"{self._h_stable[0]:.3g} is below integrator.h_min = {self.params.h_min:g}; {fix}")
 
     def _save(self, state) -> None:
         """Every state array (mechanics, rest state, plugins' arrays): a rejected sub-step has
