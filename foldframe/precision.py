@@ -29,8 +29,8 @@ DEFAULT_CONFIGS: list[tuple[str, dict, float]] = [
     ("explicit", MEASURED, 0.1),
     ("explicit", MEASURED, 0.125),
     ("explicit", MEASURED, 1 / 6),
-    ("adaptive", {"name": "adaptive-newmark", "tol": 1e-4}, 1.0),
-    ("adaptive", {"name": "adaptive-newmark", "tol": 1e-6}, 1.0),
+    ("adaptive tol=1e-4", {"name": "adaptive-newmark", "tol": 1e-4}, 1.0),
+    ("adaptive tol=1e-6", {"name": "adaptive-newmark", "tol": 1e-6}, 1.0),
     ("implicit", {"name": "implicit-newmark"}, 0.25),
     ("implicit", {"name": "implicit-newmark"}, 0.5),
     ("implicit", {"name": "implicit-newmark"}, 1.0),
@@ -157,12 +157,12 @@ def format_precision(result: dict) -> str:
              "Richardson ratios of the explicit shape errors, dt 0.05 / 0.025 (3: first order, 5: second): "
              + ", ".join(f"t_end/{ {'early': 4, 'mid': 2, 'end': 1}[k] }: {v:.2f}"
                          for k, v in result["richardson_ratios"].items()),
-             f"{'integrator':<13}{'dt':>7}{'wall s':>9}{'err t/4':>11}{'err t/2':>11}{'err end':>11}{'GI':>8}"
+             f"{'integrator':<18}{'dt':>7}{'wall s':>9}{'err t/4':>11}{'err t/2':>11}{'err end':>11}{'GI':>8}"
              f"{'GI err':>9}  status"]
     for r in result["rows"]:
         def f(v, fmt):
             return format(v, fmt) if v is not None else "-"
-        lines.append(f"{r['integrator']:<13}{r['dt']:>7g}{r['wall_s']:>9.2f}{f(r['shape_error_early'], '.2e'):>11}"
+        lines.append(f"{r['integrator']:<18}{r['dt']:>7g}{r['wall_s']:>9.2f}{f(r['shape_error_early'], '.2e'):>11}"
                      f"{f(r['shape_error_mid'], '.2e'):>11}{f(r['shape_error_end'], '.2e'):>11}"
                      f"{f(r['gi'], '.4f'):>8}{f(r['gi_error'], '.4f'):>9}  {r['status'][:60]}")
     return "\n".join(lines)
