@@ -46,6 +46,17 @@ def predict_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma
 
 
 @njit(cache=True)
+def force_velocity_kernel(v_pred: np.ndarray, a: np.ndarray, restricted: np.ndarray, dt: float, gamma: float,
+                          out: np.ndarray) -> None:
+    """The velocity forces read with ``damping_velocity = "forward-euler"``: ``v + dt a`` =
+    ``v_pred + dt gamma a`` (restricted vertices: ``v_pred``, which the constraint set). (n_vertices, 3)."""
+    w = dt * gamma
+    for i in range(v_pred.shape[0]):
+        for k in range(3):
+            out[i, k] = v_pred[i, k] if restricted[i] else v_pred[i, k] + w * a[i, k]
+
+
+@njit(cache=True)
 def take_restricted_kernel(x_old: np.ndarray, x_new: np.ndarray, restricted: np.ndarray, dt: float,
                            v_pred: np.ndarray) -> None:
     """For vertices a constraint moved: velocity consistent with the position taken."""
@@ -76,6 +87,10 @@ class NewmarkParams(Params):
         "before-forces", "", "when growth and plasticity update the rest state: between the move and the force "
         "evaluation (second order with the springs' step-average plasticity) or after the step, as the paper "
         "(first order: the next step starts from forces of the old rest state)")
+    damping_velocity: Literal["predictor", "forward-euler"] = param(
+        "predictor", "", "the velocity velocity-dependent forces (damping) read in a step: Newmark's predictor "
+        "v + dt (1 - gamma) a (first order in the damping; the widest stable damping window) or v + dt a "
+        "(second order; a narrower window, so a smaller largest stable dt)")
 
     @field_validator("beta")
     @classmethod
@@ -96,15 +111,19 @@ class NewmarkIntegrator(ExplicitIntegrator):
     name = "newmark"
     Params = NewmarkParams
 
-    def __init__(self, beta: float = 0.0, gamma: float = 0.5, rest_update: str = "before-forces") -> None:
+    def __init__(self, beta: float = 0.0, gamma: float = 0.5, rest_update: str = "before-forces",
+                 damping_velocity: str = "predictor") -> None:
         if beta != 0.0:
             raise InstabilityError(f"integrator.beta = {beta}: 'newmark' is the explicit scheme (beta = 0); "
                                    "set beta = 0, or use the 'implicit-newmark' integrator for beta > 0")
         if not 0.0 <= gamma <= 1.0:
             raise InstabilityError(f"integrator.gamma = {gamma}: expected a value in [0, 1]")
-        super().__init__(NewmarkParams(beta=beta, gamma=gamma, rest_update=rest_update))
+        super().__init__(NewmarkParams(beta=beta, gamma=gamma, rest_update=rest_update,
+                                       damping_velocity=damping_velocity))
         self.beta = beta
         self.gamma = gamma
+        self.lam = 1.0 if damping_velocity == "forward-euler" and gamma != 0.0 else None
+        """``v + lam dt a`` is what the damping reads (None: the predictor, ``1 - gamma``)"""
         self.updates_rest_state = rest_update == "before-forces"
         self._x_new: np.ndarray | None = None
         self._x_old: np.ndarray | None = None
@@ -112,7 +131,8 @@ class NewmarkIntegrator(ExplicitIntegrator):
 
     @classmethod
     def from_params(cls, params: NewmarkParams) -> "NewmarkIntegrator":
-        return cls(beta=params.beta, gamma=params.gamma, rest_update=params.rest_update)
+        return cls(beta=params.beta, gamma=params.gamma, rest_update=params.rest_update,
+                   damping_velocity=params.damping_velocity)
 
     def allocate(self, n_vertices: int) -> None:
         """Buffers for ``x_new``, ``x_old``, ``v_pred``: (n_vertices, 3) float64 each."""
@@ -137,7 +157,10 @@ class NewmarkIntegrator(ExplicitIntegrator):
         if state.restricted.any():
             take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, self._v_pred)
         np.copyto(state.position, self._x_new)
-        np.copyto(state.velocity, self._v_pred)
+        if self.lam is None:
+            np.copyto(state.velocity, self._v_pred)
+        else:
+            force_velocity_kernel(self._v_pred, state.acceleration, state.restricted, dt, self.gamma, state.velocity)
 
     def finish(self, state: "State", dt: float) -> None:
         """After forces were summed at the new positions: accelerations and velocities."""
@@ -148,4 +171,4 @@ class NewmarkIntegrator(ExplicitIntegrator):
         """The spectral bound of this explicit step on the mesh (MODEL.md "Stability")."""
         from foldframe.stability import explicit_newmark_report
 
-        return explicit_newmark_report(ctx.forces, ctx.state, dt, self.gamma)
+        return explicit_newmark_report(ctx.forces, ctx.state, dt, self.gamma, self.lam)

@@ -235,7 +235,7 @@ class Simulation:
         if not self._recheck_measured or state.t - self._measured_at < MEASURED_RECHECK_EVERY - 1e-9:
             return
         self._measured_at = state.t
-        dt_max = measured_stable_dt(self, self.stability.gamma, 4.0 * max(self.time.dt, 1.0))[0]
+        dt_max = measured_stable_dt(self, self.stability.gamma, 4.0 * max(self.time.dt, 1.0), self.stability.lam)[0]
         if self.time.dt > dt_max:
             raise self._fail(f"the mesh stiffened: the measured stable step is now {dt_max:.3g} < time.dt = "
                              f"{self.time.dt:g} (integrator.stability = 'measured'); lower time.dt or use the "

@@ -48,13 +48,18 @@ if TYPE_CHECKING:
 MODE_FRACTIONS = np.concatenate([np.logspace(-4, 0, 25), [0.0]])
 
 
-def step_matrices(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float) -> np.ndarray:
-    """The (…, 3, 3) step matrices on ``(x, v, a)`` of the scalar oscillator, for arrays w2, c."""
+def step_matrices(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float, lam: float | None = None) -> np.ndarray:
+    """The (..., 3, 3) step matrices on ``(x, v, a)`` of the scalar oscillator, for arrays w2, c.
+
+    The damping reads ``v + lam dt a``; ``lam = 1 - gamma`` (None) is Newmark's predictor.
+    """
+    lam = 1.0 - gamma if lam is None else lam
     w2, c = np.broadcast_arrays(np.asarray(w2, float), np.asarray(c, float))
     m = np.zeros(w2.shape + (3, 3))
     x1 = np.stack([np.ones_like(w2), np.full_like(w2, dt), np.full_like(w2, 0.5 * dt * dt)], -1)
     vp = np.stack([np.zeros_like(w2), np.ones_like(w2), np.full_like(w2, (1 - gamma) * dt)], -1)
-    a1 = -w2[..., None] * x1 - c[..., None] * vp
+    vf = np.stack([np.zeros_like(w2), np.ones_like(w2), np.full_like(w2, lam * dt)], -1)
+    a1 = -w2[..., None] * x1 - c[..., None] * vf
     m[..., 0, :] = x1
     m[..., 1, :] = vp + gamma * dt * a1
     m[..., 2, :] = a1
@@ -62,36 +67,77 @@ def step_matrices(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float) -> np.
 
 
 @njit(cache=True)
-def _amplification_kernel(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float, out: np.ndarray) -> None:
+def _largest_cubic_root_modulus(p: float, q: float, r: float) -> float:
+    """max |z| over the roots of ``z^3 + p z^2 + q z + r`` (real coefficients), by Cardano /
+    the trigonometric form after the shift ``z = t - p/3``."""
+    shift = p / 3.0
+    a = q - p * p / 3.0
+    b = 2.0 * p * p * p / 27.0 - p * q / 3.0 + r
+    disc = (b / 2.0) ** 2 + (a / 3.0) ** 3
+    if disc > 0.0:  # one real root and a complex pair
+        sq = math.sqrt(disc)
+        u = -b / 2.0 + sq
+        w = -b / 2.0 - sq
+        u = math.copysign(abs(u) ** (1.0 / 3.0), u)
+        w = math.copysign(abs(w) ** (1.0 / 3.0), w)
+        real = u + w - shift
+        re = -(u + w) / 2.0 - shift
+        im = math.sqrt(3.0) / 2.0 * (u - w)
+        return max(abs(real), math.sqrt(re * re + im * im))
+    if a == 0.0:
+        return abs(-shift + math.copysign(abs(b) ** (1.0 / 3.0), -b))
+    m = 2.0 * math.sqrt(-a / 3.0)
+    arg = 3.0 * b / (a * m)
+    arg = min(1.0, max(-1.0, arg))
+    theta = math.acos(arg) / 3.0
+    best = 0.0
+    for k in range(3):
+        best = max(best, abs(m * math.cos(theta - 2.0 * math.pi * k / 3.0) - shift))
+    return best
+
+
+@njit(cache=True)
+def _amplification_kernel(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float, lam: float,
+                          out: np.ndarray) -> None:
     """Spectral radius of the step matrix of every (w2[i], c[i]), flat arrays; see :func:`amplification`."""
+    rank2 = lam == 1.0 - gamma
     for i in range(w2.shape[0]):
         x1 = (1.0, dt, 0.5 * dt * dt)
         vp = (0.0, 1.0, (1.0 - gamma) * dt)
-        a1 = (-w2[i] * x1[0] - c[i] * vp[0], -w2[i] * x1[1] - c[i] * vp[1], -w2[i] * x1[2] - c[i] * vp[2])
+        vf = (0.0, 1.0, lam * dt)
+        a1 = (-w2[i] * x1[0] - c[i] * vf[0], -w2[i] * x1[1] - c[i] * vf[1], -w2[i] * x1[2] - c[i] * vf[2])
         v1 = (vp[0] + gamma * dt * a1[0], vp[1] + gamma * dt * a1[1], vp[2] + gamma * dt * a1[2])
         trace = x1[0] + v1[1] + a1[2]
         minors = (x1[0] * v1[1] - x1[1] * v1[0] + x1[0] * a1[2] - x1[2] * a1[0]
                   + v1[1] * a1[2] - v1[2] * a1[1])
-        disc = trace * trace - 4.0 * minors
-        if disc >= 0.0:
-            root = math.sqrt(disc)
-            out[i] = max(abs(trace + root), abs(trace - root)) / 2.0
+        if rank2:
+            disc = trace * trace - 4.0 * minors
+            if disc >= 0.0:
+                root = math.sqrt(disc)
+                out[i] = max(abs(trace + root), abs(trace - root)) / 2.0
+            else:
+                out[i] = math.sqrt(abs(minors))
         else:
-            out[i] = math.sqrt(abs(minors))
+            det = (x1[0] * (v1[1] * a1[2] - v1[2] * a1[1]) - x1[1] * (v1[0] * a1[2] - v1[2] * a1[0])
+                   + x1[2] * (v1[0] * a1[1] - v1[1] * a1[0]))
+            out[i] = _largest_cubic_root_modulus(-trace, minors, -det)
 
 
-def amplification(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float) -> np.ndarray:
+def amplification(w2: np.ndarray, c: np.ndarray, dt: float, gamma: float, lam: float | None = None) -> np.ndarray:
     """Spectral radius of the step matrix: > 1 means the mode grows every step.
 
-    The step matrix of :func:`step_matrices` has rank 2 (the new acceleration is a
-    combination of the new position and the predicted velocity), so its eigenvalues are 0
-    and the roots of ``z^2 - T z + D``, ``T`` its trace and ``D`` the sum of its principal
-    2x2 minors: closed form, one numba pass (equal to ``np.linalg.eigvals``, tested).
+    With Newmark's predictor (``lam = 1 - gamma``, the default) the step matrix of
+    :func:`step_matrices` has rank 2 (the new acceleration is a combination of the new
+    position and the predicted velocity), so its eigenvalues are 0 and the roots of
+    ``z^2 - T z + D``, ``T`` its trace and ``D`` the sum of its principal 2x2 minors; with
+    another ``lam`` the roots of its characteristic cubic.  Closed form, one numba pass
+    (equal to ``np.linalg.eigvals``, tested).
     """
+    lam = 1.0 - gamma if lam is None else lam
     w2, c = np.broadcast_arrays(np.asarray(w2, float), np.asarray(c, float))
     out = np.empty(w2.shape)
     _amplification_kernel(np.ascontiguousarray(w2).reshape(-1), np.ascontiguousarray(c).reshape(-1), float(dt),
-                          float(gamma), out.reshape(-1))
+                          float(gamma), float(lam), out.reshape(-1))
     return out
 
 
@@ -110,6 +156,7 @@ class StabilityReport:
     gershgorin_dt_max : the largest stable dt with Gershgorin's rates (filled in with the measured ones)
     damping_factors : ``(low, high)``: the factors by which scaling every damping force makes
         Gershgorin's rates pass at this dt (None: not computed, or no damping to scale, or none works)
+    lam : the damping reads ``v + lam dt a`` (None: Newmark's predictor, ``1 - gamma``)
     """
 
     w_max: float
@@ -125,6 +172,7 @@ class StabilityReport:
     measured_dt_max: float | None = None
     gershgorin_dt_max: float | None = None
     damping_factors: tuple[float, float] | None = None
+    lam: float | None = None
 
     @property
     def stable_measured(self) -> bool:
@@ -163,23 +211,24 @@ class StabilityReport:
 
 
 def check_stability(stiffness: np.ndarray, damping_rel: np.ndarray, c_abs: np.ndarray, mass: np.ndarray,
-                    dt: float, gamma: float, tol: float = 1e-9) -> StabilityReport:
+                    dt: float, gamma: float, tol: float = 1e-9, lam: float | None = None) -> StabilityReport:
     """Bound the amplification of every mode of the mesh.
 
     stiffness : (n_vertices,) Gershgorin row sums S_i, force/mm
     damping_rel : (n_vertices,) relative-damping coefficients D_i, mass/time
     c_abs : (n_vertices,) absolute damping rate per vertex, 1/time
     mass : (n_vertices,) lumped masses
+    lam : the damping reads ``v + lam dt a`` (None: ``1 - gamma``)
     """
     w2 = 2.0 * stiffness / mass
     c_rel = damping_rel / mass
     s = MODE_FRACTIONS[:, None]
-    rho = amplification(s * w2[None, :], s * c_rel[None, :] + c_abs[None, :], dt, gamma)  # (n_s, n_vertices)
+    rho = amplification(s * w2[None, :], s * c_rel[None, :] + c_abs[None, :], dt, gamma, lam)  # (n_s, n_vertices)
     worst_s, worst_v = np.unravel_index(int(np.argmax(rho)), rho.shape)
     top = float(rho[worst_s, worst_v])
     return StabilityReport(w_max=float(np.sqrt(w2.max())), worst_vertex=int(worst_v), amplification=top,
                            c_abs=float(c_abs[worst_v]), c_rel_at_worst=float(c_rel[worst_v]), dt=dt,
-                           gamma=gamma, stable=top <= 1.0 + tol)
+                           gamma=gamma, stable=top <= 1.0 + tol, lam=lam)
 
 
 def gershgorin_rates(forces: Sequence["Force"], state: "State") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -301,11 +350,11 @@ def measured_rates(ctx: "StepContext") -> tuple[float, float]:
 
 
 def largest_stable_dt(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray, mass: np.ndarray,
-                      gamma: float, dt_hi: float) -> float:
+                      gamma: float, dt_hi: float, lam: float | None = None) -> float:
     """The largest ``dt <= dt_hi`` at which :func:`check_stability` passes for these per-vertex
     rates ((n_vertices,) each, as :func:`gershgorin_rates` returns), by bisection; 0 if none."""
     def stable(dt: float) -> bool:
-        return check_stability(stiffness, d_rel, c_abs, mass, dt, gamma).stable
+        return check_stability(stiffness, d_rel, c_abs, mass, dt, gamma, lam=lam).stable
 
     if stable(dt_hi):
         return dt_hi
@@ -316,10 +365,12 @@ def largest_stable_dt(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarra
     return lo
 
 
-def explicit_newmark_report(forces: Sequence["Force"], state: "State", dt: float, gamma: float) -> StabilityReport:
-    """:func:`check_stability` for the explicit Newmark step at ``dt`` and ``gamma`` on the current state."""
+def explicit_newmark_report(forces: Sequence["Force"], state: "State", dt: float, gamma: float,
+                            lam: float | None = None) -> StabilityReport:
+    """:func:`check_stability` for the explicit Newmark step at ``dt``, ``gamma`` (and the damping's
+    ``lam``) on the current state."""
     stiffness, d_rel, c_abs = gershgorin_rates(forces, state)
-    return check_stability(stiffness, d_rel, c_abs, state.mass, dt, gamma)
+    return check_stability(stiffness, d_rel, c_abs, state.mass, dt, gamma, lam=lam)
 
 
 def measured_rates_scaled(ctx: "StepContext") -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
@@ -344,7 +395,7 @@ def measured_rates_scaled(ctx: "StepContext") -> tuple[np.ndarray, np.ndarray, n
 
 
 def damping_factors(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray, mass: np.ndarray, dt: float,
-                    gamma: float) -> tuple[float, float] | None:
+                    gamma: float, lam: float | None = None) -> tuple[float, float] | None:
     """The range ``(low, high)`` of factors ``f`` for which :func:`check_stability` passes with the
     damping rates ``f d_rel, f c_abs`` ((n_vertices,) each), or None if there is no damping or no
     factor in 1e-3..1e3 works.  Too little damping fails the paper's ``gamma = 0``, too much
@@ -352,7 +403,7 @@ def damping_factors(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray,
     if not (np.any(d_rel) or np.any(c_abs)):
         return None
     grid = np.logspace(-3, 3, 61)
-    ok = [check_stability(stiffness, f * d_rel, f * c_abs, mass, dt, gamma).stable for f in grid]
+    ok = [check_stability(stiffness, f * d_rel, f * c_abs, mass, dt, gamma, lam=lam).stable for f in grid]
     if not any(ok):
         return None
     first, last = ok.index(True), len(ok) - 1 - ok[::-1].index(True)
@@ -360,7 +411,7 @@ def damping_factors(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray,
     def edge(stable_f: float, unstable_f: float) -> float:
         for _ in range(30):
             mid = np.sqrt(stable_f * unstable_f)
-            if check_stability(stiffness, mid * d_rel, mid * c_abs, mass, dt, gamma).stable:
+            if check_stability(stiffness, mid * d_rel, mid * c_abs, mass, dt, gamma, lam=lam).stable:
                 stable_f = mid
             else:
                 unstable_f = mid
@@ -371,11 +422,12 @@ def damping_factors(stiffness: np.ndarray, d_rel: np.ndarray, c_abs: np.ndarray,
     return low, high
 
 
-def measured_stable_dt(ctx: "StepContext", gamma: float, dt_hi: float) -> tuple[float, float, float]:
+def measured_stable_dt(ctx: "StepContext", gamma: float, dt_hi: float,
+                       lam: float | None = None) -> tuple[float, float, float]:
     """``(dt_max, w_max, c_max)``: the largest stable explicit step ``<= dt_hi`` for the measured
     rates (:func:`measured_rates_scaled`), and those rates, 1/time."""
     stiffness, d_rel, c_abs, w_max, c_max = measured_rates_scaled(ctx)
-    return largest_stable_dt(stiffness, d_rel, c_abs, ctx.state.mass, gamma, dt_hi), w_max, c_max
+    return largest_stable_dt(stiffness, d_rel, c_abs, ctx.state.mass, gamma, dt_hi, lam), w_max, c_max
 
 
 def with_measured_bound(report: StabilityReport, ctx: "StepContext") -> StabilityReport:
@@ -384,8 +436,8 @@ def with_measured_bound(report: StabilityReport, ctx: "StepContext") -> Stabilit
 
     dt_hi = 4.0 * max(report.dt, 1.0)
     rates = gershgorin_rates(ctx.forces, ctx.state)
-    gershgorin_dt = largest_stable_dt(*rates, ctx.state.mass, report.gamma, dt_hi)
-    factors = damping_factors(*rates, ctx.state.mass, report.dt, report.gamma)
-    dt_max, w_max, c_max = measured_stable_dt(ctx, report.gamma, dt_hi)
+    gershgorin_dt = largest_stable_dt(*rates, ctx.state.mass, report.gamma, dt_hi, report.lam)
+    factors = damping_factors(*rates, ctx.state.mass, report.dt, report.gamma, report.lam)
+    dt_max, w_max, c_max = measured_stable_dt(ctx, report.gamma, dt_hi, report.lam)
     return replace(report, measured_w_max=w_max, measured_c_max=c_max, measured_dt_max=dt_max,
                    gershgorin_dt_max=gershgorin_dt, damping_factors=factors)

@@ -59,8 +59,8 @@ def test_the_spec_selects_the_integrator_by_name_with_its_parameters(write_spec)
 
 def test_the_default_spec_is_the_explicit_newmark_with_its_defaults(write_spec):
     spec = load_spec(write_spec(_with_integrator(write_spec, "")))
-    assert spec.integrator.name == "newmark" and spec.integrator.params == {"beta": 0.0, "gamma": 0.5,
-                                                                               "rest_update": "before-forces"}
+    assert spec.integrator.name == "newmark" and spec.integrator.params == {
+        "beta": 0.0, "gamma": 0.5, "rest_update": "before-forces", "damping_velocity": "predictor"}
     sim = build_simulation(spec, scene=builtin_scene("fetal22", subdivisions=3))
     assert isinstance(sim.integrator, NewmarkIntegrator) and sim.stability.stable
 

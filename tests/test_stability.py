@@ -148,7 +148,7 @@ def test_under_the_measured_policy_a_stiffening_mesh_stops_the_run_naming_the_ne
     sim = Simulation(scene, springs(c=0.1), time_settings=ts, stability="measured")
     sim.run(n_steps=60, progress=False)  # re-measured once at t = 50 dt: still stable
     assert sim._measured_at == pytest.approx(50 * dt)
-    monkeypatch.setattr(simulation, "measured_stable_dt", lambda ctx, gamma, hi: (0.5 * dt, 1.0, 1.0))
+    monkeypatch.setattr(simulation, "measured_stable_dt", lambda *args: (0.5 * dt, 1.0, 1.0))
     with pytest.raises(InstabilityError, match=r"the mesh stiffened: the measured stable step is now .* < time.dt"):
         sim.run(progress=False)
     assert sim.state.t == pytest.approx(100 * dt)
@@ -171,3 +171,23 @@ def test_the_papers_corner_names_the_factor_to_scale_its_damping_by(scene):
             assert runs, factor
         except InstabilityError:
             assert not runs, factor
+
+
+@pytest.mark.parametrize("dt,gamma,lam", [(0.05, 0.5, 1.0), (0.3, 0.7, 0.9), (0.1, 0.5, 0.75)])
+def test_amplification_with_another_damping_velocity_equals_the_eigenvalues(dt, gamma, lam):
+    rng = np.random.default_rng(2)
+    w2, c = rng.uniform(0, 500, 5000), rng.uniform(0, 50, 5000)
+    dense = np.abs(np.linalg.eigvals(step_matrices(w2, c, dt, gamma, lam))).max(axis=-1)
+    np.testing.assert_allclose(amplification(w2, c, dt, gamma, lam), dense, rtol=1e-8, atol=1e-10)
+
+
+def test_damping_read_at_the_euler_velocity_narrows_the_stable_window():
+    # MODEL.md's oscillator, c dt = 0.5: central difference stable to w dt = 1.73 with Newmark's
+    # predictor, to 1.41 when the damping reads v + dt a
+    def largest_w(lam):
+        ws = np.linspace(0.01, 2.5, 2000)
+        ok = amplification(ws ** 2, np.full_like(ws, 0.5), 1.0, 0.5, lam) <= 1 + 1e-9
+        return ws[ok].max()
+
+    assert largest_w(None) == pytest.approx(1.73, abs=0.01)
+    assert largest_w(1.0) == pytest.approx(1.41, abs=0.01)

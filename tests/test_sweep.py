@@ -166,7 +166,7 @@ def test_a_sweep_over_an_integrator_parameter_expands_and_every_run_carries_its_
     # every other swept integrator key is checked against each integrator the sweep names
     ('[sweep.grid]\n"integrator.name" = ["quasi-static", "newmark"]\n"integrator.tol" = [1e-3]\n',
      '"integrator.tol"', "sweep run 'integrator_name=newmark,integrator_tol=0.001': integrator.tol: "
-     "unknown parameter of integrator 'newmark'; allowed: beta, gamma, rest_update (got 0.001)"),
+     "unknown parameter of integrator 'newmark'; allowed: beta, gamma, rest_update, damping_velocity (got 0.001)"),
     ('[sweep.grid]\n"integrator.name" = ["quasi-static", "newmarc"]\n', '"integrator.name"',
      "sweep run 'integrator_name=newmarc': integrator.name: unknown integrator plugin 'newmarc'; known: "),
 ])
@@ -184,7 +184,8 @@ def test_a_sweep_over_the_integrator_name_gives_each_run_its_own_integrators_par
     path = write_spec(t_end=2.0, extra='[sweep.grid]\n"integrator.name" = '
                                        '["newmark", "implicit-newmark", "quasi-static"]\n')
     newmark, implicit, quasi_static = expand_sweep(load_spec(path))
-    assert newmark.spec.integrator.params == {"beta": 0.0, "gamma": 0.5, "rest_update": "before-forces"}
+    assert newmark.spec.integrator.params == {"beta": 0.0, "gamma": 0.5, "rest_update": "before-forces",
+                                              "damping_velocity": "predictor"}
     assert implicit.spec.integrator.name == "implicit-newmark" and implicit.spec.integrator.params["beta"] == 0.25
     assert "beta" not in quasi_static.spec.integrator.params and "tol" in quasi_static.spec.integrator.params
     # from quasi-static (tol filled in): the Newmark run does not inherit tol; a swept gamma is the run's own
@@ -192,7 +193,8 @@ def test_a_sweep_over_the_integrator_name_gives_each_run_its_own_integrators_par
                                          'nm = { "integrator.name" = "newmark", "integrator.gamma" = 0.6 }\n')
     qs, nm = expand_sweep(load_spec(path))
     assert qs.spec.integrator.params["tol"] == 1e-4
-    assert nm.spec.integrator.params == {"beta": 0.0, "gamma": 0.6, "rest_update": "before-forces"}
+    assert nm.spec.integrator.params == {"beta": 0.0, "gamma": 0.6, "rest_update": "before-forces",
+                                         "damping_velocity": "predictor"}
     assert nm.coords == {"variant": "nm", "integrator_name": "newmark", "integrator_gamma": 0.6}
     assert qs.coords == {"variant": "qs", "integrator_name": "quasi-static", "integrator_gamma": None}
 

@@ -67,3 +67,25 @@ def test_the_rest_state_updates_alternate_their_order():
     sim.run(progress=False)
     assert calls == [(0, "a"), (0, "b"), (1, "b"), (1, "a"), (2, "a"), (2, "b"), (3, "b"), (3, "a")]
     assert sim.state.extra["rest_updates"][0] == 4
+
+
+def test_damping_read_at_the_euler_velocity_makes_the_whole_model_second_order():
+    import foldframe.newmark  # noqa: F401  (the option lives on the newmark integrator)
+
+    reference = final_positions_with(0.1 / 8)
+    ratio = (relative_shape_error(final_positions_with(0.1), reference)
+             / relative_shape_error(final_positions_with(0.05), reference))
+    assert ratio == pytest.approx(4.2, abs=0.3)
+
+
+def final_positions_with(dt):
+    forces = {"elasticity": {"tau_ce": 100.0}, "bending": {"Kb": 5.0, "tau_cb": 100.0},
+              "logistic-growth": {"m": 0.01}, "damping": {"mode": "relative", "c": 0.5}}
+    spec = spec_from_dict({
+        "scene": {"builtin": "fetal22", "params": {"subdivisions": 3}, "noise": 0.01},
+        "time": {"t_end": 10.0, "dt": dt, "snapshot_every": 10.0},
+        "integrator": {"name": "newmark", "gamma": 0.5, "damping_velocity": "forward-euler", "stability": "off"},
+        "forces": forces}, "order")
+    sim = build_simulation(spec)
+    sim.run(progress=False)
+    return sim.state.position.copy()
