@@ -82,7 +82,7 @@ class Simulation:
         self.time = time_settings
         self.health = health
         self.state = State.initial(scene, density=density, positions=positions)
-        self.state.extra["rest_updates"] = np.zeros(1, dtype=np.int64)
+        self.state.extra["rest_updates"] = np.zeros(1, dtype=np.int64)  # declared in CORE_EXTRA_VARIABLES
         self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
         self.timings: dict[str, list[float]] | None = None
         self._timing = False  # set by timed_step: sum_forces / constrain time each plugin

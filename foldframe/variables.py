@@ -35,3 +35,9 @@ CORE_VARIABLES: dict[str, Variable] = {
     "growth": Variable(("face",), "", "relative size S_f of each face, S_f(0) = 1 (eq. 6)"),
     "growth_rate": Variable(("face",), "1/time", "Malthusian parameter m_f of each face (eq. 6)"),
 }
+
+CORE_EXTRA_VARIABLES: dict[str, Variable] = {
+    "rest_updates": Variable(("one",), "", "rest-state updates so far; their parity sets the next update's plugin "
+                             "order (foldframe.simulation.Simulation.update_rest_state)"),
+}
+"""Arrays the core itself keeps in ``State.extra`` (so checkpoints hold them)."""
