@@ -41,6 +41,7 @@ from pydantic import model_validator
 
 from foldframe.errors import PluginError
 from foldframe.hookspecs import hookimpl
+from foldframe.pair_geometry import pair_offset, point_offset
 from foldframe.plugin_api import Force, Params, param
 from foldframe_plugins.regional_growth import Vector3, scene_region
 
@@ -65,10 +66,7 @@ def add_fibre_forces(x: np.ndarray, pairs: np.ndarray, anchored: np.ndarray, anc
     for s in range(pairs.shape[0]):
         i = pairs[s, 0]
         j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, d = pair_offset(x, i, j)
         if d <= FIBRE_MIN_LENGTH:
             continue
         scale = tension / d
@@ -80,10 +78,7 @@ def add_fibre_forces(x: np.ndarray, pairs: np.ndarray, anchored: np.ndarray, anc
         f[j, 2] += scale * dz
     for s in range(anchored.shape[0]):
         i = anchored[s]
-        dx = x[i, 0] - anchors[s, 0]
-        dy = x[i, 1] - anchors[s, 1]
-        dz = x[i, 2] - anchors[s, 2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, d = point_offset(x, i, anchors[s])
         if d <= FIBRE_MIN_LENGTH:
             continue
         scale = tension / d
@@ -99,18 +94,12 @@ def add_fibre_stiffness(x: np.ndarray, pairs: np.ndarray, anchored: np.ndarray, 
     for s in range(pairs.shape[0]):
         i = pairs[s, 0]
         j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        weight = tension / max(math.sqrt(dx * dx + dy * dy + dz * dz), FIBRE_MIN_LENGTH)
+        weight = tension / max(pair_offset(x, i, j)[3], FIBRE_MIN_LENGTH)
         out[i] += weight
         out[j] += weight
     for s in range(anchored.shape[0]):
         i = anchored[s]
-        dx = x[i, 0] - anchors[s, 0]
-        dy = x[i, 1] - anchors[s, 1]
-        dz = x[i, 2] - anchors[s, 2]
-        out[i] += tension / max(math.sqrt(dx * dx + dy * dy + dz * dz), FIBRE_MIN_LENGTH)
+        out[i] += tension / max(point_offset(x, i, anchors[s])[3], FIBRE_MIN_LENGTH)
 
 
 @njit(cache=True)
@@ -121,16 +110,10 @@ def fibre_energy(x: np.ndarray, pairs: np.ndarray, anchored: np.ndarray, anchors
     for s in range(pairs.shape[0]):
         i = pairs[s, 0]
         j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        total += math.sqrt(dx * dx + dy * dy + dz * dz)
+        total += pair_offset(x, i, j)[3]
     for s in range(anchored.shape[0]):
         i = anchored[s]
-        dx = x[i, 0] - anchors[s, 0]
-        dy = x[i, 1] - anchors[s, 1]
-        dz = x[i, 2] - anchors[s, 2]
-        total += math.sqrt(dx * dx + dy * dy + dz * dz)
+        total += point_offset(x, i, anchors[s])[3]
     return tension * total
 
 

@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.errors import InstabilityError, PluginError
+from foldframe.pair_geometry import pair_offset
 from foldframe.plugin_api import Force, MatrixBlocks
 
 if TYPE_CHECKING:
@@ -58,10 +59,7 @@ def add_spring_forces(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: flo
         i = pairs[s, 0]
         j = pairs[s, 1]
         r = rest[s]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, d = pair_offset(x, i, j)
         if d <= LENGTH_GUARD * r:
             continue
         tension = k * (d - r)
@@ -92,10 +90,7 @@ def relax_rest_lengths(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, alpha
     for s in range(pairs.shape[0]):
         i = pairs[s, 0]
         j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, d = pair_offset(x, i, j)
         target = 0.5 * (d + last_length[s]) if average else d
         rest[s] += alpha * (target - rest[s])
         last_length[s] = d
@@ -114,10 +109,8 @@ def add_spring_stiffness(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: 
         i = pairs[s, 0]
         j = pairs[s, 1]
         r = rest[s]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d = max(math.sqrt(dx * dx + dy * dy + dz * dz), LENGTH_GUARD * r)
+        dx, dy, dz, d = pair_offset(x, i, j)
+        d = max(d, LENGTH_GUARD * r)
         ks = k / r if strain_form else k
         weight = ks * max(1.0, abs(1.0 - r / d))
         out[i] += weight
@@ -142,10 +135,7 @@ def spring_hessian_blocks(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k:
         i = pairs[s, 0]
         j = pairs[s, 1]
         r = rest[s]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz, d = pair_offset(x, i, j)
         if d <= LENGTH_GUARD * r:
             for a in range(3):
                 for b in range(3):
@@ -176,10 +166,7 @@ def spring_energy(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, 
         i = pairs[s, 0]
         j = pairs[s, 1]
         r = rest[s]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        stretch = math.sqrt(dx * dx + dy * dy + dz * dz) - r
+        stretch = pair_offset(x, i, j)[3] - r
         e = 0.5 * k * stretch * stretch
         if strain_form:
             e /= r
