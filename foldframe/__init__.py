@@ -6,13 +6,13 @@ stage order) and the plugin system; forces and constraints are plugins found
 through the ``foldframe`` entry-point group.
 """
 from foldframe.errors import FoldframeError
-from foldframe.hookspecs import hookimpl
-from foldframe.newmark import NewmarkIntegrator
-from foldframe.plugin_api import Constraint, Force, Params, param
-from foldframe.scene import Scene
-from foldframe.simulation import Simulation, TimeSettings
-from foldframe.state import State
-from foldframe.surface import Surface
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.newmark import NewmarkIntegrator
+from foldframe.core.plugin_api import Constraint, Force, Params, param
+from foldframe.core.scene import Scene
+from foldframe.core.simulation import Simulation, TimeSettings
+from foldframe.core.state import State
+from foldframe.core.surface import Surface
 
 __version__ = "0.1.0"
 

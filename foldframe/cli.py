@@ -103,18 +103,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from foldframe.experiment import run_experiment
-    from foldframe.spec import load_spec
+    from foldframe.experiments.experiment import run_experiment
+    from foldframe.experiments.spec import load_spec
 
     spec = load_spec(args.spec)
     if spec.sweep is not None:
-        from foldframe.sweep import run_sweep
+        from foldframe.experiments.sweep import run_sweep
 
         result = run_sweep(spec, args.out or Path("results") / args.spec.stem, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent)
         print(f"{result.out_dir}: {len(result.runs) - len(result.failures)} of {len(result.runs)} runs complete "
-              f"in {result.wall_time_s:.1f} s; open them with foldframe.runs.open_runs('{result.out_dir}')")
-        from foldframe.hypothesis import report
+              f"in {result.wall_time_s:.1f} s; open them with foldframe.experiments.results.open_runs('{result.out_dir}')")
+        from foldframe.experiments.hypothesis import report
 
         text, _ = report(spec, result.out_dir, base_dir=args.spec.parent)
         print(text)
@@ -142,8 +142,8 @@ def _print_run_summary(path: Path) -> None:
 
 
 def _cmd_plugins(args: argparse.Namespace) -> int:
-    from foldframe.plugin_api import param_units
-    from foldframe.registry import discover
+    from foldframe.core.plugin_api import param_units
+    from foldframe.core.registry import discover
 
     registry = discover()
     for info in registry.all():
@@ -163,8 +163,8 @@ def _cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def _cmd_scene(args: argparse.Namespace) -> int:
-    from foldframe.scene_io import write_scene
-    from foldframe.scenes import builtin_scene
+    from foldframe.io.scene_files import write_scene
+    from foldframe.io.scenes import builtin_scene
 
     params = {} if args.subdivisions is None else {"subdivisions": args.subdivisions}
     scene = builtin_scene(args.name, **params)
@@ -175,11 +175,10 @@ def _cmd_scene(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from foldframe.bench import run_bench
+    from foldframe.studies.bench import run_bench
 
     if args.stability:
-        from foldframe import stability_map
-
+        from foldframe.studies import stability_map
         done = []
 
         def progress(row: dict) -> None:
@@ -191,20 +190,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(json.dumps(rows) if args.json else stability_map.format_stability_map(rows))
         return 0
     if args.scope:
-        from foldframe.bench_scope import format_scope_bench, run_scope_bench
+        from foldframe.studies.bench_scope import format_scope_bench, run_scope_bench
 
         result = run_scope_bench()
         print(json.dumps(result) if args.json else format_scope_bench(result))
         return 0
     if args.mesh:
-        from foldframe.mesh_convergence import format_mesh_study, mesh_study
+        from foldframe.studies.mesh_convergence import format_mesh_study, mesh_study
 
         study = mesh_study() if args.t_end is None else mesh_study(t_end=args.t_end)
         print(json.dumps(study) if args.json else format_mesh_study(study))
         return 0
     subdivisions = 5 if args.subdivisions is None else args.subdivisions
     if args.precision:
-        from foldframe.precision import format_precision, plot_precision, precision_study
+        from foldframe.studies.precision import format_precision, plot_precision, precision_study
 
         study = precision_study(subdivisions=subdivisions)
         if args.plot:
@@ -213,20 +212,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         return 0
     result = run_bench(n_steps=args.steps, subdivisions=subdivisions)
     if args.scaling:
-        from foldframe.bench import run_scaling
+        from foldframe.studies.bench import run_scaling
 
         result["scaling"] = run_scaling()
     if args.json:
         print(json.dumps(result))
     else:
-        from foldframe.bench import format_bench
+        from foldframe.studies.bench import format_bench
 
         print(format_bench(result))
     return 0
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from foldframe.checking import check_path
+    from foldframe.experiments.audit import check_path
 
     report = check_path(args.path, args.mask)
     print(report.summary())
@@ -234,10 +233,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from foldframe.claims import RunRecord
-    from foldframe.compare import write_comparison
-    from foldframe.hypothesis import load_records, summary_table
-    from foldframe.runs import open_run
+    from foldframe.experiments.claims import RunRecord
+    from foldframe.report.compare import write_comparison
+    from foldframe.experiments.hypothesis import load_records, summary_table
+    from foldframe.experiments.results import open_run
 
     sourced = []  # (folder or store the run came from, run)
     for path in args.results:
@@ -260,8 +259,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from foldframe.export import export_gifti
-    from foldframe.runs import open_run
+    from foldframe.report.export import export_gifti
+    from foldframe.experiments.results import open_run
 
     for path in export_gifti(open_run(args.result), args.out, times=args.times):
         print(f"wrote {path}")
@@ -269,7 +268,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from foldframe.spec import Spec
+    from foldframe.experiments.spec import Spec
 
     print(json.dumps(Spec.model_json_schema(), indent=2))
     return 0

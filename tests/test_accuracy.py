@@ -5,7 +5,7 @@ import trimesh
 import xarray as xr
 from scipy.spatial.transform import Rotation
 
-from foldframe.accuracy import measure_errors, relative_shape_error, rigid_align
+from foldframe.studies.reference_error import measure_errors, relative_shape_error, rigid_align
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""`foldframe.bench_scope`: behaviour, not timings.
+"""`foldframe.studies.bench_scope`: behaviour, not timings.
 
 A component a scene does not need does no work (the skull without a mask looks nothing
 up), and the self-intersection constraint's pair work is its near list: empty on the
@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foldframe import bench_scope
-from foldframe.bench_scope import (SI, SI_KEY, build_scope_simulation, format_scope_bench, near_contact_positions,
+from foldframe.studies import bench_scope
+from foldframe.studies.bench_scope import (SI, SI_KEY, build_scope_simulation, format_scope_bench, near_contact_positions,
                                    patch_gap_edges, plugin_named, run_component_costs,
                                    run_self_intersection_scaling, run_whole_run_cost, scene_without_mask)
-from foldframe.intersections import find_self_intersections
-from foldframe.scenes import builtin_scene
-from foldframe.state import State
+from foldframe.geometry.intersections import find_self_intersections
+from foldframe.io.scenes import builtin_scene
+from foldframe.core.state import State
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +94,7 @@ def test_component_costs_on_a_small_mesh_have_one_row_per_case():
 
 
 def _plugin_on(scene, positions):
-    from foldframe.registry import discover
+    from foldframe.core.registry import discover
 
     cls = discover().constraint(SI).cls
     plugin = cls(cls.Params())

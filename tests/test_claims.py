@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from foldframe.claims import RunRecord, evaluate_claim, pivot_table, validate_claims
+from foldframe.experiments.claims import RunRecord, evaluate_claim, pivot_table, validate_claims
 from foldframe.errors import SpecError
-from foldframe.spec import Claim
+from foldframe.experiments.spec import Claim
 
 
 POSITIONS = np.random.default_rng(1).uniform(0.0, 20.0, (100, 3))  # mm, the same "mesh" in every run
@@ -63,7 +63,7 @@ def test_map_claim_compares_against_seed_noise(table_runs):
 
 
 def test_smoothing_averages_out_small_scale_noise_but_keeps_a_shift():
-    from foldframe.claims import smoothing_matrix
+    from foldframe.experiments.claims import smoothing_matrix
 
     smoother = smoothing_matrix(POSITIONS, 5.0)
     noise = np.random.default_rng(2).normal(size=100)

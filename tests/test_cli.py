@@ -68,8 +68,8 @@ def test_non_manifold_surface_file(capsys, write_spec, tmp_path):
 
 
 def test_mask_whose_affine_does_not_cover_the_surface(capsys, write_spec, tmp_path):
-    from foldframe.scene_io import write_scene
-    from foldframe.scenes import builtin_scene
+    from foldframe.io.scene_files import write_scene
+    from foldframe.io.scenes import builtin_scene
     import nibabel as nib
 
     paths = write_scene(builtin_scene("fetal22", subdivisions=3), tmp_path / "scene")

@@ -7,10 +7,10 @@ import pytest
 import xarray as xr
 
 from foldframe.errors import FoldframeError
-from foldframe.experiment import run_experiment
-from foldframe.export import export_gifti, file_part, time_label
-from foldframe.spec import load_spec
-from foldframe.surface_io import load_surface
+from foldframe.experiments.experiment import run_experiment
+from foldframe.report.export import export_gifti, file_part, time_label
+from foldframe.experiments.spec import load_spec
+from foldframe.io.surface_files import load_surface
 
 
 @pytest.fixture

@@ -1,7 +1,7 @@
 """Figures: the paper's Figure 3 (snapshot grid), Figure 4 (measures over time) and GI bars.
 
 The runs here are icospheres whose radius grows between snapshots, stored in the layout
-foldframe.output writes, with the measures computed by foldframe.measures.  Every PNG is
+foldframe.io.run_store writes, with the measures computed by foldframe.geometry.measures.  Every PNG is
 read back and must have the expected pixel size and visible content (not a blank canvas).
 """
 from __future__ import annotations
@@ -14,15 +14,15 @@ import pytest
 import trimesh
 import xarray as xr
 
-from foldframe import figures
-from foldframe.measures import measure_snapshot
+from foldframe.report import figures
+from foldframe.geometry.measures import measure_snapshot
 
 DPI = 110
 
 
 def sphere_run(radii=(10.0, 11.0, 12.0), times=(0.0, 40.0, 80.0), subdivisions: int = 3,
                title: str = "sphere", status: str = "complete") -> xr.Dataset:
-    """A run Dataset (foldframe.output's layout) of a bumpy sphere growing through ``radii`` (mm).
+    """A run Dataset (foldframe.io.run_store's layout) of a bumpy sphere growing through ``radii`` (mm).
 
     The bump (radius x (1 + 0.15 u_x^2)) varies the curvature without changing the sphere's
     extent in y and z, so a sagittal cell is exactly square.

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from foldframe.errors import FoldframeError
-from foldframe.experiment import run_experiment
-from foldframe.intersections import check_surface_positions
-from foldframe.runs import open_run
-from foldframe.scenes import builtin_scene
-from foldframe.spec import spec_from_dict
+from foldframe.experiments.experiment import run_experiment
+from foldframe.geometry.intersections import check_surface_positions
+from foldframe.experiments.results import open_run
+from foldframe.io.scenes import builtin_scene
+from foldframe.experiments.spec import spec_from_dict
 
 
 def paper_spec(**overrides):
@@ -75,7 +75,7 @@ def test_slivers_in_the_starting_mesh(tmp_path):
     paper model with self-intersection; a user's own mesh could look like this."""
     import trimesh
 
-    from foldframe.surface_io import save_gifti
+    from foldframe.io.surface_files import save_gifti
 
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=25.0)
     v = np.array(mesh.vertices)

@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError, SpecError
-from foldframe.experiment import build_simulation
-from foldframe.hookspecs import hookimpl
-from foldframe.integrator_api import ExplicitIntegrator, Integrator
-from foldframe.newmark import NewmarkIntegrator, correct_kernel, predict_kernel, take_restricted_kernel
-from foldframe.plugin_api import Params, param
-from foldframe.registry import PluginRegistry, discover
-from foldframe.scenes import builtin_scene
-from foldframe.simulation import Simulation, TimeSettings
-from foldframe.spec import load_spec
+from foldframe.experiments.experiment import build_simulation
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.integrator_api import ExplicitIntegrator, Integrator
+from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_kernel, take_restricted_kernel
+from foldframe.core.plugin_api import Params, param
+from foldframe.core.registry import PluginRegistry, discover
+from foldframe.io.scenes import builtin_scene
+from foldframe.core.simulation import Simulation, TimeSettings
+from foldframe.experiments.spec import load_spec
 from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams

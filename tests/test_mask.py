@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from foldframe.errors import MaskError
-from foldframe.mask import (BASAL_GANGLIA_THALAMI, FREE, SKULL, STANDARD_LABEL_NAMES, VENTRICLES, VoxelMask,
+from foldframe.geometry.voxel_mask import (BASAL_GANGLIA_THALAMI, FREE, SKULL, STANDARD_LABEL_NAMES, VENTRICLES, VoxelMask,
                             lookup_labels)
 
 

@@ -1,4 +1,4 @@
-"""Tests of foldframe.measures against shapes whose geometry is known exactly.
+"""Tests of foldframe.geometry.measures against shapes whose geometry is known exactly.
 
 Tolerances come from the mesh resolution (edge length h, angular step) and the
 order of each estimator; where an estimator is known not to converge pointwise
@@ -15,7 +15,7 @@ import trimesh
 from scipy.integrate import quad
 from scipy.special import elliprg
 
-from foldframe.measures import (
+from foldframe.geometry.measures import (
     SnapshotMeasures,
     convex_hull_area,
     curvature_map_difference,

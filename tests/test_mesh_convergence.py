@@ -1,7 +1,7 @@
 """The error against the mesh: measures per level, step errors against the same mesh, mesh errors between levels."""
 import pytest
 
-from foldframe.mesh_convergence import format_mesh_study, mesh_study
+from foldframe.studies.mesh_convergence import format_mesh_study, mesh_study
 
 
 @pytest.fixture(scope="module")

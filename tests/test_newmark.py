@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
-from foldframe.newmark import NewmarkIntegrator, correct_kernel, predict_kernel
-from foldframe.stability import amplification
+from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_kernel
+from foldframe.core.stability import amplification
 
 
 def oscillate(w2, c, dt, gamma, n_steps):
@@ -61,12 +61,12 @@ def test_small_mesh_shows_the_same_amplification():
     under gamma = 1/2 below the bound (see also tests/test_simulation.py)."""
     import trimesh
 
-    from foldframe.scene import Scene
-    from foldframe.simulation import Simulation, TimeSettings
+    from foldframe.core.scene import Scene
+    from foldframe.core.simulation import Simulation, TimeSettings
     from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=10.0)
-    from foldframe.surface import Surface
+    from foldframe.core.surface import Surface
 
     scene = Scene(surface=Surface.from_arrays(mesh.vertices, mesh.faces))
     rng = np.random.default_rng(1)

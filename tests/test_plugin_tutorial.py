@@ -24,13 +24,13 @@ import trimesh
 
 from foldframe import Simulation, TimeSettings
 from foldframe.errors import SpecError
-from foldframe.experiment import run_experiment
-from foldframe.registry import discover
-from foldframe.scene import Scene
-from foldframe.scenes import builtin_scene
-from foldframe.spec import load_spec, read_spec_dict, spec_from_dict
-from foldframe.state import State
-from foldframe.surface import Surface
+from foldframe.experiments.experiment import run_experiment
+from foldframe.core.registry import discover
+from foldframe.core.scene import Scene
+from foldframe.io.scenes import builtin_scene
+from foldframe.experiments.spec import load_spec, read_spec_dict, spec_from_dict
+from foldframe.core.state import State
+from foldframe.core.surface import Surface
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "foldframe-pressure"

@@ -1,5 +1,5 @@
 """The work-precision study: errors shrink with the step, each row has its cost."""
-from foldframe.precision import format_precision, plot_precision, precision_study
+from foldframe.studies.precision import format_precision, plot_precision, precision_study
 
 
 def test_explicit_errors_shrink_with_dt_and_the_table_and_plot_are_made(tmp_path):

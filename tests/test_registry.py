@@ -4,9 +4,9 @@ import types
 import pytest
 
 from foldframe.errors import PluginError
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Force, Params, param
-from foldframe.registry import PluginRegistry, discover
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Force, Params, param
+from foldframe.core.registry import PluginRegistry, discover
 
 STANDARD_FORCES = {"elasticity", "bending", "logistic-growth", "regional-growth", "damping", "axon-tension"}
 

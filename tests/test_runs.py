@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from foldframe.errors import FoldframeError
-from foldframe.experiment import run_experiment
-from foldframe.runs import open_run, open_runs
-from foldframe.spec import load_spec
-from foldframe.sweep import expand_sweep, run_sweep
+from foldframe.experiments.experiment import run_experiment
+from foldframe.experiments.results import open_run, open_runs
+from foldframe.experiments.spec import load_spec
+from foldframe.experiments.sweep import expand_sweep, run_sweep
 
 GRID = """
 [sweep.grid]

@@ -6,10 +6,10 @@ import pytest
 from scipy.spatial import cKDTree
 
 from foldframe.errors import FoldframeError
-from foldframe.mask import BASAL_GANGLIA_THALAMI, SKULL, VENTRICLES
-from foldframe.scenes import BUILTIN_SCENES, builtin_scene
-from foldframe.scenes import fetal22
-from foldframe.surface import Surface
+from foldframe.geometry.voxel_mask import BASAL_GANGLIA_THALAMI, SKULL, VENTRICLES
+from foldframe.io.scenes import BUILTIN_SCENES, builtin_scene
+from foldframe.io.scenes import fetal22
+from foldframe.core.surface import Surface
 
 _BUILT: dict[tuple, object] = {}
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from foldframe.errors import FoldframeError, MaskError
-from foldframe.scene import Scene
-from foldframe.scene_io import load_scene, write_label_gifti, write_scene
-from foldframe.scenes import builtin_scene
-from foldframe.surface_io import save_gifti
+from foldframe.core.scene import Scene
+from foldframe.io.scene_files import load_scene, write_label_gifti, write_scene
+from foldframe.io.scenes import builtin_scene
+from foldframe.io.surface_files import save_gifti
 
 
 @pytest.fixture(scope="module")

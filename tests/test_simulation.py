@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
-from foldframe.newmark import NewmarkIntegrator
-from foldframe.plugin_api import Force
-from foldframe.scenes import builtin_scene
-from foldframe.simulation import Simulation, TimeSettings
+from foldframe.core.newmark import NewmarkIntegrator
+from foldframe.core.plugin_api import Force
+from foldframe.io.scenes import builtin_scene
+from foldframe.core.simulation import Simulation, TimeSettings
 from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams

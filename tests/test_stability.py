@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
-from foldframe.newmark import NewmarkIntegrator
-from foldframe.scene import Scene
-from foldframe.scenes import builtin_scene
-from foldframe.surface import Surface
-from foldframe.simulation import Simulation, TimeSettings
-from foldframe.stability import (amplification, gershgorin_rates, largest_stable_dt, measured_rates, step_matrices,
+from foldframe.core.newmark import NewmarkIntegrator
+from foldframe.core.scene import Scene
+from foldframe.io.scenes import builtin_scene
+from foldframe.core.surface import Surface
+from foldframe.core.simulation import Simulation, TimeSettings
+from foldframe.core.stability import (amplification, gershgorin_rates, largest_stable_dt, measured_rates, step_matrices,
                                  with_measured_bound)
 from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
@@ -138,7 +138,7 @@ def test_an_unknown_policy_is_one_clear_error(scene):
 
 
 def test_under_the_measured_policy_a_stiffening_mesh_stops_the_run_naming_the_new_bound(scene, monkeypatch):
-    import foldframe.simulation as simulation
+    import foldframe.core.simulation as simulation
 
     probe = Simulation(scene, springs(c=0.1), time_settings=TimeSettings(dt=0.01))
     bounds = with_measured_bound(probe.check_stability(), probe)

@@ -4,9 +4,9 @@ import json
 import numpy as np
 import pytest
 
-from foldframe import stability_map
+from foldframe.studies import stability_map
 from foldframe.cli import main
-from foldframe.stability_map import (COMPLETED, DEFAULT_CASES, REFUSED, STOPPED, HardCase, format_stability_map,
+from foldframe.studies.stability_map import (COMPLETED, DEFAULT_CASES, REFUSED, STOPPED, HardCase, format_stability_map,
                                      run_stability_map, sliver_sphere, uneven_sphere)
 
 CASES = {case.name: case for case in DEFAULT_CASES}

@@ -4,7 +4,7 @@ import pytest
 import trimesh
 
 from foldframe.errors import SurfaceError
-from foldframe.surface import Surface
+from foldframe.core.surface import Surface
 
 
 def icosphere(subdivisions=2, radius=10.0):

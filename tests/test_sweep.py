@@ -6,9 +6,9 @@ import pytest
 import zarr
 
 from foldframe.errors import SpecError
-from foldframe.runs import open_runs
-from foldframe.spec import load_spec
-from foldframe.sweep import coordinate_names, expand_sweep, run_sweep
+from foldframe.experiments.results import open_runs
+from foldframe.experiments.spec import load_spec
+from foldframe.experiments.sweep import coordinate_names, expand_sweep, run_sweep
 
 GRID = """
 [sweep.grid]
@@ -110,7 +110,7 @@ def test_bad_sweep_keys_are_one_line_errors(write_spec, extra, expected):
 
 
 def test_a_sweep_of_a_spec_given_in_python_names_the_run(write_spec):
-    from foldframe.spec import Spec
+    from foldframe.experiments.spec import Spec
 
     spec = load_spec(write_spec(t_end=2.0))
     spec = Spec.model_validate({**spec.model_dump(), "sweep": {"grid": {"time.dt": [0.05, -1.0]}}})
@@ -137,7 +137,7 @@ def _line_of(path, text):
 
 
 def test_a_sweep_over_an_integrator_parameter_expands_and_every_run_carries_its_value(write_spec):
-    from foldframe.spec import Spec
+    from foldframe.experiments.spec import Spec
 
     path = quasi_static_spec(write_spec, '[sweep.grid]\n"integrator.tol" = [1e-3, 1e-5]\n'
                                          '"integrator.unconverged" = ["error"]\n')

@@ -3,9 +3,9 @@ paper's update order; the rest state's updates alternate their order step by ste
 import numpy as np
 import pytest
 
-from foldframe.accuracy import relative_shape_error
-from foldframe.experiment import build_simulation
-from foldframe.spec import spec_from_dict
+from foldframe.studies.reference_error import relative_shape_error
+from foldframe.experiments.experiment import build_simulation
+from foldframe.experiments.spec import spec_from_dict
 
 
 def final_positions(dt, rest_update="before-forces", plasticity="step-average", damping=False):
@@ -45,9 +45,9 @@ def test_the_damping_read_at_the_predicted_velocity_is_first_order():
 
 
 def test_the_rest_state_updates_alternate_their_order():
-    from foldframe.plugin_api import Force
-    from foldframe.scenes import builtin_scene
-    from foldframe.simulation import Simulation, TimeSettings
+    from foldframe.core.plugin_api import Force
+    from foldframe.io.scenes import builtin_scene
+    from foldframe.core.simulation import Simulation, TimeSettings
 
     calls = []
 
@@ -70,7 +70,7 @@ def test_the_rest_state_updates_alternate_their_order():
 
 
 def test_damping_read_at_the_euler_velocity_makes_the_whole_model_second_order():
-    import foldframe.newmark  # noqa: F401  (the option lives on the newmark integrator)
+    import foldframe.core.newmark  # noqa: F401  (the option lives on the newmark integrator)
 
     reference = final_positions_with(0.1 / 8)
     ratio = (relative_shape_error(final_positions_with(0.1), reference)

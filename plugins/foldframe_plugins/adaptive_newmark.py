@@ -18,7 +18,7 @@ Step size
   ``h <- h * clip(safety (tol / err)^(1/3), shrink, grow)`` (the estimate is O(h^3)), and no
   growth on the sub-step after a rejection (Hairer, Norsett & Wanner, Solving ODEs I, II.4).
 * **Stability cap**: ``h <= stability_fraction * dt_stable``, with ``dt_stable`` the largest
-  stable explicit step for the mesh's *measured* top rates (:func:`foldframe.stability.measured_rates`,
+  stable explicit step for the mesh's *measured* top rates (:func:`foldframe.core.stability.measured_rates`,
   Lanczos on the force plugins' stiffness and damping), re-measured every ``remeasure_every``
   units of model time.  The error estimate alone would let a step sit just above the bound
   while the nonlinear springs keep the blow-up small, which folds the surface wrongly
@@ -39,12 +39,12 @@ import numpy as np
 from numba import njit
 
 from foldframe.errors import InstabilityError
-from foldframe.hookspecs import hookimpl
-from foldframe.integrator_api import Integrator, StepContext
-from foldframe.newmark import NewmarkIntegrator
-from foldframe.plugin_api import Params, param
-from foldframe.stability import measured_stable_dt
-from foldframe.variables import Variable
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.integrator_api import Integrator, StepContext
+from foldframe.core.newmark import NewmarkIntegrator
+from foldframe.core.plugin_api import Params, param
+from foldframe.core.stability import measured_stable_dt
+from foldframe.core.variables import Variable
 
 
 @njit(cache=True)

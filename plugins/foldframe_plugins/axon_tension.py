@@ -40,13 +40,13 @@ from numba import njit
 from pydantic import model_validator
 
 from foldframe.errors import PluginError
-from foldframe.hookspecs import hookimpl
-from foldframe.pair_geometry import pair_offset, point_offset
-from foldframe.plugin_api import Force, Params, param
+from foldframe.core.hookspecs import hookimpl
+from foldframe.geometry.pair_offsets import pair_offset, point_offset
+from foldframe.core.plugin_api import Force, Params, param
 from foldframe_plugins.regional_growth import Vector3, scene_region
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 FIBRE_MIN_LENGTH = 1e-9
 """mm: below this length a fibre has no direction and pulls with no force."""

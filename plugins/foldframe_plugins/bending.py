@@ -10,9 +10,9 @@ relaxes, ``dr_pq/dt = (d_pq - r_pq) / tau_cb`` (plasticity).  Kernels and the me
 """
 from __future__ import annotations
 
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Params, param
-from foldframe.variables import Variable
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Params, param
+from foldframe.core.variables import Variable
 from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 

@@ -1,7 +1,7 @@
 """The `contact` force: a smooth repulsion between sulcal walls that come close (Tallinen et al. 2016).
 
 For every vertex ``v`` and triangle ``t`` on vertex-disjoint triangles (the pairs of
-:func:`foldframe.spatial_grid.near_pairs`) at distance ``r`` below the contact distance
+:func:`foldframe.geometry.spatial_grid.near_pairs`) at distance ``r`` below the contact distance
 ``delta``, with ``c`` the closest point of ``t`` (barycentric weights ``w_a, w_b, w_c``)
 and ``n = (x_v - c) / r``:
 
@@ -33,13 +33,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Force, Params, param
-from foldframe.spatial_grid import affine_drift, near_list_is_complete, near_pairs, vertex_face_adjacency
-from foldframe.triangle_geometry import point, point_triangle_closest
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Force, Params, param
+from foldframe.geometry.spatial_grid import affine_drift, near_list_is_complete, near_pairs, vertex_face_adjacency
+from foldframe.geometry.triangles import point, point_triangle_closest
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 __all__ = ["ContactParams", "Contact"]
 

@@ -54,11 +54,11 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Force, MatrixBlocks, Params, param
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Force, MatrixBlocks, Params, param
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 
 @njit(cache=True)

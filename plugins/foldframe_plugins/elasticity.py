@@ -8,9 +8,9 @@ each step.  Kernels and the exact meaning of ``form`` and ``plasticity_update``:
 """
 from __future__ import annotations
 
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Params, param
-from foldframe.variables import Variable
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Params, param
+from foldframe.core.variables import Variable
 from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 

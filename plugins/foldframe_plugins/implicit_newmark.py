@@ -66,7 +66,7 @@ icosphere with edge and hinge springs, ``2 / w_max`` its Gershgorin explicit bou
   ``gamma = 0.6, beta = (gamma + 1/2)^2 / 4 = 0.3025``, it settles at 10 x and 20 x the bound.
 
 The core's start-of-run stability bound is about the explicit step and is skipped; the
-blow-up checks of :mod:`foldframe.health` run as for any integrator.  Large steps still
+blow-up checks of :mod:`foldframe.core.health` run as for any integrator.  Large steps still
 meet the other limits of MODEL.md "Stability": the self-intersection constraint caps
 every vertex's move per step, so at large ``dt`` it restricts (slows) fast motion.
 """
@@ -81,15 +81,15 @@ from numba import njit
 from pydantic import field_validator
 
 from foldframe.errors import InstabilityError
-from foldframe.hookspecs import hookimpl
-from foldframe.integrator_api import Integrator, StepContext
-from foldframe.newmark import take_restricted_kernel
-from foldframe.plugin_api import MatrixBlocks, Params, param
-from foldframe.variables import Variable
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.integrator_api import Integrator, StepContext
+from foldframe.core.newmark import take_restricted_kernel
+from foldframe.core.plugin_api import MatrixBlocks, Params, param
+from foldframe.core.variables import Variable
 
 if TYPE_CHECKING:
-    from foldframe.plugin_api import Force
-    from foldframe.state import State
+    from foldframe.core.plugin_api import Force
+    from foldframe.core.state import State
 
 
 # -- kernels ------------------------------------------------------------------------------------

@@ -29,11 +29,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Force, Params, param
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Force, Params, param
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 
 @njit(cache=True)

@@ -23,7 +23,7 @@ lumped masses and a semi-implicit Euler MD step:
 
 The MD step is tied to the stability bound of the explicit scheme: ``dt_max`` and the start
 ``dt_f`` are fractions of ``2 / w_max``, ``w_max`` the Gershgorin bound of
-:mod:`foldframe.stability` recomputed every macro step (semi-implicit Euler is stable for
+:mod:`foldframe.core.stability` recomputed every macro step (semi-implicit Euler is stable for
 ``w dt_f < 2``, and the bound overestimates ``w_max``).
 
 Convergence: the relaxation stops when ``max_i |F_i| / m_i < tol`` (mm/time^2) over the
@@ -50,7 +50,7 @@ the skull), against the explicit scheme's 20 steps.
 
 After a macro step the state is static: ``state.velocity = 0``; ``state.acceleration`` and
 ``state.force`` are the residual at the equilibrium reached.  The blow-up checks of
-:mod:`foldframe.health` run as for every integrator: non-finite values and crumpled edges
+:mod:`foldframe.core.health` run as for every integrator: non-finite values and crumpled edges
 are caught; their runaway-motion test sees ``v = 0`` and so never fires (a buckling
 snap-through legitimately moves vertices far within one macro step; the largest move is in
 ``stats["max_move_in_a_step"]``).  FIRE's own moves are bounded by the stable MD step, and a
@@ -66,11 +66,11 @@ import numpy as np
 from numba import njit
 
 from foldframe.errors import InstabilityError
-from foldframe.hookspecs import hookimpl
-from foldframe.integrator_api import Integrator, StepContext
-from foldframe.plugin_api import Params, param
-from foldframe.stability import gershgorin_w_max
-from foldframe.variables import Variable
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.integrator_api import Integrator, StepContext
+from foldframe.core.plugin_api import Params, param
+from foldframe.core.stability import gershgorin_w_max
+from foldframe.core.variables import Variable
 
 
 @njit(cache=True)

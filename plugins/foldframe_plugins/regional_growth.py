@@ -32,11 +32,11 @@ import numpy as np
 from pydantic import model_validator
 
 from foldframe.errors import PluginError
-from foldframe.hookspecs import hookimpl
-from foldframe.plugin_api import Force, Params, param
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.plugin_api import Force, Params, param
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 Vector3 = tuple[float, float, float]
 LABEL_FILE_SUFFIXES = (".label.gii", ".annot", ".label", ".npy")

@@ -44,7 +44,7 @@ Working only where the surface is near itself
 ---------------------------------------------
 The near pairs are a Verlet list.  Invariant (L): the list holds exactly the pairs (on
 disjoint triangles) closer than ``D = d + skin`` at *reference* positions ``x_ref``, one
-per vertex (:func:`foldframe.spatial_grid.near_pairs` would give the same list at ``x_ref``).
+per vertex (:func:`foldframe.geometry.spatial_grid.near_pairs` would give the same list at ``x_ref``).
 ``x_ref`` need not be a configuration the surface ever had: each vertex's reference is
 reset on its own (below).  With an affine map ``phi(x) = cy + A (x - cr)`` whose smallest
 singular value is ``stretch`` and every vertex within ``rho`` of ``phi(x_ref)`` at ``x_old`` and
@@ -55,7 +55,7 @@ offsets).  So while ``rho <= (stretch D - d) / 2`` every pair closer than d, at 
 position the back-off tries, is on the list.  The cap kernel measures each step's
 largest offset from the cached ``phi`` (the identity after a rebuild: then the bound is the
 plain ``skin/2`` drift); only beyond the bound is ``phi`` fitted again by least squares to
-``x_old`` (:func:`foldframe.spatial_grid.affine_fit`): a growing surface drifts a lot but
+``x_old`` (:func:`foldframe.geometry.spatial_grid.affine_fit`): a growing surface drifts a lot but
 mostly by (anisotropic) scaling, which brings nothing closer than its smallest stretch
 says.  A step with nothing near costs one pass over the vertices (cap and drift) and no
 narrow-phase pair.  Python cost per step does not depend on the mesh size.
@@ -146,15 +146,15 @@ from numba import njit
 from pydantic import model_validator
 
 from foldframe.errors import ConstraintError
-from foldframe.hookspecs import hookimpl
-from foldframe.intersections import find_self_intersections
-from foldframe.plugin_api import Constraint, Params, param
-from foldframe.spatial_grid import (NearPairs, affine_fit, box_query_pairs, build_grid, element_boxes,
+from foldframe.core.hookspecs import hookimpl
+from foldframe.geometry.intersections import find_self_intersections
+from foldframe.core.plugin_api import Constraint, Params, param
+from foldframe.geometry.spatial_grid import (NearPairs, affine_fit, box_query_pairs, build_grid, element_boxes,
                                    grid_cell_size, near_pairs, vertex_face_adjacency)
-from foldframe.triangle_geometry import point, point_triangle_sq_distance, segment_segment_sq_distance
+from foldframe.geometry.triangles import point, point_triangle_sq_distance, segment_segment_sq_distance
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 __all__ = ["SelfIntersectionParams", "SelfIntersection"]
 
@@ -330,7 +330,7 @@ def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, v
     a vertex of ``is_hot`` and are closer than ``sqrt(limit2)`` mm at ``x`` (duplicates possible).
 
     vt rows ``(vertex, face)``, ee rows ``(edge a, edge b)``, ``a < b``, with their distances; the
-    distances are computed with the same arguments as :func:`foldframe.spatial_grid.near_pairs`.
+    distances are computed with the same arguments as :func:`foldframe.geometry.spatial_grid.near_pairs`.
     Output room: 6 vt and 9 ee rows per triangle pair.  Returns (n_vt, n_ee).
     """
     n_vt = 0

@@ -24,10 +24,10 @@ import numpy as np
 from numba import njit
 
 from foldframe.errors import PluginError
-from foldframe.hookspecs import hookimpl
-from foldframe.mask import SKULL, lookup_labels
-from foldframe.plugin_api import Constraint, Params, param
-from foldframe.variables import Variable
+from foldframe.core.hookspecs import hookimpl
+from foldframe.geometry.voxel_mask import SKULL, lookup_labels
+from foldframe.core.plugin_api import Constraint, Params, param
+from foldframe.core.variables import Variable
 
 
 class SkullParams(Params):

@@ -33,11 +33,11 @@ import numpy as np
 from numba import njit
 
 from foldframe.errors import InstabilityError, PluginError
-from foldframe.pair_geometry import pair_offset
-from foldframe.plugin_api import Force, MatrixBlocks
+from foldframe.geometry.pair_offsets import pair_offset
+from foldframe.core.plugin_api import Force, MatrixBlocks
 
 if TYPE_CHECKING:
-    from foldframe.state import State
+    from foldframe.core.state import State
 
 LENGTH_GUARD = 1e-12
 """Relative length below which a spring is treated as degenerate (see the module docstring)."""
@@ -192,8 +192,8 @@ def plasticity_fraction(dt: float, tau: float, update: PlasticityUpdate, who: st
 class SpringForce(Force):
     """A force made of linear springs with plastic rest lengths, one spring per row of a pair array.
 
-    Subclasses name the :class:`~foldframe.surface.Surface` array of vertex pairs
-    (``pairs_name``), the :class:`~foldframe.state.State` array of rest lengths
+    Subclasses name the :class:`~foldframe.core.surface.Surface` array of vertex pairs
+    (``pairs_name``), the :class:`~foldframe.core.state.State` array of rest lengths
     (``rest_name``), and their parameters holding the spring constant (``constant_name``)
     and the plasticity's relaxation time (``tau_name``); their params must also have
     ``form`` and ``plasticity_update``.  Each method is one kernel call.

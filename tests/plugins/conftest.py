@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from foldframe.scene import Scene
-from foldframe.state import State
-from foldframe.surface import Surface
+from foldframe.core.scene import Scene
+from foldframe.core.state import State
+from foldframe.core.surface import Surface
 
 
 def build_state(subdivisions: int = 2, seed: int = 0, jitter: float = 0.1, rest_jitter: float = 0.1,

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from foldframe.accuracy import relative_shape_error
+from foldframe.studies.reference_error import relative_shape_error
 from foldframe.errors import FoldframeError, InstabilityError
-from foldframe.experiment import build_simulation, restore_state
-from foldframe.spec import spec_from_dict
+from foldframe.experiments.experiment import build_simulation, restore_state
+from foldframe.experiments.spec import spec_from_dict
 
 
 def spec(integrator, dt=1.0, t_end=10.0, bending=None, m=0.01, subdivisions=3):

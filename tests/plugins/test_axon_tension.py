@@ -6,7 +6,7 @@ import pydantic
 import pytest
 
 from foldframe.errors import PluginError
-from foldframe.registry import PluginRegistry
+from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import axon_tension
 from foldframe_plugins.axon_tension import AxonTension, AxonTensionParams
 

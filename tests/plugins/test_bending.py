@@ -7,7 +7,7 @@ import numpy as np
 import pydantic
 import pytest
 
-from foldframe.registry import PluginRegistry
+from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import bending
 from foldframe_plugins.bending import Bending, BendingParams
 

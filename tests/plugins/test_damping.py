@@ -5,7 +5,7 @@ import numpy as np
 import pydantic
 import pytest
 
-from foldframe.registry import PluginRegistry
+from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import damping
 from foldframe_plugins.damping import Damping, DampingParams
 

@@ -8,7 +8,7 @@ import pydantic
 import pytest
 
 from foldframe.errors import InstabilityError, PluginError
-from foldframe.registry import PluginRegistry
+from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import elasticity
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 

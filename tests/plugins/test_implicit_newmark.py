@@ -7,11 +7,11 @@ import pytest
 import trimesh
 
 from foldframe.errors import InstabilityError
-from foldframe.newmark import NewmarkIntegrator
-from foldframe.scene import Scene
-from foldframe.simulation import Simulation, TimeSettings
-from foldframe.stability import gershgorin_w_max
-from foldframe.surface import Surface
+from foldframe.core.newmark import NewmarkIntegrator
+from foldframe.core.scene import Scene
+from foldframe.core.simulation import Simulation, TimeSettings
+from foldframe.core.stability import gershgorin_w_max
+from foldframe.core.surface import Surface
 from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams

@@ -5,10 +5,10 @@ import pytest
 import trimesh
 
 from foldframe.errors import InstabilityError
-from foldframe.plugin_api import Constraint
-from foldframe.scene import Scene
-from foldframe.simulation import Simulation, TimeSettings
-from foldframe.surface import Surface
+from foldframe.core.plugin_api import Constraint
+from foldframe.core.scene import Scene
+from foldframe.core.simulation import Simulation, TimeSettings
+from foldframe.core.surface import Surface
 from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams
@@ -94,8 +94,8 @@ def test_every_fire_move_goes_through_the_constraints_and_held_vertices_do_not_b
 
 
 def test_the_growth_model_runs_by_macro_steps_with_the_skull(write_spec):
-    from foldframe.experiment import build_simulation
-    from foldframe.spec import load_spec
+    from foldframe.experiments.experiment import build_simulation
+    from foldframe.experiments.spec import load_spec
 
     text = write_spec(t_end=6.0, snapshot_every=3.0).read_text()
     text = text.replace("dt = 0.05", "dt = 3.0").replace("[integrator]\ngamma = 0.5",

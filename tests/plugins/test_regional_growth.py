@@ -9,7 +9,7 @@ import pydantic
 import pytest
 
 from foldframe.errors import PluginError
-from foldframe.registry import PluginRegistry
+from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import regional_growth
 from foldframe_plugins.logistic_growth import LogisticGrowth, LogisticGrowthParams
 from foldframe_plugins.regional_growth import RegionalGrowth, RegionalGrowthParams

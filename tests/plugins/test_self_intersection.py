@@ -2,7 +2,7 @@
 
 Each case runs a tiny driver loop (the real integrator lives elsewhere): per step
 ``x_new = x_old + proposed move``, ``restrict(state, x_old, x_new)``, then the exact
-checker (:func:`foldframe.intersections.find_self_intersections`) must find nothing
+checker (:func:`foldframe.geometry.intersections.find_self_intersections`) must find nothing
 and the kept gap must hold; then ``x_old = x_new``.
 """
 from __future__ import annotations
@@ -15,12 +15,12 @@ import pytest
 import trimesh
 
 from foldframe.errors import ConstraintError
-from foldframe.intersections import find_self_intersections
-from foldframe.registry import PluginRegistry
-from foldframe.scene import Scene
-from foldframe.spatial_grid import near_pairs
-from foldframe.state import State
-from foldframe.surface import Surface
+from foldframe.geometry.intersections import find_self_intersections
+from foldframe.core.registry import PluginRegistry
+from foldframe.core.scene import Scene
+from foldframe.geometry.spatial_grid import near_pairs
+from foldframe.core.state import State
+from foldframe.core.surface import Surface
 from foldframe_plugins import self_intersection
 from foldframe_plugins.self_intersection import SelfIntersection, SelfIntersectionParams
 
@@ -264,7 +264,7 @@ def test_a_start_that_intersects_is_refused_with_the_first_pair():
 
 
 def test_parameters_have_units_and_are_checked():
-    from foldframe.plugin_api import param_units
+    from foldframe.core.plugin_api import param_units
 
     assert param_units(SelfIntersectionParams, "min_separation") == "edge lengths"
     assert param_units(SelfIntersectionParams, "skin") == "edge lengths"

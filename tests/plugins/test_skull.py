@@ -4,10 +4,10 @@ import pytest
 import trimesh
 
 from foldframe.errors import PluginError
-from foldframe.mask import BASAL_GANGLIA_THALAMI, SKULL, VoxelMask
-from foldframe.scene import Scene
-from foldframe.state import State
-from foldframe.surface import Surface
+from foldframe.geometry.voxel_mask import BASAL_GANGLIA_THALAMI, SKULL, VoxelMask
+from foldframe.core.scene import Scene
+from foldframe.core.state import State
+from foldframe.core.surface import Surface
 from foldframe_plugins.skull import SkullConstraint, SkullParams
 
 
@@ -46,7 +46,7 @@ def push(plugin, state, radius):
 
 
 def blocked_at(plugin, state, points):
-    from foldframe.mask import lookup_labels
+    from foldframe.geometry.voxel_mask import lookup_labels
 
     out = np.empty(len(points), dtype=np.uint8)
     lookup_labels(np.ascontiguousarray(points), state.scene.mask.inverse_affine, plugin.blocked, out)

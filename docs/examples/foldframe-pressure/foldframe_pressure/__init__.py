@@ -23,7 +23,7 @@ and no value of it was fitted to data.
 Mechanics
 ---------
 For a closed surface whose faces ``(a, b, c)`` are counter-clockwise seen from
-outside (foldframe's :class:`~foldframe.surface.Surface` guarantees both), the
+outside (foldframe's :class:`~foldframe.core.surface.Surface` guarantees both), the
 enclosed volume is ``V = sum_f a . (b x c) / 6`` and the pressure's potential
 energy is ``E = -p V``.  Its force is ``-grad E = p grad V``; per face, every
 corner gets the same share

@@ -1,0 +1,187 @@
+"""What an integrator is: a name, a pydantic parameter model, and one method that advances a step.
+
+Integrators are plugins like the forces: a class with ``name`` and ``Params``
+(:class:`foldframe.core.plugin_api.Params`, fields declared with
+:func:`foldframe.core.plugin_api.param`), returned by the hook
+``foldframe_register_integrators()`` of a module named by an entry point of the
+``foldframe`` group.  The spec selects one by name::
+
+    [integrator]
+    name = "implicit-newmark"   # any registered integrator ("newmark" is built in)
+    stability = "error"         # the core's start-of-run check (explicit family only)
+    beta = 0.25                 # every other key is a parameter of that integrator
+    gamma = 0.5
+
+One step, as :class:`foldframe.core.simulation.Simulation` runs it
+------------------------------------------------------------
+
+1. ``integrator.step(ctx, dt)``: the integrator moves ``state.position``,
+   ``state.velocity`` and ``state.acceleration`` from model time ``t`` to
+   ``t + dt``.  It may evaluate the forces as often as it needs through
+   ``ctx.sum_forces()`` (the core zeroes ``state.force``, then every force plugin,
+   in spec order, adds its force at ``state.position`` / ``state.velocity``), and
+   it must pass **every** move it makes through ``ctx.constrain(x_old, x_new)``
+   (every constraint plugin, in spec order, restricts ``x_new`` in place and marks
+   the vertices it changed in ``state.restricted``) before taking it;
+2. the core calls every plugin's ``update(state, dt)`` (plasticity, growth,
+   dynamic skull), forces first, then constraints, in spec order: the rest state
+   changes once per step, after the move;
+3. the core advances ``state.step`` and ``state.t``; every ``check_every`` steps and
+   at snapshots it runs the blow-up checks of :mod:`foldframe.core.health`, whatever the
+   integrator.
+
+The contract of ``step``
+------------------------
+* on entry ``state.position`` satisfies every constraint and ``state.acceleration``
+  is what the integrator left at the end of the previous step (at the very start:
+  ``F(x_0, v_0) / M``, computed by the core);
+* state arrays are changed in place, never rebound (plugins hold views of them);
+* every position the state takes went through ``ctx.constrain`` first (a move
+  that the constraints restricted is taken as restricted);
+* on exit ``state.velocity`` agrees with the positions taken (the core's rule for
+  a restricted vertex is ``(x_taken - x_old) / dt_move``) and ``state.force`` holds
+  the last forces the integrator evaluated;
+* it never calls ``update`` of a plugin and never changes ``state.t`` / ``state.step``, except
+  that an integrator which sub-steps (``updates_rest_state = True``) calls
+  ``ctx.update_rest_state(h)`` after each sub-step it accepts, the ``h`` summing to ``dt``;
+  the core then skips stage 2 (the rest state follows the mechanics at the sub-step,
+  not only at ``dt``);
+* whatever it carries from one step to the next besides position, velocity and
+  acceleration lives in ``state.extra`` arrays declared in ``provides`` (made in
+  ``setup`` with ``state.extra.setdefault``, updated in place), so checkpoints hold it
+  and a resumed run continues exactly;
+* a user mistake in its parameters raises a one-line
+  :class:`~foldframe.errors.FoldframeError`; a step that cannot be completed
+  (a solver that diverged) raises :class:`~foldframe.errors.InstabilityError`.
+
+The explicit family (:class:`ExplicitIntegrator`) splits ``step`` into the three
+stages the core used before integrators were plugins: ``propose`` (returns
+``x_old, x_new``), ``ctx.constrain``, ``accept``, ``ctx.sum_forces``, ``finish``.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, Sequence
+
+import numpy as np
+
+from foldframe.core.plugin_api import Params
+from foldframe.core.variables import Variable
+
+if TYPE_CHECKING:
+    from foldframe.core.plugin_api import Constraint, Force
+    from foldframe.core.stability import StabilityReport
+    from foldframe.core.state import State
+
+
+class StepContext(Protocol):
+    """What the core offers an integrator during :meth:`Integrator.step` (the Simulation is one)."""
+
+    state: "State"
+    forces: Sequence["Force"]
+    constraints: Sequence["Constraint"]
+
+    def sum_forces(self) -> None:
+        """Zero ``state.force``; every force plugin adds its force at ``state.position`` and
+        ``state.velocity`` (n_vertices, 3), in spec order."""
+
+    def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        """Clear ``state.restricted``; every constraint restricts ``x_new`` (n_vertices, 3) mm in place,
+        given ``x_old`` (which satisfies every constraint).  Returns the number of restrictions made."""
+
+    def update_rest_state(self, dt: float) -> None:
+        """Every plugin's ``update(state, dt)`` (forces first, then constraints, in spec order): only
+        for integrators with :attr:`Integrator.updates_rest_state`, once per accepted sub-step."""
+
+
+class Integrator:
+    """Base of every integrator plugin (see the module docstring for the contract of :meth:`step`).
+
+    Class attributes an integrator sets:
+    name : the name used in specs (``[integrator] name = "..."``)
+    Params : its parameter model, a subclass of :class:`~foldframe.core.plugin_api.Params`
+    explicit : True when the start-of-run stability bound (:mod:`foldframe.core.stability`)
+        applies; the core then calls :meth:`check_stability`
+    provides : arrays it keeps in ``state.extra`` between steps, with their declarations
+    updates_rest_state : True when :meth:`step` calls ``ctx.update_rest_state`` itself (sub-steps)
+    """
+
+    kind: ClassVar[str] = "integrator"
+    name: ClassVar[str]
+    Params: ClassVar[type[Params]] = Params
+    explicit: ClassVar[bool] = False
+    provides: ClassVar[dict[str, Variable]] = {}
+    updates_rest_state: bool = False
+
+    def __init__(self, params: Params | None = None) -> None:
+        self.params = params if params is not None else self.Params()
+        self.stats: dict[str, Any] = {}
+        """Counters the integrator keeps for diagnostics (solver iterations, relaxation residuals)."""
+
+    @classmethod
+    def from_params(cls, params: Params) -> "Integrator":
+        """Build from a validated ``Params`` instance (how the spec builds it)."""
+        return cls(params)
+
+    def setup(self, ctx: StepContext) -> None:
+        """Once, after every plugin's ``setup`` and the core's initial force sum
+        (``state.force = F(x_0, v_0)``, ``state.acceleration = F / M``): allocate buffers."""
+
+    def step(self, ctx: StepContext, dt: float) -> None:
+        """Advance positions, velocities and accelerations by ``dt`` (model time)."""
+        raise NotImplementedError
+
+    def move_time(self, dt: float) -> float:
+        """Model time of the longest single move within a step of ``dt`` (the blow-up checks
+        compare a vertex's speed times this with the mesh size); ``dt`` unless it sub-steps."""
+        return dt
+
+    def check_stability(self, ctx: StepContext, dt: float) -> "StabilityReport | None":
+        """The start-of-run stability report, or None when no such bound applies (the default)."""
+        return None
+
+    def stability_note(self) -> str:
+        """One line saying why the start-of-run check does not apply (non-explicit integrators)."""
+        return (f"integrator '{self.name}' is not of the explicit Newmark family: the start-of-run bound "
+                "does not apply; the blow-up checks still run")
+
+
+class ExplicitIntegrator(Integrator):
+    """An integrator whose step is one proposal, one force evaluation and a correction.
+
+    ``step`` runs, in this order:
+
+    1. ``x_old, x_new = propose(state, dt)``: the move, from the current state only;
+    2. ``ctx.constrain(x_old, x_new)``: the constraints restrict ``x_new`` in place;
+    3. ``accept(state, dt)``: the state takes ``x_new`` and the velocities the forces see;
+    4. with :attr:`updates_rest_state`: ``ctx.update_rest_state(dt)``, so that the forces of
+       step 5, which the next step starts from, see the rest state of the new time (else the
+       core updates after the step, and the next step starts from forces of the old rest
+       state: a first-order error, measured in docs/speed_vs_error.md);
+    5. ``ctx.sum_forces()``: forces at the new positions;
+    6. ``finish(state, dt)``: accelerations ``F / M`` and the final velocities.
+    """
+
+    explicit: ClassVar[bool] = True
+
+    def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(x_old, x_new)`` buffers, (n_vertices, 3) mm each, owned by the integrator."""
+        raise NotImplementedError
+
+    def accept(self, state: "State", dt: float) -> None:
+        """Copy the (possibly restricted) move into the state; restricted vertices get
+        velocities consistent with the positions taken."""
+        raise NotImplementedError
+
+    def finish(self, state: "State", dt: float) -> None:
+        """After the forces were summed at the new positions: accelerations and velocities."""
+        raise NotImplementedError
+
+    def step(self, ctx: StepContext, dt: float) -> None:
+        state = ctx.state
+        x_old, x_new = self.propose(state, dt)
+        ctx.constrain(x_old, x_new)
+        self.accept(state, dt)
+        if self.updates_rest_state:
+            ctx.update_rest_state(dt)
+        ctx.sum_forces()
+        self.finish(state, dt)

@@ -1,0 +1,181 @@
+"""What a plugin is: a name, a pydantic parameter model, declared state, and a few methods.
+
+A force plugin is a thin Python class whose :meth:`Force.add_force` calls one
+numba kernel that *adds* into ``state.force`` (the core zeroes it first).  A
+constraint plugin restricts the move the integrator proposes, in place.  Both
+are registered through the pluggy hooks in :mod:`foldframe.core.hookspecs` and found
+through the ``foldframe`` entry-point group.
+
+The order inside one step is fixed (see ``docs/architecture.md``):
+
+1. the integrator proposes ``x_new`` from ``x_old`` (the current position);
+2. every constraint, in spec order, calls ``restrict(state, x_old, x_new)``;
+3. the state takes ``x_new``; the core zeroes ``state.force``;
+4. every force, in spec order, calls ``add_force(state)``;
+5. the integrator finishes the velocities;
+6. every plugin's ``update(state, dt)`` (plasticity, growth, dynamic skull), in spec order;
+7. at snapshot times only: measures, output, progress.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from foldframe.core.variables import Variable
+
+
+class Params(BaseModel):
+    """Base of every plugin's parameter model: unknown keys are errors; values are checked."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+def param(default: Any, units: str, description: str, **constraints: Any) -> Any:
+    """A plugin parameter with units and a description (pydantic ``Field``).
+
+    ``constraints`` are pydantic's (``gt=0``, ``ge=0``, ``le=1`` ...).  Units appear in
+    ``foldframe plugins``, in the JSON schema and in the output's attrs.
+    """
+    return Field(default, description=description, json_schema_extra={"units": units}, **constraints)
+
+
+def param_units(model: type[BaseModel], name: str) -> str:
+    """The units declared for parameter ``name`` of ``model`` ("" when none)."""
+    extra = model.model_fields[name].json_schema_extra
+    return extra.get("units", "") if isinstance(extra, dict) else ""
+
+
+@dataclass(frozen=True)
+class MatrixBlocks:
+    """A force's contribution to a symmetric (3 n_vertices)^2 matrix, in 3x3 blocks.
+
+    Used by implicit integrators for the stiffness ``K = -dF/dx`` (force/mm) and the
+    damping matrix ``C = -dF/dv`` (mass/time).  Two kinds of terms, both optional:
+
+    pairs : (n_pairs, 2) int64, vertices ``(i, j)`` of two-body terms; with
+    blocks : (n_pairs, 3, 3) float64, symmetric ``B_s``: the term adds ``B_s`` to the
+        blocks ``(i, i)`` and ``(j, j)`` and ``-B_s`` to ``(i, j)`` and ``(j, i)`` (a spring's
+        or a dashpot's Hessian);
+    diagonal : (n_vertices,) float64 ``d_i``: adds ``d_i I_3`` to the block ``(i, i)``
+        (absolute drag ``c m_i``).
+
+    A plugin should return the same ``pairs`` array object every call (a surface
+    array, or one made at setup): the core builds the sparsity pattern once per
+    ``pairs`` object and only refills the numbers afterwards.
+    """
+
+    pairs: np.ndarray | None = None
+    blocks: np.ndarray | None = None
+    diagonal: np.ndarray | None = None
+
+
+class Plugin:
+    """Common part of force and constraint plugins.
+
+    Class attributes a plugin sets:
+    name : the name used in specs ("elasticity")
+    Params : its parameter model, a subclass of :class:`Params`
+    reads, writes : names of the state variables it reads and writes (core ones from
+        :data:`foldframe.core.variables.CORE_VARIABLES`, or ones it or another plugin provides)
+    provides : variables it adds to ``state.extra``, with their declarations
+    reports : scalar series it records at snapshots (:meth:`report`), with their declarations
+    """
+
+    kind: ClassVar[str] = "plugin"
+    name: ClassVar[str]
+    Params: ClassVar[type[Params]] = Params
+    reads: ClassVar[tuple[str, ...]] = ()
+    writes: ClassVar[tuple[str, ...]] = ()
+    provides: ClassVar[dict[str, Variable]] = {}
+    reports: ClassVar[dict[str, Variable]] = {}
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+
+    def setup(self, state: "State") -> None:  # noqa: F821
+        """Called once before the first step: allocate, read the scene, add ``provides`` arrays."""
+
+    def update(self, state: "State", dt: float) -> None:  # noqa: F821
+        """Rest-state update after the step (plasticity, growth, dynamic skull). Default: nothing."""
+
+    def restored(self, state: "State") -> None:  # noqa: F821
+        """The state's arrays were just replaced in place (a checkpoint resumed, a rejected
+        sub-step rolled back): rebuild whatever the plugin derives from them. Default: nothing."""
+
+    def report(self, state: "State") -> dict[str, float]:  # noqa: F821
+        """Scalars to record at snapshots, ``{name: value}`` (e.g. intracranial volume). Default: none."""
+        return {}
+
+
+class Force(Plugin):
+    """A force plugin adds its force into ``state.force``.
+
+    Optional, for the stability bound computed at the start of a run (MODEL.md,
+    "Stability"): :meth:`add_stiffness` adds, per vertex, the Gershgorin row sum
+    ``sum_j k_ij * max(1, |1 - r_ij / d_ij|)`` of its springs, and
+    :meth:`add_damping` adds, per vertex, the damping rate its highest mode sees.
+    """
+
+    kind: ClassVar[str] = "force"
+
+    def add_force(self, state: "State") -> None:  # noqa: F821
+        raise NotImplementedError
+
+    def add_stiffness(self, state: "State", out: np.ndarray) -> None:  # noqa: F821
+        """Add per-vertex stiffness row sums, (n_vertices,) float64, force/mm. Default: none."""
+
+    def add_damping(self, state: "State", out: np.ndarray) -> None:  # noqa: F821
+        """Add per-vertex coefficients of relative (neighbour-to-neighbour) damping,
+        (n_vertices,) float64, mass/time: the damping force per unit velocity that the
+        vertex's highest mode feels.  Such damping fades with the mode's stiffness.
+        Default: none."""
+
+    def add_absolute_damping(self, state: "State", out: np.ndarray) -> None:  # noqa: F821
+        """Add per-vertex absolute damping rates, (n_vertices,) float64, 1/time: drag against
+        the fixed frame, which damps every mode alike. Default: none."""
+
+    def energy(self, state: "State") -> float | None:  # noqa: F821
+        """Potential energy of this force at the current state, or None if it has none."""
+        return None
+
+    def stiffness_blocks(self, state: "State", psd: bool = False) -> MatrixBlocks | None:  # noqa: F821
+        """Optional, for implicit integrators: the stiffness ``K = -dF/dx`` at the current state,
+        force/mm, as symmetric :class:`MatrixBlocks`.  With ``psd = True`` a positive
+        semi-definite approximation of it (springs drop their geometric stiffness in
+        compression), which an integrator asks for when the exact one makes its matrix
+        indefinite.  None (the default): the integrator treats this force explicitly (its force
+        is in the right-hand side, its stiffness is not in the matrix)."""
+        return None
+
+    def damping_blocks(self, state: "State") -> MatrixBlocks | None:  # noqa: F821
+        """Optional, for implicit integrators: the damping matrix ``C = -dF/dv`` at the current
+        state, mass/time, as :class:`MatrixBlocks`.  None (the default): not in the matrix."""
+        return None
+
+
+class Constraint(Plugin):
+    """A constraint plugin restricts the proposed move in place.
+
+    :meth:`restrict` receives the positions before the step ``x_old`` (which satisfy
+    every constraint) and the proposed ``x_new``, both (n_vertices, 3) float64 mm.
+    It changes rows of ``x_new`` so that the constraint holds, sets
+    ``state.restricted[i] = True`` for every vertex it changed, and returns how many
+    it changed.  It must never make ``x_new`` violate a constraint that ran before
+    it in a way it cannot see; the guarantee that holds in the end is checked by
+    :mod:`foldframe.geometry.intersections` in the tests.  The core then sets the velocity
+    of restricted vertices to ``(x_taken - x_old) / dt``, so velocities are
+    consistent with the positions actually taken.
+    If no safe position exists it raises :class:`~foldframe.errors.ConstraintError`.
+    """
+
+    kind: ClassVar[str] = "constraint"
+
+    def restrict(self, state: "State", x_old: np.ndarray, x_new: np.ndarray) -> int:  # noqa: F821
+        raise NotImplementedError
+
+    def check(self, state: "State", positions: np.ndarray) -> str | None:  # noqa: F821
+        """A one-line description of a violation at ``positions``, or None. Used at setup."""
+        return None

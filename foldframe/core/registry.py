@@ -1,0 +1,124 @@
+"""Finding plugins: the ``foldframe`` entry-point group, through pluggy.
+
+The core never imports ``plugins/`` by name: the standard plugins are found
+like any third-party one.  A plugin module that fails to import is recorded in
+:attr:`PluginRegistry.broken` (name and one-line reason) and the others still work.
+
+Three kinds are registered: forces, constraints and integrators.  The core's
+explicit :class:`~foldframe.core.newmark.NewmarkIntegrator` (``"newmark"``) is in every
+registry, discovered or built by hand, so the default spec always runs.
+"""
+from __future__ import annotations
+
+import importlib.metadata as metadata
+from dataclasses import dataclass, field
+
+import pluggy
+
+from foldframe.core import hookspecs
+from foldframe.errors import PluginError
+from foldframe.core.integrator_api import Integrator
+from foldframe.core.plugin_api import Constraint, Force, Plugin
+
+ENTRY_POINT_GROUP = "foldframe"
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    """A registered plugin class (force, constraint or integrator) and where it came from."""
+
+    cls: type[Plugin] | type[Integrator]
+    distribution: str
+    version: str
+
+    @property
+    def name(self) -> str:
+        return self.cls.name
+
+    @property
+    def kind(self) -> str:
+        return self.cls.kind
+
+
+def _builtin_integrators() -> dict[str, PluginInfo]:
+    """The core's own integrator, ``newmark``, present in every registry."""
+    import foldframe
+    from foldframe.core.newmark import NewmarkIntegrator
+
+    return {NewmarkIntegrator.name: PluginInfo(cls=NewmarkIntegrator, distribution="foldframe",
+                                               version=foldframe.__version__)}
+
+
+@dataclass
+class PluginRegistry:
+    """All plugins found, by kind and name."""
+
+    forces: dict[str, PluginInfo] = field(default_factory=dict)
+    constraints: dict[str, PluginInfo] = field(default_factory=dict)
+    integrators: dict[str, PluginInfo] = field(default_factory=_builtin_integrators)
+    broken: dict[str, str] = field(default_factory=dict)
+
+    def all(self) -> list[PluginInfo]:
+        return [*self.forces.values(), *self.constraints.values(), *self.integrators.values()]
+
+    def force(self, name: str) -> PluginInfo:
+        return self._get(self.forces, name, "force")
+
+    def constraint(self, name: str) -> PluginInfo:
+        return self._get(self.constraints, name, "constraint")
+
+    def integrator(self, name: str) -> PluginInfo:
+        return self._get(self.integrators, name, "integrator")
+
+    def _get(self, table: dict[str, PluginInfo], name: str, kind: str) -> PluginInfo:
+        if name in table:
+            return table[name]
+        if name in self.broken:
+            raise PluginError(f"{kind} plugin '{name}' failed to load: {self.broken[name]}")
+        raise PluginError(f"unknown {kind} plugin '{name}'; known: {', '.join(sorted(table)) or 'none'}")
+
+    def add_module(self, module: object, distribution: str = "(registered)", version: str = "") -> None:
+        """Register the plugin classes that ``module``'s hooks return (used by tests, too)."""
+        pm = _plugin_manager()
+        pm.register(module)
+        for classes in pm.hook.foldframe_register_forces():
+            for cls in classes:
+                self._add(self.forces, cls, Force, distribution, version)
+        for classes in pm.hook.foldframe_register_constraints():
+            for cls in classes:
+                self._add(self.constraints, cls, Constraint, distribution, version)
+        for classes in pm.hook.foldframe_register_integrators():
+            for cls in classes:
+                self._add(self.integrators, cls, Integrator, distribution, version)
+
+    def _add(self, table: dict[str, PluginInfo], cls: type, base: type, dist: str, version: str) -> None:
+        if not (isinstance(cls, type) and issubclass(cls, base)):
+            raise PluginError(f"plugin from {dist}: {cls!r} is not a subclass of {base.__name__}")
+        table[cls.name] = PluginInfo(cls=cls, distribution=dist, version=version)
+
+
+def _plugin_manager() -> pluggy.PluginManager:
+    pm = pluggy.PluginManager(hookspecs.PROJECT)
+    pm.add_hookspecs(hookspecs)
+    return pm
+
+
+_DISCOVERED: PluginRegistry | None = None
+
+
+def discover(refresh: bool = False) -> PluginRegistry:
+    """Load every entry point of the ``foldframe`` group (cached; ``refresh`` reloads)."""
+    global _DISCOVERED
+    if _DISCOVERED is not None and not refresh:
+        return _DISCOVERED
+    registry = PluginRegistry()
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        dist = ep.dist.name if ep.dist is not None else "?"
+        version = ep.dist.version if ep.dist is not None else ""
+        try:
+            module = ep.load()
+            registry.add_module(module, dist, version)
+        except Exception as exc:  # a broken third-party plugin must not take the host down
+            registry.broken[ep.name] = f"{type(exc).__name__}: {exc}".splitlines()[0] + f" (from {dist})"
+    _DISCOVERED = registry
+    return registry

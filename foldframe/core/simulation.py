@@ -1,0 +1,344 @@
+"""`Simulation`: one run of the model, in the fixed stage order of :mod:`foldframe.core.integrator_api`.
+
+The Simulation is the :class:`~foldframe.core.integrator_api.StepContext` the integrator
+works in: it owns the force sum (:meth:`Simulation.sum_forces`) and the constraint
+manager (:meth:`Simulation.constrain`); the integrator plugin decides how often to
+call them within a step.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from foldframe.errors import ConstraintError, InstabilityError
+from foldframe.core.health import Diagnosis, HealthLimits, diagnose
+from foldframe.core.integrator_api import Integrator
+from foldframe.core.newmark import NewmarkIntegrator
+from foldframe.core.plugin_api import Constraint, Force
+from foldframe.core.scene import Scene
+from foldframe.core.stability import StabilityReport, measured_stable_dt, with_measured_bound
+from foldframe.core.state import State
+
+
+@dataclass(frozen=True)
+class TimeSettings:
+    """Model time of a run (MODEL.md: one paper iteration = one time unit = 1/dt steps).
+
+    t_end : model time at the end, time units
+    dt : step, time units
+    snapshot_every : model time between snapshots (a multiple of dt)
+    check_every : steps between blow-up checks
+    """
+
+    t_end: float = 200.0
+    dt: float = 0.05
+    snapshot_every: float = 10.0
+    check_every: int = 20
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.t_end / self.dt))
+
+    @property
+    def steps_per_snapshot(self) -> int:
+        return max(1, int(round(self.snapshot_every / self.dt)))
+
+
+SnapshotCallback = Callable[[State], None]
+STABILITY_POLICIES = ("error", "measured", "off")
+"""What the start-of-run check of the explicit family does (:mod:`foldframe.core.stability`)."""
+MEASURED_RECHECK_EVERY = 50.0
+"""Model time between re-measurements of the stable step under the ``"measured"`` policy."""
+
+
+class Simulation:
+    """Forces, constraints and an integrator acting on a :class:`State`.
+
+    Construction runs every plugin's ``setup`` (forces first, then constraints, each in
+    the order given), checks that the start satisfies every constraint, computes the
+    initial accelerations, sets up the integrator (default: explicit
+    :class:`~foldframe.core.newmark.NewmarkIntegrator`) and, for the explicit family,
+    checks the stability bound (``stability = "error"`` stops with the bound named when
+    Gershgorin's fails; ``"measured"`` only when the measured one fails too, and
+    re-measures during the run; ``"off"`` skips: no check at all, for studying blow-ups).  For other
+    integrators :attr:`stability` stays None and :attr:`stability_note` says why.
+    """
+
+    def __init__(self, scene: Scene, forces: Sequence[Force], constraints: Sequence[Constraint] = (),
+                 integrator: Integrator | None = None, time_settings: TimeSettings = TimeSettings(),
+                 *, positions: np.ndarray | None = None, density: float = 1.0, stability: str = "error",
+                 health: HealthLimits = HealthLimits()) -> None:
+        if time_settings.dt <= 0:
+            raise InstabilityError(f"time.dt = {time_settings.dt}: the time step must be positive")
+        if time_settings.t_end < 0:
+            raise InstabilityError(f"time.t_end = {time_settings.t_end}: expected a non-negative end time")
+        self.scene = scene
+        self.forces = list(forces)
+        self.constraints = list(constraints)
+        self.integrator = integrator or NewmarkIntegrator()
+        self.time = time_settings
+        self.health = health
+        self.state = State.initial(scene, density=density, positions=positions)
+        self.state.extra["rest_updates"] = np.zeros(1, dtype=np.int64)  # declared in CORE_EXTRA_VARIABLES
+        self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
+        self.timings: dict[str, list[float]] | None = None
+        self._timing = False  # set by timed_step: sum_forces / constrain time each plugin
+        self._inner: dict[str, float] = {}
+        for plugin in [*self.forces, *self.constraints]:
+            plugin.setup(self.state)
+        for constraint in self.constraints:
+            problem = constraint.check(self.state, self.state.position)
+            if problem:
+                raise ConstraintError(f"the start violates constraint '{constraint.name}': {problem}")
+        self.sum_forces()
+        np.divide(self.state.force, self.state.mass[:, None], out=self.state.acceleration)
+        self.integrator.setup(self)
+        self.stability: StabilityReport | None = None
+        self.stability_note = ""
+        self._recheck_measured = False
+        self._measured_at = self.state.t
+        if stability not in STABILITY_POLICIES:
+            raise InstabilityError(f"integrator.stability = {stability!r}: expected one of {STABILITY_POLICIES}")
+        if stability != "off":
+            if self.integrator.explicit:
+                self.stability = self._start_check(stability)
+            else:
+                self.stability_note = self.integrator.stability_note()
+
+    # -- the step context the integrator works in ---------------------------------------------
+    def sum_forces(self) -> None:
+        """Zero ``state.force``; every force plugin adds its force, in spec order."""
+        if self._timing:
+            self._timed_sum_forces()
+            return
+        self.state.force.fill(0.0)
+        for force in self.forces:
+            force.add_force(self.state)
+
+    def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        """The constraint manager: clear ``state.restricted``; every constraint, in spec order,
+        restricts ``x_new`` (n_vertices, 3) mm in place.  Returns the sum of their counts."""
+        if self._timing:
+            return self._timed_constrain(x_old, x_new)
+        state = self.state
+        state.restricted.fill(False)
+        moved = 0
+        for constraint in self.constraints:
+            moved += constraint.restrict(state, x_old, x_new) or 0
+        return moved
+
+    def update_rest_state(self, dt: float) -> None:
+        """Every plugin's ``update(state, dt)``: forces first, then constraints, in spec order on odd
+        calls (the first, the third, ...) and in the reverse order on even ones.
+
+        Plasticity and growth both change the rest lengths and do not commute (relaxing towards
+        the current length, then scaling, is not scaling, then relaxing); one fixed order is a
+        first-order splitting error however accurate each update is, alternating the order
+        cancels it over two steps (measured: the error ratio per halving of dt goes from 2.36 to
+        4.20 against dt/8, docs/speed_vs_error.md)."""
+        if self._timing:
+            self._timed_update_rest_state(dt)
+            return
+        for plugin in self._update_order():
+            plugin.update(self.state, dt)
+
+    def _update_order(self) -> list:
+        """The plugins in this update's order; counts the update (``state.extra["rest_updates"]``,
+        so checkpoints and a sub-stepping integrator's roll-back keep the parity)."""
+        count = self.state.extra["rest_updates"]
+        plugins = [*self.forces, *self.constraints]
+        count[0] += 1
+        return plugins[::-1] if count[0] % 2 == 0 else plugins
+
+    # -- one step -----------------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance one step of ``dt`` (the stage order of :mod:`foldframe.core.integrator_api`)."""
+        state, dt = self.state, self.time.dt
+        self.integrator.step(self, dt)
+        if not self.integrator.updates_rest_state:
+            self.update_rest_state(dt)
+        state.step += 1
+        state.t = state.step * dt
+
+    def timed_step(self) -> None:
+        """:meth:`step` with each component timed into :attr:`timings` (seconds per call):
+        ``force:NAME`` and ``constraint:NAME`` (summed over the calls within the step),
+        ``integrator`` (the rest of the integrator's step) and ``update:NAME``."""
+        if self.timings is None:
+            self.timings = {}
+        clock = time.perf_counter
+        state, dt, out = self.state, self.time.dt, self.timings
+        self._inner = {}
+        self._timing = True
+        try:
+            t0 = clock()
+            self.integrator.step(self, dt)
+            out.setdefault("integrator", []).append(clock() - t0 - sum(self._inner.values()))
+            if not self.integrator.updates_rest_state:
+                self._timed_update_rest_state(dt)
+        finally:
+            self._timing = False
+        inner = self._inner
+        for key, value in inner.items():
+            out.setdefault(key, []).append(value)
+        state.step += 1
+        state.t = state.step * dt
+
+    def _timed_update_rest_state(self, dt: float) -> None:
+        clock, inner = time.perf_counter, self._inner
+        for plugin in self._update_order():
+            t = clock()
+            plugin.update(self.state, dt)
+            key = f"update:{plugin.name}"
+            inner[key] = inner.get(key, 0.0) + clock() - t
+
+    def _timed_sum_forces(self) -> None:
+        clock, inner = time.perf_counter, self._inner
+        self.state.force.fill(0.0)
+        for force in self.forces:
+            t = clock()
+            force.add_force(self.state)
+            key = f"force:{force.name}"
+            inner[key] = inner.get(key, 0.0) + clock() - t
+
+    def _timed_constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
+        clock, inner, state = time.perf_counter, self._inner, self.state
+        state.restricted.fill(False)
+        moved = 0
+        for constraint in self.constraints:
+            t = clock()
+            moved += constraint.restrict(state, x_old, x_new) or 0
+            key = f"constraint:{constraint.name}"
+            inner[key] = inner.get(key, 0.0) + clock() - t
+        return moved
+
+    # -- checks -------------------------------------------------------------------------------
+    def _start_check(self, policy: str) -> StabilityReport:
+        """Gershgorin first (microseconds); only when it fails, the measured bound (Lanczos)."""
+        report = self.check_stability()
+        if report.stable:
+            return report
+        report = with_measured_bound(report, self)
+        if policy == "error" or not report.stable_measured:
+            raise InstabilityError(report.explain())
+        self._recheck_measured = True
+        return report
+
+    def _recheck_measured_bound(self) -> None:
+        """Under the ``"measured"`` policy, with dt past Gershgorin's bound: the measured bound again,
+        every :data:`MEASURED_RECHECK_EVERY` of model time (at snapshots), since a stiffening mesh
+        lowers it.  Refuses to go on, naming the new bound, before the run turns to garbage."""
+        state = self.state
+        if not self._recheck_measured or state.t - self._measured_at < MEASURED_RECHECK_EVERY - 1e-9:
+            return
+        self._measured_at = state.t
+        dt_max = measured_stable_dt(self, self.stability.gamma, 4.0 * max(self.time.dt, 1.0), self.stability.lam)[0]
+        if self.time.dt > dt_max:
+            raise self._fail(f"the mesh stiffened: the measured stable step is now {dt_max:.3g} < time.dt = "
+                             f"{self.time.dt:g} (integrator.stability = 'measured'); lower time.dt or use the "
+                             "'adaptive-newmark' integrator")
+
+    def check_stability(self) -> StabilityReport | None:
+        """The integrator's start-of-run stability bound at the current state (MODEL.md "Stability");
+        None for integrators outside the explicit family."""
+        return self.integrator.check_stability(self, self.time.dt)
+
+    def diagnose(self) -> Diagnosis | None:
+        """The cause if the run has blown up now (``str()`` of it is one line), else None."""
+        s = self.state
+        return diagnose(s.position, s.velocity, s.surface.edges, s.rest_edge_length,
+                        self.integrator.move_time(self.time.dt), self.mean_edge, self.health)
+
+    def _fail(self, cause: "Diagnosis | str") -> InstabilityError:
+        """The one-line error for a run stopped by ``cause``: for an unstable-looking step the
+        bound (measured now, if the start check did not run), for a crumpled mesh what to change."""
+        kind = getattr(cause, "kind", "")
+        checked = self.stability is not None and (self.stability.stable or self.stability.stable_measured)
+        if kind == "crumpled" and (checked or not self.integrator.explicit):
+            # the step passed its bound: the mesh, not the step, is what gave way
+            advice = ("; the step passed its stability bound, so the mesh no longer resolves the folds: refine "
+                      "the mesh, slow the growth, or widen the health limit named")
+        elif self.integrator.explicit:
+            report = self.stability or self.check_stability()
+            advice = (f"; explicit step dt = {self.time.dt:g}, Gershgorin bound w_max = {report.w_max:.3g} 1/time "
+                      f"(amplification {report.amplification:.6f} per step"
+                      f"{'' if self.stability is not None else ' at this state'}): lower time.dt, or use the "
+                      "'adaptive-newmark' or 'implicit-newmark' integrator")
+        else:
+            advice = f"; integrator '{self.integrator.name}' (no explicit step bound applies)"
+        return InstabilityError(f"stopped at t = {self.state.t:g} (step {self.state.step}): {cause}{advice}; "
+                                "nothing after the last good snapshot was written")
+
+    # -- a whole run --------------------------------------------------------------------------
+    def run(self, on_snapshot: SnapshotCallback | None = None, progress: bool = True,
+            n_steps: int | None = None) -> State:
+        """Run to ``t_end`` (or ``n_steps`` more steps), calling ``on_snapshot(state)`` at t = 0 and
+        every ``snapshot_every``; raises :class:`InstabilityError` on blow-up, after which
+        only snapshots taken before it exist."""
+        total = self.time.n_steps - self.state.step if n_steps is None else n_steps
+        every_snap = self.time.steps_per_snapshot
+        check = max(1, self.time.check_every)
+        bar = _progress_bar(total, self.time, enabled=progress, start_t=self.state.t)
+        try:
+            if on_snapshot is not None and self.state.step % every_snap == 0:
+                self._snapshot(on_snapshot)
+            for _ in range(total):
+                self.step()
+                k = self.state.step
+                is_snap = k % every_snap == 0 or k == self.time.n_steps
+                if k % check == 0 or is_snap:
+                    cause = self.diagnose()
+                    if cause:
+                        raise self._fail(cause)
+                if is_snap:
+                    self._recheck_measured_bound()
+                if is_snap and on_snapshot is not None:
+                    self._snapshot(on_snapshot)
+                bar.update(self.state.t)
+        finally:
+            bar.close()
+        return self.state
+
+    def _snapshot(self, on_snapshot: SnapshotCallback) -> None:
+        cause = self.diagnose()
+        if cause:
+            raise self._fail(cause)
+        on_snapshot(self.state)
+
+
+class _progress_bar:
+    """A tqdm bar in model time: shows t, steps per second and the time left."""
+
+    def __init__(self, total_steps: int, ts: TimeSettings, enabled: bool, start_t: float) -> None:
+        self.bar = None
+        self.last_t = start_t
+        if enabled and total_steps > 0:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=round(start_t + total_steps * ts.dt, 6), initial=round(start_t, 6),
+                            unit="t", desc="model time", dynamic_ncols=True,
+                            bar_format="{desc}: {n:.1f}/{total:.0f} |{bar}| {elapsed}<{remaining} {postfix}")
+            self.steps_per_t = 1.0 / ts.dt
+            self.t0 = time.perf_counter()
+            self.start_t = start_t
+            self.next_refresh = 0.0
+
+    def update(self, t: float) -> None:
+        if self.bar is None:
+            return
+        now = time.perf_counter()
+        if now < self.next_refresh:
+            return
+        self.next_refresh = now + 0.2
+        self.bar.update(t - self.last_t)
+        self.last_t = t
+        rate = (t - self.start_t) * self.steps_per_t / max(now - self.t0, 1e-9)
+        self.bar.set_postfix_str(f"{rate:,.0f} steps/s", refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.update(self.last_t - self.bar.n if self.last_t > self.bar.n else 0)
+            self.bar.close()

@@ -1,0 +1,2 @@
+"""Experiments: specs (TOML + pydantic), sweeps, claims, one run, hypotheses, opening results.
+"""

@@ -1,0 +1,94 @@
+"""`foldframe check`: the exact checker applied to a surface file or to every snapshot of a result."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from foldframe.errors import FoldframeError
+from foldframe.geometry.intersections import IntersectionReport, check_surface_positions
+from foldframe.geometry.voxel_mask import SKULL, VoxelMask
+
+
+@dataclass
+class CheckReport:
+    """Per-snapshot reports of one surface or result; ``times`` is None for a single surface."""
+
+    source: str
+    reports: list[IntersectionReport]
+    times: list[float] | None = None
+    mask_note: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def clean(self) -> bool:
+        return all(r.ok for r in self.reports)
+
+    def summary(self) -> str:
+        lines = [f"{self.source}: " + ("clean" if self.clean else "VIOLATIONS FOUND") +
+                 (f" ({self.mask_note})" if self.mask_note else "")]
+        for k, report in enumerate(self.reports):
+            label = f"t = {self.times[k]:g}" if self.times is not None else "surface"
+            lines.append(f"  {label}: {report.describe()}")
+        lines.extend(f"  note: {n}" for n in self.notes)
+        return "\n".join(lines)
+
+
+def check_path(path: str | Path, mask_path: str | Path | None = None) -> CheckReport:
+    """Check a surface file, or every snapshot of a result store (``*.zarr``)."""
+    path = Path(path)
+    if not path.exists():
+        raise FoldframeError(f"{path}: no such surface file or result")
+    mask = VoxelMask.from_nifti(mask_path) if mask_path is not None else None
+    if path.is_dir():
+        return check_result(path, mask)
+    from foldframe.io.surface_files import load_surface
+
+    surface = load_surface(path)
+    report = check_surface_positions(surface.vertices, surface.faces, mask, surface.edges)
+    return CheckReport(str(path), [report], mask_note=f"mask {mask_path}" if mask is not None else "no mask")
+
+
+def check_result(path: Path, mask: VoxelMask | None = None) -> CheckReport:
+    """Every snapshot of a result; without ``mask``, the run's own scene mask as its skull mode used it."""
+    import xarray as xr
+
+    try:
+        ds = xr.open_zarr(path)
+    except Exception as exc:
+        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__})") from None
+    faces = np.ascontiguousarray(ds.faces.values, dtype=np.int64)
+    note = f"mask {mask.source}, every nonzero label" if mask is not None else "no mask"
+    notes = []
+    if mask is None:
+        mask, note, notes = _run_mask(ds)
+    edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1),
+                      axis=0)
+    reports = [check_surface_positions(np.ascontiguousarray(ds.position.isel(time=k).values), faces, mask, edges)
+               for k in range(ds.sizes["time"])]
+    return CheckReport(str(path), reports, [float(t) for t in ds.time.values], note, notes)
+
+
+def _run_mask(ds) -> tuple[VoxelMask | None, str, list[str]]:
+    """The mask a run was held by, rebuilt from its spec, restricted to what its skull mode blocked."""
+    from foldframe.experiments.experiment import build_scene
+    from foldframe.experiments.spec import Spec
+
+    try:
+        spec = Spec.model_validate(json.loads(ds.attrs["spec"]))
+        scene = build_scene(spec)
+    except Exception:
+        return None, "no mask (the run's scene could not be rebuilt)", []
+    if scene.mask is None or "skull" not in spec.constraints:
+        return None, "no mask in the run", []
+    mode = spec.constraints["skull"].get("mode", "static")
+    labels = scene.mask.labels.copy()
+    notes = []
+    if mode != "static":
+        labels[labels == SKULL] = 0
+        notes.append(f"skull mode '{mode}': skull voxels are not counted (they are absent or open over time)")
+    mask = VoxelMask(labels=labels, affine=scene.mask.affine, label_names=scene.mask.label_names,
+                     source=scene.mask.source)
+    return mask, f"the run's mask, skull mode '{mode}'", notes

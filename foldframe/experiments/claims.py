@@ -1,0 +1,229 @@
+"""A hypothesis' claims, checked against the runs of its sweep.
+
+A claim compares a measure between two selections of runs::
+
+    [[claims]]
+    description = "the skull folds the cortex"
+    measure = "gyrification_index"
+    left = { skull_mode = "static" }
+    op = ">"
+    right = { skull_mode = "none" }
+
+``left`` and ``right`` select runs by coordinates (or one run by name).  Runs
+are paired on every other coordinate (so one claim covers "for every column of
+Table 1, static > none", and each seed separately); the claim is supported when
+it holds for every pair.  Scalar measures are compared at time ``at``.
+
+The map measure ``mean_curvature`` with ``op = "!="`` asks whether two runs'
+curvature maps differ by more than run-to-run noise: the RMS difference of the
+maps (restricted to ``where = "inside"`` or ``"outside"`` the scene region
+``region``) must exceed the largest RMS difference between runs that differ
+only in their seed, in the baseline run's group (same skull mode and so on).
+Maps are first smoothed with a Gaussian of ``smooth`` mm (default 5 mm, on the
+surface at t = 0): a different seed moves individual folds (a few mm wide)
+anywhere they form, so unsmoothed maps of chaotic fold patterns decorrelate
+everywhere; the claim is about the pattern at the scale of the region.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from foldframe.errors import SpecError
+from foldframe.experiments.spec import Claim
+
+SCALAR_MEASURES = {"area", "gyrification_index", "mean_abs_gaussian_curvature"}
+MAP_MEASURES = {"mean_curvature"}
+OPS = {">": np.greater, "<": np.less, ">=": np.greater_equal, "<=": np.less_equal}
+
+
+@dataclass
+class RunRecord:
+    """One finished run: its name, swept coordinates and lazily opened Dataset."""
+
+    name: str
+    coords: dict[str, Any]
+    dataset: Any  # xarray.Dataset
+
+
+@dataclass
+class ClaimResult:
+    claim: Claim
+    supported: bool
+    lines: list[str] = field(default_factory=list)
+
+    def format(self) -> str:
+        verdict = "SUPPORTED" if self.supported else "NOT SUPPORTED"
+        title = self.claim.description or _describe(self.claim)
+        return "\n".join([f"[{verdict}] {title}", *[f"    {line}" for line in self.lines]])
+
+
+def known_measures(reported: Sequence[str] = ()) -> set[str]:
+    """Measure names a claim may use: the core measures and what the spec's plugins report."""
+    return SCALAR_MEASURES | MAP_MEASURES | set(reported)
+
+
+def validate_claims(claims: Sequence[Claim], reported: Sequence[str], source: str) -> None:
+    """One-line SpecError for a claim naming an unknown measure or an impossible comparison."""
+    names = known_measures(reported)
+    for k, claim in enumerate(claims):
+        if claim.measure not in names:
+            raise SpecError(f"{source}: claims.{k}.measure = {claim.measure!r}: no such measure; "
+                            f"known: {', '.join(sorted(names))}")
+        if claim.measure in MAP_MEASURES and claim.op != "!=":
+            raise SpecError(f"{source}: claims.{k}: the map measure {claim.measure!r} supports only op = '!=' "
+                            "(maps differ by more than seed noise)")
+        if claim.measure not in MAP_MEASURES and claim.op == "!=":
+            raise SpecError(f"{source}: claims.{k}: op = '!=' is for the map measure 'mean_curvature'")
+
+
+def _describe(claim: Claim) -> str:
+    return f"{claim.measure} of {_selection(claim.left)} {claim.op} {_selection(claim.right)}"
+
+
+def _selection(sel: str | dict[str, Any]) -> str:
+    return sel if isinstance(sel, str) else ", ".join(f"{k}={v}" for k, v in sel.items())
+
+
+def _matches(run: RunRecord, sel: str | dict[str, Any]) -> bool:
+    if isinstance(sel, str):
+        return run.name == sel
+    return all(k in run.coords and run.coords[k] == v for k, v in sel.items())
+
+
+def _pairs(runs: Sequence[RunRecord], claim: Claim) -> list[tuple[RunRecord, RunRecord]]:
+    """Left and right runs paired on the coordinates that vary within either selection.
+
+    Coordinates that are constant within a side (the variant's own parameters, e.g.
+    ``growth_m = 0.004`` for variant b) are what the claim compares, not what pairs.
+    """
+    lefts = [r for r in runs if _matches(r, claim.left)]
+    rights = [r for r in runs if _matches(r, claim.right)]
+    if isinstance(claim.left, str) or isinstance(claim.right, str):
+        return [(a, b) for a in lefts for b in rights]
+    keys = _varying(lefts) | _varying(rights)
+
+    def key(run: RunRecord) -> tuple:
+        return tuple((k, str(run.coords.get(k))) for k in sorted(keys))
+
+    by_key = {key(b): b for b in rights}
+    return [(a, by_key[key(a)]) for a in lefts if key(a) in by_key]
+
+
+def _varying(runs: Sequence[RunRecord]) -> set[str]:
+    names = {k for r in runs for k in r.coords}
+    return {k for k in names if len({str(r.coords.get(k)) for r in runs}) > 1}
+
+
+def _at(ds, at: float | str):
+    return ds.isel(time=-1) if at == "end" else ds.sel(time=float(at), method="nearest")
+
+
+def evaluate_claim(claim: Claim, runs: Sequence[RunRecord], regions: dict[str, np.ndarray]) -> ClaimResult:
+    """Check one claim on the finished runs; see the module docstring."""
+    pairs = _pairs(runs, claim)
+    if not pairs:
+        return ClaimResult(claim, False, [f"no runs match {_selection(claim.left)} and {_selection(claim.right)}"])
+    if claim.measure in MAP_MEASURES:
+        return _evaluate_map_claim(claim, pairs, runs, regions)
+    compare = OPS[claim.op]
+    lines, ok = [], True
+    for a, b in pairs:
+        va = float(_at(a.dataset, claim.at)[claim.measure])
+        vb = float(_at(b.dataset, claim.at)[claim.measure])
+        holds = bool(compare(va, vb))
+        ok &= holds
+        lines.append(f"{'ok ' if holds else 'NO '} {a.name}: {va:.4f} {claim.op} {b.name}: {vb:.4f}")
+    return ClaimResult(claim, ok, lines)
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(values ** 2))) if values.size else float("nan")
+
+
+def smoothing_matrix(positions: np.ndarray, sigma: float):
+    """Row-normalised Gaussian smoothing over vertices within 3 sigma, (n, n) scipy CSR; sigma in mm."""
+    from scipy.sparse import diags
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(positions)
+    dist = tree.sparse_distance_matrix(tree, 3.0 * sigma, output_type="coo_matrix")
+    dist.data = np.exp(-0.5 * (dist.data / sigma) ** 2)
+    weights = dist.tocsr()
+    weights.setdiag(1.0)
+    return diags(1.0 / np.asarray(weights.sum(axis=1)).ravel()) @ weights
+
+
+class _Maps:
+    """Smoothed curvature maps at one time, computed once per run."""
+
+    def __init__(self, runs: Sequence[RunRecord], at, sigma: float) -> None:
+        self.at, self.sigma, self._cache = at, sigma, {}
+        first = runs[0].dataset
+        self.smoother = smoothing_matrix(np.asarray(first.position.isel(time=0).values), sigma) if sigma > 0 else None
+
+    def __call__(self, run: RunRecord) -> np.ndarray:
+        if run.name not in self._cache:
+            h = np.asarray(_at(run.dataset, self.at)["mean_curvature"].values)
+            self._cache[run.name] = h if self.smoother is None else self.smoother @ h
+        return self._cache[run.name]
+
+    def difference(self, a: RunRecord, b: RunRecord, where: np.ndarray | None) -> float:
+        diff = self(a) - self(b)
+        return _rms(diff if where is None else diff[where])
+
+
+def _noise_key(run: RunRecord) -> tuple:
+    return tuple(sorted((k, str(v)) for k, v in run.coords.items() if k not in ("seed", "variant")))
+
+
+def _seed_noise(baseline: RunRecord, runs: Sequence[RunRecord], maps: _Maps,
+                where: np.ndarray | None) -> tuple[float, int]:
+    """Largest map difference between runs of the baseline's group that differ only in seed."""
+    group = [r for r in runs if _noise_key(r) == _noise_key(baseline)]
+    diffs = [maps.difference(group[i], group[j], where) for i in range(len(group))
+             for j in range(i + 1, len(group))]
+    return (max(diffs), len(diffs)) if diffs else (float("nan"), 0)
+
+
+def _evaluate_map_claim(claim: Claim, pairs, runs, regions) -> ClaimResult:
+    where = None
+    region = claim.region
+    if region is not None:
+        mask = regions[region]
+        where = mask if claim.where == "inside" else ~mask if claim.where == "outside" else None
+    maps = _Maps(runs, claim.at, claim.smooth)
+    place = "" if where is None else f" ({claim.where} {region})"
+    lines, ok = [f"maps smoothed over {claim.smooth:g} mm; noise = largest RMS difference between seeds"], True
+    for a, b in pairs:
+        noise, n_noise = _seed_noise(b, runs, maps, where)
+        if n_noise == 0:
+            ok = False
+            lines.append(f"NO  {b.name}: no runs differing from it only in seed; add sweep.seeds or a seed variant")
+            continue
+        d = maps.difference(a, b, where)
+        holds = d > noise
+        ok &= holds
+        lines.append(f"{'ok ' if holds else 'NO '} {a.name} vs {b.name}{place}: {d:.4f} 1/mm, "
+                     f"seed noise {noise:.4f} 1/mm")
+    return ClaimResult(claim, ok, lines)
+
+
+def pivot_table(runs: Sequence[RunRecord], rows: str, columns: str, measure: str = "gyrification_index") -> str:
+    """A text table of a final measure, ``rows`` x ``columns`` coordinates (as the paper's Table 1)."""
+    row_values = list(dict.fromkeys(r.coords.get(rows) for r in runs))
+    col_values = list(dict.fromkeys(r.coords.get(columns) for r in runs))
+    cell: dict[tuple, list[float]] = {}
+    for r in runs:
+        cell.setdefault((r.coords.get(rows), r.coords.get(columns)), []).append(
+            float(r.dataset[measure].isel(time=-1)))
+    width = max(8, *(len(str(c)) + 1 for c in col_values))
+    head = f"{rows:<10}" + "".join(f"{str(c):>{width}}" for c in col_values)
+    lines = [head, "-" * len(head)]
+    for rv in row_values:
+        values = [np.mean(cell[(rv, cv)]) if (rv, cv) in cell else np.nan for cv in col_values]
+        lines.append(f"{str(rv):<10}" + "".join(f"{v:>{width}.3f}" for v in values))
+    return "\n".join(lines)

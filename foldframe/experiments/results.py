@@ -1,0 +1,344 @@
+"""Opening results: one run's store, or many runs combined lazily along a ``run`` dimension.
+
+``open_runs`` combines stores (a sweep folder written by :func:`foldframe.experiments.sweep.run_sweep`,
+or any list of stores) into one Dataset with dims ``run``, ``time``, ``vertex``,
+``xyz`` (and ``face``, ``corner`` for the one shared copy of ``faces``).  Its
+``run`` coordinates are the parameters that differ between runs, named by the
+rule of :func:`foldframe.experiments.sweep.coordinate_names` (``skull_mode``,
+``logistic_growth_m``, ``variant``, ``seed``...), plus ``status``,
+``n_snapshots``, ``wall_time_s`` and ``spec`` (the run's spec JSON)::
+
+    ds = open_runs("results/hypothesis1")
+    ds.sel(run="skull_mode=static,logistic_growth_m=0.004")
+    ds.sel(skull_mode="static")                      # every run with a static skull
+    ds.sel(skull_mode="static").sel(logistic_growth_m=0.004)
+    ds.gyrification_index.sel(time=200)
+    ds.where(ds.skull_mode == "static", drop=True)
+
+Each swept coordinate has its own index along ``run`` (``set_xindex``), so
+``sel`` works on it directly; xarray selects on one index per call, so chain
+``sel`` calls for several parameters, or open the runs with ``grid=True`` to get
+one dimension per parameter: ``open_runs(dir, grid=True).sel(skull_mode="static",
+logistic_growth_m=0.004)``.
+
+Nothing is read until used (dask arrays from ``xr.open_zarr``).  Runs must share
+the vertex count and their snapshot times (a run that stopped early has a prefix
+of them): a shorter run is padded with NaN along ``time`` and named in the attr
+``padded_runs``; a run with no store at all (it failed before its first snapshot)
+is all NaN, with its status.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from foldframe.errors import FoldframeError
+from foldframe.experiments.sweep import SWEEP_INDEX, coordinate_names
+
+#: attrs that belong to one run; they become ``run`` coordinates, not attrs of the combination
+PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "title")
+#: top-level spec keys that never make runs differ
+_IGNORED_SPEC_KEYS = ("name", "description", "extends", "sweep", "claims")
+
+
+@dataclass
+class _Entry:
+    """One run to combine: its name, swept coordinates, store and recorded status."""
+
+    name: str
+    coords: dict[str, Any]
+    store: Path
+    status: str | None = None
+
+
+def open_run(path: str | Path) -> xr.Dataset:
+    """One run's Dataset, lazily (``xr.open_zarr``); dims time, vertex, xyz, face, corner."""
+    path = Path(path)
+    if not path.exists():
+        raise FoldframeError(f"{path}: no such result")
+    try:
+        return xr.open_zarr(path)
+    except Exception as exc:
+        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__}: {exc})") from None
+
+
+def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) -> xr.Dataset:
+    """Many runs as one lazy Dataset along ``run`` (or, with ``grid``, one dim per parameter).
+
+    source : a sweep folder (or its ``sweep.json``), or a list of run stores; for a list the
+        coordinates are the spec values that differ between the stores
+    grid : reshape ``run`` into one dimension per independent swept parameter; the runs
+        must then cover every combination exactly once (parameters that follow another,
+        like a variant's, become coordinates along the dimension they follow)
+    """
+    entries, title = _entries(source)
+    datasets = [open_run(e.store) if e.store.exists() else None for e in entries]
+    coord_names = list(dict.fromkeys(name for e in entries for name in e.coords))
+    ds = _combine(entries, datasets, coord_names)
+    if title:
+        ds.attrs["title"] = title
+    return to_grid(ds, coord_names) if grid else _index_runs(ds, coord_names)
+
+
+# ---------------------------------------------------------------------------------------------
+# what to combine
+def _entries(source: str | Path | Sequence[str | Path]) -> tuple[list[_Entry], str | None]:
+    if isinstance(source, (str, Path)):
+        path = Path(source)
+        index = path if path.name == SWEEP_INDEX else path / SWEEP_INDEX
+        if index.exists():
+            return _entries_from_index(index)
+        if path.is_dir() and not _is_store(path):
+            raise FoldframeError(f"{path}: no {SWEEP_INDEX} here; give a sweep folder or a list of stores")
+        source = [path]
+    if not source:
+        raise FoldframeError("open_runs: no runs given")
+    return _entries_from_stores([Path(p) for p in source]), None
+
+
+def _is_store(path: Path) -> bool:
+    return (path / ".zgroup").exists() or (path / "zarr.json").exists()
+
+
+def _entries_from_index(index: Path) -> tuple[list[_Entry], str | None]:
+    """The runs ``sweep.json`` lists, with their coordinates and status."""
+    try:
+        data = json.loads(index.read_text())
+        runs = data["runs"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise FoldframeError(f"{index}: not a readable sweep index ({type(exc).__name__}: {exc})") from None
+    entries = [_Entry(r["name"], dict(r.get("coords", {})), index.parent / r["store"], r.get("status"))
+               for r in runs]
+    return entries, data.get("name")
+
+
+def _entries_from_stores(paths: list[Path]) -> list[_Entry]:
+    """Runs named after their stores; coordinates = the spec values that differ between them."""
+    specs = [_flat_spec(open_run(p).attrs.get("spec"), p) for p in paths]
+    differing = [key for key in dict.fromkeys(k for s in specs for k in s)
+                 if len({json.dumps(s.get(key), sort_keys=True) for s in specs}) > 1]
+    names = coordinate_names(differing)
+    labels = [p.name.removesuffix(".zarr") for p in paths]
+    if len(set(labels)) < len(labels):
+        labels = [str(p) for p in paths]
+    return [_Entry(label, {names[k]: s.get(k) for k in differing}, p) for label, s, p in zip(labels, specs, paths)]
+
+
+def _flat_spec(spec_json: str | None, path: Path) -> dict[str, Any]:
+    """A store's spec as dotted path -> value, plugin parameters completed with their defaults."""
+    if not spec_json:
+        raise FoldframeError(f"{path}: has no 'spec' attr; is it a foldframe result?")
+    spec = json.loads(spec_json)
+    for key in _IGNORED_SPEC_KEYS:
+        spec.pop(key, None)
+    for section in ("forces", "constraints"):
+        spec[section] = {name: _with_defaults(section, name, params)
+                         for name, params in spec.get(section, {}).items()}
+    return _flatten(spec)
+
+
+def _with_defaults(section: str, name: str, params: dict) -> dict:
+    """``params`` of plugin ``name`` with every default filled in (as given when unknown)."""
+    from foldframe.core.registry import discover
+
+    registry = discover()
+    lookup = registry.force if section == "forces" else registry.constraint
+    try:
+        return lookup(name).cls.Params(**params).model_dump(mode="json")
+    except Exception:  # a plugin not installed here, or params it no longer takes: compare as written
+        return params
+
+
+def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            out.update(_flatten(value, f"{path}."))
+        else:
+            out[path] = value
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# combining
+def _combine(entries: list[_Entry], datasets: list[xr.Dataset | None], coord_names: list[str]) -> xr.Dataset:
+    """Concatenate along ``run``: check sizes, pad short runs, one copy of the faces."""
+    present = [(e, d) for e, d in zip(entries, datasets) if d is not None]
+    if not present:
+        raise FoldframeError(f"none of the {len(entries)} runs has a result store (first: {entries[0].store})")
+    times = _shared_times(present)
+    template = _template(present, times)
+    faces = _faces(datasets)
+    padded, parts = [], []
+    for entry, ds in zip(entries, datasets):
+        n = 0 if ds is None else ds.sizes["time"]
+        if n < len(times):
+            padded.append(f"{entry.name} ({n} of {len(times)} snapshots, {_status(entry, ds)})")
+        parts.append(_conform(ds, template, times))
+    combined = xr.concat(parts, dim="run", data_vars="all", coords="minimal", compat="override",
+                         join="override", combine_attrs="drop")
+    combined = combined.assign_coords(_run_coords(entries, datasets, coord_names))
+    combined["faces"] = faces
+    combined.attrs = _common_attrs([d for _, d in present])
+    combined.attrs["padded_runs"] = "; ".join(padded)
+    return combined
+
+
+def _shared_times(present: list[tuple[_Entry, xr.Dataset]]) -> np.ndarray:
+    """The longest run's snapshot times; every run must have a prefix of them and the same vertices."""
+    longest_entry, longest = max(present, key=lambda p: p[1].sizes["time"])
+    times = longest["time"].values
+    for entry, ds in present:
+        if ds.sizes["vertex"] != longest.sizes["vertex"]:
+            raise FoldframeError(f"{entry.store}: {ds.sizes['vertex']} vertices, but {longest_entry.store} has "
+                                 f"{longest.sizes['vertex']}; runs combined along 'run' must share a scene")
+        own = ds["time"].values
+        if not np.allclose(own, times[:len(own)]):
+            raise FoldframeError(f"{entry.store}: snapshot times {own[:3].tolist()}... differ from "
+                                 f"{longest_entry.store}'s {times[:3].tolist()}...; "
+                                 "runs must share time.snapshot_every")
+    return times
+
+
+def _template(present: list[tuple[_Entry, xr.Dataset]], times: np.ndarray) -> xr.Dataset:
+    """All NaN, every variable of any run, on the shared times (the shape a missing run takes)."""
+    variables: dict[str, xr.DataArray] = {}
+    for _, ds in present:
+        full = ds.drop_vars("faces", errors="ignore").reindex(time=times)
+        for name, var in full.data_vars.items():
+            variables.setdefault(name, xr.full_like(var, np.nan, dtype=float))
+    return xr.Dataset(variables)
+
+
+def _conform(ds: xr.Dataset | None, template: xr.Dataset, times: np.ndarray) -> xr.Dataset:
+    """``ds`` on the shared times, with every variable (NaN where it has none); template when None."""
+    if ds is None:
+        return template
+    ds = ds.drop_vars("faces", errors="ignore")
+    if ds.sizes["time"] < len(times):
+        ds = ds.reindex(time=times)  # NaN after the last snapshot written (lazy)
+    missing = {name: var for name, var in template.data_vars.items() if name not in ds}
+    return ds.assign(missing) if missing else ds
+
+
+def _faces(datasets: list[xr.Dataset | None]) -> xr.DataArray:
+    """``faces(face, corner)`` when every run has the same ones (one scene), else
+    ``faces(run, face, corner)`` (-1 where a run has fewer faces or no store)."""
+    faces = [None if d is None else d["faces"].load() for d in datasets]
+    known = [f for f in faces if f is not None]
+    if all(f.shape == known[0].shape and np.array_equal(f.values, known[0].values) for f in known[1:]):
+        return known[0]
+    filler = xr.full_like(known[0], -1)
+    return xr.concat([filler if f is None else f for f in faces], dim="run", join="outer", fill_value=-1)
+
+
+def _run_coords(entries: list[_Entry], datasets: list[xr.Dataset | None], coord_names: list[str]) -> dict:
+    """``run`` (names), the swept coordinates, and status / n_snapshots / wall_time_s / spec."""
+    coords: dict[str, Any] = {"run": ("run", [e.name for e in entries])}
+    for name in coord_names:
+        coords[name] = ("run", coordinate_values([e.coords.get(name) for e in entries]))
+    attrs = [{} if d is None else d.attrs for d in datasets]
+    coords["status"] = ("run", [_status(e, d) for e, d in zip(entries, datasets)])
+    coords["n_snapshots"] = ("run", [0 if d is None else d.sizes["time"] for d in datasets])
+    coords["wall_time_s"] = ("run", [float(a.get("wall_time_s", np.nan)) for a in attrs])
+    coords["spec"] = ("run", [str(a.get("spec", "")) for a in attrs])
+    return coords
+
+
+def _status(entry: _Entry, ds: xr.Dataset | None) -> str:
+    """The store's status attr (``complete``, ``failed: ...``), else what sweep.json says."""
+    if ds is not None and ds.attrs.get("status"):
+        return str(ds.attrs["status"])
+    return entry.status or "missing"
+
+
+def coordinate_values(values: list[Any]) -> np.ndarray:
+    """A coordinate array of parameter values: scalars as they are (None -> NaN among numbers),
+    tables and lists as JSON text."""
+    if any(isinstance(v, (dict, list, tuple)) for v in values):
+        return np.array([json.dumps(v, sort_keys=True) for v in values])
+    if all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values):
+        return np.array([np.nan if v is None else v for v in values])
+    if any(v is None for v in values):
+        return np.array(values, dtype=object)
+    return np.array(values)
+
+
+def _common_attrs(datasets: list[xr.Dataset]) -> dict[str, Any]:
+    """Attrs equal in every run (versions, ...), without the per-run ones."""
+    first = datasets[0].attrs
+    return {k: v for k, v in first.items()
+            if k not in PER_RUN_ATTRS and all(d.attrs.get(k) == v for d in datasets[1:])}
+
+
+# ---------------------------------------------------------------------------------------------
+# indexes
+def _index_runs(ds: xr.Dataset, coord_names: list[str]) -> xr.Dataset:
+    """An index on every swept coordinate along ``run``, so ``ds.sel(skull_mode="static")`` works."""
+    for name in coord_names:
+        ds = ds.set_xindex(name)
+    return ds
+
+
+def to_grid(ds: xr.Dataset, coord_names: list[str]) -> xr.Dataset:
+    """``run`` reshaped into one dimension per independent coordinate (in sweep order of values).
+
+    Coordinates that follow others (a variant's parameters) stay coordinates, along the
+    dimensions they depend on.  Raises when the runs are not a full grid.
+    """
+    dims = independent_coordinates(ds, coord_names)
+    if not dims:
+        return ds.squeeze("run")
+    _check_full_grid(ds, dims)
+    dependents = [c for c in coord_names if c not in dims]
+    order = {d: list(dict.fromkeys(ds[d].values.tolist())) for d in dims}
+    grid = ds.rename_vars(run="run_name").drop_indexes("run_name")
+    if len(dims) == 1:
+        grid = grid.swap_dims(run=dims[0])
+    else:  # unstack sorts the values; reindex puts them back in sweep order
+        grid = grid.set_index(run=dims).unstack("run").reindex(order)
+    grid = grid.rename_vars(run_name="run").transpose(*dims, ...)
+    for name in dependents:
+        grid = grid.assign_coords({name: _reduce_constant_dims(grid[name])})
+    return grid
+
+
+def independent_coordinates(ds: xr.Dataset, coord_names: list[str]) -> list[str]:
+    """Coordinates, in order, that are not a function of the ones kept before them."""
+    dims: list[str] = []
+    for name in coord_names:
+        keys = [tuple(_hashable(ds[d].values[i]) for d in dims) for i in range(ds.sizes["run"])]
+        value_of: dict[tuple, set] = {}
+        for key, value in zip(keys, ds[name].values):
+            value_of.setdefault(key, set()).add(_hashable(value))
+        if any(len(values) > 1 for values in value_of.values()):
+            dims.append(name)
+    return dims
+
+
+def _hashable(value: Any) -> Any:
+    return "nan" if isinstance(value, float) and np.isnan(value) else value
+
+
+def _check_full_grid(ds: xr.Dataset, dims: list[str]) -> None:
+    combos = {tuple(_hashable(ds[d].values[i]) for d in dims) for i in range(ds.sizes["run"])}
+    size = int(np.prod([len(set(map(_hashable, ds[d].values))) for d in dims]))
+    if len(combos) != ds.sizes["run"] or size != ds.sizes["run"]:
+        raise FoldframeError(f"runs do not form a full grid over ({', '.join(dims)}): {ds.sizes['run']} runs, "
+                             f"{len(combos)} distinct combinations of {size}; open them without grid=True")
+
+
+def _reduce_constant_dims(coord: xr.DataArray) -> xr.DataArray:
+    """``coord`` without the dimensions along which it does not change."""
+    for dim in list(coord.dims):
+        first = coord.isel({dim: 0}, drop=True)
+        if bool((coord == first).all()):
+            coord = first
+    return coord.reset_coords(drop=True)

@@ -1,0 +1,35 @@
+"""Built-in scenes: initial geometries that ship with foldframe, built from formulas.
+
+``builtin_scene("fetal22")`` is the default scene: a synthetic brain at about 22
+gestational weeks (see :mod:`foldframe.io.scenes.fetal22`).
+"""
+from __future__ import annotations
+
+import inspect
+from typing import Callable
+
+from foldframe.errors import FoldframeError
+from foldframe.core.scene import Scene
+from foldframe.io.scenes.fetal22 import build_fetal22
+
+BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
+    "fetal22": build_fetal22,
+}
+
+
+def builtin_scene(name: str, **params) -> Scene:
+    """Build the built-in scene ``name`` with its keyword parameters.
+
+    Raises a one-line :class:`FoldframeError` for an unknown name (listing the known
+    ones) or a parameter the scene's builder does not take.
+    """
+    try:
+        builder = BUILTIN_SCENES[name]
+    except KeyError:
+        raise FoldframeError(f"unknown scene '{name}'; known scenes: {', '.join(sorted(BUILTIN_SCENES))}") from None
+    signature = inspect.signature(builder)
+    try:
+        signature.bind(**params)
+    except TypeError as exc:
+        raise FoldframeError(f"scene '{name}': {exc}; it takes {', '.join(signature.parameters)}") from None
+    return builder(**params)
