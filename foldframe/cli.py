@@ -108,7 +108,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.spec)
     if spec.sweep is not None:
-        from foldframe.experiments.sweep import run_sweep
+        from foldframe.experiments.sweep_runner import run_sweep
 
         result = run_sweep(spec, args.out or Path("results") / args.spec.stem, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent)

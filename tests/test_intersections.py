@@ -12,8 +12,8 @@ import trimesh
 from foldframe.geometry.intersections import (IntersectionReport, check_surface_positions, find_self_intersections,
                                      has_self_intersections, intersecting_pairs_among, vertices_in_mask)
 from foldframe.geometry.voxel_mask import SKULL, VoxelMask
-from foldframe.geometry.spatial_grid import (box_pairs, build_grid, candidate_triangle_pairs, element_boxes, near_pairs,
-                                    point_box_pairs, vertex_face_adjacency)
+from foldframe.geometry.near_pairs import near_pairs, vertex_face_adjacency
+from foldframe.geometry.spatial_grid import box_pairs, build_grid, candidate_triangle_pairs, element_boxes, point_box_pairs
 from foldframe.core.surface import Surface
 from foldframe.geometry.triangles import (point_triangle_closest, point_triangle_sq_distance,
                                          segment_segment_closest, segment_segment_sq_distance, triangles_intersect)

@@ -9,7 +9,8 @@ from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run, open_runs
 from foldframe.experiments.spec import load_spec
-from foldframe.experiments.sweep import expand_sweep, run_sweep
+from foldframe.experiments.sweep_grid import expand_sweep
+from foldframe.experiments.sweep_runner import run_sweep
 
 GRID = """
 [sweep.grid]

@@ -1,10 +1,10 @@
 """Opening results: one run's store, or many runs combined lazily along a ``run`` dimension.
 
-``open_runs`` combines stores (a sweep folder written by :func:`foldframe.experiments.sweep.run_sweep`,
+``open_runs`` combines stores (a sweep folder written by :func:`foldframe.experiments.sweep_runner.run_sweep`,
 or any list of stores) into one Dataset with dims ``run``, ``time``, ``vertex``,
 ``xyz`` (and ``face``, ``corner`` for the one shared copy of ``faces``).  Its
 ``run`` coordinates are the parameters that differ between runs, named by the
-rule of :func:`foldframe.experiments.sweep.coordinate_names` (``skull_mode``,
+rule of :func:`foldframe.experiments.sweep_grid.coordinate_names` (``skull_mode``,
 ``logistic_growth_m``, ``variant``, ``seed``...), plus ``status``,
 ``n_snapshots``, ``wall_time_s`` and ``spec`` (the run's spec JSON)::
 
@@ -39,7 +39,7 @@ import numpy as np
 import xarray as xr
 
 from foldframe.errors import FoldframeError
-from foldframe.experiments.sweep import SWEEP_INDEX, coordinate_names
+from foldframe.experiments.sweep_grid import SWEEP_INDEX, coordinate_names
 
 #: attrs that belong to one run; they become ``run`` coordinates, not attrs of the combination
 PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "title")

@@ -355,7 +355,7 @@ def _validated(data: dict, origin: Origin, registry=None) -> Spec:
     if origin.file is not None:
         spec._source = str(origin.file)
     if spec.sweep is not None:  # every run, validated before anything runs
-        from foldframe.experiments.sweep import expand_sweep
+        from foldframe.experiments.sweep_grid import expand_sweep
 
         expand_sweep(spec, registry)
     return spec

@@ -35,7 +35,7 @@ from numba import njit
 
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.plugin_api import Force, Params, param
-from foldframe.geometry.spatial_grid import affine_drift, near_list_is_complete, near_pairs, vertex_face_adjacency
+from foldframe.geometry.near_pairs import affine_drift, near_list_is_complete, near_pairs, vertex_face_adjacency
 from foldframe.geometry.triangles import point, point_triangle_closest
 
 if TYPE_CHECKING:

@@ -149,8 +149,8 @@ from foldframe.errors import ConstraintError
 from foldframe.core.hookspecs import hookimpl
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.core.plugin_api import Constraint, Params, param
-from foldframe.geometry.spatial_grid import (NearPairs, affine_fit, box_query_pairs, build_grid, element_boxes,
-                                   grid_cell_size, near_pairs, vertex_face_adjacency)
+from foldframe.geometry.near_pairs import NearPairs, affine_fit, near_pairs, vertex_face_adjacency
+from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes, grid_cell_size
 from foldframe.geometry.triangles import point, point_triangle_sq_distance, segment_segment_sq_distance
 
 if TYPE_CHECKING:

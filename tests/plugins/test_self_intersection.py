@@ -18,7 +18,7 @@ from foldframe.errors import ConstraintError
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.core.registry import PluginRegistry
 from foldframe.core.scene import Scene
-from foldframe.geometry.spatial_grid import near_pairs
+from foldframe.geometry.near_pairs import near_pairs
 from foldframe.core.state import State
 from foldframe.core.surface import Surface
 from foldframe_plugins import self_intersection

@@ -1,0 +1,289 @@
+"""Sweep execution: every run of an expanded sweep into its own store, in parallel.
+
+:func:`run_sweep` runs each run of :func:`foldframe.experiments.sweep_grid.expand_sweep` into
+its own store ``<out_dir>/<run>.zarr`` on a local process pool (one run per core) or on a
+Dask distributed cluster, and keeps ``<out_dir>/sweep.json`` (runs, coordinates, stores,
+status) up to date.
+"""
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from foldframe.errors import FoldframeError
+from foldframe.experiments.spec import Spec
+from foldframe.experiments.sweep_grid import SWEEP_INDEX, expand_sweep, sweep_coordinates
+
+@dataclass
+class RunOutcome:
+    """What happened to one run of a sweep.
+
+    status : "complete", "failed" or "pending" (not finished yet)
+    note : "" (ran), "resumed" or "already complete" (skipped)
+    wall_time_s : wall time of the worker task, s (None when skipped)
+    final_gi : gyrification index at the last snapshot written (None when there is none)
+    """
+
+    name: str
+    coords: dict[str, Any]
+    store: Path
+    status: str = "pending"
+    note: str = ""
+    wall_time_s: float | None = None
+    final_gi: float | None = None
+    error: str | None = None
+    traceback: str | None = None
+
+    def record(self, out_dir: Path) -> dict[str, Any]:
+        """The run's entry in sweep.json (store relative to the sweep folder)."""
+        entry = {"name": self.name, "coords": self.coords, "store": os.path.relpath(self.store, out_dir),
+                 "status": self.status, "note": self.note, "wall_time_s": self.wall_time_s,
+                 "final_gi": self.final_gi, "error": self.error}
+        if self.traceback:
+            entry["traceback"] = self.traceback
+        return entry
+
+    def line(self) -> str:
+        """One progress line: name, status, wall time, final GI (or the error)."""
+        took = "" if self.wall_time_s is None else f" in {self.wall_time_s:.1f} s"
+        gi = "" if self.final_gi is None else f", GI {self.final_gi:.4f}"
+        note = f" ({self.note})" if self.note else ""
+        error = f": {self.error}" if self.error else ""
+        return f"{self.name}: {self.status}{note}{took}{gi}{error}"
+
+
+@dataclass
+class SweepResult:
+    """All runs of a sweep, in expansion order."""
+
+    out_dir: Path
+    runs: list[RunOutcome] = field(default_factory=list)
+    coords: dict[str, str] = field(default_factory=dict)  # coordinate name -> dotted path
+    wall_time_s: float = 0.0
+
+    @property
+    def failures(self) -> dict[str, str]:
+        """Run name -> one-line error of every run that failed."""
+        return {r.name: r.error or r.status for r in self.runs if r.status != "complete"}
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    @property
+    def index(self) -> Path:
+        return self.out_dir / SWEEP_INDEX
+
+
+def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
+              progress: bool = True, *, base_dir: Path | None = None, resume: bool = True,
+              registry=None) -> SweepResult:
+    """Run every run of ``spec``'s sweep into ``out_dir/<run>.zarr``; return what happened.
+
+    workers : local processes (default: one per available core, never more than the runs to do)
+    scheduler : a Dask scheduler address (``"tcp://host:8786"``) to run on instead of the pool;
+        the workers must have foldframe and the plugins installed and see ``out_dir``
+    progress : print one line per finished run (failures are printed to stderr regardless)
+    resume : skip runs whose store is complete and continue unfinished ones from their
+        checkpoint (a store made from a different spec is rerun from the start);
+        False reruns everything
+    base_dir : folder that relative scene files are relative to
+    """
+    started = time.perf_counter()
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plans = expand_sweep(spec, registry)
+    result = SweepResult(out_dir, [RunOutcome(p.name, p.coords, out_dir / p.store_name) for p in plans],
+                         sweep_coordinates(spec, registry))
+    tasks = []
+    for plan, outcome in zip(plans, result.runs):
+        spec_json = plan.spec.model_dump_json()
+        action = store_action(outcome.store, spec_json) if resume else "fresh"
+        if action == "skip":
+            outcome.status, outcome.note, outcome.final_gi = "complete", "already complete", final_gi(outcome.store)
+        else:
+            outcome.note = "resumed" if action == "resume" else ""
+            base = None if base_dir is None else str(Path(base_dir).resolve())
+            tasks.append((outcome, (spec_json, str(outcome.store), action == "resume", base)))
+    write_index(result, spec)
+    done = len(plans) - len(tasks)
+    if progress and done:
+        print(f"sweep {spec.name}: {done} of {len(plans)} runs already complete in {out_dir}")
+    execute = _execute_dask if scheduler else _execute_local
+    for outcome, report in execute(tasks, scheduler or workers):
+        _apply(outcome, report)
+        done += 1
+        write_index(result, spec)
+        if progress:
+            print(f"[{done}/{len(plans)}] {outcome.line()}", flush=True)
+        elif outcome.status != "complete":
+            print(f"foldframe: run {outcome.line()}", file=sys.stderr, flush=True)
+    result.wall_time_s = time.perf_counter() - started
+    return result
+
+
+def store_action(store: Path, spec_json: str) -> str:
+    """What to do with a run's store: "skip" (complete, same spec), "resume" (unfinished, same spec,
+    has a checkpoint) or "fresh" (missing, unreadable, no checkpoint, or made from another spec)."""
+    import zarr
+
+    if not store.exists():
+        return "fresh"
+    try:
+        attrs = dict(zarr.open_group(str(store), mode="r", use_consolidated=False).attrs)
+    except Exception:
+        return "fresh"
+    if json.loads(attrs.get("spec", "null") or "null") != json.loads(spec_json):
+        return "fresh"
+    if attrs.get("status") == "complete":
+        return "skip"
+    return "resume" if attrs.get("checkpoint") else "fresh"
+
+
+def final_gi(store: str | Path) -> float | None:
+    """The gyrification index at a store's last snapshot (None without a readable one)."""
+    import zarr
+
+    try:
+        gi = zarr.open_group(str(store), mode="r", use_consolidated=False)["gyrification_index"]
+        value = float(gi[-1]) if gi.shape[0] else None
+    except Exception:
+        return None
+    return None if value is None or math.isnan(value) else value
+
+
+def run_one(spec_json: str, store: str, resume: bool, base_dir: str | None) -> dict[str, Any]:
+    """Worker task: run one spec (JSON text) into ``store``; never raises for a failed run.
+
+    Returns ``{"status", "error", "traceback", "wall_time_s", "final_gi"}`` (plain, picklable).
+    """
+    started = time.perf_counter()
+    from foldframe.experiments.experiment import run_experiment
+
+    status, error, tb = "complete", None, None
+    try:
+        spec = Spec.model_validate_json(spec_json)
+        run_experiment(spec, store, progress=False, resume=resume,
+                       base_dir=None if base_dir is None else Path(base_dir))
+    except FoldframeError as exc:
+        status, error = "failed", one_line(exc)
+    except Exception as exc:  # a bug: keep the traceback for the report, let the other runs finish
+        status, error, tb = "failed", one_line(exc), traceback.format_exc()
+    return {"status": status, "error": error, "traceback": tb,
+            "wall_time_s": time.perf_counter() - started, "final_gi": final_gi(store)}
+
+
+def one_line(exc: BaseException) -> str:
+    """``ExceptionType: first line of the message``."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def _apply(outcome: RunOutcome, report: dict[str, Any] | BaseException) -> None:
+    """Record a worker's report (or the exception its task died of) on ``outcome``."""
+    if isinstance(report, BaseException):  # the worker process itself died (or the cluster lost it)
+        outcome.status, outcome.error, outcome.final_gi = "failed", one_line(report), final_gi(outcome.store)
+        return
+    outcome.status, outcome.error = report["status"], report["error"]
+    outcome.traceback, outcome.wall_time_s, outcome.final_gi = (report["traceback"], report["wall_time_s"],
+                                                                report["final_gi"])
+
+
+def write_index(result: SweepResult, spec: Spec) -> None:
+    """Write ``sweep.json`` (atomically: a reader never sees half a file)."""
+    index = {
+        "name": spec.name,
+        "coords": result.coords,
+        "spec": spec.model_dump(mode="json"),
+        "runs": [r.record(result.out_dir) for r in result.runs],
+    }
+    tmp = result.index.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(index, indent=1, default=str))
+    tmp.replace(result.index)
+
+
+Task = tuple[RunOutcome, tuple[str, str, bool, str | None]]
+
+
+def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[RunOutcome, Any]]:
+    """Run ``tasks`` on a local process pool; yield (outcome, report or exception) as they finish."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    if not tasks:
+        return
+    n = max(1, min(workers or available_cores(), len(tasks)))
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context())
+    try:
+        futures = {pool.submit(run_one, *args): outcome for outcome, args in tasks}
+        for future in as_completed(futures):
+            error = future.exception()
+            if isinstance(error, BrokenProcessPool):
+                error = BrokenProcessPool("a worker process died (killed, out of memory, a crash in native code, "
+                                          "or a script calling run_sweep without `if __name__ == '__main__':`)")
+            yield futures[future], error if error is not None else future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+#: modules a run imports on its first snapshot (about 2 s): the fork server imports them once
+PRELOAD = ("foldframe.experiments.sweep_runner", "foldframe.experiments.experiment", "foldframe.geometry.measures", "foldframe.io.run_store", "foldframe.io.scenes",
+           "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one, else os.cpu_count())."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
+
+
+def pool_context() -> multiprocessing.context.BaseContext:
+    """"forkserver" where it exists, else "spawn".
+
+    Workers never fork from the caller (which may hold numba's or zarr's threads); they fork
+    from a single-threaded server that has imported :data:`PRELOAD` and the plugin modules
+    once, so a new worker starts in milliseconds instead of re-importing for seconds.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    from importlib.metadata import entry_points
+
+    from foldframe.core.registry import ENTRY_POINT_GROUP
+
+    ctx = multiprocessing.get_context("forkserver")
+    plugins = [ep.value.split(":")[0] for ep in entry_points(group=ENTRY_POINT_GROUP)]
+    ctx.set_forkserver_preload([*PRELOAD, *plugins])  # a module that fails to import is skipped
+    return ctx
+
+
+def _execute_dask(tasks: list[Task], scheduler: str) -> Iterator[tuple[RunOutcome, Any]]:
+    """Run ``tasks`` on the Dask cluster at ``scheduler``; yield as they finish."""
+    if not tasks:
+        return
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise FoldframeError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
+    try:
+        client = Client(scheduler, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise FoldframeError(f"scheduler {scheduler}: cannot connect ({one_line(exc)})") from None
+    with client:
+        futures = {client.submit(run_one, *args, key=f"foldframe-run-{os.getpid()}-{time.time_ns()}-{i}",
+                                 pure=False): outcome
+                   for i, (outcome, args) in enumerate(tasks)}
+        for future in as_completed(futures):
+            if future.status == "error":
+                yield futures[future], future.exception()
+            else:
+                yield futures[future], future.result()
