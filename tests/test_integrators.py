@@ -150,7 +150,7 @@ class Frozen(Integrator):
 
 
 def test_a_third_party_integrator_registers_through_the_hook_and_runs(scene):
-    module = types.SimpleNamespace(foldframe_register_integrators=hookimpl(lambda: [Frozen]))
+    module = types.SimpleNamespace(foldframe_register_plugins=hookimpl(lambda: [Frozen]))
     registry = PluginRegistry()
     registry.add_module(module, "my-dist", "0.1")
     info = registry.integrator("frozen")
@@ -162,11 +162,14 @@ def test_a_third_party_integrator_registers_through_the_hook_and_runs(scene):
     assert sim.stability is None and "frozen" in sim.stability_note
 
 
-def test_a_hook_returning_a_non_integrator_is_refused():
+def test_a_class_claiming_a_kind_it_does_not_derive_from_is_refused():
     from foldframe.errors import PluginError
 
-    module = types.SimpleNamespace(foldframe_register_integrators=hookimpl(lambda: [Elasticity]))
-    with pytest.raises(PluginError, match="not a subclass of Integrator"):
+    class NotReallyAnIntegrator(Elasticity):
+        kind = "integrator"
+
+    module = types.SimpleNamespace(foldframe_register_plugins=hookimpl(lambda: [NotReallyAnIntegrator]))
+    with pytest.raises(PluginError, match="not a subclass of Force, Constraint or Integrator"):
         PluginRegistry().add_module(module, "bad-dist")
 
 

@@ -28,7 +28,7 @@ def test_a_module_registered_by_hand_adds_its_force():
         def add_force(self, state):
             state.force[:, 2] += self.params.strength
 
-    module = types.SimpleNamespace(foldframe_register_forces=hookimpl(lambda: [Pull]))
+    module = types.SimpleNamespace(foldframe_register_plugins=hookimpl(lambda: [Pull]))
     registry = PluginRegistry()
     registry.add_module(module, "my-dist", "1.2")
     assert registry.force("pull").cls is Pull and registry.force("pull").version == "1.2"
@@ -61,6 +61,6 @@ def test_a_plugin_that_fails_to_import_does_not_take_the_others_down(monkeypatch
 
 
 def test_a_hook_returning_a_non_plugin_is_refused():
-    module = types.SimpleNamespace(foldframe_register_forces=hookimpl(lambda: [int]))
-    with pytest.raises(PluginError, match="not a subclass of Force"):
+    module = types.SimpleNamespace(foldframe_register_plugins=hookimpl(lambda: [int]))
+    with pytest.raises(PluginError, match="not a subclass of Force, Constraint or Integrator"):
         PluginRegistry().add_module(module, "bad-dist")

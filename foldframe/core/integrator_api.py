@@ -3,7 +3,7 @@
 Integrators are plugins like the forces: a class with ``name`` and ``Params``
 (:class:`foldframe.core.plugin_api.Params`, fields declared with
 :func:`foldframe.core.plugin_api.param`), returned by the hook
-``foldframe_register_integrators()`` of a module named by an entry point of the
+``foldframe_register_plugins()`` of a module named by an entry point of the
 ``foldframe`` group.  The spec selects one by name::
 
     [integrator]

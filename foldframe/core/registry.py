@@ -4,13 +4,15 @@ The core never imports ``plugins/`` by name: the standard plugins are found
 like any third-party one.  A plugin module that fails to import is recorded in
 :attr:`PluginRegistry.broken` (name and one-line reason) and the others still work.
 
-Three kinds are registered: forces, constraints and integrators.  The core's
+One hook registers every kind (``foldframe_register_plugins``); each class says its own
+``kind``: forces, constraints and integrators.  The core's
 explicit :class:`~foldframe.core.newmark.NewmarkIntegrator` (``"newmark"``) is in every
 registry, discovered or built by hand, so the default spec always runs.
 """
 from __future__ import annotations
 
 import importlib.metadata as metadata
+import traceback
 from dataclasses import dataclass, field
 
 import pluggy
@@ -57,6 +59,10 @@ class PluginRegistry:
     constraints: dict[str, PluginInfo] = field(default_factory=dict)
     integrators: dict[str, PluginInfo] = field(default_factory=_builtin_integrators)
     broken: dict[str, str] = field(default_factory=dict)
+    tracebacks: dict[str, str] = field(default_factory=dict)
+    """The full traceback of each broken plugin (``foldframe plugins --traceback``)."""
+    plugin_manager: pluggy.PluginManager = field(default_factory=lambda: plugin_manager(), repr=False)
+    """The one manager the registered modules live on."""
 
     def all(self) -> list[PluginInfo]:
         return [*self.forces.values(), *self.constraints.values(), *self.integrators.values()]
@@ -78,26 +84,33 @@ class PluginRegistry:
         raise PluginError(f"unknown {kind} plugin '{name}'; known: {', '.join(sorted(table)) or 'none'}")
 
     def add_module(self, module: object, distribution: str = "(registered)", version: str = "") -> None:
-        """Register the plugin classes that ``module``'s hooks return (used by tests, too)."""
-        pm = _plugin_manager()
-        pm.register(module)
-        for classes in pm.hook.foldframe_register_forces():
-            for cls in classes:
-                self._add(self.forces, cls, Force, distribution, version)
-        for classes in pm.hook.foldframe_register_constraints():
-            for cls in classes:
-                self._add(self.constraints, cls, Constraint, distribution, version)
-        for classes in pm.hook.foldframe_register_integrators():
-            for cls in classes:
-                self._add(self.integrators, cls, Integrator, distribution, version)
+        """Register the plugin classes that ``module``'s ``foldframe_register_plugins`` returns
+        (used by tests, too).  Each class goes to the table of its ``kind``."""
+        if not self.plugin_manager.is_registered(module):
+            self.plugin_manager.register(module)
+        impl = getattr(module, "foldframe_register_plugins", None)
+        if impl is None:
+            return
+        for cls in impl():
+            self._add(cls, distribution, version)
 
-    def _add(self, table: dict[str, PluginInfo], cls: type, base: type, dist: str, version: str) -> None:
-        if not (isinstance(cls, type) and issubclass(cls, base)):
-            raise PluginError(f"plugin from {dist}: {cls!r} is not a subclass of {base.__name__}")
+    def _add(self, cls: type, dist: str, version: str) -> None:
+        kind = getattr(cls, "kind", None) if isinstance(cls, type) else None
+        base = {"force": Force, "constraint": Constraint, "integrator": Integrator}.get(kind)
+        if base is None or not issubclass(cls, base):
+            raise PluginError(f"plugin from {dist}: {cls!r} is not a subclass of Force, Constraint or Integrator")
+        table = {"force": self.forces, "constraint": self.constraints, "integrator": self.integrators}[kind]
         table[cls.name] = PluginInfo(cls=cls, distribution=dist, version=version)
 
 
-def _plugin_manager() -> pluggy.PluginManager:
+def _where(exc: BaseException) -> str:
+    """``file:line: `` of the innermost frame of ``exc`` outside the import machinery ("" if none)."""
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if "importlib" not in f.filename]
+    return f"{frames[-1].filename}:{frames[-1].lineno}: " if frames else ""
+
+
+def plugin_manager() -> pluggy.PluginManager:
+    """A pluggy manager with foldframe's hook specifications."""
     pm = pluggy.PluginManager(hookspecs.PROJECT)
     pm.add_hookspecs(hookspecs)
     return pm
@@ -119,6 +132,7 @@ def discover(refresh: bool = False) -> PluginRegistry:
             module = ep.load()
             registry.add_module(module, dist, version)
         except Exception as exc:  # a broken third-party plugin must not take the host down
-            registry.broken[ep.name] = f"{type(exc).__name__}: {exc}".splitlines()[0] + f" (from {dist})"
+            registry.broken[ep.name] = f"{type(exc).__name__}: {exc}".splitlines()[0] + f" ({_where(exc)}from {dist})"
+            registry.tracebacks[ep.name] = "".join(traceback.format_exception(exc))
     _DISCOVERED = registry
     return registry

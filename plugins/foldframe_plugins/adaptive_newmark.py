@@ -38,13 +38,9 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from foldframe.errors import InstabilityError
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.integrator_api import Integrator, StepContext
+from foldframe.plugin import InstabilityError, Integrator, Params, StepContext, Variable, hookimpl, param
 from foldframe.core.newmark import NewmarkIntegrator
-from foldframe.core.plugin_api import Params, param
 from foldframe.core.stability import measured_stable_dt
-from foldframe.core.variables import Variable
 
 
 @njit(cache=True)
@@ -183,5 +179,5 @@ class AdaptiveNewmark(Integrator):
 
 
 @hookimpl
-def foldframe_register_integrators() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [AdaptiveNewmark]

@@ -39,10 +39,8 @@ import numpy as np
 from numba import njit
 from pydantic import model_validator
 
-from foldframe.errors import PluginError
-from foldframe.core.hookspecs import hookimpl
+from foldframe.plugin import Force, Params, PluginError, hookimpl, param
 from foldframe.geometry.pair_offsets import pair_offset, point_offset
-from foldframe.core.plugin_api import Force, Params, param
 from foldframe_plugins.regional_growth import Vector3, scene_region
 
 if TYPE_CHECKING:
@@ -267,5 +265,5 @@ class AxonTension(Force):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [AxonTension]

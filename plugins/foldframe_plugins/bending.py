@@ -10,9 +10,7 @@ relaxes, ``dr_pq/dt = (d_pq - r_pq) / tau_cb`` (plasticity).  Kernels and the me
 """
 from __future__ import annotations
 
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.plugin_api import Params, param
-from foldframe.core.variables import Variable
+from foldframe.plugin import Params, Variable, hookimpl, param
 from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 
@@ -44,5 +42,5 @@ class Bending(SpringForce):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [Bending]

@@ -33,8 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.plugin_api import Force, Params, param
+from foldframe.plugin import Force, Params, hookimpl, param
 from foldframe.geometry.near_pairs import affine_drift, near_list_is_complete, near_pairs, vertex_face_adjacency
 from foldframe.geometry.triangles import point, point_triangle_closest
 
@@ -188,5 +187,5 @@ class Contact(Force):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [Contact]

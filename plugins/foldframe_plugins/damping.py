@@ -54,8 +54,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.plugin_api import Force, MatrixBlocks, Params, param
+from foldframe.plugin import Force, MatrixBlocks, Params, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -192,5 +191,5 @@ class Damping(Force):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [Damping]

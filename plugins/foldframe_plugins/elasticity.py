@@ -8,9 +8,7 @@ each step.  Kernels and the exact meaning of ``form`` and ``plasticity_update``:
 """
 from __future__ import annotations
 
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.plugin_api import Params, param
-from foldframe.core.variables import Variable
+from foldframe.plugin import Params, Variable, hookimpl, param
 from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 
@@ -42,5 +40,5 @@ class Elasticity(SpringForce):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [Elasticity]

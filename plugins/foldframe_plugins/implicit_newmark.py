@@ -80,12 +80,8 @@ import scipy.sparse.linalg as spla
 from numba import njit
 from pydantic import field_validator
 
-from foldframe.errors import InstabilityError
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.integrator_api import Integrator, StepContext
+from foldframe.plugin import InstabilityError, Integrator, MatrixBlocks, Params, StepContext, Variable, hookimpl, param
 from foldframe.core.newmark import take_restricted_kernel
-from foldframe.core.plugin_api import MatrixBlocks, Params, param
-from foldframe.core.variables import Variable
 
 if TYPE_CHECKING:
     from foldframe.core.plugin_api import Force
@@ -580,5 +576,5 @@ class ImplicitNewmark(Integrator):
 
 
 @hookimpl
-def foldframe_register_integrators() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [ImplicitNewmark]

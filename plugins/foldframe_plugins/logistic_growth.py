@@ -29,8 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.plugin_api import Force, Params, param
+from foldframe.plugin import Force, Params, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -100,5 +99,5 @@ class LogisticGrowth(Force):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [LogisticGrowth]

@@ -65,12 +65,8 @@ from typing import ClassVar, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.errors import InstabilityError
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.integrator_api import Integrator, StepContext
-from foldframe.core.plugin_api import Params, param
+from foldframe.plugin import InstabilityError, Integrator, Params, StepContext, Variable, hookimpl, param
 from foldframe.core.stability import gershgorin_w_max
-from foldframe.core.variables import Variable
 
 
 @njit(cache=True)
@@ -289,5 +285,5 @@ class QuasiStatic(Integrator):
 
 
 @hookimpl
-def foldframe_register_integrators() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [QuasiStatic]

@@ -31,9 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydantic import model_validator
 
-from foldframe.errors import PluginError
-from foldframe.core.hookspecs import hookimpl
-from foldframe.core.plugin_api import Force, Params, param
+from foldframe.plugin import Force, Params, PluginError, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -238,5 +236,5 @@ class RegionalGrowth(Force):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [RegionalGrowth]

@@ -145,10 +145,8 @@ import numpy as np
 from numba import njit
 from pydantic import model_validator
 
-from foldframe.errors import ConstraintError
-from foldframe.core.hookspecs import hookimpl
+from foldframe.plugin import Constraint, ConstraintError, Params, hookimpl, param
 from foldframe.geometry.intersections import find_self_intersections
-from foldframe.core.plugin_api import Constraint, Params, param
 from foldframe.geometry.near_pairs import NearPairs, affine_fit, near_pairs, vertex_face_adjacency
 from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes, grid_cell_size
 from foldframe.geometry.triangles import point, point_triangle_sq_distance, segment_segment_sq_distance
@@ -864,5 +862,5 @@ class SelfIntersection(Constraint):
 
 
 @hookimpl
-def foldframe_register_constraints() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [SelfIntersection]

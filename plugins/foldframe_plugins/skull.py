@@ -23,11 +23,8 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
-from foldframe.errors import PluginError
-from foldframe.core.hookspecs import hookimpl
+from foldframe.plugin import Constraint, Params, PluginError, Variable, hookimpl, param
 from foldframe.geometry.voxel_mask import SKULL, lookup_labels
-from foldframe.core.plugin_api import Constraint, Params, param
-from foldframe.core.variables import Variable
 
 
 class SkullParams(Params):
@@ -208,5 +205,5 @@ class SkullConstraint(Constraint):
 
 
 @hookimpl
-def foldframe_register_constraints():
+def foldframe_register_plugins() -> list[type]:
     return [SkullConstraint]

@@ -32,9 +32,8 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.errors import InstabilityError, PluginError
+from foldframe.plugin import Force, InstabilityError, MatrixBlocks, PluginError
 from foldframe.geometry.pair_offsets import pair_offset
-from foldframe.core.plugin_api import Force, MatrixBlocks
 
 if TYPE_CHECKING:
     from foldframe.core.state import State

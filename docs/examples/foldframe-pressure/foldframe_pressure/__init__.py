@@ -150,5 +150,5 @@ class Pressure(Force):
 
 
 @hookimpl
-def foldframe_register_forces() -> list[type]:
+def foldframe_register_plugins() -> list[type]:
     return [Pressure]

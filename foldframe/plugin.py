@@ -1,0 +1,41 @@
+"""Everything a plugin author needs, in one import.
+
+A force plugin is a :class:`Force` subclass with a ``name``, a :class:`Params` model whose
+fields are declared with :func:`param` (units and a description), and ``add_force``, returned
+by a ``foldframe_register_plugins`` hook and named by an entry point of the ``foldframe``
+group::
+
+    from foldframe.plugin import Force, Params, hookimpl, param
+
+    class Pull(Force):
+        name = "pull"
+        reads = ("position",)
+        writes = ("force",)
+
+        class Params(Params):
+            strength: float = param(1.0, "mass*mm/time^2", "pull per vertex", ge=0)
+
+        def add_force(self, state):
+            state.force[:, 2] += self.params.strength
+
+    @hookimpl
+    def foldframe_register_plugins():
+        return [Pull]
+
+``docs/write_a_force_plugin.md`` walks through a whole package; :mod:`foldframe.testing`
+has the checks its tests should run.
+"""
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
+from foldframe.core.plugin_api import Constraint, Force, MatrixBlocks, Params, Plugin, param
+from foldframe.core.scene import Scene
+from foldframe.core.state import State
+from foldframe.core.surface import Surface
+from foldframe.core.variables import CORE_VARIABLES, Variable
+from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginError
+
+__all__ = [
+    "CORE_VARIABLES", "Constraint", "ConstraintError", "ExplicitIntegrator", "FoldframeError", "Force",
+    "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
+    "StepContext", "Surface", "Variable", "hookimpl", "param",
+]
