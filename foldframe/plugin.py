@@ -25,6 +25,7 @@ group::
 ``docs/write_a_force_plugin.md`` walks through a whole package; :mod:`foldframe.testing`
 has the checks its tests should run.
 """
+from foldframe.core import stages
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
 from foldframe.core.plugin_api import Constraint, Force, MatrixBlocks, Params, Plugin, param
@@ -37,5 +38,5 @@ from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, 
 __all__ = [
     "CORE_VARIABLES", "Constraint", "ConstraintError", "ExplicitIntegrator", "FoldframeError", "Force",
     "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
-    "StepContext", "Surface", "Variable", "hookimpl", "param",
+    "StepContext", "Surface", "Variable", "hookimpl", "param", "stages",
 ]

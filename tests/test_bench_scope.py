@@ -17,6 +17,7 @@ from foldframe.studies.bench_scope import (SI, SI_KEY, build_scope_simulation, f
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.io.scenes import builtin_scene
 from foldframe.core.state import State
+from foldframe.core.declarations import setup_plugins
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +99,7 @@ def _plugin_on(scene, positions):
 
     cls = discover().constraint(SI).cls
     plugin = cls(cls.Params())
-    plugin.setup(State.initial(scene, positions=positions))
+    setup_plugins(State.initial(scene, positions=positions), [plugin])
     return plugin
 
 

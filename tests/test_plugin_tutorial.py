@@ -31,6 +31,7 @@ from foldframe.io.scenes import builtin_scene
 from foldframe.experiments.spec import load_spec, read_spec_dict, spec_from_dict
 from foldframe.core.state import State
 from foldframe.core.surface import Surface
+from foldframe.core.declarations import setup_plugins
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "foldframe-pressure"
@@ -87,7 +88,7 @@ def small_state(seed: int = 0) -> State:
 def pressure_plugin(registry, state: State, p: float):
     cls = registry.force("pressure").cls
     plugin = cls(cls.Params(p=p))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

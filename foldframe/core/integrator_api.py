@@ -17,18 +17,22 @@ One step, as :class:`foldframe.core.simulation.Simulation` runs it
 
 1. ``integrator.step(ctx, dt)``: the integrator moves ``state.position``,
    ``state.velocity`` and ``state.acceleration`` from model time ``t`` to
-   ``t + dt``.  It may evaluate the forces as often as it needs through
-   ``ctx.sum_forces()`` (the core zeroes ``state.force``, then every force plugin,
-   in spec order, adds its force at ``state.position`` / ``state.velocity``), and
-   it must pass **every** move it makes through ``ctx.constrain(x_old, x_new)``
-   (every constraint plugin, in spec order, restricts ``x_new`` in place and marks
-   the vertices it changed in ``state.restricted``) before taking it;
-2. the core calls every plugin's ``update(state, dt)`` (plasticity, growth,
-   dynamic skull), forces first, then constraints, in spec order: the rest state
-   changes once per step, after the move;
+   ``t + dt``.  It evaluates the forces as often as it needs through
+   ``ctx.sum_forces()`` (stage ``forces``), passes **every** move it makes through
+   ``ctx.constrain(x_old, x_new)`` (stage ``constrain``) before taking it, and, when
+   :attr:`Integrator.calls_rest_update` is True, calls ``ctx.update_rest_state(h)``
+   (stage ``rest-update``) itself where the rest state should change: the explicit
+   Newmark step between its move and its force sum, a sub-stepping integrator once per
+   accepted sub-step (the ``h`` summing to ``dt``);
+2. when ``calls_rest_update`` is False, the core calls ``ctx.update_rest_state(dt)``
+   once after the step;
 3. the core advances ``state.step`` and ``state.t``; every ``check_every`` steps and
    at snapshots it runs the blow-up checks of :mod:`foldframe.core.health`, whatever the
    integrator.
+
+:attr:`Integrator.stage_order` declares the order of those stages in one step
+(:mod:`foldframe.core.stages`); ``tests/core/test_stages.py`` checks every integrator
+against its declaration.
 
 The contract of ``step``
 ------------------------
@@ -41,11 +45,9 @@ The contract of ``step``
 * on exit ``state.velocity`` agrees with the positions taken (the core's rule for
   a restricted vertex is ``(x_taken - x_old) / dt_move``) and ``state.force`` holds
   the last forces the integrator evaluated;
-* it never calls ``update`` of a plugin and never changes ``state.t`` / ``state.step``, except
-  that an integrator which sub-steps (``updates_rest_state = True``) calls
-  ``ctx.update_rest_state(h)`` after each sub-step it accepts, the ``h`` summing to ``dt``;
-  the core then skips stage 2 (the rest state follows the mechanics at the sub-step,
-  not only at ``dt``);
+* it never calls a plugin's ``update`` directly and never changes ``state.t`` /
+  ``state.step``; with ``calls_rest_update`` it calls ``ctx.update_rest_state(h)`` with
+  ``h`` summing to ``dt`` over the step (the core then skips its own update);
 * whatever it carries from one step to the next besides position, velocity and
   acceleration lives in ``state.extra`` arrays declared in ``provides`` (made in
   ``setup`` with ``state.extra.setdefault``, updated in place), so checkpoints hold it
@@ -65,6 +67,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, Sequence
 import numpy as np
 
 from foldframe.core.plugin_api import Params
+from foldframe.core.stages import CONSTRAIN, FORCES, REST_UPDATE, StageOrder, describe
 from foldframe.core.variables import Variable
 
 if TYPE_CHECKING:
@@ -89,8 +92,9 @@ class StepContext(Protocol):
         given ``x_old`` (which satisfies every constraint).  Returns the number of restrictions made."""
 
     def update_rest_state(self, dt: float) -> None:
-        """Every plugin's ``update(state, dt)`` (forces first, then constraints, in spec order): only
-        for integrators with :attr:`Integrator.updates_rest_state`, once per accepted sub-step."""
+        """Stage ``rest-update``: every plugin's ``update(state, dt)``, forces first, then
+        constraints, in spec order on odd updates and reversed on even ones; called by integrators
+        with :attr:`Integrator.calls_rest_update`, else by the core after the step."""
 
 
 class Integrator:
@@ -101,8 +105,12 @@ class Integrator:
     Params : its parameter model, a subclass of :class:`~foldframe.core.plugin_api.Params`
     explicit : True when the start-of-run stability bound (:mod:`foldframe.core.stability`)
         applies; the core then calls :meth:`check_stability`
-    provides : arrays it keeps in ``state.extra`` between steps, with their declarations
-    updates_rest_state : True when :meth:`step` calls ``ctx.update_rest_state`` itself (sub-steps)
+    provides : arrays it keeps in ``state.extra`` between steps, with their declarations (the
+        core allocates them before :meth:`setup`)
+    calls_rest_update : True when :meth:`step` calls ``ctx.update_rest_state`` itself; False
+        (the default) when the core updates the rest state once after the step
+    stage_order : the stages of one step in order (:data:`foldframe.core.stages.StageOrder`),
+        excluding the core's own rest-state update after the step (None: not declared)
     """
 
     kind: ClassVar[str] = "integrator"
@@ -110,7 +118,15 @@ class Integrator:
     Params: ClassVar[type[Params]] = Params
     explicit: ClassVar[bool] = False
     provides: ClassVar[dict[str, Variable]] = {}
-    updates_rest_state: bool = False
+    calls_rest_update: bool = False
+    stage_order: StageOrder | None = None
+
+    def step_description(self) -> str:
+        """One line: the stages of a step, the core's rest-state update included."""
+        if self.stage_order is None:
+            return "(not declared)"
+        order = self.stage_order if self.calls_rest_update else (*self.stage_order, REST_UPDATE)
+        return describe(order)
 
     def __init__(self, params: Params | None = None) -> None:
         self.params = params if params is not None else self.Params()
@@ -153,7 +169,7 @@ class ExplicitIntegrator(Integrator):
     1. ``x_old, x_new = propose(state, dt)``: the move, from the current state only;
     2. ``ctx.constrain(x_old, x_new)``: the constraints restrict ``x_new`` in place;
     3. ``accept(state, dt)``: the state takes ``x_new`` and the velocities the forces see;
-    4. with :attr:`updates_rest_state`: ``ctx.update_rest_state(dt)``, so that the forces of
+    4. with :attr:`calls_rest_update`: ``ctx.update_rest_state(dt)``, so that the forces of
        step 5, which the next step starts from, see the rest state of the new time (else the
        core updates after the step, and the next step starts from forces of the old rest
        state: a first-order error, measured in docs/speed_vs_error.md);
@@ -162,6 +178,10 @@ class ExplicitIntegrator(Integrator):
     """
 
     explicit: ClassVar[bool] = True
+
+    @property
+    def stage_order(self) -> StageOrder:
+        return (CONSTRAIN, REST_UPDATE, FORCES) if self.calls_rest_update else (CONSTRAIN, FORCES)
 
     def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Return ``(x_old, x_new)`` buffers, (n_vertices, 3) mm each, owned by the integrator."""
@@ -181,7 +201,7 @@ class ExplicitIntegrator(Integrator):
         x_old, x_new = self.propose(state, dt)
         ctx.constrain(x_old, x_new)
         self.accept(state, dt)
-        if self.updates_rest_state:
+        if self.calls_rest_update:
             ctx.update_rest_state(dt)
         ctx.sum_forces()
         self.finish(state, dt)

@@ -124,7 +124,7 @@ class NewmarkIntegrator(ExplicitIntegrator):
         self.gamma = gamma
         self.lam = 1.0 if damping_velocity == "forward-euler" and gamma != 0.0 else None
         """``v + lam dt a`` is what the damping reads (None: the predictor, ``1 - gamma``)"""
-        self.updates_rest_state = rest_update == "before-forces"
+        self.calls_rest_update = rest_update == "before-forces"
         self._x_new: np.ndarray | None = None
         self._x_old: np.ndarray | None = None
         self._v_pred: np.ndarray | None = None

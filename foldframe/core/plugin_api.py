@@ -6,15 +6,25 @@ constraint plugin restricts the move the integrator proposes, in place.  Both
 are registered through the pluggy hooks in :mod:`foldframe.core.hookspecs` and found
 through the ``foldframe`` entry-point group.
 
-The order inside one step is fixed (see ``docs/architecture.md``):
+When each method runs within a step is said once, in :mod:`foldframe.core.stages`; each
+integrator declares its order (``foldframe plugins`` prints it).  With the default integrator
+(explicit ``newmark``, ``rest_update = "before-forces"``) one step is::
 
-1. the integrator proposes ``x_new`` from ``x_old`` (the current position);
-2. every constraint, in spec order, calls ``restrict(state, x_old, x_new)``;
-3. the state takes ``x_new``; the core zeroes ``state.force``;
-4. every force, in spec order, calls ``add_force(state)``;
-5. the integrator finishes the velocities;
-6. every plugin's ``update(state, dt)`` (plasticity, growth, dynamic skull), in spec order;
-7. at snapshot times only: measures, output, progress.
+    integrator: propose the move         x_new from x, v, a
+    constrain:  every constraint's restrict(state, x_old, x_new), in spec order
+    integrator: take the move            state.position = x_new
+    rest-update: every plugin's update(state, dt): the rest state of the new time, forces then
+                constraints, in spec order on odd steps and reversed on even ones
+    forces:     state.force zeroed, every force's add_force(state), in spec order, at the new
+                positions and the new rest state
+    integrator: accelerations and velocities from the forces
+
+so ``update`` sees the new positions but the velocities of the predictor, and the forces of the
+same step already see what it changed.  With ``rest_update = "after-step"`` (the paper's order)
+``update`` runs after the whole step instead.
+
+Declarations (``reads``, ``writes``, ``provides``, ``runs_after``) are checked when the
+simulation is built (:mod:`foldframe.core.declarations`); the core allocates ``provides`` arrays.
 """
 from __future__ import annotations
 
@@ -79,9 +89,14 @@ class Plugin:
     name : the name used in specs ("elasticity")
     Params : its parameter model, a subclass of :class:`Params`
     reads, writes : names of the state variables it reads and writes (core ones from
-        :data:`foldframe.core.variables.CORE_VARIABLES`, or ones it or another plugin provides)
-    provides : variables it adds to ``state.extra``, with their declarations
+        :data:`foldframe.core.variables.CORE_VARIABLES`, ``restricted``, or ones it or another
+        plugin provides); a variable not declared ``shared`` may have one writer per run
+    provides : arrays it keeps in ``state.extra``, with their declarations; the core allocates
+        them (dims, dtype, fill) before ``setup``, which sets their initial values
     reports : scalar series it records at snapshots (:meth:`report`), with their declarations
+        (dims ``("time",)``); they become variables of the output Dataset with those units
+    runs_after : plugins that must be in the run and listed before this one (regional growth
+        changes the growth rate logistic growth sets)
     """
 
     kind: ClassVar[str] = "plugin"
@@ -91,15 +106,19 @@ class Plugin:
     writes: ClassVar[tuple[str, ...]] = ()
     provides: ClassVar[dict[str, Variable]] = {}
     reports: ClassVar[dict[str, Variable]] = {}
+    runs_after: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, params: Params) -> None:
         self.params = params
 
     def setup(self, state: "State") -> None:  # noqa: F821
-        """Called once before the first step: allocate, read the scene, add ``provides`` arrays."""
+        """Called once before the first step: read the scene, set the initial values of the
+        ``provides`` arrays (``state.extra[name]``, already allocated by the core), keep views."""
 
     def update(self, state: "State", dt: float) -> None:  # noqa: F821
-        """Rest-state update after the step (plasticity, growth, dynamic skull). Default: nothing."""
+        """Rest-state update by ``dt`` of model time (plasticity, growth, dynamic skull), in the
+        ``rest-update`` stage (:mod:`foldframe.core.stages`: under the default integrator between
+        the move and the force sum, so this step's forces see it). Default: nothing."""
 
     def restored(self, state: "State") -> None:  # noqa: F821
         """The state's arrays were just replaced in place (a checkpoint resumed, a rejected

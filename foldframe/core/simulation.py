@@ -1,4 +1,4 @@
-"""`Simulation`: one run of the model, in the fixed stage order of :mod:`foldframe.core.integrator_api`.
+"""`Simulation`: one run of the model, in the stages of :mod:`foldframe.core.stages`.
 
 The Simulation is the :class:`~foldframe.core.integrator_api.StepContext` the integrator
 works in: it owns the force sum (:meth:`Simulation.sum_forces`) and the constraint
@@ -13,14 +13,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foldframe.errors import ConstraintError, InstabilityError
+from foldframe.core import stages
+from foldframe.core.declarations import setup_plugins
 from foldframe.core.health import Diagnosis, HealthLimits, diagnose
+from foldframe.core.hookspecs import hookimpl
+from foldframe.core.registry import plugin_manager
 from foldframe.core.integrator_api import Integrator
 from foldframe.core.newmark import NewmarkIntegrator
 from foldframe.core.plugin_api import Constraint, Force
 from foldframe.core.scene import Scene
 from foldframe.core.stability import StabilityReport, measured_stable_dt, with_measured_bound
 from foldframe.core.state import State
+from foldframe.errors import ConstraintError, InstabilityError
 
 
 @dataclass(frozen=True)
@@ -85,10 +89,12 @@ class Simulation:
         self.state.extra["rest_updates"] = np.zeros(1, dtype=np.int64)  # declared in CORE_EXTRA_VARIABLES
         self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
         self.timings: dict[str, list[float]] | None = None
-        self._timing = False  # set by timed_step: sum_forces / constrain time each plugin
-        self._inner: dict[str, float] = {}
-        for plugin in [*self.forces, *self.constraints]:
-            plugin.setup(self.state)
+        self._timer: StageTimer | None = None
+        self._observers = plugin_manager()
+        self._observed = False
+        self._inner_seconds = 0.0
+        self.variables = setup_plugins(self.state, [*self.forces, *self.constraints], self.integrator)
+        """Every variable of the run, core and provided, by name (checked declarations)."""
         for constraint in self.constraints:
             problem = constraint.check(self.state, self.state.position)
             if problem:
@@ -108,41 +114,43 @@ class Simulation:
             else:
                 self.stability_note = self.integrator.stability_note()
 
-    # -- the step context the integrator works in ---------------------------------------------
+    # -- the step context the integrator works in (the stages of foldframe.core.stages) ---------
     def sum_forces(self) -> None:
-        """Zero ``state.force``; every force plugin adds its force, in spec order."""
-        if self._timing:
-            self._timed_sum_forces()
-            return
+        """Stage ``forces``: zero ``state.force``; every force plugin adds its force, in spec order."""
         self.state.force.fill(0.0)
+        if self._observed:
+            self._observed_stage(stages.FORCES, self.forces, lambda force: force.add_force(self.state))
+            return
         for force in self.forces:
             force.add_force(self.state)
 
     def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
-        """The constraint manager: clear ``state.restricted``; every constraint, in spec order,
+        """Stage ``constrain``: clear ``state.restricted``; every constraint, in spec order,
         restricts ``x_new`` (n_vertices, 3) mm in place.  Returns the sum of their counts."""
-        if self._timing:
-            return self._timed_constrain(x_old, x_new)
         state = self.state
         state.restricted.fill(False)
+        if self._observed:
+            return self._observed_stage(stages.CONSTRAIN, self.constraints,
+                                        lambda c: c.restrict(state, x_old, x_new) or 0)
         moved = 0
         for constraint in self.constraints:
             moved += constraint.restrict(state, x_old, x_new) or 0
         return moved
 
     def update_rest_state(self, dt: float) -> None:
-        """Every plugin's ``update(state, dt)``: forces first, then constraints, in spec order on odd
-        calls (the first, the third, ...) and in the reverse order on even ones.
+        """Stage ``rest-update``: every plugin's ``update(state, dt)``, forces first, then
+        constraints, in spec order on odd calls (the first, the third, ...) and in the reverse
+        order on even ones.
 
         Plasticity and growth both change the rest lengths and do not commute (relaxing towards
         the current length, then scaling, is not scaling, then relaxing); one fixed order is a
         first-order splitting error however accurate each update is, alternating the order
-        cancels it over two steps (measured: the error ratio per halving of dt goes from 2.36 to
-        4.20 against dt/8, docs/speed_vs_error.md)."""
-        if self._timing:
-            self._timed_update_rest_state(dt)
+        cancels it over two steps (docs/speed_vs_error.md)."""
+        plugins = self._update_order()
+        if self._observed:
+            self._observed_stage(stages.REST_UPDATE, plugins, lambda plugin: plugin.update(self.state, dt))
             return
-        for plugin in self._update_order():
+        for plugin in plugins:
             plugin.update(self.state, dt)
 
     def _update_order(self) -> list:
@@ -153,67 +161,57 @@ class Simulation:
         count[0] += 1
         return plugins[::-1] if count[0] % 2 == 0 else plugins
 
+    # -- observers ------------------------------------------------------------------------------
+    def observe(self, observer: object) -> None:
+        """Register ``observer`` (an object with ``foldframe_stage_done`` hook implementations,
+        :mod:`foldframe.core.hookspecs`): from now on every plugin call of every stage is timed and
+        reported to it.  Without observers a step calls no hook and reads no clock."""
+        self._observers.register(observer)
+        self._observed = True
+
+    def _observed_stage(self, stage: str, plugins: Sequence, call: Callable) -> int:
+        clock, hook = time.perf_counter, self._observers.hook.foldframe_stage_done
+        total = 0
+        for plugin in plugins:
+            started = clock()
+            total += call(plugin) or 0
+            seconds = clock() - started
+            self._inner_seconds += seconds
+            hook(simulation=self, stage=stage, name=plugin.name, seconds=seconds)
+        return total
+
     # -- one step -----------------------------------------------------------------------------
     def step(self) -> None:
-        """Advance one step of ``dt`` (the stage order of :mod:`foldframe.core.integrator_api`)."""
+        """Advance one step of ``dt``: the integrator's step, then, unless the integrator calls it
+        itself, the rest-state update (:mod:`foldframe.core.stages`)."""
         state, dt = self.state, self.time.dt
-        self.integrator.step(self, dt)
-        if not self.integrator.updates_rest_state:
+        if self._observed:
+            self._inner_seconds = 0.0
+            started = time.perf_counter()
+            self.integrator.step(self, dt)
+            self._observers.hook.foldframe_stage_done(
+                simulation=self, stage=stages.INTEGRATOR, name=self.integrator.name,
+                seconds=time.perf_counter() - started - self._inner_seconds)
+        else:
+            self.integrator.step(self, dt)
+        if not self.integrator.calls_rest_update:
             self.update_rest_state(dt)
         state.step += 1
         state.t = state.step * dt
 
     def timed_step(self) -> None:
-        """:meth:`step` with each component timed into :attr:`timings` (seconds per call):
+        """:meth:`step` with each component timed into :attr:`timings` (seconds per step):
         ``force:NAME`` and ``constraint:NAME`` (summed over the calls within the step),
         ``integrator`` (the rest of the integrator's step) and ``update:NAME``."""
+        if self._timer is None:
+            self._timer = StageTimer()
+            self.observe(self._timer)
         if self.timings is None:
             self.timings = {}
-        clock = time.perf_counter
-        state, dt, out = self.state, self.time.dt, self.timings
-        self._inner = {}
-        self._timing = True
-        try:
-            t0 = clock()
-            self.integrator.step(self, dt)
-            out.setdefault("integrator", []).append(clock() - t0 - sum(self._inner.values()))
-            if not self.integrator.updates_rest_state:
-                self._timed_update_rest_state(dt)
-        finally:
-            self._timing = False
-        inner = self._inner
-        for key, value in inner.items():
-            out.setdefault(key, []).append(value)
-        state.step += 1
-        state.t = state.step * dt
-
-    def _timed_update_rest_state(self, dt: float) -> None:
-        clock, inner = time.perf_counter, self._inner
-        for plugin in self._update_order():
-            t = clock()
-            plugin.update(self.state, dt)
-            key = f"update:{plugin.name}"
-            inner[key] = inner.get(key, 0.0) + clock() - t
-
-    def _timed_sum_forces(self) -> None:
-        clock, inner = time.perf_counter, self._inner
-        self.state.force.fill(0.0)
-        for force in self.forces:
-            t = clock()
-            force.add_force(self.state)
-            key = f"force:{force.name}"
-            inner[key] = inner.get(key, 0.0) + clock() - t
-
-    def _timed_constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
-        clock, inner, state = time.perf_counter, self._inner, self.state
-        state.restricted.fill(False)
-        moved = 0
-        for constraint in self.constraints:
-            t = clock()
-            moved += constraint.restrict(state, x_old, x_new) or 0
-            key = f"constraint:{constraint.name}"
-            inner[key] = inner.get(key, 0.0) + clock() - t
-        return moved
+        self._timer.start_step()
+        self.step()
+        for key, value in self._timer.step_seconds.items():
+            self.timings.setdefault(key, []).append(value)
 
     # -- checks -------------------------------------------------------------------------------
     def _start_check(self, policy: str) -> StabilityReport:
@@ -307,6 +305,24 @@ class Simulation:
         if cause:
             raise self._fail(cause)
         on_snapshot(self.state)
+
+
+class StageTimer:
+    """An observer that sums each plugin's time per step: keys ``force:NAME``, ``constraint:NAME``,
+    ``update:NAME`` and ``integrator`` (s), reset by :meth:`start_step`."""
+
+    PREFIX = {stages.FORCES: "force:", stages.CONSTRAIN: "constraint:", stages.REST_UPDATE: "update:"}
+
+    def __init__(self) -> None:
+        self.step_seconds: dict[str, float] = {}
+
+    def start_step(self) -> None:
+        self.step_seconds = {}
+
+    @hookimpl
+    def foldframe_stage_done(self, simulation, stage: str, name: str, seconds: float) -> None:
+        key = "integrator" if stage == stages.INTEGRATOR else self.PREFIX[stage] + name
+        self.step_seconds[key] = self.step_seconds.get(key, 0.0) + seconds
 
 
 class _progress_bar:

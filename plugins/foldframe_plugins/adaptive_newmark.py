@@ -38,7 +38,7 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import InstabilityError, Integrator, Params, StepContext, Variable, hookimpl, param
+from foldframe.plugin import InstabilityError, Integrator, Params, StepContext, Variable, hookimpl, param, stages
 from foldframe.core.newmark import NewmarkIntegrator
 from foldframe.core.stability import measured_stable_dt
 
@@ -83,7 +83,8 @@ class AdaptiveNewmark(Integrator):
     name = "adaptive-newmark"
     Params = AdaptiveNewmarkParams
     explicit: ClassVar[bool] = False
-    updates_rest_state = True
+    calls_rest_update = True
+    stage_order = ((stages.CONSTRAIN, stages.REST_UPDATE, stages.FORCES),)  # explicit sub-steps
     provides = {
         "adaptive_h": Variable(("one",), "time", "the next sub-step the controller will try"),
         "adaptive_h_stable": Variable(("one",), "time", "the measured stable explicit step (0: not measured)"),
@@ -97,10 +98,12 @@ class AdaptiveNewmark(Integrator):
         # each sub-step updates the rest state between its move and its forces (second order)
         self._newmark = NewmarkIntegrator(gamma=p.gamma, rest_update="before-forces")
         self._newmark.setup(ctx)
-        self._h = state.extra.setdefault("adaptive_h", np.array([p.h_start]))
-        self._h_stable = state.extra.setdefault("adaptive_h_stable", np.zeros(1))
-        self._measured_at = state.extra.setdefault("adaptive_measured_at", np.array([-np.inf]))
-        self._rejected_last = state.extra.setdefault("adaptive_rejected_last", np.zeros(1))
+        self._h = state.extra["adaptive_h"]
+        self._h[0] = p.h_start
+        self._h_stable = state.extra["adaptive_h_stable"]
+        self._measured_at = state.extra["adaptive_measured_at"]
+        self._measured_at[0] = -np.inf
+        self._rejected_last = state.extra["adaptive_rejected_last"]
         self._saved = {name: np.empty_like(array) for name, array in state.arrays().items()}
         self._last_h = p.h_start
         self.stats = {"substeps": 0, "rejected": 0, "measurements": 0, "h_smallest": math.inf, "h_largest": 0.0,

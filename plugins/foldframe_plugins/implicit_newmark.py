@@ -80,7 +80,8 @@ import scipy.sparse.linalg as spla
 from numba import njit
 from pydantic import field_validator
 
-from foldframe.plugin import InstabilityError, Integrator, MatrixBlocks, Params, StepContext, Variable, hookimpl, param
+from foldframe.plugin import (InstabilityError, Integrator, MatrixBlocks, Params, StepContext, Variable, hookimpl,
+                              param, stages)
 from foldframe.core.newmark import take_restricted_kernel
 
 if TYPE_CHECKING:
@@ -432,6 +433,7 @@ class ImplicitNewmark(Integrator):
     name = "implicit-newmark"
     Params = ImplicitNewmarkParams
     explicit: ClassVar[bool] = False
+    stage_order = (stages.FORCES, (stages.FORCES,), stages.CONSTRAIN)  # Newton iterations, then the move
     provides = {"implicit_newmark_da": Variable(("vertex", "xyz"), "mm/time^2",
                                                 "the last step's acceleration change da: the next solve's start")}
 
@@ -442,7 +444,7 @@ class ImplicitNewmark(Integrator):
         self._dx = np.zeros((n, 3))
         self._dv = np.zeros((n, 3))
         self._residual = np.zeros((n, 3))
-        self._da = ctx.state.extra.setdefault("implicit_newmark_da", np.zeros((n, 3)))
+        self._da = ctx.state.extra["implicit_newmark_da"]
         self._dda = np.zeros((n, 3))
         self._scratch = [np.zeros((n, 3)) for _ in range(4)]
         self._matrix: BlockMatrix | None = None

@@ -65,7 +65,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import InstabilityError, Integrator, Params, StepContext, Variable, hookimpl, param
+from foldframe.plugin import InstabilityError, Integrator, Params, StepContext, Variable, hookimpl, param, stages
 from foldframe.core.stability import gershgorin_w_max
 
 
@@ -190,9 +190,11 @@ class QuasiStatic(Integrator):
     name = "quasi-static"
     Params = QuasiStaticParams
     explicit: ClassVar[bool] = False
+    # an extrapolated start (optional), then FIRE moves, each constrained, until equilibrium
+    stage_order = ((stages.CONSTRAIN,), stages.FORCES, (stages.CONSTRAIN, stages.FORCES))
     provides = {
         "quasi_static_previous": Variable(("vertex", "xyz"), "mm", "the equilibrium one macro step before "
-                                          "(NaN until there is one): the extrapolation's base"),
+                                          "(NaN until there is one): the extrapolation's base", fill=float("nan")),
         "quasi_static_last_move": Variable(("one",), "mm", "the largest vertex move of the last macro step"),
     }
 
@@ -200,8 +202,8 @@ class QuasiStatic(Integrator):
         n = ctx.state.position.shape[0]
         self._x_start = np.zeros((n, 3))
         extra = ctx.state.extra
-        self._x_previous = extra.setdefault("quasi_static_previous", np.full((n, 3), np.nan))
-        self._last_move = extra.setdefault("quasi_static_last_move", np.zeros(1))
+        self._x_previous = extra["quasi_static_previous"]
+        self._last_move = extra["quasi_static_last_move"]
         self._mean_edge = float(ctx.state.surface.mean_edge_length(ctx.state.position))
         self._x_old = np.zeros((n, 3))
         self._x_new = np.zeros((n, 3))

@@ -188,6 +188,7 @@ class RegionalGrowth(Force):
     Params = RegionalGrowthParams
     reads = ("growth_rate", "position")
     writes = ("growth_rate",)
+    runs_after = ("logistic-growth",)  # it changes, in its region, the growth rate logistic-growth sets
 
     region_vertices: np.ndarray
     """(n_vertices,) bool: the vertices the selector chose (set at setup)."""
@@ -195,9 +196,6 @@ class RegionalGrowth(Force):
     """(n_faces,) bool: faces with at least 2 of their 3 vertices in the region (set at setup)."""
 
     def setup(self, state: State) -> None:
-        if not np.any(state.growth_rate):
-            raise PluginError("regional-growth: growth_rate is zero on every face: list logistic-growth "
-                              "(with m > 0) before regional-growth in the spec")
         vertices = self._select_vertices(state)
         faces = state.surface.faces
         self.region_vertices = vertices

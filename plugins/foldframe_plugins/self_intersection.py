@@ -601,7 +601,7 @@ class SelfIntersection(Constraint):
     name = "self-intersection"
     Params = SelfIntersectionParams
     reads = ("position",)
-    writes = ("position",)
+    writes = ("position", "restricted")
 
     full_rebuild_fraction: float = 0.15
     """A drift past the bound on more than this fraction of the vertices rebuilds the whole list

@@ -121,10 +121,12 @@ class SkullConstraint(Constraint):
     name = "skull"
     Params = SkullParams
     reads = ("position",)
-    writes = ("position",)
+    writes = ("position", "restricted")
     provides = {
-        "skull_level": Variable(("i", "j", "k"), "", "L_v of eq. 7 per voxel; a skull voxel blocks while L_v > 0"),
-        "skull_attempts": Variable(("i", "j", "k"), "", "1 where a vertex tried to enter since the last update"),
+        "skull_level": Variable(("i", "j", "k"), "", "L_v of eq. 7 per voxel; a skull voxel blocks while L_v > 0",
+                                dtype="float32"),
+        "skull_attempts": Variable(("i", "j", "k"), "", "1 where a vertex tried to enter since the last update",
+                                   dtype="uint8"),
         "skull_time_since_update": Variable(("one",), "time", "model time since the last update of L_v"),
     }
     reports = {"intracranial_volume": Variable(("time",), "mm^3", "volume of the mask grid not blocked by skull")}
@@ -145,12 +147,12 @@ class SkullConstraint(Constraint):
         self.is_skull = is_skull
         self.inner = (mask.labels != 0) & ~is_skull
         self.voxel_volume = float(abs(np.linalg.det(mask.affine[:3, :3])))
-        level = state.extra.setdefault("skull_level", np.where(is_skull, 1.0, 0.0).astype(np.float32))
-        state.extra.setdefault("skull_attempts", np.zeros(mask.shape, dtype=np.uint8))
+        level = state.extra["skull_level"]
+        level[...] = np.where(is_skull, 1.0, 0.0)
         self._level = level
         self.blocked = np.zeros(mask.shape, dtype=np.uint8)
         self._refresh_blocked(state)
-        self._time_since_update = state.extra.setdefault("skull_time_since_update", np.zeros(1))
+        self._time_since_update = state.extra["skull_time_since_update"]
 
     def restored(self, state) -> None:
         if self.active:

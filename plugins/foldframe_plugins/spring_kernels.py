@@ -228,8 +228,8 @@ class SpringForce(Force):
                               f"expected a finite length > 0 mm ({bad.size} such springs)")
         pairs = getattr(state.surface, self.pairs_name)
         x = state.position
-        self._last_length = state.extra.setdefault(
-            self.last_length_name, np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1))
+        self._last_length = state.extra[self.last_length_name]
+        self._last_length[:] = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
 
     @property
     def last_length_name(self) -> str:

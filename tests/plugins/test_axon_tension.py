@@ -9,11 +9,12 @@ from foldframe.errors import PluginError
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import axon_tension
 from foldframe_plugins.axon_tension import AxonTension, AxonTensionParams
+from foldframe.core.declarations import setup_plugins
 
 
 def make_fibres(state, **params) -> AxonTension:
     plugin = AxonTension(AxonTensionParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

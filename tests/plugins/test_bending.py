@@ -10,11 +10,12 @@ import pytest
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import bending
 from foldframe_plugins.bending import Bending, BendingParams
+from foldframe.core.declarations import setup_plugins
 
 
 def make_bending(state, **params) -> Bending:
     plugin = Bending(BendingParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

@@ -8,11 +8,12 @@ import pytest
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import damping
 from foldframe_plugins.damping import Damping, DampingParams
+from foldframe.core.declarations import setup_plugins
 
 
 def make_damping(state, **params) -> Damping:
     plugin = Damping(DampingParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

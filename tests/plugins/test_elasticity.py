@@ -11,11 +11,12 @@ from foldframe.errors import InstabilityError, PluginError
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import elasticity
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams
+from foldframe.core.declarations import setup_plugins
 
 
 def make_elasticity(state, **params) -> Elasticity:
     plugin = Elasticity(ElasticityParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

@@ -16,6 +16,7 @@ from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 from foldframe_plugins.implicit_newmark import BlockMatrix, ImplicitNewmark, ImplicitNewmarkParams, pcg_kernel
+from foldframe.core.declarations import setup_plugins
 
 
 def dense(matrix_blocks, n):
@@ -56,7 +57,7 @@ def test_compressed_springs_give_an_indefinite_exact_and_a_psd_clamped_stiffness
 def test_damping_blocks_are_minus_the_velocity_derivative_of_the_force(make_state, mechanics, mode):
     state = make_state(subdivisions=1)
     plugin = Damping(DampingParams(mode=mode, c=0.7))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     n = state.surface.n_vertices
     base = mechanics.forces_of(plugin, state).reshape(-1)
     numeric = np.empty((3 * n, 3 * n))
@@ -71,7 +72,7 @@ def test_damping_blocks_are_minus_the_velocity_derivative_of_the_force(make_stat
 def test_the_block_matrix_and_the_numba_cg_solve_agree_with_dense_algebra(make_state):
     state = make_state(subdivisions=1)
     forces = [Elasticity(ElasticityParams()), Bending(BendingParams()), Damping(DampingParams())]
-    forces[2].setup(state)
+    setup_plugins(state, [forces[2]])
     n = state.surface.n_vertices
     terms = [(forces[0].stiffness_blocks(state, psd=True), 0.3), (forces[1].stiffness_blocks(state, psd=True), 0.3),
              (forces[2].damping_blocks(state), 0.05)]
@@ -112,7 +113,7 @@ def oscillator(k=4.0, m=1.0, stretch=0.2):
     state = SimpleNamespace(position=x, velocity=np.zeros((2, 3)), acceleration=np.zeros((2, 3)),
                             force=np.zeros((2, 3)), mass=np.full(2, m), restricted=np.zeros(2, bool), t=0.0,
                             surface=SimpleNamespace(edges=np.array([[0, 1]])), rest_edge_length=np.array([1.0]),
-                            extra={})
+                            extra={"implicit_newmark_da": np.zeros((2, 3))})  # what the core allocates
     return Context(state, [Elasticity(ElasticityParams(Kc=k, tau_ce=1e300))])
 
 

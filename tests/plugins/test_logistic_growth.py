@@ -10,11 +10,12 @@ import pytest
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import logistic_growth
 from foldframe_plugins.logistic_growth import LogisticGrowth, LogisticGrowthParams
+from foldframe.core.declarations import setup_plugins
 
 
 def make_growth(state, **params) -> LogisticGrowth:
     plugin = LogisticGrowth(LogisticGrowthParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

@@ -8,11 +8,13 @@ import numpy as np
 import pydantic
 import pytest
 
+from foldframe.core.declarations import check_declarations
 from foldframe.errors import PluginError
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import regional_growth
 from foldframe_plugins.logistic_growth import LogisticGrowth, LogisticGrowthParams
 from foldframe_plugins.regional_growth import RegionalGrowth, RegionalGrowthParams
+from foldframe.core.declarations import setup_plugins
 
 
 @pytest.fixture
@@ -26,9 +28,8 @@ def top_state(make_state):
 
 def grown(state, **params) -> RegionalGrowth:
     """logistic-growth (m = 0.002) then regional-growth, in spec order."""
-    LogisticGrowth(LogisticGrowthParams(m=0.002)).setup(state)
     plugin = RegionalGrowth(RegionalGrowthParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [LogisticGrowth(LogisticGrowthParams(m=0.002)), plugin])
     return plugin
 
 
@@ -143,10 +144,14 @@ def test_errors_name_the_value_and_the_known_ones(top_state, tmp_path):
         grown(top_state, sphere={"centre": [100, 0, 0], "radius": 1.0}, factor=0.5)
 
 
-def test_must_come_after_logistic_growth(top_state):
-    plugin = RegionalGrowth(RegionalGrowthParams(region="top", factor=0.5))
-    with pytest.raises(PluginError, match="list logistic-growth .* before regional-growth"):
-        plugin.setup(top_state)
+def test_must_come_after_logistic_growth():
+    regional = RegionalGrowth(RegionalGrowthParams(region="top", factor=0.5))
+    logistic = LogisticGrowth(LogisticGrowthParams(m=0.002))
+    with pytest.raises(PluginError, match="'regional-growth' needs 'logistic-growth' in the run"):
+        check_declarations([regional])
+    with pytest.raises(PluginError, match="'regional-growth' must be listed after 'logistic-growth'"):
+        check_declarations([regional, logistic])
+    check_declarations([logistic, regional])
 
 
 @pytest.mark.parametrize("bad", [

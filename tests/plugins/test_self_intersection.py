@@ -23,6 +23,7 @@ from foldframe.core.state import State
 from foldframe.core.surface import Surface
 from foldframe_plugins import self_intersection
 from foldframe_plugins.self_intersection import SelfIntersection, SelfIntersectionParams
+from foldframe.core.declarations import setup_plugins
 
 try:  # the IPC toolkit, a second judge that also sees crossings between triangles sharing a vertex
     import ipctk
@@ -51,7 +52,7 @@ def make_state(vertices: np.ndarray, faces: np.ndarray) -> State:
 
 def make_plugin(state: State, **params) -> SelfIntersection:
     plugin = SelfIntersection(SelfIntersectionParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 
@@ -259,7 +260,7 @@ def test_a_start_that_intersects_is_refused_with_the_first_pair():
     first = find_self_intersections(squashed, state.surface.faces)[0]
     assert message is not None and f"triangles {first[0]} " in message and "\n" not in message
     with pytest.raises(ConstraintError, match=f"triangles {first[0]} .* and {first[1]} "):
-        plugin.setup(state)
+        setup_plugins(state, [plugin])
     assert plugin.check(make_state(v, f), v) is None
 
 
@@ -296,7 +297,7 @@ def test_contact_pushes_the_sheets_apart_and_conserves_momentum():
 
     state = squeezed_sheets()
     contact = Contact(ContactParams())
-    contact.setup(state)
+    setup_plugins(state, [contact])
     state.force[:] = 0.0
     contact.add_force(state)
     assert contact.n_contacts > 100
@@ -313,7 +314,7 @@ def test_contact_force_is_minus_the_energy_gradient():
 
     state = squeezed_sheets()
     contact = Contact(ContactParams(stiffness=3.0))
-    contact.setup(state)
+    setup_plugins(state, [contact])
     state.force[:] = 0.0
     contact.add_force(state)
     force = state.force.copy()
@@ -336,7 +337,7 @@ def test_contact_costs_nothing_where_nothing_is_near_and_is_registered():
     v, f = icosphere(3)
     state = make_state(v, f)
     contact = Contact(ContactParams())
-    contact.setup(state)
+    setup_plugins(state, [contact])
     contact.add_force(state)
     assert contact.n_near_pairs == 0 and not state.force.any()
     registry = PluginRegistry()

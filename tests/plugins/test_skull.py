@@ -9,6 +9,7 @@ from foldframe.core.scene import Scene
 from foldframe.core.state import State
 from foldframe.core.surface import Surface
 from foldframe_plugins.skull import SkullConstraint, SkullParams
+from foldframe.core.declarations import setup_plugins
 
 
 def sphere_scene(with_mask=True):
@@ -32,7 +33,7 @@ def sphere_scene(with_mask=True):
 def constraint(scene, **params):
     state = State.initial(scene)
     plugin = SkullConstraint(SkullParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin, state
 
 
