@@ -1,4 +1,4 @@
-"""The explicit Newmark scheme shows the amplification MODEL.md predicts."""
+"""The explicit Newmark scheme shows the amplification docs/model.md predicts."""
 import numpy as np
 import pytest
 
@@ -25,7 +25,7 @@ def oscillate(w2, c, dt, gamma, n_steps):
 
 
 def test_paper_corner_without_damping_grows_at_the_predicted_rate():
-    # MODEL.md: beta = gamma = 0, Z = 0: amplification 1.0025 per step at W = w dt = 0.1
+    # docs/model.md: beta = gamma = 0, Z = 0: amplification 1.0025 per step at W = w dt = 0.1
     dt, w = 0.05, 2.0
     energy = oscillate(w * w, 0.0, dt, 0.0, 4000)
     rate = amplification(np.array(w * w), np.array(0.0), dt, 0.0)

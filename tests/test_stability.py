@@ -182,7 +182,7 @@ def test_amplification_with_another_damping_velocity_equals_the_eigenvalues(dt, 
 
 
 def test_damping_read_at_the_euler_velocity_narrows_the_stable_window():
-    # MODEL.md's oscillator, c dt = 0.5: central difference stable to w dt = 1.73 with Newmark's
+    # the oscillator of docs/model.md, c dt = 0.5: central difference stable to w dt = 1.73 with Newmark's
     # predictor, to 1.41 when the damping reads v + dt a
     def largest_w(lam):
         ws = np.linspace(0.01, 2.5, 2000)

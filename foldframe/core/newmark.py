@@ -168,7 +168,7 @@ class NewmarkIntegrator(ExplicitIntegrator):
                        state.acceleration, state.velocity)
 
     def check_stability(self, ctx: StepContext, dt: float) -> "StabilityReport":
-        """The spectral bound of this explicit step on the mesh (MODEL.md "Stability")."""
+        """The spectral bound of this explicit step on the mesh (docs/model.md, "Stability")."""
         from foldframe.core.stability import explicit_newmark_report
 
         return explicit_newmark_report(ctx.forces, ctx.state, dt, self.gamma, self.lam)

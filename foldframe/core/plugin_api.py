@@ -132,7 +132,7 @@ class Plugin:
 class Force(Plugin):
     """A force plugin adds its force into ``state.force``.
 
-    Optional, for the stability bound computed at the start of a run (MODEL.md,
+    Optional, for the stability bound computed at the start of a run (docs/model.md,
     "Stability"): :meth:`add_stiffness` adds, per vertex, the Gershgorin row sum
     ``sum_j k_ij * max(1, |1 - r_ij / d_ij|)`` of its springs, and
     :meth:`add_damping` adds, per vertex, the damping rate its highest mode sees.

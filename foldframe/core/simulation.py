@@ -29,7 +29,7 @@ from foldframe.errors import ConstraintError, InstabilityError
 
 @dataclass(frozen=True)
 class TimeSettings:
-    """Model time of a run (MODEL.md: one paper iteration = one time unit = 1/dt steps).
+    """Model time of a run (docs/model.md: one paper iteration = one time unit = 1/dt steps).
 
     t_end : model time at the end, time units
     dt : step, time units
@@ -240,7 +240,7 @@ class Simulation:
                              "'adaptive-newmark' integrator")
 
     def check_stability(self) -> StabilityReport | None:
-        """The integrator's start-of-run stability bound at the current state (MODEL.md "Stability");
+        """The integrator's start-of-run stability bound at the current state (docs/model.md, "Stability");
         None for integrators outside the explicit family."""
         return self.integrator.check_stability(self, self.time.dt)
 

@@ -1,6 +1,6 @@
 """The stability bound of the explicit Newmark scheme, computed from the mesh at the start of a run.
 
-MODEL.md, "Stability": for an oscillator ``x'' = -w^2 x - c x'`` the explicit
+docs/model.md, "The equations": for an oscillator ``x'' = -w^2 x - c x'`` the explicit
 Newmark step of :mod:`foldframe.core.newmark` is a linear map of ``(x, v, a)``; it is
 stable when that map's spectral radius is at most 1.  ``w_max`` per vertex is
 bounded by Gershgorin, ``w_i^2 <= 2 S_i / m_i`` with ``S_i`` the stiffness row

@@ -38,21 +38,15 @@ StageOrder = tuple[str | tuple[str, ...], ...]
 def matches(order: StageOrder, calls: list[str]) -> bool:
     """Whether the recorded stage ``calls`` of one step follow ``order`` (groups match greedily)."""
     def match(pattern: tuple, i: int) -> int | None:
+        """Index after ``pattern`` matched from ``calls[i]``, or None."""
         for item in pattern:
-            if isinstance(item, tuple):
-                j = match(item, i)
-                if j is None:
-                    return None
-                while True:
-                    k = match(item, j)
-                    if k is None or k == j:
-                        break
-                    j = k
-                i = j
-            else:
-                if i >= len(calls) or calls[i] != item:
-                    return None
+            if isinstance(item, tuple):  # zero or more repetitions
+                while (j := match(item, i)) is not None and j > i:
+                    i = j
+            elif i < len(calls) and calls[i] == item:
                 i += 1
+            else:
+                return None
         return i
 
     return match(tuple(order), 0) == len(calls)

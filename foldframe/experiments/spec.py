@@ -56,7 +56,7 @@ class SceneSpec(_Strict):
 
 
 class TimeSpec(_Strict):
-    """Model time: one paper iteration is one time unit (MODEL.md)."""
+    """Model time: one paper iteration is one time unit (docs/model.md)."""
 
     t_end: float = Field(200.0, description="end of the run, time units", ge=0)
     dt: float = Field(0.05, description="time step, time units", gt=0)

@@ -84,7 +84,8 @@ class AdaptiveNewmark(Integrator):
     Params = AdaptiveNewmarkParams
     explicit: ClassVar[bool] = False
     calls_rest_update = True
-    stage_order = ((stages.CONSTRAIN, stages.REST_UPDATE, stages.FORCES),)  # explicit sub-steps
+    # sub-steps, each an explicit Newmark step, some after a measurement of the stable step (force sums)
+    stage_order = (((stages.FORCES,), stages.CONSTRAIN, stages.REST_UPDATE, stages.FORCES),)
     provides = {
         "adaptive_h": Variable(("one",), "time", "the next sub-step the controller will try"),
         "adaptive_h_stable": Variable(("one",), "time", "the measured stable explicit step (0: not measured)"),

@@ -1,7 +1,7 @@
 """Viscous damping: against the fixed frame ("absolute") or along the springs ("relative").
 
-* ``mode = "absolute"``: ``f_i += -c m_i v_i``, the drag of MODEL.md's eq. 8 reading.
-  It also resists uniform growth, and so folds a growing surface by itself (MODEL.md,
+* ``mode = "absolute"``: ``f_i += -c m_i v_i``, the drag of docs/model.md's eq. 8 reading.
+  It also resists uniform growth, and so folds a growing surface by itself (docs/model.md,
   "What a throwaway prototype found"): a confound when testing the skull hypothesis.
 * ``mode = "relative"`` (default): a dashpot on every edge ``(i, j)``, acting on the
   rate of change of its length, ``f_i += -c m_ij ((v_i - v_j) . u_ij) u_ij`` and
@@ -16,7 +16,7 @@ Choice of the defaults (``c = 0.5`` per time, ``hinges = true``).  foldframe's d
 integrator (``gamma = 1/2``) needs no damping below ``w_max dt < 2`` but reads damping at the
 predicted velocity, which asks for ``w^2 dt^2 < 4 - 2 z dt``: too much damping (``c = 1.5``
 gives a Gershgorin highest-mode rate of about 40 on the default scene) is refused there, and
-``c = 0.5`` is stable.  The paper's explicit corner ``beta = gamma = 0`` (MODEL.md,
+``c = 0.5`` is stable.  The paper's explicit corner ``beta = gamma = 0`` (docs/model.md,
 "Stability") needs every mode's damping rate
 ``z`` in ``w^2 dt / 2 < z < 2 / dt``.  A dashpot on a spring of constant ``K`` damps that
 spring's modes at ``z = (c m / K) w^2`` (stiffness-proportional damping), so the window

@@ -1,6 +1,6 @@
 """The `implicit-newmark` integrator: average acceleration with one linearised (Newton) solve per step.
 
-Newmark (MODEL.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
+Newmark (docs/model.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
 average-acceleration (trapezoidal) rule: unconditionally stable and energy-conserving for a
 linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there).  One step of
 ``dt`` from ``(x, v, a)`` (``x`` satisfies the constraints):
@@ -67,7 +67,7 @@ icosphere with edge and hinge springs, ``2 / w_max`` its Gershgorin explicit bou
 
 The core's start-of-run stability bound is about the explicit step and is skipped; the
 blow-up checks of :mod:`foldframe.core.health` run as for any integrator.  Large steps still
-meet the other limits of MODEL.md "Stability": the self-intersection constraint caps
+meet the other limits of docs/model.md, "Stability": the self-intersection constraint caps
 every vertex's move per step, so at large ``dt`` it restricts (slows) fast motion.
 """
 from __future__ import annotations

@@ -9,9 +9,9 @@ One step of ``dt`` uses the closed-form solution from the current ``S``,
 ``S_new = k / (1 + (k / S - 1) exp(-m_f dt))``: exact for any ``dt`` (composing steps
 reproduces ``S(t) = k / (1 + (k - 1) e^(-m t))`` up to rounding), and unconditionally
 stable (for ``m_f >= 0`` and ``0 < S <= k``, ``S <= S_new <= k``), unlike the forward
-update, which overshoots for ``m dt > 2`` (MODEL.md, "Stability").
+update, which overshoots for ``m dt > 2`` (docs/model.md, "The equations").
 
-Growth acts only on the rest state, isometrically (MODEL.md, "Growth"): with
+Growth acts only on the rest state, isometrically (docs/model.md, "The equations"): with
 ``g_f = S_new / S`` per face,
 
 * ``rest_face_area[f] *= g_f``;

@@ -3,7 +3,7 @@
 A spring ``s`` joins vertices ``pairs[s, 0] = i`` and ``pairs[s, 1] = j`` with rest
 length ``rest[s] = r`` (mm).  With ``d = |x_i - x_j|`` and ``u = (x_i - x_j) / d``:
 
-* length form (MODEL.md eq. 1 and 3): ``f_i += -k (d - r) u``, ``f_j -= the same``;
+* length form (docs/model.md eq. 1 and 3): ``f_i += -k (d - r) u``, ``f_j -= the same``;
   energy ``k (d - r)^2 / 2``; ``k`` in force/mm;
 * strain form: ``f_i += -k (d - r) / r u``; energy ``k (d - r)^2 / (2 r)``; ``k`` in force
   (a spring's stiffness is then ``k / r``, so short and long springs carry the same
@@ -14,7 +14,7 @@ Plasticity (eq. 2 and 4), ``dr/dt = (d - r) / tau`` at fixed ``d`` over one step
 
 * ``alpha = 1 - exp(-dt / tau)`` ("exponential", the default): the exact solution over
   the step; ``0 < alpha < 1`` for every ``dt``, so ``r`` never overshoots ``d``;
-* ``alpha = dt / tau`` ("euler"): MODEL.md's forward-Euler reading, which overshoots
+* ``alpha = dt / tau`` ("euler"): docs/model.md's forward-Euler reading, which overshoots
   ``d`` when ``dt / tau > 1`` and is refused there (:class:`InstabilityError`).
 
 A spring whose length falls to ``d <= LENGTH_GUARD * r`` has no defined direction: it

@@ -37,7 +37,7 @@ def test_setup_sets_every_face_rate_to_m(state):
 
 def test_a_paper_run_reaches_the_closed_form(state):
     """4,000 steps of dt = 0.05 (t = 200) give S = 3 / (1 + 2 e^(-m t)) = 1.2817 at m = 0.002
-    (MODEL.md's "1.28", rounded)."""
+    (docs/model.md's "1.28", rounded)."""
     area0, edges0, hinges0 = (state.rest_face_area.copy(), state.rest_edge_length.copy(),
                               state.rest_hinge_length.copy())
     plugin = make_growth(state)
