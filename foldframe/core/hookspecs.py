@@ -19,12 +19,7 @@ Two kinds of hooks:
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import pluggy
-
-if TYPE_CHECKING:
-    from foldframe.core.simulation import Simulation
 
 PROJECT = "foldframe"
 hookspec = pluggy.HookspecMarker(PROJECT)
@@ -41,9 +36,10 @@ def foldframe_register_plugins() -> list[type]:
 
 
 @hookspec
-def foldframe_stage_done(simulation: "Simulation", stage: str, name: str, seconds: float) -> None:
+def foldframe_stage_done(simulation: object, stage: str, name: str, seconds: float) -> None:
     """Observer: one call of one stage of a step has finished.
 
+    simulation : the :class:`~foldframe.core.simulation.Simulation` running the step
     stage : one of :data:`foldframe.core.stages.STAGES` (``"forces"``, ``"constrain"``,
         ``"rest-update"``, ``"integrator"``)
     name : the plugin's name (``"elasticity"``), or the integrator's for ``"integrator"``
