@@ -38,8 +38,8 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run an experiment spec (TOML)")
     run.add_argument("spec", type=Path)
-    run.add_argument("--out", type=Path, help="result store (default: results/<spec name>.zarr); "
-                     "for a spec with a sweep, the folder of its stores (default: results/<spec name>/)")
+    run.add_argument("--out", type=Path, help="result store (default: results/<spec file stem>.zarr); "
+                     "for a spec with a sweep, the folder of its stores (default: results/<spec file stem>/)")
     run.add_argument("--resume", action="store_true", help="continue an unfinished run in --out "
                      "(a sweep always skips complete runs and continues unfinished ones)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -18,13 +18,7 @@ import time
 import numpy as np
 from numba import njit
 
-PAPER_FORCES = {
-    "elasticity": {"Kc": 1.0, "tau_ce": 1000.0},
-    "bending": {"Kb": 5.0, "tau_cb": 1000.0},
-    "logistic-growth": {"m": 0.002, "k": 3.0},
-    "damping": {"mode": "relative", "c": 0.5},
-}
-PAPER_CONSTRAINTS = {"skull": {"mode": "static"}, "self-intersection": {}}
+from foldframe.experiments.paper_model import paper_constraints, paper_forces
 
 
 @njit(cache=True)
@@ -166,7 +160,7 @@ def build_bench_simulation(subdivisions: int, constraints: dict, skull_mode: str
     dt = stable_dt(subdivisions)
     spec = spec_from_dict({"scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}},
                            "time": {"dt": dt, "snapshot_every": 200 * dt},
-                           "forces": PAPER_FORCES, "constraints": cons}, "bench")
+                           "forces": paper_forces(), "constraints": cons}, "bench")
     return build_simulation(spec, registry)
 
 
@@ -174,7 +168,7 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5) -> dict:
     """Time the paper's force set and the whole model (with constraints) on the default scene,
     interleaved with the fused yardstick so that the ratios survive a noisy machine."""
     forces_only = build_bench_simulation(subdivisions, {})
-    whole = build_bench_simulation(subdivisions, PAPER_CONSTRAINTS)
+    whole = build_bench_simulation(subdivisions, paper_constraints())
     ms = time_interleaved({"yardstick": yardstick_for(forces_only), "paper_forces": forces_only.step,
                            "whole_model": whole.step}, n_steps)
     w_components = time_components(whole, max(20, n_steps // 4))
@@ -187,7 +181,7 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5) -> dict:
         "ms_per_step": round(ms["whole_model"], 4),
         "components": w_components,
         "constraint_share": round(constraint_ms / max(sum(w_components.values()), 1e-12), 3),
-        "model": {"forces": list(PAPER_FORCES), "constraints": [c.name for c in whole.constraints]},
+        "model": {"forces": list(paper_forces()), "constraints": [c.name for c in whole.constraints]},
         "paper_forces_ms_per_step": round(ms["paper_forces"], 4),
         "paper_forces_components": f_components,
         "yardstick_ms_per_step": round(ms["yardstick"], 4),
@@ -207,7 +201,7 @@ def run_scaling(subdivisions: tuple[int, ...] = (4, 5, 6, 7), rounds: int = 40) 
     The sizes are timed in turn within each round (smaller meshes several steps a round), so
     load on a shared machine hits every size alike.
     """
-    sims = {sub: build_bench_simulation(sub, PAPER_CONSTRAINTS) for sub in subdivisions}
+    sims = {sub: build_bench_simulation(sub, paper_constraints()) for sub in subdivisions}
     n_max = max(sim.state.surface.n_vertices for sim in sims.values())
     samples: dict[int, list[float]] = {sub: [] for sub in sims}
     for sim in sims.values():

@@ -6,7 +6,7 @@ Parts (a) and (b) are each timed **in turn within one loop** (as
 candidate alike; medians and differences of medians are quoted, and means where rare long
 steps (near-list rebuilds) matter.
 
-(a) :func:`run_component_costs`: the paper's force set alone (``foldframe.studies.bench.PAPER_FORCES``,
+(a) :func:`run_component_costs`: the paper's force set alone (``hypotheses/base.toml``'s forces,
     explicit Newmark, default scene) against the same plus one component with nothing to do:
     the skull with ``mode = "none"`` on the scene *without* its mask (restrict returns at once),
     the skull with ``mode = "none"`` on the scene *with* the mask (the inner tissue still blocks,
@@ -49,7 +49,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from foldframe.studies.bench import PAPER_FORCES, stable_dt
+from foldframe.experiments.paper_model import paper_constraints, paper_forces
+from foldframe.studies.bench import stable_dt
 
 if TYPE_CHECKING:
     from foldframe.core.registry import PluginRegistry
@@ -139,7 +140,7 @@ def build_scope_simulation(subdivisions: int, constraints: dict[str, dict] | Non
     dt = stable_dt(subdivisions)
     spec = spec_from_dict({"scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}},
                            "time": {"dt": dt, "snapshot_every": 200 * dt},
-                           "forces": {**PAPER_FORCES, **(forces or {})}, "constraints": constraints or {}},
+                           "forces": {**paper_forces(), **(forces or {})}, "constraints": constraints or {}},
                           "bench-scope")
     scene = scene or builtin_scene("fetal22", subdivisions=subdivisions)
     if not mask:
@@ -423,7 +424,7 @@ def run_self_intersection_scaling(subdivisions: tuple[int, ...] = (4, 5, 6), n_s
 
 
 def run_whole_run_cost(subdivisions: int = 5, n_steps: int = 4000) -> dict[str, Any]:
-    """The whole paper model (``foldframe.studies.bench.PAPER_CONSTRAINTS``: static skull, self-intersection)
+    """The whole paper model (``hypotheses/base.toml``'s constraints: static skull, self-intersection)
     for ``n_steps`` from t = 0 (4,000: the paper's t = 0..200), every step through ``timed_step``.
 
     One simulation, so nothing is interleaved: the numbers are shares within the same steps.
@@ -433,9 +434,9 @@ def run_whole_run_cost(subdivisions: int = 5, n_steps: int = 4000) -> dict[str, 
     ``us_per_rebuild`` (median), ``near_pairs_end`` and ``pair_tests`` (narrow-phase pair
     measurements over the run).
     """
-    from foldframe.studies.bench import PAPER_CONSTRAINTS, build_bench_simulation
+    from foldframe.studies.bench import build_bench_simulation
 
-    sim = build_bench_simulation(subdivisions, PAPER_CONSTRAINTS)
+    sim = build_bench_simulation(subdivisions, paper_constraints())
     plugin = plugin_named(sim, SI)
     tests0 = plugin.n_pair_tests
     sim.timings = {}

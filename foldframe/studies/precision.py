@@ -1,6 +1,6 @@
 """The work-precision study: wall time against error for each integrator and step size.
 
-Every configuration runs the paper model (``foldframe.studies.bench.PAPER_FORCES`` with
+Every configuration runs the paper model (``hypotheses/base.toml``'s forces with
 the static skull and self-intersection) on the default scene from the same start
 to ``t_end``; its error is measured against a reference run (the explicit
 scheme at a small step) with :mod:`foldframe.studies.reference_error`: the shape after rigid
@@ -57,13 +57,13 @@ class PrecisionRow:
 
 
 def _spec(integrator: dict, dt: float, subdivisions: int, t_end: float):
-    from foldframe.studies.bench import PAPER_CONSTRAINTS, PAPER_FORCES
+    from foldframe.experiments.paper_model import paper_constraints, paper_forces
     from foldframe.experiments.spec import spec_from_dict
 
     return spec_from_dict({
         "scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}, "noise": 0.01},
         "time": {"t_end": t_end, "dt": dt, "snapshot_every": t_end / 4},
-        "integrator": integrator, "forces": PAPER_FORCES, "constraints": PAPER_CONSTRAINTS,
+        "integrator": integrator, "forces": paper_forces(), "constraints": paper_constraints(),
     }, "precision")
 
 

@@ -1,6 +1,6 @@
 """The stability map: hard cases run end to end, and what each one did (`foldframe bench --stability`).
 
-Each :class:`HardCase` is the paper model (``foldframe.studies.bench.PAPER_FORCES`` with the
+Each :class:`HardCase` is the paper model (``hypotheses/base.toml``'s forces with the
 static skull and self-intersection, on the default scene) with a few settings
 changed: a step above the stability bound, the paper's ``gamma = 0`` without
 damping, bending 100 times elasticity, sliver or very uneven triangles, fast
@@ -223,14 +223,14 @@ DEFAULT_CASES: list[HardCase] = [
 # --- specs -----------------------------------------------------------------------------------
 def base_spec_dict(subdivisions: int, t_end: float) -> dict[str, Any]:
     """The paper model on the default scene (as ``foldframe.studies.precision`` builds it), as a spec dict."""
-    from foldframe.studies.bench import PAPER_CONSTRAINTS, PAPER_FORCES
+    from foldframe.experiments.paper_model import paper_constraints, paper_forces
 
     return {
         "scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}, "noise": 0.01},
         "time": {"t_end": t_end, "dt": 0.05},
         "integrator": dict(PAPER_INTEGRATOR),
-        "forces": copy.deepcopy(PAPER_FORCES),
-        "constraints": copy.deepcopy(PAPER_CONSTRAINTS),
+        "forces": paper_forces(),
+        "constraints": paper_constraints(),
     }
 
 
