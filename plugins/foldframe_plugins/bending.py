@@ -6,12 +6,12 @@ For each edge, the two vertices ``p, q`` opposite it in its two triangles (a hin
 ``d_pq``, so this spring resists bending: the paper's cheap stand-in for the squared
 difference of mean curvature.  Its rest distance ``r_pq`` (``state.rest_hinge_length``)
 relaxes, ``dr_pq/dt = (d_pq - r_pq) / tau_cb`` (plasticity).  Kernels and the meaning of
-``form`` and ``plasticity_update``: :mod:`foldframe_plugins.spring_kernels`.
+``form`` and ``plasticity_update``: :mod:`foldframe_plugins._spring_kernels`.
 """
 from __future__ import annotations
 
 from foldframe.plugin import Params, Variable, hookimpl, param
-from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
+from foldframe_plugins._spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 
 class BendingParams(Params):

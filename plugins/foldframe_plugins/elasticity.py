@@ -4,12 +4,12 @@
 surface, with the edge's rest length ``r_ij`` (``state.rest_edge_length``) relaxing
 towards its current length, ``dr_ij/dt = (d_ij - r_ij) / tau_ce`` (plasticity), after
 each step.  Kernels and the exact meaning of ``form`` and ``plasticity_update``:
-:mod:`foldframe_plugins.spring_kernels`.
+:mod:`foldframe_plugins._spring_kernels`.
 """
 from __future__ import annotations
 
 from foldframe.plugin import Params, Variable, hookimpl, param
-from foldframe_plugins.spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
+from foldframe_plugins._spring_kernels import PlasticityLength, PlasticityUpdate, SpringForce, SpringForm
 
 
 class ElasticityParams(Params):

@@ -45,7 +45,7 @@ What is implicit and what is not:
   and, when CG meets non-positive curvature or does not converge, solves the step again
   with the geometric part of compressed springs clamped at 0
   (``Force.stiffness_blocks(state, psd=True)``, see
-  :func:`foldframe_plugins.spring_kernels.spring_hessian_blocks`), which keeps ``K``
+  :func:`foldframe_plugins._spring_kernels.spring_hessian_blocks`), which keeps ``K``
   positive semi-definite and ``A`` positive definite (counted in ``stats["clamped_solves"]``);
   ``"clamped"`` always clamps, ``"exact"`` never does.  The force stays exact; only the
   linearisation is approximate, which keeps the scheme consistent but (measured on the

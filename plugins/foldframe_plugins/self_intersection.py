@@ -7,7 +7,7 @@ same holds at ``x_new``: every move is capped below half a threshold, so nothing
 anything within one step, and the vertices of pairs that come too close are backed off along
 their moves.  The near-pair list is kept up to date locally as vertices drift.  The argument,
 the near-list bookkeeping and the limits (list this constraint last) are in
-docs/self_intersection.md; the kernels are in :mod:`foldframe_plugins.self_intersection_kernels`.
+docs/self_intersection.md; the kernels are in :mod:`foldframe_plugins._self_intersection_kernels`.
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element
 if TYPE_CHECKING:
     from foldframe.core.state import State
 
-from foldframe_plugins.self_intersection_kernels import (
+from foldframe_plugins._self_intersection_kernels import (
     cap_moves_kernel,
     drifted_vertices_kernel,
     rereference_kernel,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
-from foldframe_plugins.spring_kernels import (LENGTH_GUARD, add_spring_forces, add_spring_stiffness,
+from foldframe_plugins._spring_kernels import (LENGTH_GUARD, add_spring_forces, add_spring_stiffness,
                                               plasticity_fraction, relax_rest_lengths, spring_energy)
 
 
