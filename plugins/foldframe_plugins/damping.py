@@ -22,27 +22,13 @@ gives a Gershgorin highest-mode rate of about 40 on the default scene) is refuse
 spring's modes at ``z = (c m / K) w^2`` (stiffness-proportional damping), so the window
 has the lower end ``c > K dt / (2 m)``, the same for all modes of that spring family;
 the upper end is where the fastest dashpot mode's rate reaches ``2 / dt``.
-Linear stability of the whole step (spectral radius of the step matrix linearised about
-rest, Kc = 1, dt = 0.05, icospheres with vertex mass 0.22 as on a 10k-vertex brain-sized
-surface) measured, for c:
-
-* hinges = true:  stable for 0.5 <= c <= 4 at Kb = 5 and 1 <= c <= 4 at Kb = 10 (162 and
-  42 vertices), as the formula predicts (0.57 and 1.1): with ``gamma = 0`` and Table 1's
-  Kb = 10 set ``c = 1.5``;
-* hinges = false: stable only for about 2 <= c <= 6 at Kb = 5 (5-6 with 42 vertices) and
-  4 <= c <= 6 at Kb = 10 (no c at all with 42 vertices): edge dashpots barely damp the
-  bending modes;
-* absolute drag needs c >= 5 there (and then folds the surface by itself).
-
-A whole paper run (elasticity, bending, logistic growth, t = 0..200 at dt = 0.05, no skull,
-gamma = 0) on a 10,242-vertex ellipsoid of 32 x 27 x 23 mm agreed: with c = 1.5 it stays smooth
-(area 1.28x, GI 1.000), as with c = 0.6 to 3; hinges = false at c = 1.5 crumples it (GI 1.5
-at t = 50) without going non-finite; relative c = 0.3 or 4.5 and absolute c = 1.5 blow up.
+The stability window of ``c`` measured on icospheres and a whole paper run is in
+docs/plugin_notes.md (damping).
 
 The lower limit scales as ``max(Kc, Kb) dt / (2 m)``: finer meshes (smaller ``m``) or
 larger ``dt`` need more ``c``; the upper one as ``1 / dt``.  ``add_damping`` reports, per
 vertex, ``2 c m_ij`` summed over its dashpots, a Gershgorin bound of the highest-mode
-rate (about 2.8 times the true one on these meshes: 39 against 14 at c = 1.5).
+rate (about 2.8 times the true one: docs/plugin_notes.md).
 With ``gamma = 1/2`` no damping is needed for stability below ``w_max dt < 2``.
 
 It has no energy; its power ``sum f . v`` is never positive.

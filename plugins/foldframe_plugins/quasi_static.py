@@ -32,21 +32,9 @@ vertex pressed on the skull keeps an unbalanced force that the constraint carrie
 ``max_iterations`` moves (``unconverged = "continue"`` goes on and counts it in
 :attr:`Integrator.stats`; ``"error"`` stops the run).
 
-Measured (hypotheses/base.toml's model with its static skull and self-intersection, t = 0..200,
-``tol = 1e-3``, against the explicit default at dt = 0.05; one shared core):
-
-* ``fetal22`` at 4 subdivisions (2,562 vertices): explicit GI 1.061 in 3.9 s of stepping;
-  quasi-static dt = 1 / 5 / 10: GI 1.064 / 1.058 / 1.058 in 20.6 / 7.6 / 4.5 s (16,663 /
-  6,320 / 3,782 FIRE moves); mean-curvature maps correlate 0.80 / 0.83 / 0.75 with the
-  explicit one (explicit at dt = 0.025 against 0.05: 0.98);
-* the default 10,242-vertex scene: explicit GI 1.124 in 21 s; quasi-static dt = 10: GI 1.122
-  in 77 s (20,062 moves, 3.8 ms each).
-
-So it reaches the same gyrification, and folds of the same size in partly different places,
-but it is not faster here: each FIRE move costs about one explicit step (a force evaluation
-and a pass of the constraints), and relaxing after each growth increment takes 20-100 moves
-per unit of model time (before contact) to several hundred (with most vertices pressed on
-the skull), against the explicit scheme's 20 steps.
+It reaches the explicit scheme's gyrification but is not faster on the paper model: each
+FIRE move costs about one explicit step, and relaxing after each growth increment takes tens
+to hundreds of moves (docs/plugin_notes.md).
 
 After a macro step the state is static: ``state.velocity = 0``; ``state.acceleration`` and
 ``state.force`` are the residual at the equilibrium reached.  The blow-up checks of
