@@ -27,38 +27,7 @@ linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there). 
 Linearising about the current (valid) state rather than about the predicted one matters at
 large ``dt``: the predictor ``x + dx`` can be far off (springs turned inside out), and forces
 evaluated there would make the one Newton step meaningless.  For a linear system the step is
-exactly Newmark's.  Why the numba CG is the default solver: docs/plugin_notes.md."""The `implicit-newmark` integrator: average acceleration with one linearised (Newton) solve per step.
-
-Newmark (docs/model.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
-average-acceleration (trapezoidal) rule: unconditionally stable and energy-conserving for a
-linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there).  One step of
-``dt`` from ``(x, v, a)`` (``x`` satisfies the constraints):
-
-1. forces at the current state, ``F = F(x, v)`` (``ctx.sum_forces``), and from the force
-   plugins that provide them the stiffness ``K = -dF/dx`` (:meth:`Force.stiffness_blocks`)
-   and damping matrix ``C = -dF/dv`` (:meth:`Force.damping_blocks`), all at ``x``;
-2. the explicit predictor's increments ``dx = dt v + dt^2/2 a``, ``dv = dt a`` (Newmark's
-   ``x_{n+1} - x``, ``v_{n+1} - v`` at ``a_{n+1} = a``);
-3. one Newton iteration on ``M a_{n+1} = F(x_{n+1}, v_{n+1})``, linearised about the current
-   state: ``A da = R`` with ``A = M + gamma dt C + beta dt^2 K`` and
-   ``R = F - M a - K dx - C dv`` (``F - M a`` carries the residual the previous step left
-   and the change the plugins' updates made, so errors do not accumulate);  ``A`` is
-   assembled by numba kernels into 3x3 blocks in a symmetric storage (diagonal blocks and one
-   block per vertex pair, pattern built once; :meth:`BlockMatrix.scipy_matrix` gives it as a
-   scipy BSR matrix); ``K dx`` and ``C dv`` are applied block by block without assembly;
-4. solve: conjugate gradients with a block-Jacobi (3x3) preconditioner, in numba, started
-   from the previous step's ``da`` (``solver = "cg"``, default); ``"scipy-cg"`` is the same
-   with ``scipy.sparse.linalg.cg``, ``"splu"`` a sparse LU factorisation;
-5. ``a_new = a + da``, ``x_new = x + dx + beta dt^2 da``, ``v_new = v + dv + gamma dt da``;
-6. the constraints restrict ``x -> x_new`` (``ctx.constrain``); a restricted vertex gets the
-   velocity ``(x_taken - x) / dt``; the state takes ``x_new``.
-
-Linearising about the current (valid) state rather than about the predicted one matters at
-large ``dt``: the predictor ``x + dx`` can be far off (springs turned inside out), and forces
-evaluated there would make the one Newton step meaningless.  For a linear system the step is
-exactly Newmark's.  Measured on the default scene (``solver`` choice): ``splu`` took seconds
-per step (fill-in of the 30k x 30k factor), ``scipy-cg`` 3-4x the numba CG (BLAS threads and
-Python per iteration on shared cores).
+exactly Newmark's.  Why the numba CG is the default solver: docs/plugin_notes.md.
 
 What is implicit and what is not:
 
@@ -78,88 +47,7 @@ What is implicit and what is not:
   positive semi-definite and ``A`` positive definite (counted in ``stats["clamped_solves"]``);
   ``"clamped"`` always clamps, ``"exact"`` never does.  The force stays exact; only the
   linearisation is approximate, which keeps the scheme consistent but folds less than the exact tangent
-  (docs/plugin_notes.md);"""The `implicit-newmark` integrator: average acceleration with one linearised (Newton) solve per step.
-
-Newmark (docs/model.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
-average-acceleration (trapezoidal) rule: unconditionally stable and energy-conserving for a
-linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there).  One step of
-``dt`` from ``(x, v, a)`` (``x`` satisfies the constraints):
-
-1. forces at the current state, ``F = F(x, v)`` (``ctx.sum_forces``), and from the force
-   plugins that provide them the stiffness ``K = -dF/dx`` (:meth:`Force.stiffness_blocks`)
-   and damping matrix ``C = -dF/dv`` (:meth:`Force.damping_blocks`), all at ``x``;
-2. the explicit predictor's increments ``dx = dt v + dt^2/2 a``, ``dv = dt a`` (Newmark's
-   ``x_{n+1} - x``, ``v_{n+1} - v`` at ``a_{n+1} = a``);
-3. one Newton iteration on ``M a_{n+1} = F(x_{n+1}, v_{n+1})``, linearised about the current
-   state: ``A da = R`` with ``A = M + gamma dt C + beta dt^2 K`` and
-   ``R = F - M a - K dx - C dv`` (``F - M a`` carries the residual the previous step left
-   and the change the plugins' updates made, so errors do not accumulate);  ``A`` is
-   assembled by numba kernels into 3x3 blocks in a symmetric storage (diagonal blocks and one
-   block per vertex pair, pattern built once; :meth:`BlockMatrix.scipy_matrix` gives it as a
-   scipy BSR matrix); ``K dx`` and ``C dv`` are applied block by block without assembly;
-4. solve: conjugate gradients with a block-Jacobi (3x3) preconditioner, in numba, started
-   from the previous step's ``da`` (``solver = "cg"``, default); ``"scipy-cg"`` is the same
-   with ``scipy.sparse.linalg.cg``, ``"splu"`` a sparse LU factorisation;
-5. ``a_new = a + da``, ``x_new = x + dx + beta dt^2 da``, ``v_new = v + dv + gamma dt da``;
-6. the constraints restrict ``x -> x_new`` (``ctx.constrain``); a restricted vertex gets the
-   velocity ``(x_taken - x) / dt``; the state takes ``x_new``.
-
-Linearising about the current (valid) state rather than about the predicted one matters at
-large ``dt``: the predictor ``x + dx`` can be far off (springs turned inside out), and forces
-evaluated there would make the one Newton step meaningless.  For a linear system the step is
-exactly Newmark's.  Why the numba CG is the default solver: docs/plugin_notes.md."""The `implicit-newmark` integrator: average acceleration with one linearised (Newton) solve per step.
-
-Newmark (docs/model.md eq. 9-10) with ``beta > 0``; the default ``beta = 1/4, gamma = 1/2`` is the
-average-acceleration (trapezoidal) rule: unconditionally stable and energy-conserving for a
-linear system (any ``2 beta >= gamma >= 1/2`` is unconditionally stable there).  One step of
-``dt`` from ``(x, v, a)`` (``x`` satisfies the constraints):
-
-1. forces at the current state, ``F = F(x, v)`` (``ctx.sum_forces``), and from the force
-   plugins that provide them the stiffness ``K = -dF/dx`` (:meth:`Force.stiffness_blocks`)
-   and damping matrix ``C = -dF/dv`` (:meth:`Force.damping_blocks`), all at ``x``;
-2. the explicit predictor's increments ``dx = dt v + dt^2/2 a``, ``dv = dt a`` (Newmark's
-   ``x_{n+1} - x``, ``v_{n+1} - v`` at ``a_{n+1} = a``);
-3. one Newton iteration on ``M a_{n+1} = F(x_{n+1}, v_{n+1})``, linearised about the current
-   state: ``A da = R`` with ``A = M + gamma dt C + beta dt^2 K`` and
-   ``R = F - M a - K dx - C dv`` (``F - M a`` carries the residual the previous step left
-   and the change the plugins' updates made, so errors do not accumulate);  ``A`` is
-   assembled by numba kernels into 3x3 blocks in a symmetric storage (diagonal blocks and one
-   block per vertex pair, pattern built once; :meth:`BlockMatrix.scipy_matrix` gives it as a
-   scipy BSR matrix); ``K dx`` and ``C dv`` are applied block by block without assembly;
-4. solve: conjugate gradients with a block-Jacobi (3x3) preconditioner, in numba, started
-   from the previous step's ``da`` (``solver = "cg"``, default); ``"scipy-cg"`` is the same
-   with ``scipy.sparse.linalg.cg``, ``"splu"`` a sparse LU factorisation;
-5. ``a_new = a + da``, ``x_new = x + dx + beta dt^2 da``, ``v_new = v + dv + gamma dt da``;
-6. the constraints restrict ``x -> x_new`` (``ctx.constrain``); a restricted vertex gets the
-   velocity ``(x_taken - x) / dt``; the state takes ``x_new``.
-
-Linearising about the current (valid) state rather than about the predicted one matters at
-large ``dt``: the predictor ``x + dx`` can be far off (springs turned inside out), and forces
-evaluated there would make the one Newton step meaningless.  For a linear system the step is
-exactly Newmark's.  Measured on the default scene (``solver`` choice): ``splu`` took seconds
-per step (fill-in of the 30k x 30k factor), ``scipy-cg`` 3-4x the numba CG (BLAS threads and
-Python per iteration on shared cores).
-
-What is implicit and what is not:
-
-* the stiffness of every force that provides :meth:`stiffness_blocks` (elasticity and
-  bending springs) and the damping matrix of :meth:`damping_blocks` (the damping plugin)
-  are in the matrix;
-* forces that provide neither (growth adds none; axon tension, contact, a user's plugin)
-  are **treated explicitly**: evaluated at the start of the step, in ``R``, but not in the
-  matrix (their change over the step is ignored);  so are the position derivatives of the
-  dashpots;
-* the springs' geometric stiffness ``k (1 - r/d)`` is negative in compression and can make
-  ``A`` indefinite at large ``dt``.  ``tangent = "auto"`` (default) uses the exact Hessian
-  and, when CG meets non-positive curvature or does not converge, solves the step again
-  with the geometric part of compressed springs clamped at 0
-  (``Force.stiffness_blocks(state, psd=True)``, see
-  :func:`foldframe_plugins._spring_kernels.spring_hessian_blocks`), which keeps ``K``
-  positive semi-definite and ``A`` positive definite (counted in ``stats["clamped_solves"]``);
-  ``"clamped"`` always clamps, ``"exact"`` never does.  The force stays exact; only the
-  linearisation is approximate, which keeps the scheme consistent but (measured on the
-  2,562-vertex scene at dt = 1) folds less than the exact tangent: GI 1.054 clamped, 1.066
-  exact, against 1.061 explicit;
+  (docs/plugin_notes.md);
 * ``state.force`` holds ``F(x, v)`` at the start of the step after a step (the forces the
   step used); ``state.acceleration`` is the ``a_new`` of the solve.
 
