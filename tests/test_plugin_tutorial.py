@@ -5,32 +5,31 @@ into a temporary folder (as a user's ``pip install`` would, but without touching
 the environment), that folder is put on ``sys.path`` so that ``importlib.metadata``
 sees its ``.dist-info``, and the plugin is then found through the ``foldframe``
 entry-point group like any third-party plugin.  The tests check the discovery
-(name, distribution, version), the mechanics (force = -grad energy, zero net force
-and torque, the stability bound) and that the force acts in a run (outward
-pressure encloses more volume, inward less), and that the tutorial's spec loads
-and runs.
+(name, distribution, version), run the package's own tests
+(``docs/examples/foldframe-pressure/tests``, written with :mod:`foldframe.testing`:
+force = -grad energy, it adds, zero net force and torque, the stability bound) in a
+fresh interpreter that sees the installed copy, check that the force acts in a run
+(outward pressure encloses more volume, inward less), and that the tutorial's spec
+loads and runs.
 """
 from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
 
 from foldframe import Simulation, TimeSettings
 from foldframe.errors import SpecError
 from foldframe.experiments.experiment import run_experiment
 from foldframe.core.registry import discover
-from foldframe.core.scene import Scene
 from foldframe.io.scenes import builtin_scene
 from foldframe.experiments.spec import load_spec, read_spec_dict, spec_from_dict
-from foldframe.core.state import State
-from foldframe.core.surface import Surface
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "foldframe-pressure"
@@ -76,27 +75,6 @@ def pressure(tmp_path_factory):
     discover(refresh=True)
 
 
-def small_state(seed: int = 0) -> State:
-    """A 42-vertex icosphere of radius 10 mm with its vertices jittered (seeded)."""
-    mesh = trimesh.creation.icosphere(subdivisions=1, radius=10.0)
-    rng = np.random.default_rng(seed)
-    vertices = np.array(mesh.vertices) + 0.8 * rng.uniform(-1.0, 1.0, mesh.vertices.shape)
-    return State.initial(Scene(surface=Surface.from_arrays(vertices, mesh.faces), regions={}))
-
-
-def pressure_plugin(registry, state: State, p: float):
-    cls = registry.force("pressure").cls
-    plugin = cls(cls.Params(p=p))
-    plugin.setup(state)
-    return plugin
-
-
-def forces_of(plugin, state: State) -> np.ndarray:
-    state.force[:] = 0.0
-    plugin.add_force(state)
-    return state.force.copy()
-
-
 # --- discovery -------------------------------------------------------------------------------
 def test_found_through_the_entry_point_group(pressure):
     registry, module, target = pressure
@@ -108,82 +86,16 @@ def test_found_through_the_entry_point_group(pressure):
     assert "elasticity" in registry.forces  # the standard plugins are still there
 
 
-# --- mechanics on a small mesh ---------------------------------------------------------------
-def test_force_is_minus_the_energy_gradient(pressure):
-    registry = pressure[0]
-    state = small_state()
-    plugin = pressure_plugin(registry, state, p=0.37)
-    f = forces_of(plugin, state)
-    grad = np.empty_like(f)
-    x, h = state.position.reshape(-1), 1e-5
-    for k in range(x.size):  # central differences of the energy, one coordinate at a time
-        keep = x[k]
-        x[k] = keep + h
-        up = plugin.energy(state)
-        x[k] = keep - h
-        down = plugin.energy(state)
-        x[k] = keep
-        grad.reshape(-1)[k] = (up - down) / (2 * h)
-    assert np.abs(f + grad).max() <= 1e-6 * np.abs(f).max()
-
-
-def test_energy_is_minus_p_times_the_enclosed_volume(pressure):
-    registry, module, _ = pressure
-    mesh = trimesh.creation.icosphere(subdivisions=3, radius=10.0)
-    state = State.initial(Scene(surface=Surface.from_arrays(mesh.vertices, mesh.faces), regions={}))
-    plugin = pressure_plugin(registry, state, p=0.002)
-    assert plugin.energy(state) == pytest.approx(-0.002 * mesh.volume, rel=1e-12)
-    assert plugin.report(state)["enclosed_volume"] == pytest.approx(mesh.volume, rel=1e-12)
-    assert mesh.volume == pytest.approx(4 / 3 * np.pi * 1000.0, rel=0.02)
-
-
-@pytest.mark.parametrize("p", [0.01, -0.01])
-def test_net_force_and_torque_vanish_and_outward_means_outward(pressure, p):
-    registry = pressure[0]
-    state = small_state(seed=1)
-    f = forces_of(pressure_plugin(registry, state, p), state)
-    scale = np.abs(f).max() * len(f)
-    assert np.abs(f.sum(axis=0)).max() <= 1e-13 * scale
-    torque = np.cross(state.position - state.position.mean(axis=0), f).sum(axis=0)
-    assert np.abs(torque).max() <= 1e-12 * scale * 10.0
-    radial = np.einsum("ij,ij->i", f, state.position - state.position.mean(axis=0))
-    assert np.all(np.sign(radial) == np.sign(p))  # p > 0 pushes every vertex of a sphere outwards
-
-
-def test_force_adds_into_state_force(pressure):
-    registry = pressure[0]
-    state = small_state()
-    plugin = pressure_plugin(registry, state, p=0.05)
-    alone = forces_of(plugin, state)
-    state.force[:] = 1.0
-    plugin.add_force(state)
-    np.testing.assert_allclose(state.force, alone + 1.0, rtol=0, atol=1e-15)
-
-
-def test_stiffness_rows_bound_the_highest_frequency(pressure):
-    """The Gershgorin rows of add_stiffness bound the largest |eigenvalue| of the mass-normalised
-    Hessian, assembled here by central differences of the force."""
-    registry = pressure[0]
-    state = small_state(seed=2)
-    plugin = pressure_plugin(registry, state, p=-0.3)
-    x, h = state.position.reshape(-1), 1e-6
-    hessian = np.empty((x.size, x.size))
-    for k in range(x.size):
-        keep = x[k]
-        x[k] = keep + h
-        up = forces_of(plugin, state).reshape(-1)
-        x[k] = keep - h
-        down = forces_of(plugin, state).reshape(-1)
-        x[k] = keep
-        hessian[:, k] = -(up - down) / (2 * h)
-    assert np.abs(hessian - hessian.T).max() <= 1e-6 * np.abs(hessian).max()  # a conservative force
-    scale = 1.0 / np.sqrt(np.repeat(state.mass, 3))
-    true = np.abs(np.linalg.eigvalsh(scale[:, None] * hessian * scale[None, :])).max()
-    rows = np.zeros(state.surface.n_vertices)
-    plugin.add_stiffness(state, rows)
-    bound = float(np.max(2.0 * rows / state.mass))
-    assert true <= bound * (1 + 1e-6)
-    assert bound < 4.0 * true  # useful, not only valid
+# --- the package's own tests (mechanics on a small mesh, with foldframe.testing) ------------
+def test_the_packages_own_tests_pass(pressure):
+    """``pytest docs/examples/foldframe-pressure/tests`` in a fresh interpreter that sees the installed
+    copy (its folder on PYTHONPATH): force = -grad energy, it adds, momentum, stiffness rows, energy."""
+    target = pressure[2]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(EXAMPLE / "tests")],
+                          capture_output=True, text=True, timeout=600, env=env, cwd=EXAMPLE)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert " passed" in done.stdout and "failed" not in done.stdout
 
 
 # --- in a run --------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ import pydantic
 import pytest
 
 from foldframe.core.registry import PluginRegistry
+from foldframe.testing import check_force_is_gradient, check_momentum, check_stiffness_rows
 from foldframe_plugins import bending
 from foldframe_plugins.bending import Bending, BendingParams
 
@@ -33,18 +34,12 @@ def test_springs_join_the_hinge_vertices(state):
 
 
 @pytest.mark.parametrize("form", ["length", "strain"])
-def test_force_is_minus_the_energy_gradient(state, mechanics, form):
-    plugin = make_bending(state, form=form)
-    f = mechanics.forces_of(plugin, state)
-    grad = mechanics.numeric_gradient(lambda: plugin.energy(state), state.position)
-    assert np.abs(f + grad).max() <= 1e-6 * np.abs(f).max()
+def test_force_is_minus_the_energy_gradient(state, form):
+    check_force_is_gradient(make_bending(state, form=form), state, rtol=1e-6)
 
 
-def test_forces_and_torques_sum_to_zero(state, mechanics):
-    f = mechanics.forces_of(make_bending(state), state)
-    scale = np.abs(f).max() * len(f)
-    assert np.abs(f.sum(axis=0)).max() <= 1e-13 * scale
-    assert np.abs(mechanics.net_torque(state.position, f)).max() <= 1e-12 * scale
+def test_forces_and_torques_sum_to_zero(state):
+    check_momentum(make_bending(state), state, rtol=1e-13)
 
 
 def test_matches_numpy_reference(state, mechanics):
@@ -71,13 +66,9 @@ def test_folding_a_hinge_is_resisted(make_state, mechanics):
 
 
 @pytest.mark.parametrize("rest_jitter", [0.0, 0.2])
-def test_stiffness_rows_bound_the_highest_frequency(make_state, mechanics, rest_jitter):
+def test_stiffness_rows_bound_the_highest_frequency(make_state, rest_jitter):
     state = make_state(rest_jitter=rest_jitter)
-    plugin = make_bending(state)
-    true = mechanics.largest_mass_normalised_eigenvalue(mechanics.numeric_hessian(plugin, state), state.mass)
-    bound = mechanics.gershgorin_bound(plugin, state)
-    assert true <= bound * (1 + 1e-6)
-    assert bound < 4.0 * true
+    check_stiffness_rows(make_bending(state), state, tight=4.0)
 
 
 def test_elasticity_and_bending_together_are_bounded_by_the_summed_rows(make_state, mechanics):

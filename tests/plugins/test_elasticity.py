@@ -9,6 +9,7 @@ import pytest
 
 from foldframe.errors import InstabilityError, PluginError
 from foldframe.core.registry import PluginRegistry
+from foldframe.testing import check_adds_not_assigns, check_force_is_gradient, check_momentum, check_stiffness_rows
 from foldframe_plugins import elasticity
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 
@@ -31,19 +32,17 @@ def test_registered_under_its_name():
 
 
 @pytest.mark.parametrize("form", ["length", "strain"])
-def test_force_is_minus_the_energy_gradient(state, mechanics, form):
-    plugin = make_elasticity(state, Kc=1.3, form=form)
-    f = mechanics.forces_of(plugin, state)
-    grad = mechanics.numeric_gradient(lambda: plugin.energy(state), state.position)
-    assert np.abs(f + grad).max() <= 1e-6 * np.abs(f).max()
+def test_force_is_minus_the_energy_gradient(state, form):
+    check_force_is_gradient(make_elasticity(state, Kc=1.3, form=form), state, rtol=1e-6)
 
 
 @pytest.mark.parametrize("form", ["length", "strain"])
-def test_forces_and_torques_sum_to_zero(state, mechanics, form):
-    f = mechanics.forces_of(make_elasticity(state, form=form), state)
-    scale = np.abs(f).max() * len(f)
-    assert np.abs(f.sum(axis=0)).max() <= 1e-13 * scale
-    assert np.abs(mechanics.net_torque(state.position, f)).max() <= 1e-13 * scale * 10.0
+def test_forces_and_torques_sum_to_zero(state, form):
+    check_momentum(make_elasticity(state, form=form), state, rtol=1e-13)
+
+
+def test_adds_into_state_force(state):
+    check_adds_not_assigns(make_elasticity(state), state)
 
 
 def test_matches_numpy_reference(state, mechanics):
@@ -65,15 +64,12 @@ def test_no_force_at_rest(make_state, mechanics):
 
 
 @pytest.mark.parametrize("rest_jitter", [0.0, 0.2])
-def test_stiffness_rows_bound_the_highest_frequency(make_state, mechanics, rest_jitter):
-    """2 max(row / m) bounds the largest eigenvalue of the mass-normalised Hessian, at rest and
-    stretched/compressed (the Hessian is assembled by finite differences of the force)."""
+def test_stiffness_rows_bound_the_highest_frequency(make_state, rest_jitter):
+    """Each row bounds half the Hessian's block row sum and 2 max(row / m) the largest eigenvalue of the
+    mass-normalised Hessian, at rest and stretched/compressed (the Hessian is assembled by finite
+    differences of the force), within 4 times of it (a useful bound, not only a valid one)."""
     state = make_state(rest_jitter=rest_jitter)
-    plugin = make_elasticity(state, Kc=1.0)
-    true = mechanics.largest_mass_normalised_eigenvalue(mechanics.numeric_hessian(plugin, state), state.mass)
-    bound = mechanics.gershgorin_bound(plugin, state)
-    assert true <= bound * (1 + 1e-6)
-    assert bound < 4.0 * true  # a useful bound, not only a valid one
+    check_stiffness_rows(make_elasticity(state, Kc=1.0), state, tight=4.0)
 
 
 def test_plasticity_moves_rest_lengths_towards_current_lengths(state):

@@ -65,10 +65,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe import Force, Params, hookimpl, param
+from foldframe.plugin import Force, Params, Variable, hookimpl, param
 
 if TYPE_CHECKING:
-    from foldframe import State
+    from foldframe.plugin import State
 
 __version__ = "0.1.0"
 
@@ -130,6 +130,7 @@ class Pressure(Force):
     Params = PressureParams
     reads = ("position",)
     writes = ("force",)
+    reports = {"enclosed_volume": Variable(("time",), "mm^3", "volume enclosed by the surface")}
 
     def add_force(self, state: State) -> None:
         add_pressure_forces(state.position, state.surface.faces, self.params.p, state.force)
