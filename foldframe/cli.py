@@ -1,7 +1,9 @@
 """The ``foldframe`` command line.
 
 Every user mistake ends in one line on stderr, ``foldframe: error: ...``, and
-exit status 2; no traceback.  Results already written are kept.
+exit status 2; no traceback.  Results already written are kept.  ``foldframe --traceback
+COMMAND ...`` re-raises the error with its traceback instead (and, for a plugin that failed
+to load, prints the traceback of its import first): for plugin authors debugging.
 """
 from __future__ import annotations
 
@@ -22,6 +24,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except FoldframeError as exc:
+        if args.traceback:
+            _print_broken_plugin_tracebacks(str(exc))
+            raise
         print(f"foldframe: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into head & co.
@@ -32,8 +37,20 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def _print_broken_plugin_tracebacks(message: str) -> None:
+    """Print the import traceback of every broken plugin the error ``message`` names (``'NAME'``)."""
+    from foldframe.core.registry import discover
+
+    registry = discover()
+    for name, text in registry.tracebacks.items():
+        if f"'{name}'" in message:
+            print(f"plugin '{name}' failed to load:\n{text}", file=sys.stderr)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="foldframe", description="Cortical folding experiments (Nie et al. 2010).")
+    p.add_argument("--traceback", action="store_true",
+                   help="on an error, show its full traceback (and a broken plugin's) instead of one line")
     sub = p.add_subparsers(title="commands")
 
     run = sub.add_parser("run", help="run an experiment spec (TOML)")
@@ -50,7 +67,15 @@ def _parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
 
     plugins = sub.add_parser("plugins", help="list the plugins found, with their parameters")
+    plugins.add_argument("--traceback", dest="plugin_tracebacks", action="store_true",
+                         help="show the full traceback of each plugin that failed to load")
     plugins.set_defaults(func=_cmd_plugins)
+
+    new_plugin = sub.add_parser("new-plugin", help="write a working force-plugin package (with tests) to start from")
+    new_plugin.add_argument("name", help="the plugin's name in specs, e.g. 'pressure' or 'radial-glia'")
+    new_plugin.add_argument("--out", type=Path, default=None,
+                            help="folder to write the package to (default: ./foldframe-NAME); must be new or empty")
+    new_plugin.set_defaults(func=_cmd_new_plugin)
 
     scene = sub.add_parser("scene", help="write a built-in scene as GIFTI + NIfTI")
     scene.add_argument("name")
@@ -159,6 +184,19 @@ def _cmd_plugins(args: argparse.Namespace) -> int:
                   + (f"  {field.description}" if field.description else ""))
     for name, reason in registry.broken.items():
         print(f"broken {name}: {reason}")
+        if args.plugin_tracebacks or args.traceback:
+            print("    " + registry.tracebacks.get(name, "(no traceback kept)\n").rstrip("\n").replace("\n", "\n    "))
+    return 0
+
+
+def _cmd_new_plugin(args: argparse.Namespace) -> int:
+    from foldframe.scaffold import write_force_plugin
+
+    paths = write_force_plugin(args.name, args.out)
+    root = paths[0].parent
+    for path in paths:
+        print(f"wrote {path}")
+    print(f"next: python -m pip install -e {root} && foldframe plugins && python -m pytest {root}")
     return 0
 
 
