@@ -7,6 +7,7 @@ import pytest
 
 from foldframe.errors import PluginError
 from foldframe.core.registry import PluginRegistry
+from foldframe.testing import check_stiffness_rows
 from foldframe_plugins import axon_tension
 from foldframe_plugins.axon_tension import AxonTension, AxonTensionParams
 
@@ -115,12 +116,10 @@ def test_pairs_rule_ties_each_vertex_to_its_nearest_in_the_other_region(regions_
     assert len(plugin.fibre_pairs) == regions_state.scene.regions["top"].sum()
 
 
-def test_stiffness_rows_bound_the_highest_frequency(regions_state, mechanics, mixed_file):
+def test_stiffness_rows_bound_the_highest_frequency(regions_state, mixed_file):
     for params in ({"file": mixed_file}, {"rule": "radial"}):
         plugin = make_fibres(regions_state, tension=2.0, **params)
-        hessian = mechanics.numeric_hessian(plugin, regions_state)
-        true = mechanics.largest_mass_normalised_eigenvalue(hessian, regions_state.mass)
-        assert true <= mechanics.gershgorin_bound(plugin, regions_state) * (1 + 1e-6)
+        check_stiffness_rows(plugin, regions_state, tight=None)  # per vertex, and the highest frequency
 
 
 def test_zero_length_fibre_is_guarded(state, mechanics, tmp_path):
