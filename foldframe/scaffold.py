@@ -54,7 +54,7 @@ def write_force_plugin(name: str, out: Path | None = None) -> list[Path]:
     import foldframe
 
     names = plugin_names(name)
-    out = Path(out) if out is not None else Path.cwd() / names.distribution
+    out = Path(out) if out is not None else Path(names.distribution)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise FoldframeError(f"new-plugin: {out} already exists and is not an empty folder; choose another --out")
     values = {"name": names.name, "distribution": names.distribution, "module": names.module, "cls": names.cls,
