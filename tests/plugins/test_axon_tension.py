@@ -7,7 +7,7 @@ import pytest
 
 from foldframe.errors import PluginError
 from foldframe.core.registry import PluginRegistry
-from foldframe.testing import check_stiffness_rows
+from foldframe.testing import check_force_is_gradient, check_stiffness_rows
 from foldframe_plugins import axon_tension
 from foldframe_plugins.axon_tension import AxonTension, AxonTensionParams
 
@@ -71,13 +71,10 @@ def test_csv_and_npy_files(state, tmp_path):
 
 
 @pytest.mark.parametrize("source", ["file", "radial", "pairs"])
-def test_force_is_minus_the_energy_gradient(regions_state, mechanics, mixed_file, source):
+def test_force_is_minus_the_energy_gradient(regions_state, mixed_file, source):
     params = {"file": {"file": mixed_file}, "radial": {"rule": "radial", "every": 3},
               "pairs": {"rule": "pairs", "region": "top", "to_region": "bottom"}}[source]
-    plugin = make_fibres(regions_state, tension=0.3, **params)
-    f = mechanics.forces_of(plugin, regions_state)
-    grad = mechanics.numeric_gradient(lambda: plugin.energy(regions_state), regions_state.position)
-    assert np.abs(f + grad).max() <= 1e-6 * np.abs(f).max()
+    check_force_is_gradient(make_fibres(regions_state, tension=0.3, **params), regions_state, rtol=1e-6)
 
 
 def test_matches_numpy_reference(state, mechanics, mixed_file):

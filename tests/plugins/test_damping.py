@@ -6,6 +6,7 @@ import pydantic
 import pytest
 
 from foldframe.core.registry import PluginRegistry
+from foldframe.testing import check_momentum
 from foldframe_plugins import damping
 from foldframe_plugins.damping import Damping, DampingParams
 
@@ -61,11 +62,8 @@ def test_absolute_damping_drags_rigid_motion(state, mechanics):
 
 
 @pytest.mark.parametrize("hinges", [False, True])
-def test_relative_forces_and_torques_sum_to_zero(state, mechanics, hinges):
-    f = mechanics.forces_of(make_damping(state, hinges=hinges), state)
-    scale = np.abs(f).max() * len(f)
-    assert np.abs(f.sum(axis=0)).max() <= 1e-13 * scale
-    assert np.abs(mechanics.net_torque(state.position, f)).max() <= 1e-12 * scale
+def test_relative_forces_and_torques_sum_to_zero(state, hinges):
+    check_momentum(make_damping(state, hinges=hinges), state, rtol=1e-13)
 
 
 @pytest.mark.parametrize("hinges", [False, True])
