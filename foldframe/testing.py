@@ -46,8 +46,8 @@ if TYPE_CHECKING:
 RegionSpec = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 __all__ = [
-    "check_adds_not_assigns", "check_force_is_gradient", "check_momentum", "check_stiffness_rows",
-    "find_plugin", "forces_of", "gershgorin_bound", "hessian_row_sums", "largest_mass_normalised_eigenvalue", "make_plugin",
+    "check_adds_not_assigns", "check_force_is_gradient", "check_momentum", "check_stiffness_rows", "find_plugin",
+    "forces_of", "gershgorin_bound", "hessian_row_sums", "largest_mass_normalised_eigenvalue", "make_plugin",
     "make_scene", "make_state", "net_torque", "numeric_gradient", "numeric_hessian",
 ]
 
