@@ -64,3 +64,23 @@ def test_a_hook_returning_a_non_plugin_is_refused():
     module = types.SimpleNamespace(foldframe_register_plugins=hookimpl(lambda: [int]))
     with pytest.raises(PluginError, match="not a subclass of Force, Constraint or Integrator"):
         PluginRegistry().add_module(module, "bad-dist")
+
+
+def test_a_plugin_with_a_syntax_error_is_reported_at_its_own_file_and_line(monkeypatch, tmp_path):
+    import importlib.metadata as md
+    import sys
+
+    (tmp_path / "foldframe_typo_plugin.py").write_text("x = 1\ndef broken(:\n    pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    real = md.entry_points
+
+    def with_typo(group=None, **kw):
+        return [*real(group=group, **kw),
+                md.EntryPoint(name="typo", value="foldframe_typo_plugin", group="foldframe")]
+
+    monkeypatch.setattr(md, "entry_points", with_typo)
+    registry = discover(refresh=True)
+    assert "foldframe_typo_plugin.py:2: " in registry.broken["typo"]
+    assert "SyntaxError" in registry.tracebacks["typo"]
+    sys.modules.pop("foldframe_typo_plugin", None)
+    discover(refresh=True)

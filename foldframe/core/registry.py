@@ -104,7 +104,10 @@ class PluginRegistry:
 
 
 def _where(exc: BaseException) -> str:
-    """``file:line: `` of the innermost frame of ``exc`` outside the import machinery ("" if none)."""
+    """``file:line: `` of the innermost frame of ``exc`` outside the import machinery ("" if none);
+    for a syntax error, the offending line of the plugin's file."""
+    if isinstance(exc, SyntaxError) and exc.filename:
+        return f"{exc.filename}:{exc.lineno}: "
     frames = [f for f in traceback.extract_tb(exc.__traceback__) if "importlib" not in f.filename]
     return f"{frames[-1].filename}:{frames[-1].lineno}: " if frames else ""
 
