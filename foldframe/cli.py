@@ -182,11 +182,32 @@ def _cmd_plugins(args: argparse.Namespace) -> int:
             default = field.get_default(call_default_factory=True)
             print(f"    {name} = {default!r}" + (f" [{units}]" if units else "")
                   + (f"  {field.description}" if field.description else ""))
+        for line in _declaration_lines(cls):
+            print(f"    {line}")
     for name, reason in registry.broken.items():
         print(f"broken {name}: {reason}")
         if args.plugin_tracebacks or args.traceback:
             print("    " + registry.tracebacks.get(name, "(no traceback kept)\n").rstrip("\n").replace("\n", "\n    "))
     return 0
+
+
+def _declaration_lines(cls: type) -> list[str]:
+    """What ``foldframe plugins`` says of a plugin's declarations, or an integrator's step."""
+    if cls.kind == "integrator":
+        try:
+            integrator = cls.from_params(cls.Params())
+        except Exception:  # an integrator that cannot be built with its defaults: say nothing of its step
+            return []
+        return [f"one step: {integrator.step_description()}"]
+    lines = []
+    for label in ("reads", "writes", "runs_after"):
+        names = getattr(cls, label, ())
+        if names:
+            lines.append(f"{label.replace('_', ' ')}: {', '.join(names)}")
+    for label in ("provides", "reports"):
+        for name, var in getattr(cls, label, {}).items():
+            lines.append(f"{label[:-1]}s {name}({', '.join(var.dims)})" + (f" [{var.units}]" if var.units else ""))
+    return lines
 
 
 def _cmd_new_plugin(args: argparse.Namespace) -> int:

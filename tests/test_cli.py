@@ -110,3 +110,13 @@ def test_bench_json_has_the_documented_fields(capsys):
     assert result["n_vertices"] == 642 and result["n_steps"] == 20
     assert {"force:elasticity", "force:bending", "integrator", "constraint:skull"} <= set(result["components"])
     assert all(v >= 0 for v in result["components"].values())
+
+
+def test_plugins_lists_declarations_and_each_integrators_step(capsys):
+    from foldframe.cli import main
+
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    assert "one step: constrain -> rest-update -> forces" in out  # the default newmark
+    assert "runs after: logistic-growth" in out
+    assert "reports intracranial_volume(time) [mm^3]" in out
