@@ -47,6 +47,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="sweep: local processes, one run each (default: one per core)")
     run.add_argument("--scheduler", default=None, metavar="ADDR",
                      help="sweep: run on the Dask distributed scheduler at ADDR (tcp://host:8786)")
+    run.add_argument("--check", action="store_true", help="only check the spec (plugins, parameters, "
+                     "integrator, scene regions, every run of the sweep, the claims against the runs) and "
+                     "print 'SPEC: ok (N runs)'; nothing runs")
     run.set_defaults(func=_cmd_run)
 
     plugins = sub.add_parser("plugins", help="list the plugins found, with their parameters")
@@ -97,16 +100,21 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--times", type=float, nargs="*", help="model times (default: every snapshot)")
     export.set_defaults(func=_cmd_export)
 
-    schema = sub.add_parser("schema", help="print the JSON Schema of experiment specs")
+    schema = sub.add_parser("schema", help="print the JSON Schema of experiment specs, with every installed "
+                            "plugin's parameters (units, descriptions, defaults)")
     schema.set_defaults(func=_cmd_schema)
     return p
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from foldframe.experiments.experiment import run_experiment
-    from foldframe.experiments.spec import load_spec
+    from foldframe.experiments.spec_loader import load_runs
 
-    spec = load_spec(args.spec)
+    spec, plans = load_runs(args.spec)
+    if args.check:
+        print(f"{args.spec}: ok ({len(plans)} run{'s' if len(plans) != 1 else ''})")
+        return 0
+    from foldframe.experiments.experiment import run_experiment
+
     if spec.sweep is not None:
         from foldframe.experiments.sweep_runner import run_sweep
 
@@ -268,9 +276,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from foldframe.experiments.spec import Spec
+    from foldframe.core.registry import discover
+    from foldframe.experiments.spec_schema import spec_json_schema
 
-    print(json.dumps(Spec.model_json_schema(), indent=2))
+    print(json.dumps(spec_json_schema(discover()), indent=2))
     return 0
 
 

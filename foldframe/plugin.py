@@ -27,6 +27,7 @@ has the checks its tests should run.
 """
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
+from foldframe.core.param_types import RegionName
 from foldframe.core.plugin_api import Constraint, Force, MatrixBlocks, Params, Plugin, param
 from foldframe.core.scene import Scene
 from foldframe.core.state import State
@@ -37,5 +38,5 @@ from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, 
 __all__ = [
     "CORE_VARIABLES", "Constraint", "ConstraintError", "ExplicitIntegrator", "FoldframeError", "Force",
     "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
-    "StepContext", "Surface", "Variable", "hookimpl", "param",
+    "RegionName", "StepContext", "Surface", "Variable", "hookimpl", "param",
 ]

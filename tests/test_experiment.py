@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 
 from foldframe.experiments.experiment import run_experiment
-from foldframe.experiments.spec import load_spec
+from foldframe.experiments.spec_loader import load_spec
 
 
 def test_a_run_writes_a_dataset_with_units_and_provenance(write_spec, tmp_path):

@@ -8,7 +8,7 @@ from foldframe.experiments.experiment import run_experiment
 from foldframe.geometry.intersections import check_surface_positions
 from foldframe.experiments.results import open_run
 from foldframe.io.scenes import builtin_scene
-from foldframe.experiments.spec import spec_from_dict
+from foldframe.experiments.spec_loader import spec_from_dict
 
 
 def paper_spec(**overrides):

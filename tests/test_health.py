@@ -5,7 +5,7 @@ import pytest
 from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import build_simulation
 from foldframe.core.health import HealthLimits, diagnose
-from foldframe.experiments.spec import spec_from_dict
+from foldframe.experiments.spec_loader import spec_from_dict
 
 EDGES = np.array([[0, 1], [1, 2]])
 REST = np.array([1.0, 1.0])

@@ -28,7 +28,8 @@ from foldframe.experiments.experiment import run_experiment
 from foldframe.core.registry import discover
 from foldframe.core.scene import Scene
 from foldframe.io.scenes import builtin_scene
-from foldframe.experiments.spec import load_spec, read_spec_dict, spec_from_dict
+from foldframe.experiments.spec import read_spec_dict
+from foldframe.experiments.spec_loader import load_spec, spec_from_dict
 from foldframe.core.state import State
 from foldframe.core.surface import Surface
 

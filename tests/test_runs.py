@@ -8,7 +8,7 @@ import pytest
 from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run, open_runs
-from foldframe.experiments.spec import load_spec
+from foldframe.experiments.spec_loader import load_spec
 from foldframe.experiments.sweep_grid import expand_sweep
 from foldframe.experiments.sweep_runner import run_sweep
 

@@ -2,7 +2,7 @@
 import pytest
 
 from foldframe.errors import SpecError
-from foldframe.experiments.spec import load_spec
+from foldframe.experiments.spec_loader import load_spec
 
 
 def test_a_valid_spec_loads_with_plugin_defaults_untouched(write_spec):

@@ -4,7 +4,7 @@ import pytest
 
 from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import build_simulation
-from foldframe.experiments.spec import spec_from_dict
+from foldframe.experiments.spec_loader import spec_from_dict
 
 
 def spec(integrator=None, bending=None, damping=None, t_end=5.0, subdivisions=3):

@@ -7,7 +7,7 @@ import zarr
 
 from foldframe.errors import SpecError
 from foldframe.experiments.results import open_runs
-from foldframe.experiments.spec import load_spec
+from foldframe.experiments.spec_loader import load_spec
 from foldframe.experiments.sweep_grid import coordinate_names, expand_sweep
 from foldframe.experiments.sweep_runner import run_sweep
 

@@ -5,7 +5,7 @@ import pytest
 
 from foldframe.studies.reference_error import relative_shape_error
 from foldframe.experiments.experiment import build_simulation
-from foldframe.experiments.spec import spec_from_dict
+from foldframe.experiments.spec_loader import spec_from_dict
 
 
 def final_positions(dt, rest_update="before-forces", plasticity="step-average", damping=False):

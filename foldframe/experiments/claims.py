@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from foldframe.errors import SpecError
-from foldframe.experiments.spec import Claim
+from foldframe.experiments.spec import Claim, Origin
 
 SCALAR_MEASURES = {"area", "gyrification_index", "mean_abs_gaussian_curvature"}
 MAP_MEASURES = {"mean_curvature"}
@@ -66,18 +66,78 @@ def known_measures(reported: Sequence[str] = ()) -> set[str]:
     return SCALAR_MEASURES | MAP_MEASURES | set(reported)
 
 
-def validate_claims(claims: Sequence[Claim], reported: Sequence[str], source: str) -> None:
-    """One-line SpecError for a claim naming an unknown measure or an impossible comparison."""
+def validate_claims(claims: Sequence[Claim], reported: Sequence[str], origin: "Origin | str") -> None:
+    """One-line SpecError for a claim naming an unknown measure, an impossible comparison, or
+    a region and ``where`` that do not go together (``origin``: the spec's file)."""
+    origin = origin if isinstance(origin, Origin) else Origin(origin)
     names = known_measures(reported)
     for k, claim in enumerate(claims):
         if claim.measure not in names:
-            raise SpecError(f"{source}: claims.{k}.measure = {claim.measure!r}: no such measure; "
-                            f"known: {', '.join(sorted(names))}")
+            raise SpecError(origin.error(["claims", k, "measure"], f"no such measure {claim.measure!r}; "
+                                         f"known: {', '.join(sorted(names))}"))
         if claim.measure in MAP_MEASURES and claim.op != "!=":
-            raise SpecError(f"{source}: claims.{k}: the map measure {claim.measure!r} supports only op = '!=' "
-                            "(maps differ by more than seed noise)")
+            raise SpecError(origin.error(["claims", k, "op"], f"the map measure {claim.measure!r} supports only "
+                                         "op = '!=' (maps differ by more than seed noise)"))
         if claim.measure not in MAP_MEASURES and claim.op == "!=":
-            raise SpecError(f"{source}: claims.{k}: op = '!=' is for the map measure 'mean_curvature'")
+            raise SpecError(origin.error(["claims", k, "op"], "op = '!=' is for the map measure 'mean_curvature'"))
+        if claim.measure not in MAP_MEASURES and (claim.region is not None or claim.where != "all"):
+            raise SpecError(origin.error(["claims", k, "region" if claim.region is not None else "where"],
+                                         f"region and where are for the map measure 'mean_curvature', "
+                                         f"not {claim.measure!r}"))
+        if claim.where != "all" and claim.region is None:
+            raise SpecError(origin.error(["claims", k, "where"], f"where = {claim.where!r} needs a region"))
+
+
+def check_claim_runs(claims: Sequence[Claim], runs: Sequence[RunRecord], origin: "Origin | str",
+                     t_end: float | None = None) -> None:
+    """One-line SpecError for a claim that cannot compare any runs of the sweep: a selection
+    naming a coordinate no run has, a value no run has for it, a run name no run has, or
+    selections no run pair matches; and a time ``at`` after ``t_end`` (the earliest end of a
+    run).  ``runs``' datasets are not read (None is fine)."""
+    origin = origin if isinstance(origin, Origin) else Origin(origin)
+    values: dict[str, list[Any]] = {}
+    for run in runs:
+        for key, value in run.coords.items():
+            if not any(_same(value, v) for v in values.setdefault(key, [])):
+                values[key].append(value)
+    for k, claim in enumerate(claims):
+        for side in ("left", "right"):
+            _check_selection(getattr(claim, side), runs, values, origin, ["claims", k, side])
+        if not _pairs(runs, claim):
+            raise SpecError(origin.error(["claims", k], f"no run of {_selection(claim.left)} pairs with one of "
+                                         f"{_selection(claim.right)} on the coordinates they vary in"))
+        if t_end is not None and claim.at != "end" and not 0 <= claim.at <= t_end:
+            raise SpecError(origin.error(["claims", k, "at"], f"{claim.at:g} is outside the runs' model time "
+                                         f"0..{t_end:g}"))
+
+
+def _check_selection(sel: str | dict[str, Any], runs: Sequence[RunRecord], values: dict[str, list[Any]],
+                     origin: Origin, loc: list) -> None:
+    if isinstance(sel, str):
+        if not any(run.name == sel for run in runs):
+            raise SpecError(origin.error(loc, f"no run is named {sel!r}; runs: {_listed([r.name for r in runs])}"))
+        return
+    for key, value in sel.items():
+        if key not in values:
+            known = ", ".join(values) if values else "none (the spec has no sweep)"
+            raise SpecError(origin.error([*loc, key], f"no run of the sweep has the coordinate {key!r}; "
+                                         f"coordinates: {known}"))
+        if not any(_same(value, v) for v in values[key]):
+            raise SpecError(origin.error([*loc, key], f"no run has {key} = {value!r}; its values: "
+                                         f"{_listed([repr(v) for v in values[key]])}"))
+    if not any(_matches(run, sel) for run in runs):
+        raise SpecError(origin.error(loc, f"no run has {_selection(sel)} together"))
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal as :func:`_matches` compares a selection's value with a run's coordinate (0 == 0.0,
+    "0.05" != 0.05)."""
+    return bool(a == b)
+
+
+def _listed(items: Sequence[str], most: int = 12) -> str:
+    head = ", ".join(items[:most])
+    return head + (f", ... ({len(items)} in all)" if len(items) > most else "")
 
 
 def _describe(claim: Claim) -> str:

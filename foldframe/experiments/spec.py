@@ -1,17 +1,21 @@
-"""Experiment specs: TOML files validated by pydantic.
+"""Experiment specs: the schema (pydantic models), the TOML files and ``extends``.
 
 A spec names the scene, the model time, the integrator, the force and
 constraint plugins with their parameters, a seed, and (for hypotheses) a sweep
 and claims.  ``extends = "base.toml"`` merges the spec over a base spec, so a
-hypothesis file lists only what differs.  Plugin parameters are validated
-against each plugin's own parameter model when the spec loads, and so is every
-run of its sweep (each as the spec that extends this one with the run's values
-would be); every error is one line naming the file, the line where it can be
-found, and the key (:class:`Origin`).
+hypothesis file lists only what differs.
+
+This module knows no plugin: :func:`parse_spec` checks a spec's own keys and
+types; :mod:`foldframe.experiments.spec_loader` checks the rest (plugins and their
+parameters, the integrator's, the scene's regions, every run of the sweep, the
+claims against the runs) against the registry it is given.  Every error is one
+line naming the file, the line where the key is written and the key
+(:class:`Origin`).
 """
 from __future__ import annotations
 
 import copy
+import json
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -20,7 +24,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from foldframe.errors import PluginError, SpecError
+from foldframe.core.param_types import RegionName
+from foldframe.errors import SpecError
 
 
 class _Strict(BaseModel):
@@ -30,7 +35,7 @@ class _Strict(BaseModel):
 class PushSpec(_Strict):
     """Initial geometry change (hypothesis 4): push a region inwards along the vertex normals."""
 
-    region: str = Field(description="name of a scene region")
+    region: RegionName = Field(description="name of a scene region")
     depth: float = Field(2.0, description="largest inward displacement, mm (0: no push)", ge=0)
     smooth: float = Field(3.0, description="width of the smooth fall-off at the region border, mm", ge=0)
 
@@ -56,7 +61,7 @@ class SceneSpec(_Strict):
 
 
 class TimeSpec(_Strict):
-    """Model time: one paper iteration is one time unit (MODEL.md)."""
+    """Model time: one paper iteration is one time unit (docs/model.md)."""
 
     t_end: float = Field(200.0, description="end of the run, time units", ge=0)
     dt: float = Field(0.05, description="time step, time units", gt=0)
@@ -77,8 +82,9 @@ class IntegratorSpec(BaseModel):
     ``beta`` and ``gamma`` are declared here (the Newmark family's parameters, sweepable as
     ``integrator.beta`` / ``integrator.gamma``); an integrator without such a parameter
     (``quasi-static``) ignores them, so a spec may switch integrators over a base spec that
-    sets them.  Any other key must be a parameter of the named integrator's ``Params``;
-    after validation every parameter, defaults included, is in :attr:`params`.
+    sets them.  Any other key must be a parameter of the named integrator's ``Params``:
+    the loader (:mod:`foldframe.experiments.spec_loader`) checks them against the registry it
+    is given and fills in the defaults, so that every parameter is in :attr:`params`.
     """
 
     model_config = ConfigDict(extra="allow")
@@ -100,38 +106,6 @@ class IntegratorSpec(BaseModel):
         out.update(self.__pydantic_extra__ or {})
         return out
 
-    @model_validator(mode="after")
-    def _integrator_params(self) -> "IntegratorSpec":
-        from pydantic_core import PydanticCustomError
-
-        from foldframe.core.registry import discover
-
-        def fail(loc: str, kind: str, message: str, value: Any) -> ValidationError:
-            return ValidationError.from_exception_data(
-                "IntegratorSpec", [{"type": PydanticCustomError(kind, message), "loc": (loc,), "input": value}])
-
-        try:
-            info = discover().integrator(self.name)
-        except PluginError as exc:
-            raise fail("name", "unknown_integrator", str(exc).replace("{", "(").replace("}", ")"),
-                       self.name) from None
-        model = info.cls.Params
-        given = dict(self.__pydantic_extra__ or {})
-        for key in ("beta", "gamma"):
-            value = getattr(self, key)
-            if value is not None and key in model.model_fields:
-                given[key] = value
-        unknown = [key for key in given if key not in model.model_fields]
-        if unknown:
-            allowed = ", ".join(model.model_fields) or "none"
-            raise fail(unknown[0], "unknown_parameter",
-                       f"unknown parameter of integrator '{self.name}'; allowed: {allowed}", given[unknown[0]])
-        validated = model(**given).model_dump()
-        for key in ("beta", "gamma"):
-            object.__setattr__(self, key, validated.pop(key, None))
-        self.__pydantic_extra__ = validated
-        return self
-
 
 class Claim(_Strict):
     """A hypothesis' claim: ``measure`` of run ``left`` compared with that of run ``right``."""
@@ -141,7 +115,7 @@ class Claim(_Strict):
     op: Literal[">", "<", ">=", "<=", "!="] = ">"
     right: str | dict[str, Any]
     at: float | Literal["end"] = "end"
-    region: str | None = Field(None, description="map claims: a scene region")
+    region: RegionName | None = Field(None, description="map claims: a scene region")
     where: Literal["all", "inside", "outside"] = Field("all", description="map claims: where to compare")
     smooth: float = Field(5.0, description="map claims: Gaussian smoothing of the maps, mm (0: none)", ge=0)
     description: str = ""
@@ -183,6 +157,10 @@ class Spec(_Strict):
     claims: list[Claim] = Field(default_factory=list)
     #: the file (or label) the spec was loaded from, named by the errors of its sweep's runs
     _source: str | None = PrivateAttr(None)
+    #: the files ``_source`` extends, nearest first, where the errors look for a key it inherits
+    _bases: tuple[str, ...] = PrivateAttr(())
+    #: the folder relative scene files are relative to (None: the working directory)
+    _base_dir: str | None = PrivateAttr(None)
 
     @field_validator("forces", "constraints", mode="before")
     @classmethod
@@ -197,6 +175,43 @@ class Spec(_Strict):
 
 
 # ---------------------------------------------------------------------------------------------
+def parse_spec(data: dict, origin: "Origin") -> Spec:
+    """``data`` (a spec as read from TOML, ``extends`` resolved) as a :class:`Spec`, its own keys
+    and types checked; one-line :class:`SpecError` naming ``origin``'s file, line and key.
+
+    Types are checked as TOML writes them: ``"0.05"`` is a string, not a number (an integer
+    is a number).  Plugins, integrator parameters and regions are not checked here.
+    """
+    try:
+        return Spec.model_validate_json(to_json(data), strict=True)
+    except ValidationError as exc:
+        raise SpecError(format_validation_error(origin, exc)) from None
+
+
+def to_json(data: Any) -> str:
+    """``data`` as JSON text, for strict validation: paths as strings, numpy scalars and arrays
+    as numbers and lists; anything else JSON does not know as its ``str``."""
+    return json.dumps(data, default=_jsonable)
+
+
+def _jsonable(value: Any) -> Any:
+    if hasattr(value, "tolist"):  # numpy scalars and arrays
+        return value.tolist()
+    return str(value)
+
+
+def format_validation_error(origin: "Origin", exc: ValidationError, prefix: list[str | int] | None = None) -> str:
+    """The first error of ``exc`` as one line: ``file:line: dotted.key: message (got value)``."""
+    err = exc.errors()[0]
+    loc = [*(prefix or []), *err["loc"]]
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    value = f" (got {err['input']!r})" if err["type"] not in ("extra_forbidden", "missing") else ""
+    return origin.error(loc, f"{msg}{value}{more}")
+
+
 def deep_merge(base: dict, override: dict) -> dict:
     """``override`` merged over ``base`` (tables merge key by key; other values replace)."""
     out = copy.deepcopy(base)
@@ -211,25 +226,47 @@ def deep_merge(base: dict, override: dict) -> dict:
 def read_spec_dict(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
     """The spec's TOML as a dict with ``extends`` resolved (relative to the file)."""
     path = Path(path)
-    if not path.exists():
-        raise SpecError(f"{path}: spec file not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    data = _read_toml(path)
     base_name = data.get("extends")
     if base_name:
-        base_path = (path.parent / base_name).resolve()
-        if base_path in _seen:
-            raise SpecError(f"{path}: extends = {base_name!r} makes a cycle")
-        if not base_path.exists():
-            raise SpecError(Origin(path).error(["extends"], "file not found", key=f"extends = {base_name!r}"))
+        base_path = _base_path(path, base_name, _seen)
         base = read_spec_dict(base_path, (*_seen, base_path))
         base.pop("extends", None)
         drop_other_integrators_params(base, data)
         data = deep_merge(base, {k: v for k, v in data.items() if k != "extends"})
         _resolve_paths(data, path.parent, base_path.parent, base)
     return data
+
+
+def extended_files(path: Path) -> list[Path]:
+    """The files ``path`` extends, nearest first (``[]`` without ``extends``)."""
+    path, out = Path(path), []
+    while True:
+        base_name = _read_toml(path).get("extends")
+        if not base_name:
+            return out
+        path = _base_path(path, base_name, tuple(out))
+        out.append(path)
+
+
+def _read_toml(path: Path) -> dict:
+    if not path.exists():
+        raise SpecError(f"{path}: spec file not found")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _base_path(path: Path, base_name: Any, seen: tuple[Path, ...]) -> Path:
+    if not isinstance(base_name, str):
+        raise SpecError(Origin(path).error(["extends"], f"expected a file name, got {base_name!r}"))
+    base_path = (path.parent / base_name).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise SpecError(f"{path}: extends = {base_name!r} makes a cycle")
+    if not base_path.exists():
+        raise SpecError(Origin(path).error(["extends"], "file not found", key=f"extends = {base_name!r}"))
+    return base_path
 
 
 def drop_other_integrators_params(base: dict, child: dict) -> None:
@@ -250,37 +287,74 @@ def _resolve_paths(data: dict, here: Path, base_dir: Path, base: dict) -> None:
             scene[key] = str((base_dir / scene[key]).resolve())
 
 
-def find_line(path: Path, loc: list[str | int]) -> int | str:
-    """Best-effort line number of a dotted key in a TOML file ("?" when not found)."""
+# ---------------------------------------------------------------------------------------------
+# where a key is written
+def find_line(path: Path, loc: list[str | int] | tuple) -> int | str:
+    """Best-effort line number of a dotted key in a TOML file ("?" when not found).
+
+    ``loc`` is the key as a list; an integer indexes an array of tables (``["claims", 1,
+    "left"]``: ``left`` in the second ``[[claims]]``) or, when no array of tables matches, is
+    skipped (an element of an inline array is found on the array's line).
+    """
     try:
         lines = Path(path).read_text().splitlines()
     except OSError:
         return "?"
-    keys = [str(k) for k in loc if not (isinstance(k, int) or str(k).isdigit())]
-    if not keys:
-        return "?"
-    header_re = re.compile(r"^\s*\[+\s*([^\]]+?)\s*\]+")
+    keys = [str(k) for k in loc]
+    found = _find(lines, keys) if keys else "?"
+    if found == "?":
+        keys = [k for k in keys if not k.isdigit()]
+        found = _find(lines, keys) if keys else "?"
+    return found
+
+
+def _find(lines: list[str], keys: list[str]) -> int | str:
     current: list[str] = []
+    arrays: dict[tuple[str, ...], int] = {}  # array-of-tables path -> number of its tables so far
     best: int | str = "?"
     for number, line in enumerate(lines, start=1):
-        m = header_re.match(line)
+        m = _HEADER_RE.match(line)
         if m:
-            current = [p.strip().strip('"') for p in m.group(1).split(".")]
+            parts = _key_parts(m.group(2))
+            if m.group(1) == "[[":
+                arrays[tuple(parts)] = arrays.get(tuple(parts), 0) + 1
+            current = _indexed(parts, arrays)
             if current == keys and best == "?":
                 best = number
             continue
         m = _KEY_RE.match(line)
-        name = next((g for g in m.groups() if g is not None), None) if m else None
-        if name is not None and current + [name] == keys:
+        if m is None:
+            continue
+        path = current + _key_parts(m.group(1))
+        if path == keys:
             return number
-        if (name is not None and len(current) < len(keys) and current == keys[: len(current)]
-                and name == keys[len(current)] and best == "?"):
-            best = number
+        if best == "?" and len(path) < len(keys) and keys[:len(path)] == path:
+            best = number  # an inline table or array holding the key
     return best
 
 
-#: a TOML key at the start of a line: bare, or quoted (``"integrator.tol" = [...]`` in ``[sweep.grid]``)
-_KEY_RE = re.compile(r"""^\s*(?:"([^"]*)"|'([^']*)'|([A-Za-z0-9_\-]+))\s*=""")
+def _indexed(parts: list[str], arrays: dict[tuple[str, ...], int]) -> list[str]:
+    """A header's key path with the index of the current table of every array of tables in it."""
+    out: list[str] = []
+    for i, part in enumerate(parts):
+        out.append(part)
+        count = arrays.get(tuple(parts[:i + 1]))
+        if count:
+            out.append(str(count - 1))
+    return out
+
+
+def _key_parts(text: str) -> list[str]:
+    """``a."b.c".d`` -> ``["a", "b.c", "d"]``."""
+    return [next(g for g in m.groups() if g is not None) for m in _PART_RE.finditer(text)]
+
+
+_PART = r"""(?:"([^"]*)"|'([^']*)'|([A-Za-z0-9_\-]+))"""
+_PART_RE = re.compile(_PART)
+#: a table header ``[a.b]`` or an array-of-tables header ``[[a]]``
+_HEADER_RE = re.compile(rf"^\s*(\[\[?)\s*({_PART}(?:\s*\.\s*{_PART})*)\s*\]\]?")
+#: a TOML key at the start of a line: bare, quoted (``"integrator.tol" = [...]``) or dotted
+_KEY_RE = re.compile(rf"^\s*({_PART}(?:\s*\.\s*{_PART})*)\s*=")
 
 
 @dataclass(frozen=True)
@@ -293,111 +367,49 @@ class Origin:
     entries : for one run of a sweep, dotted path -> TOML location of the sweep entry that set it
         (``"integrator.tol" -> ("sweep", "grid", "integrator.tol")``): an error at that path, inside
         it or at a table holding it gives the entry's line, not that of the spec's own table
+    bases : the files ``file`` extends, nearest first: a key not written in ``file`` is looked
+        for there, and the error names the file it was found in
     """
 
     file: str | Path | None
     run: str | None = None
     entries: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    bases: tuple[str | Path, ...] = ()
 
     @property
     def label(self) -> str:
-        """The file, else the sweep run, for messages made elsewhere (claims)."""
+        """The file, else the sweep run, for messages made elsewhere."""
         if self.file is not None:
             return str(self.file)
         return f"sweep run '{self.run}'" if self.run else "<dict>"
 
-    def line(self, loc: list[str | int] | tuple) -> int | str:
-        """The line of ``loc`` (a dotted key as a list) in the file, "?" when not found."""
+    def for_run(self, run: str, entries: dict[str, tuple[str, ...]]) -> "Origin":
+        """The origin of one run of this spec's sweep."""
+        return Origin(self.file, run, entries, self.bases)
+
+    def locate(self, loc: list[str | int] | tuple) -> tuple[str | Path | None, int | str]:
+        """The file and line where ``loc`` (a dotted key as a list) is written ("?": not found)."""
         if self.file is None:
-            return "?"
+            return None, "?"
         dotted = ".".join(str(p) for p in loc)
         for path, entry in self.entries.items():
             if dotted and (dotted == path or dotted.startswith(path + ".") or path.startswith(dotted + ".")):
-                return find_line(Path(self.file), list(entry))
-        return find_line(Path(self.file), list(loc))
+                loc = list(entry)
+                break
+        for end in range(len(loc), 0, -1):  # else the table that should hold it
+            for file in (self.file, *self.bases):
+                line = find_line(Path(file), list(loc[:end]))
+                if line != "?":
+                    return file, line
+        return self.file, "?"
+
+    def line(self, loc: list[str | int] | tuple) -> int | str:
+        """The line of ``loc`` in the file (or a base it extends), "?" when not found."""
+        return self.locate(loc)[1]
 
     def error(self, loc: list[str | int] | tuple, message: str, key: str | None = None) -> str:
         """One error line about ``loc``; ``key`` is written instead of the dotted ``loc`` when given."""
-        line = self.line(loc)
-        where = "" if self.file is None else f"{self.file}: " if line == "?" else f"{self.file}:{line}: "
+        file, line = self.locate(loc)
+        where = "" if file is None else f"{file}: " if line == "?" else f"{file}:{line}: "
         run = f"sweep run '{self.run}': " if self.run else ""
         return f"{where}{run}{'.'.join(str(p) for p in loc) if key is None else key}: {message}"
-
-
-def _origin(source: "str | Path | Origin") -> Origin:
-    return source if isinstance(source, Origin) else Origin(source)
-
-
-def _format_validation_error(origin: Origin, exc: ValidationError, prefix: list[str] | None = None) -> str:
-    err = exc.errors()[0]
-    loc = [*(prefix or []), *[str(p) for p in err["loc"]]]
-    msg = err["msg"]
-    if err["type"] == "extra_forbidden":
-        msg = "unknown key"
-    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-    value = f" (got {err['input']!r})" if err["type"] not in ("extra_forbidden", "missing") else ""
-    return origin.error(loc, f"{msg}{value}{more}")
-
-
-def load_spec(path: str | Path, registry=None) -> Spec:
-    """Read, merge, validate a spec file: every plugin's parameters, and every run of its sweep."""
-    path = Path(path)
-    return _validated(read_spec_dict(path), Origin(path), registry)
-
-
-def _validated(data: dict, origin: Origin, registry=None) -> Spec:
-    """``data`` as a Spec, checked through and through; every mistake is one SpecError line."""
-    try:
-        spec = Spec.model_validate(data)
-    except ValidationError as exc:
-        raise SpecError(_format_validation_error(origin, exc)) from None
-    validate_plugins(spec, origin, registry)
-    if origin.file is not None:
-        spec._source = str(origin.file)
-    if spec.sweep is not None:  # every run, validated before anything runs
-        from foldframe.experiments.sweep_grid import expand_sweep
-
-        expand_sweep(spec, registry)
-    return spec
-
-
-def reported_measures(spec: Spec, registry) -> list[str]:
-    """Names of the scalar series the spec's plugins report at snapshots."""
-    names: list[str] = []
-    for section, lookup in (("forces", registry.force), ("constraints", registry.constraint)):
-        for name in getattr(spec, section):
-            names.extend(lookup(name).cls.reports)
-    return names
-
-
-def validate_plugins(spec: Spec, path: "Path | str | Origin", registry=None) -> None:
-    """Check every plugin name and its parameters against the plugin's own model."""
-    from foldframe.core.registry import discover
-
-    origin = _origin(path)
-    registry = registry or discover()
-    for section, lookup in (("forces", registry.force), ("constraints", registry.constraint)):
-        for name, params in getattr(spec, section).items():
-            try:
-                info = lookup(name)
-            except PluginError as exc:
-                raise SpecError(origin.error([section, name], str(exc))) from None
-            try:
-                info.cls.Params(**params)
-            except ValidationError as exc:
-                err = exc.errors()[0]
-                loc = [section, name, *[str(p) for p in err["loc"]]]
-                if err["type"] == "extra_forbidden":
-                    allowed = ", ".join(info.cls.Params.model_fields)
-                    msg = f"unknown parameter of '{name}'; allowed: {allowed}"
-                else:
-                    msg = f"{err['msg']} (got {err['input']!r})"
-                raise SpecError(origin.error(loc, msg)) from None
-    from foldframe.experiments.claims import validate_claims
-
-    validate_claims(spec.claims, reported_measures(spec, registry), origin.label)
-
-
-def spec_from_dict(data: dict, source: "str | Origin" = "<dict>", registry=None) -> Spec:
-    """Validate a spec given as a dict (for the Python API and sweeps); ``source`` names it in errors."""
-    return _validated(data, _origin(source), registry)

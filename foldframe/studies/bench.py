@@ -157,7 +157,7 @@ def stable_dt(subdivisions: int) -> float:
 def build_bench_simulation(subdivisions: int, constraints: dict, skull_mode: str = "static"):
     from foldframe.experiments.experiment import build_simulation
     from foldframe.core.registry import discover
-    from foldframe.experiments.spec import spec_from_dict
+    from foldframe.experiments.spec_loader import spec_from_dict
 
     registry = discover()
     cons = {name: dict(p) for name, p in constraints.items() if name in registry.constraints}

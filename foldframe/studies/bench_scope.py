@@ -133,7 +133,7 @@ def build_scope_simulation(subdivisions: int, constraints: dict[str, dict] | Non
     from foldframe.experiments.experiment import build_simulation
     from foldframe.core.registry import discover
     from foldframe.io.scenes import builtin_scene
-    from foldframe.experiments.spec import spec_from_dict
+    from foldframe.experiments.spec_loader import spec_from_dict
 
     registry = registry or discover()
     dt = stable_dt(subdivisions)

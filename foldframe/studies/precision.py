@@ -58,7 +58,7 @@ class PrecisionRow:
 
 def _spec(integrator: dict, dt: float, subdivisions: int, t_end: float):
     from foldframe.studies.bench import PAPER_CONSTRAINTS, PAPER_FORCES
-    from foldframe.experiments.spec import spec_from_dict
+    from foldframe.experiments.spec_loader import spec_from_dict
 
     return spec_from_dict({
         "scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}, "noise": 0.01},

@@ -237,7 +237,8 @@ def base_spec_dict(subdivisions: int, t_end: float) -> dict[str, Any]:
 def case_spec(case: HardCase, subdivisions: int, t_end: float, workdir: Path) -> "Spec":
     """The validated spec of ``case`` at ``subdivisions`` and ``t_end``; a case's own mesh is
     written to ``workdir``.  Snapshots: about five, each a whole number of steps."""
-    from foldframe.experiments.spec import deep_merge, spec_from_dict
+    from foldframe.experiments.spec import deep_merge
+    from foldframe.experiments.spec_loader import spec_from_dict
 
     data = deep_merge(base_spec_dict(subdivisions, t_end), case.spec)
     if case.integrator is not None:

@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 from pydantic import model_validator
 
-from foldframe.plugin import Force, Params, PluginError, hookimpl, param
+from foldframe.plugin import Force, Params, PluginError, RegionName, hookimpl, param
 from foldframe.geometry.pair_offsets import pair_offset, point_offset
 from foldframe_plugins.regional_growth import Vector3, scene_region
 
@@ -119,8 +119,9 @@ class AxonTensionParams(Params):
     tension: float = param(0.05, "force", "constant tension T of every fibre", ge=0)
     file: Path | None = param(None, "", "fibre file (.npy, .txt, .csv): rows 'i j' or 'i x y z'")
     rule: Literal["radial", "pairs"] | None = param(None, "", "rule making the fibres instead of a file")
-    region: str | None = param(None, "", "scene region whose vertices get fibres (radial: default all; pairs: A)")
-    to_region: str | None = param(None, "", "pairs: scene region B holding the fibres' other ends")
+    region: RegionName | None = param(None, "", "scene region whose vertices get fibres "
+                                      "(radial: default all; pairs: A)")
+    to_region: RegionName | None = param(None, "", "pairs: scene region B holding the fibres' other ends")
     every: int = param(1, "", "take every every-th vertex of region, in index order", ge=1)
     anchor: Vector3 | None = param(None, "mm", "radial: the fixed point (default: mean vertex position)")
 

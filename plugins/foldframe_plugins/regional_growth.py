@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydantic import model_validator
 
-from foldframe.plugin import Force, Params, PluginError, hookimpl, param
+from foldframe.plugin import Force, Params, PluginError, RegionName, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -58,7 +58,7 @@ class SlabSelector(Params):
 
 
 class RegionalGrowthParams(Params):
-    region: str | None = param(None, "", "name of a scene region (per-vertex mask), e.g. 'central'")
+    region: RegionName | None = param(None, "", "name of a scene region (per-vertex mask), e.g. 'central'")
     file: Path | None = param(None, "", "per-vertex label file: .label.gii, .annot, .label or .npy")
     label: str | int | None = param(None, "", "which label of `file` (name or key; value for .npy)")
     sphere: SphereSelector | None = param(None, "mm", "ball selector {centre = [x, y, z], radius}")

@@ -5,7 +5,7 @@ import pytest
 from foldframe.studies.reference_error import relative_shape_error
 from foldframe.errors import FoldframeError, InstabilityError
 from foldframe.experiments.experiment import build_simulation, restore_state
-from foldframe.experiments.spec import spec_from_dict
+from foldframe.experiments.spec_loader import spec_from_dict
 
 
 def spec(integrator, dt=1.0, t_end=10.0, bending=None, m=0.01, subdivisions=3):

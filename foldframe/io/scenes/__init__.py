@@ -10,10 +10,16 @@ from typing import Callable
 
 from foldframe.errors import FoldframeError
 from foldframe.core.scene import Scene
-from foldframe.io.scenes.fetal22 import build_fetal22
+import numpy as np
+
+from foldframe.io.scenes.fetal22 import build_fetal22, build_regions
 
 BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
     "fetal22": build_fetal22,
+}
+#: each built-in scene's region names (the same at every parameter), without building the scene
+_REGION_NAMES: dict[str, Callable[[], list[str]]] = {
+    "fetal22": lambda: list(build_regions(np.empty((0, 3)))),
 }
 
 
@@ -33,3 +39,10 @@ def builtin_scene(name: str, **params) -> Scene:
     except TypeError as exc:
         raise FoldframeError(f"scene '{name}': {exc}; it takes {', '.join(signature.parameters)}") from None
     return builder(**params)
+
+
+def builtin_region_names(name: str) -> list[str]:
+    """The names of the regions of built-in scene ``name`` (cheap: the scene is not built)."""
+    if name not in BUILTIN_SCENES:
+        raise FoldframeError(f"unknown scene '{name}'; known scenes: {', '.join(sorted(BUILTIN_SCENES))}")
+    return _REGION_NAMES[name]()
