@@ -1,9 +1,11 @@
 """Claims: runs paired on what varies, scalar comparisons, and map differences against seed noise."""
+import re
+
 import numpy as np
 import pytest
 import xarray as xr
 
-from foldframe.experiments.claims import RunRecord, evaluate_claim, pivot_table, validate_claims
+from foldframe.experiments.claims import RunRecord, check_claim_runs, evaluate_claim, pivot_table, validate_claims
 from foldframe.errors import SpecError
 from foldframe.experiments.spec import Claim
 
@@ -72,8 +74,34 @@ def test_smoothing_averages_out_small_scale_noise_but_keeps_a_shift():
 
 
 def test_unknown_measure_is_a_one_line_spec_error():
-    with pytest.raises(SpecError, match=r"claims\.0\.measure = 'gi': no such measure; known: .*gyrification_index"):
+    with pytest.raises(SpecError, match=r"^h\.toml: claims\.0\.measure: no such measure 'gi'; known: .*gyrification"):
         validate_claims([Claim(measure="gi", left="a", right="b")], [], "h.toml")
+
+
+@pytest.mark.parametrize("claim, expected", [
+    (dict(measure="gyrification_index", region="central"),
+     "claims.0.region: region and where are for the map measure"),
+    (dict(measure="mean_curvature", op="!=", where="inside"), "claims.0.where: where = 'inside' needs a region"),
+    (dict(measure="mean_curvature", op=">"), "claims.0.op: the map measure 'mean_curvature' supports only op = '!='"),
+])
+def test_a_region_or_comparison_that_does_not_fit_the_measure_is_a_spec_error(claim, expected):
+    with pytest.raises(SpecError, match=f"^h.toml: {re.escape(expected)}"):
+        validate_claims([Claim(left="a", right="b", **claim)], [], "h.toml")
+
+
+def test_claims_are_checked_against_the_runs_coordinates_and_values(table_runs):
+    runs = [RunRecord(r.name, r.coords, None) for r in table_runs]
+    check_claim_runs([Claim(measure="gyrification_index", left={"skull_mode": "static"},
+                            right={"skull_mode": "none"})], runs, "h.toml", t_end=200.0)
+    for sel, expected in [
+        ({"skull": "static"}, "claims.0.left.skull: no run of the sweep has the coordinate 'skull'; "
+                              "coordinates: skull_mode, variant, growth_m, seed"),
+        ({"skull_mode": "rubber"}, "claims.0.left.skull_mode: no run has skull_mode = 'rubber'; "
+                                   "its values: 'static', 'none'"),
+        ({"variant": "a_seed1", "seed": 0}, "claims.0.left: no run has variant=a_seed1, seed=0 together"),
+    ]:
+        with pytest.raises(SpecError, match=f"^h.toml: {re.escape(expected)}"):
+            check_claim_runs([Claim(measure="gyrification_index", left=sel, right={"variant": "a"})], runs, "h.toml")
 
 
 def test_pivot_table_reads_like_table_1(table_runs):

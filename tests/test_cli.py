@@ -1,5 +1,7 @@
 """The command line: real output for good input, one line and exit 2 for a user's mistake."""
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,6 +100,45 @@ def test_schema_is_json(capsys):
     code, out, _ = run_cli(capsys, "schema")
     schema = json.loads(out)
     assert code == 0 and "forces" in schema["properties"] and "time" in schema["properties"]
+
+
+def test_schema_lists_every_plugins_parameters_with_units(capsys):
+    from foldframe.core.registry import discover
+
+    schema = json.loads(run_cli(capsys, "schema")[1])
+
+    def resolve(node):
+        return schema["$defs"][node["$ref"].split("/")[-1]] if "$ref" in node else node
+
+    forces = resolve(schema["properties"]["forces"])
+    constraints = resolve(schema["properties"]["constraints"])
+    assert set(forces["properties"]) == set(discover().forces) and forces["additionalProperties"] is False
+    assert set(constraints["properties"]) == set(discover().constraints)
+    elasticity = resolve(forces["properties"]["elasticity"])["properties"]
+    assert elasticity["Kc"]["units"] == "force/mm" and elasticity["Kc"]["default"] == 1.0
+    assert elasticity["tau_ce"]["units"] == "time" and elasticity["tau_ce"]["description"]
+    region = resolve(forces["properties"]["regional-growth"])["properties"]["region"]
+    assert {"type": "string", "format": "scene-region"} in region["anyOf"]
+    integrators = [resolve(arm) for arm in schema["properties"]["integrator"]["anyOf"]]
+    quasi_static = next(i for i in integrators if i["properties"]["name"].get("const") == "quasi-static")
+    assert quasi_static["properties"]["tol"]["units"] == "mm/time^2"
+
+
+HYPOTHESES = sorted((Path(__file__).parents[1] / "hypotheses").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", HYPOTHESES, ids=lambda p: p.name)
+def test_check_passes_every_hypothesis_and_runs_nothing(capsys, tmp_path, monkeypatch, path):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_cli(capsys, "run", path, "--check")
+    assert code == 0 and err == "", err
+    assert re.fullmatch(rf"{re.escape(str(path))}: ok \(\d+ runs?\)\n", out), out
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_check_counts_the_runs_of_table_1(capsys):
+    path = Path(__file__).parents[1] / "hypotheses" / "table1.toml"
+    assert run_cli(capsys, "run", path, "--check")[1].endswith(": ok (21 runs)\n")  # 3 skull modes x 7 variants
 
 
 def test_bench_json_has_the_documented_fields(capsys):
