@@ -103,9 +103,16 @@ def check_claim_runs(claims: Sequence[Claim], runs: Sequence[RunRecord], origin:
     for k, claim in enumerate(claims):
         for side in ("left", "right"):
             _check_selection(getattr(claim, side), runs, values, origin, ["claims", k, side])
-        if not _pairs(runs, claim):
+        pairs = _pairs(runs, claim)
+        if not pairs:
             raise SpecError(origin.error(["claims", k], f"no run of {_selection(claim.left)} pairs with one of "
                                          f"{_selection(claim.right)} on the coordinates they vary in"))
+        if claim.measure in MAP_MEASURES:
+            lonely = next((b for _, b in pairs if sum(_noise_key(r) == _noise_key(b) for r in runs) < 2), None)
+            if lonely is not None:
+                raise SpecError(origin.error(["claims", k, "right"], f"no run differs from '{lonely.name}' only in "
+                                             "its seed, so the seed noise is unknown; add sweep.seeds or a seed "
+                                             "variant"))
         if t_end is not None and claim.at != "end" and not 0 <= claim.at <= t_end:
             raise SpecError(origin.error(["claims", k, "at"], f"{claim.at:g} is outside the runs' model time "
                                          f"0..{t_end:g}"))

@@ -43,6 +43,10 @@ BAD_SPECS = {
     "claim: a time after the end": (
         SWEEP_K + claim("{ logistic_growth_k = 4.0 }", "{ logistic_growth_k = 3.0 }", at="50.0"), "at = 50",
         "claims.0.at: 50 is outside the runs' model time 0..4"),
+    "map claim: no seed noise to compare with": (
+        '[sweep.variants]\na = {}\nb = { "forces.logistic-growth.m" = 0.004 }\n'
+        + claim('{ variant = "b" }', '{ variant = "a" }', **MAP_CLAIM), 'right = { variant = "a" }',
+        "claims.0.right: no run differs from 'a' only in its seed, so the seed noise is unknown; add sweep.seeds"),
     "grid: a string for a float": (
         '[sweep.grid]\n"forces.logistic-growth.k" = ["0", "0.05"]\n', '"forces.logistic-growth.k"',
         "sweep run 'logistic_growth_k=0': forces.logistic-growth.k: Input should be a valid number (got '0')"),
