@@ -376,13 +376,6 @@ class Origin:
     entries: dict[str, tuple[str, ...]] = field(default_factory=dict)
     bases: tuple[str | Path, ...] = ()
 
-    @property
-    def label(self) -> str:
-        """The file, else the sweep run, for messages made elsewhere."""
-        if self.file is not None:
-            return str(self.file)
-        return f"sweep run '{self.run}'" if self.run else "<dict>"
-
     def for_run(self, run: str, entries: dict[str, tuple[str, ...]]) -> "Origin":
         """The origin of one run of this spec's sweep."""
         return Origin(self.file, run, entries, self.bases)
@@ -402,10 +395,6 @@ class Origin:
                 if line != "?":
                     return file, line
         return self.file, "?"
-
-    def line(self, loc: list[str | int] | tuple) -> int | str:
-        """The line of ``loc`` in the file (or a base it extends), "?" when not found."""
-        return self.locate(loc)[1]
 
     def error(self, loc: list[str | int] | tuple, message: str, key: str | None = None) -> str:
         """One error line about ``loc``; ``key`` is written instead of the dotted ``loc`` when given."""
