@@ -29,7 +29,8 @@ from foldframe.errors import SpecError
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # inf stays inf in JSON dumps (``tau_ce = inf``: no plasticity), not null
+    model_config = ConfigDict(extra="forbid", ser_json_inf_nan="constants")
 
 
 class PushSpec(_Strict):
@@ -87,7 +88,7 @@ class IntegratorSpec(BaseModel):
     is given and fills in the defaults, so that every parameter is in :attr:`params`.
     """
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="allow", ser_json_inf_nan="constants")
 
     name: str = Field("newmark", description="a registered integrator ('newmark', 'implicit-newmark', "
                       "'quasi-static', ...; `foldframe plugins` lists them)")

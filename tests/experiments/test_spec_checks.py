@@ -184,3 +184,13 @@ def test_every_run_of_a_good_sweep_is_returned_with_its_coordinates(write_spec):
                                                                         "{ logistic_growth_k = 3 }")))
     assert [p.coords for p in plans] == [{"logistic_growth_k": 3.0}, {"logistic_growth_k": 4.0}]
     assert spec.claims[0].right == {"logistic_growth_k": 3}  # an integer matches the runs' 3.0
+
+
+def test_an_infinite_parameter_survives_the_sweep_and_the_workers_json(write_spec):
+    from foldframe.experiments.spec import Spec
+
+    text = write_spec().read_text().replace("Kc = 1.0", "Kc = 1.0\ntau_ce = inf")  # inf: no plasticity
+    _, plans = load_runs(write_spec(text, extra=SWEEP_K))
+    for plan in plans:
+        assert plan.spec.forces["elasticity"]["tau_ce"] == float("inf")
+        assert Spec.model_validate_json(plan.spec.model_dump_json()).forces["elasticity"]["tau_ce"] == float("inf")
