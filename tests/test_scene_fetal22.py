@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 
 from foldframe.errors import FoldframeError
 from foldframe.geometry.voxel_mask import BASAL_GANGLIA_THALAMI, SKULL, VENTRICLES
-from foldframe.io.scenes import BUILTIN_SCENES, builtin_scene
+from foldframe.io.scenes import BUILTIN_SCENES, builtin_region_names, builtin_scene
 from foldframe.io.scenes import fetal22
 from foldframe.core.surface import Surface
 
@@ -146,6 +146,12 @@ def test_central_region_is_a_band_on_the_left_hemisphere():
     assert band[:, 2].min() < -2.0 and band[:, 2].max() > 20.0  # ... down to the lateral fissure's level
     assert not (left & right).any() and left.sum() == right.sum()
     assert np.all((v[:, 0] == 0) == ~(left | right))
+
+
+def test_the_region_names_are_known_without_building_the_scene():
+    assert builtin_region_names("fetal22") == list(builtin_scene("fetal22", subdivisions=3).regions)
+    with pytest.raises(FoldframeError, match="unknown scene 'fetal23'; known scenes: fetal22"):
+        builtin_region_names("fetal23")
 
 
 def test_two_builds_are_identical():

@@ -8,10 +8,10 @@ from __future__ import annotations
 import inspect
 from typing import Callable
 
-from foldframe.errors import FoldframeError
-from foldframe.core.scene import Scene
 import numpy as np
 
+from foldframe.errors import FoldframeError
+from foldframe.core.scene import Scene
 from foldframe.io.scenes.fetal22 import build_fetal22, build_regions
 
 BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
