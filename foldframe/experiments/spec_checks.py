@@ -113,7 +113,10 @@ class SpecChecker:
             raise SpecError(origin.error(["scene", "builtin"], f"unknown scene '{scene.builtin}'; known scenes: "
                                          f"{', '.join(sorted(BUILTIN_SCENES))}"))
         signature = inspect.signature(builder)
-        hints = typing.get_type_hints(builder)
+        try:
+            hints = typing.get_type_hints(builder)
+        except Exception:  # annotations that do not resolve: the names are still checked
+            hints = {}
         for key, value in scene.params.items():
             if key not in signature.parameters:
                 raise SpecError(origin.error(["scene", "params", key], f"scene '{scene.builtin}' takes no parameter "
