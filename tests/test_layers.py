@@ -1,6 +1,7 @@
 """The package's layers: every module imports only its own layer or lower ones, with no cycle.
 
-geometry < core < plugin (the author's kit) < io < testing < report < experiments < studies < cli;
+geometry < core < plugin (the author's kit) < io < testing, scaffold (authors' tools) < report < experiments <
+studies < cli;
 ``errors`` is below all of them.  Imports inside functions count too: a lazy import of a higher
 layer is still a dependency on it.
 """
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).parents[1] / "foldframe"
-LAYERS = ["errors", "geometry", "core", "plugin", "io", "testing", "report", "experiments", "studies", "cli"]
+LAYERS = ["errors", "geometry", "core", "plugin", "io", "testing", "scaffold", "report", "experiments", "studies", "cli"]
 
 
 def layer_of(module: str) -> int:
