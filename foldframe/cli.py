@@ -12,6 +12,8 @@ from pathlib import Path
 
 from foldframe.errors import FoldframeError
 
+EXPORT_FORMATS = ("gifti", "shape", "paraview")
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
@@ -47,6 +49,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="sweep: local processes, one run each (default: one per core)")
     run.add_argument("--scheduler", default=None, metavar="ADDR",
                      help="sweep: run on the Dask distributed scheduler at ADDR (tcp://host:8786)")
+    run.add_argument("--no-view", action="store_true", help="do not write the results page (view.html)")
     run.set_defaults(func=_cmd_run)
 
     plugins = sub.add_parser("plugins", help="list the plugins found, with their parameters")
@@ -91,11 +94,31 @@ def _parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", type=Path, default=Path("comparison"), help="folder for the figures and CSV")
     compare.set_defaults(func=_cmd_compare)
 
-    export = sub.add_parser("export", help="write snapshots of a result as GIFTI, with mean curvature")
+    export = sub.add_parser("export", help="write snapshots of a result as GIFTI (with shape files) and a "
+                            "ParaView time series")
     export.add_argument("result", type=Path)
     export.add_argument("--out", type=Path, required=True)
     export.add_argument("--times", type=float, nargs="*", help="model times (default: every snapshot)")
+    export.add_argument("--formats", nargs="+", choices=EXPORT_FORMATS, default=list(EXPORT_FORMATS),
+                        help="gifti: surface + curvature per snapshot; shape: per-vertex variables as .shape.gii; "
+                        "paraview: .vtu per snapshot and a .pvd (default: all)")
     export.set_defaults(func=_cmd_export)
+
+    view = sub.add_parser("view", help="write the results page: surfaces in time in the browser (one HTML file)")
+    view.add_argument("results", type=Path, nargs="+", help="a sweep folder, or result stores (*.zarr)")
+    view.add_argument("--out", type=Path, help="the page (default: <sweep>/view.html or <store>.html)")
+    view.add_argument("--open", action="store_true", help="open the page in the web browser")
+    view.add_argument("--max-vertices", type=int, default=None, metavar="N",
+                      help="decimate meshes above N vertices for viewing (default 40000)")
+    view.set_defaults(func=_cmd_view)
+
+    animate = sub.add_parser("animate", help="write an animation (GIF or MP4) of runs side by side")
+    animate.add_argument("results", type=Path, nargs="+", help="a sweep folder, or result stores (*.zarr)")
+    animate.add_argument("--out", type=Path, required=True, help="FILE.gif or FILE.mp4")
+    animate.add_argument("--fps", type=float, default=4.0, help="snapshots per second (default 4)")
+    animate.add_argument("--view", default="sagittal", help="sagittal, sagittal-right, axial or coronal")
+    animate.add_argument("--no-progress", action="store_true", help="no progress bar")
+    animate.set_defaults(func=_cmd_animate)
 
     schema = sub.add_parser("schema", help="print the JSON Schema of experiment specs")
     schema.set_defaults(func=_cmd_schema)
@@ -116,15 +139,58 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f"in {result.wall_time_s:.1f} s; open them with foldframe.experiments.results.open_runs('{result.out_dir}')")
         from foldframe.experiments.hypothesis import report
 
-        text, _ = report(spec, result.out_dir, base_dir=args.spec.parent)
+        text, claims = report(spec, result.out_dir, base_dir=args.spec.parent)
         print(text)
+        if not args.no_view and len(result.failures) < len(result.runs):
+            from foldframe.experiments.hypothesis import verdicts
+
+            _write_page([result.out_dir], result.out_dir / "view.html", verdicts(claims))
         return 1 if result.failures else 0
     out = args.out or Path("results") / f"{args.spec.stem}.zarr"
     out.parent.mkdir(parents=True, exist_ok=True)
     result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,
                             base_dir=args.spec.parent)
     _print_run_summary(result.path)
+    if not args.no_view:
+        _write_page([result.path], result.path.with_suffix(".html"))
     return 0
+
+
+def _write_page(results: list[Path], out: Path, claims: list[dict] | None = None,
+                max_vertices: int | None = None) -> Path:
+    """Write the results page of runs and print its path."""
+    from foldframe.report.view import write_view
+
+    ds, found = _open_results(results, with_claims=claims is None)
+    kwargs = {} if max_vertices is None else {"max_vertices": max_vertices}
+    page = write_view(ds, out, claims=found if claims is None else claims, **kwargs)
+    print(f"results page: {page} ({page.stat().st_size / 1e6:.1f} MB); open it in a web browser")
+    return page
+
+
+def _open_results(paths: list[Path], with_claims: bool = True):
+    """(Dataset, claims' verdicts) of a sweep folder, one store, or several stores / sweep folders."""
+    import json as _json
+
+    from foldframe.experiments.results import open_run, open_runs
+
+    for path in paths:
+        if not path.exists():
+            raise FoldframeError(f"{path}: no such result store or sweep folder")
+    if len(paths) == 1 and (paths[0] / "sweep.json").exists():
+        from foldframe.experiments.hypothesis import sweep_verdicts
+
+        return open_runs(paths[0]), sweep_verdicts(paths[0]) if with_claims else []
+    if len(paths) == 1:
+        return open_run(paths[0]), []
+    stores = []
+    for path in paths:
+        if (path / "sweep.json").exists():
+            index = _json.loads((path / "sweep.json").read_text())
+            stores.extend(path / r["store"] for r in index["runs"] if r.get("status") == "complete")
+        else:
+            stores.append(path)
+    return open_runs(stores), []
 
 
 def _print_run_summary(path: Path) -> None:
@@ -259,11 +325,40 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from foldframe.report.export import export_gifti
+    from foldframe.report.export import export_gifti, export_paraview, export_shapes
     from foldframe.experiments.results import open_run
 
-    for path in export_gifti(open_run(args.result), args.out, times=args.times):
+    ds = open_run(args.result)
+    written: list[Path] = []
+    if "gifti" in args.formats:
+        written += export_gifti(ds, args.out, times=args.times)
+    if "shape" in args.formats:
+        written += export_shapes(ds, args.out, times=args.times)
+    if "paraview" in args.formats:
+        written.append(export_paraview(ds, args.out / "paraview", times=args.times))
+    for path in written:
         print(f"wrote {path}")
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    first = args.results[0]
+    default = first / "view.html" if len(args.results) == 1 and (first / "sweep.json").exists() else (
+        first.with_suffix(".html") if len(args.results) == 1 else Path("view.html"))
+    page = _write_page(args.results, args.out or default, max_vertices=args.max_vertices)
+    if args.open:
+        from foldframe.report.view import open_page
+
+        open_page(page)
+    return 0
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from foldframe.report.animate import animate
+
+    ds, _ = _open_results(args.results)
+    path = animate(ds, args.out, fps=args.fps, view=args.view, progress=not args.no_progress)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
     return 0
 
 

@@ -66,6 +66,18 @@ def report(spec: Spec, sweep_dir: str | Path, base_dir: Path | None = None,
     return "\n".join(lines), results
 
 
+def verdicts(results: list[ClaimResult]) -> list[dict]:
+    """Claim results as the results page takes them: ``{"description", "supported", "lines"}``."""
+    return [{"description": r.format().splitlines()[0].split("] ", 1)[1], "supported": r.supported,
+             "lines": list(r.lines)} for r in results]
+
+
+def sweep_verdicts(sweep_dir: str | Path) -> list[dict]:
+    """The verdicts of the claims of the spec recorded in a sweep's ``sweep.json`` (see :func:`verdicts`)."""
+    spec = Spec.model_validate(json.loads((Path(sweep_dir) / "sweep.json").read_text())["spec"])
+    return verdicts(report(spec, sweep_dir, figures=False)[1]) if spec.claims else []
+
+
 def _follows(records: list[RunRecord], key: str, by: str) -> bool:
     """True when every value of coordinate ``by`` goes with one value of ``key``."""
     seen: dict[str, set[str]] = {}

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+import foldframe.report  # noqa: F401  (registers the ds.foldframe accessor)
 from foldframe.errors import FoldframeError
 from foldframe.experiments.sweep_grid import SWEEP_INDEX, coordinate_names
 
