@@ -1,0 +1,68 @@
+"""Fixtures of the report tests: a skull-hypothesis-like set of runs (made here, no simulation) and a
+headless Chromium (Debian's /usr/bin/chromium driven by playwright; the tests skip, saying so, without it)."""
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+CHROMIUM = os.environ.get("FOLDFRAME_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run",
+                 "--enable-unsafe-swiftshader"]  # WebGL on the CPU (SwiftShader) with the GPU disabled
+SKULL_MODES = ("static", "none", "dynamic")
+
+
+def folding_runs(subdivisions: int = 3, n_times: int = 21, t_end: float = 200.0,
+                 amplitudes: tuple[float, ...] = (1.0, 0.0, 0.5)) -> xr.Dataset:
+    """Runs along ``run`` shaped like ``open_runs`` of the skull hypothesis: a sphere of radius 30 mm
+    whose surface ripples (folds) grow in time by each run's amplitude; mean curvature follows them."""
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=subdivisions, radius=30.0)
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    unit = vertices / np.linalg.norm(vertices, axis=1, keepdims=True)
+    pattern = np.sin(6 * np.arctan2(unit[:, 1], unit[:, 0])) * np.sin(5 * np.arccos(unit[:, 2]))
+    times = np.linspace(0.0, t_end, n_times)
+    growth = times / t_end
+    amplitude = np.asarray(amplitudes)[:, None, None]                                # (R, 1, 1)
+    radius = 30.0 * (1 + 0.2 * growth)[None, :, None] * (1 + 0.06 * amplitude * growth[None, :, None] * pattern)
+    position = radius[..., None] * unit                                            # (R, T, V, 3)
+    curvature = 1 / radius - 0.5 * amplitude * growth[None, :, None] * pattern     # (R, T, V) 1/mm
+    gi = 1 + 0.1 * amplitude[:, :, 0] * growth[None, :] ** 2
+    names = [f"skull_mode={m}" for m in SKULL_MODES[: len(amplitudes)]]
+    ds = xr.Dataset(
+        {"position": (("run", "time", "vertex", "xyz"), position),
+         "mean_curvature": (("run", "time", "vertex"), curvature, {"units": "1/mm"}),
+         "faces": (("face", "corner"), faces),
+         "gyrification_index": (("run", "time"), gi),
+         "area": (("run", "time"), 4 * np.pi * (30.0 * (1 + 0.2 * growth[None, :])) ** 2 * gi),
+         "mean_abs_gaussian_curvature": (("run", "time"), np.abs(curvature).mean(axis=2) ** 2)},
+        coords={"run": names, "skull_mode": ("run", list(SKULL_MODES[: len(amplitudes)])),
+                "status": ("run", ["complete"] * len(amplitudes)), "time": times, "xyz": ["x", "y", "z"]},
+        attrs={"title": "skull-constraint"})
+    return ds.set_xindex("skull_mode")
+
+
+@pytest.fixture(scope="session")
+def skull_like() -> xr.Dataset:
+    return folding_runs()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """A headless Chromium, or a skip naming what is missing."""
+    if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
+        pytest.skip(f"no Chromium at {CHROMIUM}: install it (apt-get install -y chromium) to run the browser tests")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("the playwright package is not installed (pip install -e '.[test]')")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
