@@ -51,4 +51,5 @@ def test_export_writes_gifti_per_snapshot(write_spec, tmp_path, capsys):
     assert main(["run", str(write_spec(t_end=2.0)), "--out", str(store), "--no-progress"]) == 0
     capsys.readouterr()
     assert main(["export", str(store), "--out", str(tmp_path / "gii"), "--times", "0", "2"]) == 0
-    assert len(list((tmp_path / "gii").glob("*.gii"))) == 2
+    assert len(list((tmp_path / "gii").glob("*_t?.gii"))) == 2
+    assert len(list((tmp_path / "gii").glob("*.shape.gii"))) == 2

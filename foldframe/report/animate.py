@@ -70,7 +70,7 @@ def _frames(ds: xr.Dataset, variable: str, view: str, panel_inches: float, dpi: 
     times = ds["time"].values
     try:
         for t in tqdm(range(len(times)), desc="frames", unit="frame", disable=not progress):
-            title = fig.suptitle(f"t = {float(times[t]):g}", y=1 - 0.12 / height, va="top", fontsize=11)
+            title = fig.suptitle(f"t = {float(times[t]):g} (model time)", y=1 - 0.12 / height, va="top", fontsize=11)
             mappable = None
             for r, ax in enumerate(axes):
                 ax.clear()

@@ -34,7 +34,10 @@ def folding_runs(subdivisions: int = 3, n_times: int = 21, t_end: float = 200.0,
     position = radius[..., None] * unit                                            # (R, T, V, 3)
     curvature = 1 / radius - 0.5 * amplitude * growth[None, :, None] * pattern     # (R, T, V) 1/mm
     gi = 1 + 0.1 * amplitude[:, :, 0] * growth[None, :] ** 2
-    names = [f"skull_mode={m}" for m in SKULL_MODES[: len(amplitudes)]]
+    n = len(amplitudes)
+    modes = [SKULL_MODES[i % 3] for i in range(n)]
+    columns = {} if n <= 3 else {"column": ("run", [i // 3 for i in range(n)])}  # Table 1's 7 columns x 3 modes
+    names = [f"skull_mode={m}" + (f",column={i // 3}" if columns else "") for i, m in enumerate(modes)]
     ds = xr.Dataset(
         {"position": (("run", "time", "vertex", "xyz"), position),
          "mean_curvature": (("run", "time", "vertex"), curvature, {"units": "1/mm"}),
@@ -42,8 +45,8 @@ def folding_runs(subdivisions: int = 3, n_times: int = 21, t_end: float = 200.0,
          "gyrification_index": (("run", "time"), gi),
          "area": (("run", "time"), 4 * np.pi * (30.0 * (1 + 0.2 * growth[None, :])) ** 2 * gi),
          "mean_abs_gaussian_curvature": (("run", "time"), np.abs(curvature).mean(axis=2) ** 2)},
-        coords={"run": names, "skull_mode": ("run", list(SKULL_MODES[: len(amplitudes)])),
-                "status": ("run", ["complete"] * len(amplitudes)), "time": times, "xyz": ["x", "y", "z"]},
+        coords={"run": names, "skull_mode": ("run", modes), **columns,
+                "status": ("run", ["complete"] * n), "time": times, "xyz": ["x", "y", "z"]},
         attrs={"title": "skull-constraint"})
     return ds.set_xindex("skull_mode")
 

@@ -79,6 +79,7 @@ function makeView(label, sub, isDiff) {
   head.className = 'label';
   head.innerHTML = '<span class="name"></span> <span class="sub"></span>';
   head.querySelector('.name').textContent = label;
+  head.title = label;
   head.querySelector('.sub').textContent = sub;
   const canvas = document.createElement('canvas');
   canvas.className = 'view' + (isDiff ? ' diff' : '');
@@ -92,8 +93,8 @@ function makeView(label, sub, isDiff) {
     side: THREE.DoubleSide });
   const scene = new THREE.Scene();
   scene.add(new THREE.Mesh(geometry, material));
-  scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8a8a, 0.9));
-  const light = new THREE.DirectionalLight(0xffffff, 2.1);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x707070, 0.7));
+  const light = new THREE.DirectionalLight(0xffffff, 2.5);
   scene.add(light, light.target);
   const controls = new OrbitControls(camera, canvas);
   controls.addEventListener('change', requestRender);
@@ -122,6 +123,7 @@ function updateRun(i) {
   view.head.querySelector('.sub').textContent = (run.status && run.status !== 'complete' ? `(${run.status})` : '') + ended;
 }
 
+function diffVariable() { return variables[state.variable || varNames[0]]; }
 function pairLimit(v) {  // 99th percentile of |A - B| over every snapshot of the pair (a stable colour range)
   const a = diffView.scratch, b = diffView.scratch2, samples = [];
   let maxAbs = 0;
@@ -139,7 +141,7 @@ function pairLimit(v) {  // 99th percentile of |A - B| over every snapshot of th
 
 function updateDiff() {
   if (!diffView) return;
-  const v = variables[state.variable], a = diffView.scratch, b = diffView.scratch2;
+  const v = diffVariable(), a = diffView.scratch, b = diffView.scratch2;
   fillPositions(runs[state.diffA], state.t, diffView.geometry.attributes.position.array);
   diffView.geometry.attributes.position.needsUpdate = true;
   diffView.geometry.computeVertexNormals();
@@ -203,9 +205,12 @@ function colourBar(canvas, lut, lo, hi, title) {
 }
 
 function drawBars() {
-  if (!state.variable) return;
-  const v = variables[state.variable];
-  colourBar($('bar-main'), v.signed ? 'signed' : 'unsigned', v.range[0], v.range[1], `${v.label} (${v.units})`);
+  $('bar-main').style.display = state.variable ? '' : 'none';
+  if (state.variable) {
+    const v = variables[state.variable];
+    colourBar($('bar-main'), v.signed ? 'signed' : 'unsigned', v.range[0], v.range[1], `${v.label} (${v.units})`);
+  }
+  const v = diffVariable();
   if (diffView) colourBar($('bar-diff'), 'difference', -state.diffLimit, state.diffLimit, `difference of ${v.label} (${v.units})`);
 }
 
@@ -269,13 +274,13 @@ function timeFromHash() {
 }
 function setVariable(name) {
   state.variable = name;
-  if (diffView) state.diffLimit = pairLimit(variables[name]);
+  if (diffView) state.diffLimit = pairLimit(diffVariable());
   drawBars();
   setTime(state.t, true);
 }
 function setPair(a, b) {
   state.diffA = a; state.diffB = b;
-  state.diffLimit = pairLimit(variables[state.variable]);
+  state.diffLimit = pairLimit(diffVariable());
   drawBars();
   updateDiff();
   requestRender();
@@ -304,6 +309,7 @@ function setup() {
   });
   const sel = $('variable');
   for (const name of varNames) sel.add(new Option(`${variables[name].label} (${variables[name].units})`, name));
+  sel.add(new Option('nothing (the shape alone)', ''));
   sel.addEventListener('change', () => setVariable(sel.value));
   for (const id of ['diff-a', 'diff-b']) {
     const s = $(id);
@@ -336,7 +342,7 @@ function setup() {
   } else $('claims-box').style.display = 'none';
   window.addEventListener('resize', () => { drawBars(); drawCurves(); requestRender(); });
   window.addEventListener('hashchange', () => { const t = timeFromHash(); if (t !== null && t !== state.t) setTime(t, true); });
-  if (diffView) state.diffLimit = pairLimit(variables[state.variable]);
+  if (diffView) state.diffLimit = pairLimit(diffVariable());
   drawBars();
   const t = timeFromHash();
   setTime(t === null ? 0 : t, t !== null);
