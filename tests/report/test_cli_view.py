@@ -51,3 +51,30 @@ def test_export_writes_gifti_shape_files_and_a_paraview_series(store, tmp_path):
 def test_animate_writes_a_gif(store, tmp_path, capsys):
     assert main(["animate", str(store), "--out", str(tmp_path / "run.gif"), "--no-progress"]) == 0
     assert (tmp_path / "run.gif").stat().st_size > 1000
+
+
+def test_view_of_a_sweep_folder_shows_its_claims_verdicts(store, tmp_path, capsys):
+    """A sweep folder as run_sweep leaves it (two copies of one run as two skull modes): the page
+    carries the claim re-evaluated from the spec in sweep.json (equal runs: not supported)."""
+    import json
+    import shutil
+
+    import xarray as xr
+
+    sweep = tmp_path / "sweep"
+    runs = []
+    for mode in ("static", "none"):
+        shutil.copytree(store, sweep / f"skull_mode={mode}.zarr")
+        runs.append({"name": f"skull_mode={mode}", "coords": {"skull_mode": mode},
+                     "store": f"skull_mode={mode}.zarr", "status": "complete"})
+    spec = json.loads(xr.open_zarr(store).attrs["spec"])
+    spec["sweep"] = {"grid": {"constraints.skull.mode": ["static", "none"]}}
+    spec["claims"] = [{"description": "the skull folds", "measure": "gyrification_index",
+                       "left": {"skull_mode": "static"}, "op": ">", "right": {"skull_mode": "none"}}]
+    (sweep / "sweep.json").write_text(json.dumps({"name": "two", "coords": {"skull_mode": "constraints.skull.mode"},
+                                                  "spec": spec, "runs": runs}))
+    assert main(["view", str(sweep)]) == 0
+    assert f"results page: {sweep / 'view.html'}" in capsys.readouterr().out
+    html = (sweep / "view.html").read_text()
+    assert '"description":"the skull folds","supported":false' in html
+    assert '"label":"skull_mode=static"' in html and '"label":"skull_mode=none"' in html
