@@ -4,7 +4,7 @@ from __future__ import annotations
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from conftest import folding_runs
+from folding_data import folding_runs
 
 from foldframe.errors import FoldframeError
 from foldframe.report.animate import animate

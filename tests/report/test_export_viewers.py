@@ -8,7 +8,7 @@ import nibabel as nib
 import numpy as np
 import pytest
 import xarray as xr
-from conftest import folding_runs
+from folding_data import folding_runs
 
 from foldframe.report.export import export_paraview, export_shapes
 

@@ -5,7 +5,7 @@ import base64
 
 import numpy as np
 import pytest
-from conftest import folding_runs
+from folding_data import folding_runs
 
 from foldframe.errors import FoldframeError
 from foldframe.report.view import render_view
