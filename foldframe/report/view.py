@@ -65,6 +65,8 @@ _PAGE = """<!doctype html>
     <section id="claims-box"><h2 id="claims-title">Claims</h2><div id="claims"></div></section>
   </aside>
 </main>
+<script>window.addEventListener("error", (e) => {{
+  document.getElementById("error").textContent = "foldframe view could not draw the runs: " + e.message; }});</script>
 <script type="application/json" id="ff-data">{data}</script>
 <script type="module">{script}</script>
 </body>

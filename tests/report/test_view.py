@@ -127,6 +127,19 @@ def test_difference_of_a_run_with_itself_is_zero(browser, page_url):
         page.close()
 
 
+def test_a_decimated_mesh_is_said_so_on_the_page(browser, tmp_path):
+    from folding_data import folding_runs
+
+    path = write_view(folding_runs(subdivisions=4, n_times=3), tmp_path / "big.html", max_vertices=1000)
+    page = open_page(browser, path.resolve().as_uri())
+    try:
+        note = page.locator("#note").inner_text()
+        assert note.startswith("Meshes decimated for viewing: 2,562 \u2192 ") and "limit 1,000" in note
+        assert all(image.var() > BLANK_VARIANCE for image in pixels(page))
+    finally:
+        page.close()
+
+
 def test_notebook_view_shows_the_page_in_an_iframe(browser, skull_like):
     html = skull_like.foldframe.view(claims=CLAIMS)._repr_html_()
     assert html.startswith("<iframe srcdoc=")
