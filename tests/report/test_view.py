@@ -93,6 +93,35 @@ def test_moving_the_time_slider_changes_the_pixels(browser, page_url):
         page.close()
 
 
+def test_dragging_one_view_turns_every_view(browser, page_url):
+    page = open_page(browser, page_url + "#t=200")
+    try:
+        before = pixels(page)
+        frames = page.evaluate("window.foldframeView.frames")
+        box = page.locator("canvas.view").first.bounding_box()
+        x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        page.mouse.move(x, y)
+        page.mouse.down()
+        page.mouse.move(x + 120, y + 40, steps=6)
+        page.mouse.up()
+        redrawn(page, frames)
+        after = pixels(page)
+        assert all(np.abs(a - b).mean() > 1.0 for a, b in zip(after, before))  # one camera for all four
+    finally:
+        page.close()
+
+
+def test_play_goes_through_the_snapshots(browser, page_url):
+    page = open_page(browser, page_url + "#t=0")
+    try:
+        page.click("#play")
+        page.wait_for_function("window.foldframeView.state.t >= 2", timeout=10_000)
+        page.click("#play")
+        assert page.locator("#play").inner_text() == "Play"
+    finally:
+        page.close()
+
+
 def test_address_fragment_opens_at_that_time(browser, page_url):
     images = {}
     for t in (0, 200):
