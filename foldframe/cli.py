@@ -180,7 +180,13 @@ def _open_results(paths: list[Path], with_claims: bool = True):
     if len(paths) == 1 and (paths[0] / "sweep.json").exists():
         from foldframe.experiments.hypothesis import sweep_verdicts
 
-        return open_runs(paths[0]), sweep_verdicts(paths[0]) if with_claims else []
+        claims = []
+        if with_claims:
+            try:
+                claims = sweep_verdicts(paths[0])
+            except FoldframeError as exc:  # the runs are still worth seeing
+                print(f"foldframe: note: the claims are not shown: {exc}", file=sys.stderr)
+        return open_runs(paths[0]), claims
     if len(paths) == 1:
         return open_run(paths[0]), []
     stores = []

@@ -74,7 +74,15 @@ def verdicts(results: list[ClaimResult]) -> list[dict]:
 
 def sweep_verdicts(sweep_dir: str | Path) -> list[dict]:
     """The verdicts of the claims of the spec recorded in a sweep's ``sweep.json`` (see :func:`verdicts`)."""
-    spec = Spec.model_validate(json.loads((Path(sweep_dir) / "sweep.json").read_text())["spec"])
+    from pydantic import ValidationError
+
+    from foldframe.errors import SpecError
+
+    index = Path(sweep_dir) / "sweep.json"
+    try:
+        spec = Spec.model_validate(json.loads(index.read_text())["spec"])
+    except (ValueError, KeyError, ValidationError) as exc:
+        raise SpecError(f"{index}: its 'spec' is not a valid spec ({type(exc).__name__})") from None
     return verdicts(report(spec, sweep_dir, figures=False)[1]) if spec.claims else []
 
 
