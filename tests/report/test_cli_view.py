@@ -78,3 +78,17 @@ def test_view_of_a_sweep_folder_shows_its_claims_verdicts(store, tmp_path, capsy
     html = (sweep / "view.html").read_text()
     assert '"description":"the skull folds","supported":false' in html
     assert '"label":"skull_mode=static"' in html and '"label":"skull_mode=none"' in html
+
+
+def test_a_sweep_ends_by_writing_its_page_with_the_verdicts(write_spec, tmp_path, capsys):
+    claim = ('[[claims]]\ndescription = "the skull folds"\nmeasure = "gyrification_index"\n'
+             'left = { skull_mode = "static" }\nop = ">"\nright = { skull_mode = "none" }\n')
+    spec = write_spec(t_end=1.0, extra='[sweep.grid]\n"constraints.skull.mode" = ["static", "none"]\n' + claim)
+    out = tmp_path / "sweep"
+    main(["run", str(spec), "--out", str(out), "--workers", "1", "--no-progress"])
+    assert f"results page: {out / 'view.html'}" in capsys.readouterr().out
+    html = (out / "view.html").read_text()
+    assert '"description":"the skull folds","supported":' in html and html.count('"n_valid"') == 2
+    (out / "view.html").unlink()
+    main(["run", str(spec), "--out", str(out), "--workers", "1", "--no-progress", "--no-view"])  # runs kept
+    assert "results page" not in capsys.readouterr().out and not (out / "view.html").exists()
