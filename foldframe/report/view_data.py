@@ -25,6 +25,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from foldframe.errors import FoldframeError
+
 if TYPE_CHECKING:
     import xarray as xr
 
@@ -156,8 +158,8 @@ def build_view_data(ds: xr.Dataset, claims: Sequence[Mapping[str, Any]] = (), ti
     max_vertices : meshes above this are decimated for viewing (the payload says so).
     bits : 16 or 8, the resolution of per-vertex variables.
     """
-    from foldframe.errors import FoldframeError
-
+    if max_vertices < 4:
+        raise FoldframeError(f"view: max_vertices = {max_vertices}; expected at least 4")
     ds = as_runs(ds)
     if "faces" not in ds or "position" not in ds:
         raise FoldframeError("view: the result has no 'position' or 'faces'; is it a foldframe result?")
@@ -194,8 +196,13 @@ def build_view_data(ds: xr.Dataset, claims: Sequence[Mapping[str, Any]] = (), ti
         lo, hi = (float(data.min()), float(data.max())) if data.size else (0.0, 1.0)
         units, label = _units(ds, name)
         signed = lo < 0 < hi
-        limit = float(np.percentile(np.abs(data), 99)) if data.size else 1.0
-        colour = [-limit, limit] if signed else [float(np.percentile(data, 1)), float(np.percentile(data, 99))]
+        if not data.size:
+            colour = [0.0, 1.0]
+        elif signed:
+            limit = float(np.percentile(np.abs(data), 99))
+            colour = [-limit, limit]
+        else:
+            colour = [float(np.percentile(data, 1)), float(np.percentile(data, 99))]
         variables[name] = {"units": units, "label": label, "lo": lo, "hi": hi, "bits": bits, "signed": signed,
                            "range": colour, "data": [b64(quantise(values[r], lo, hi, bits)) for r in shown]}
     scalars = {}
