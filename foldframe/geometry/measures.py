@@ -16,7 +16,10 @@ Measures (units in brackets):
   positive, sulcal fundi negative);
 * convex hull area [mm^2] and the 3D gyrification index (surface area over
   hull area, dimensionless);
-* region means and curvature-map differences over boolean vertex masks.
+* region means and curvature-map differences over boolean vertex masks;
+* in :func:`measure_snapshot`, the fold-size measures of
+  :mod:`foldframe.geometry.fold_size` (curvatures smoothed at a scale in mm,
+  a fold wavelength).
 
 Per-element loops are numba kernels over plain contiguous arrays; the public
 functions are thin wrappers.  :func:`measure_snapshot` computes every
@@ -254,12 +257,17 @@ def _barycentric_areas(geometry: _FaceGeometry) -> np.ndarray:
     return _scatter_face_thirds_kernel(geometry.faces, geometry.areas, geometry.n_vertices)
 
 
+def _angle_defects(geometry: _FaceGeometry) -> np.ndarray:
+    """``2 pi - sum of the corner angles`` per vertex ``(n_v,)``, rad: the integral of K over its area."""
+    return 2.0 * np.pi - _scatter_corners_kernel(geometry.faces, geometry.angles, geometry.n_vertices)
+
+
 def _gaussian_curvature(geometry: _FaceGeometry) -> np.ndarray:
-    angle_sums = _scatter_corners_kernel(geometry.faces, geometry.angles, geometry.n_vertices)
-    return _divide_or_zero(2.0 * np.pi - angle_sums, _barycentric_areas(geometry))
+    return _divide_or_zero(_angle_defects(geometry), _barycentric_areas(geometry))
 
 
-def _mean_curvature(geometry: _FaceGeometry) -> np.ndarray:
+def _mean_curvature_and_areas(geometry: _FaceGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Signed H ``(n_v,)`` 1/mm and the mixed Voronoi areas ``(n_v,)`` mm^2 it is taken over."""
     mixed_areas = _mixed_voronoi_areas_kernel(
         geometry.vertices, geometry.faces, geometry.areas, geometry.cotangents)
     laplacian = _cotangent_laplacian_kernel(geometry.vertices, geometry.faces, geometry.cotangents)
@@ -267,7 +275,11 @@ def _mean_curvature(geometry: _FaceGeometry) -> np.ndarray:
     magnitude = _divide_or_zero(np.linalg.norm(laplacian, axis=1), mixed_areas) / 2.0
     normals = _scatter_face_vectors_kernel(geometry.faces, geometry.area_vectors, geometry.n_vertices)
     sign = np.sign(np.einsum("ij,ij->i", laplacian, normals))
-    return sign * magnitude
+    return sign * magnitude, mixed_areas
+
+
+def _mean_curvature(geometry: _FaceGeometry) -> np.ndarray:
+    return _mean_curvature_and_areas(geometry)[0]
 
 
 # --------------------------------------------------------------------------
@@ -414,13 +426,21 @@ class SnapshotMeasures:
 
     ``area`` mm^2, ``gyrification_index`` dimensionless,
     ``mean_abs_gaussian_curvature`` 1/mm^2, ``mean_curvature`` ``(n_vertices,)``
-    1/mm (read-only array).
+    1/mm (read-only array), and the fold-size measures of
+    :mod:`foldframe.geometry.fold_size` at its default scale
+    ``DEFAULT_SIGMA_MM``: ``smoothed_abs_gaussian_curvature`` 1/mm^2,
+    ``smoothed_abs_mean_curvature`` 1/mm, ``integral_abs_gaussian_curvature``
+    dimensionless, ``fold_wavelength`` mm.
     """
 
     area: float
     gyrification_index: float
     mean_abs_gaussian_curvature: float
     mean_curvature: np.ndarray
+    smoothed_abs_gaussian_curvature: float
+    smoothed_abs_mean_curvature: float
+    integral_abs_gaussian_curvature: float
+    fold_wavelength: float
 
 
 def measure_snapshot(vertices: np.ndarray, faces: np.ndarray) -> SnapshotMeasures:
@@ -428,13 +448,22 @@ def measure_snapshot(vertices: np.ndarray, faces: np.ndarray) -> SnapshotMeasure
 
     ``vertices (n_vertices, 3)`` mm, ``faces (n_faces, 3)`` int.
     """
+    from foldframe.geometry.fold_size import DEFAULT_SIGMA_MM, _fold_size  # it builds on this module
+
     geometry = _face_geometry(vertices, faces)
     area = float(geometry.areas.sum())
-    mean_h = _mean_curvature(geometry)
+    angle_defects = _angle_defects(geometry)
+    mean_h, mixed_areas = _mean_curvature_and_areas(geometry)
+    fold = _fold_size(geometry, angle_defects, mean_h, mixed_areas, DEFAULT_SIGMA_MM)
     mean_h.flags.writeable = False
     return SnapshotMeasures(
         area=area,
         gyrification_index=area / convex_hull_area(geometry.vertices),
-        mean_abs_gaussian_curvature=float(np.mean(np.abs(_gaussian_curvature(geometry)))),
+        mean_abs_gaussian_curvature=float(np.mean(np.abs(
+            _divide_or_zero(angle_defects, _barycentric_areas(geometry))))),
         mean_curvature=mean_h,
+        smoothed_abs_gaussian_curvature=fold.smoothed_abs_gaussian_curvature,
+        smoothed_abs_mean_curvature=fold.smoothed_abs_mean_curvature,
+        integral_abs_gaussian_curvature=fold.integral_abs_gaussian_curvature,
+        fold_wavelength=fold.fold_wavelength,
     )

@@ -92,12 +92,15 @@ class RunWriter:
         """Append one snapshot (and replace the checkpoint) at ``state.t``."""
         import xarray as xr
 
+        from foldframe.geometry.fold_size import VARIABLE_ATTRS as FOLD_SIZE_ATTRS
+
         data = {
             "position": (("time", "vertex", "xyz"), state.position[None].copy()),
             "area": (("time",), [measures.area]),
             "gyrification_index": (("time",), [measures.gyrification_index]),
             "mean_abs_gaussian_curvature": (("time",), [measures.mean_abs_gaussian_curvature]),
             "mean_curvature": (("time", "vertex"), measures.mean_curvature[None]),
+            **{name: (("time",), [getattr(measures, name)], attrs) for name, attrs in FOLD_SIZE_ATTRS.items()},
         }
         for name, value in reports.items():
             data[name] = (("time",), [float(value)])

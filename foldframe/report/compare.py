@@ -26,7 +26,12 @@ COLUMN_FORMATS = {
     "area_ratio": "{:.3f}",
     "gyrification_index": "{:.3f}",
     "mean_abs_gaussian_curvature": "{:.4f}",
+    "integral_abs_gaussian_curvature": "{:.1f}",
+    "fold_wavelength": "{:.2f}",
 }
+# fold-size measures (foldframe.geometry.fold_size); NaN for a result written before they existed
+FOLD_SIZE_COLUMNS = ("smoothed_abs_gaussian_curvature", "smoothed_abs_mean_curvature",
+                     "integral_abs_gaussian_curvature", "fold_wavelength")
 FALLBACK_FORMAT = "{:.4g}"
 
 
@@ -35,8 +40,11 @@ def final_measures(runs: Mapping[str, xr.Dataset]) -> pd.DataFrame:
 
     Columns: ``time`` (model time of the last snapshot), ``area`` (mm^2), ``area_ratio``
     (last area / area at the first snapshot, t = 0), ``gyrification_index`` (1),
-    ``mean_abs_gaussian_curvature`` (1/mm^2) and ``status`` (the run's status attr,
-    e.g. "complete" or "failed: ...").
+    ``mean_abs_gaussian_curvature`` (1/mm^2), the fold-size measures at the default
+    smoothing scale (:data:`FOLD_SIZE_COLUMNS`: ``smoothed_abs_gaussian_curvature``
+    1/mm^2, ``smoothed_abs_mean_curvature`` 1/mm, ``integral_abs_gaussian_curvature`` 1,
+    ``fold_wavelength`` mm; missing for a run that lacks them) and ``status`` (the run's
+    status attr, e.g. "complete" or "failed: ...").
     """
     import pandas as pd
 
@@ -54,6 +62,7 @@ def _final_row(ds: xr.Dataset) -> dict[str, Any]:
         "area_ratio": float(area[-1] / area[0]),
         "gyrification_index": float(ds["gyrification_index"].values[-1]),
         "mean_abs_gaussian_curvature": float(ds["mean_abs_gaussian_curvature"].values[-1]),
+        **{name: float(ds[name].values[-1]) if name in ds else float("nan") for name in FOLD_SIZE_COLUMNS},
         "status": str(ds.attrs.get("status", "unknown")),
     }
 

@@ -34,7 +34,9 @@ TIME_LABEL = "time (paper iterations)"
 # render_snapshot_grid's margins around the cells: row labels (left), colour bar (right), column titles, bottom
 GRID_MARGINS_INCHES = {"label": 0.45, "colorbar": 0.95, "title": 0.35, "bottom": 0.08}
 # columns of foldframe.report.compare.final_measures: measures, not sweep coordinates
-MEASURE_COLUMNS = ("time", "area", "area_ratio", "gyrification_index", "mean_abs_gaussian_curvature", "status")
+MEASURE_COLUMNS = ("time", "area", "area_ratio", "gyrification_index", "mean_abs_gaussian_curvature",
+                   "smoothed_abs_gaussian_curvature", "smoothed_abs_mean_curvature",
+                   "integral_abs_gaussian_curvature", "fold_wavelength", "status")
 
 
 def _matplotlib():
