@@ -95,6 +95,21 @@ def test_write_comparison_writes_the_table_and_figures(real_runs, tmp_path):
         assert csv.loc[name, "time"] == 2.0 and csv.loc[name, "status"] == "complete"
 
 
+def test_final_measures_show_the_fold_size_measures_of_a_run(real_runs, table_runs):
+    df = final_measures(real_runs)
+    for name, ds in real_runs.items():
+        assert ds["fold_wavelength"].attrs["units"] == "mm"
+        assert ds["smoothed_abs_gaussian_curvature"].attrs["units"] == "1/mm^2"
+        assert df.loc[name, "fold_wavelength"] == pytest.approx(float(ds.fold_wavelength[-1])) and \
+            df.loc[name, "fold_wavelength"] > 0
+        # a closed sphere-like surface: the integral of |K| is at least the Gauss-Bonnet 4 pi
+        assert df.loc[name, "integral_abs_gaussian_curvature"] >= 4 * np.pi * (1 - 1e-9)
+    # results written before these measures existed show them as missing
+    old = final_measures(table_runs)
+    assert old["fold_wavelength"].isna().all()
+    assert " - " in format_table(old).splitlines()[2] + " "
+
+
 def test_write_comparison_without_coords_makes_no_bars(real_runs, tmp_path):
     names = {p.name for p in write_comparison(real_runs, tmp_path / "cmp")}
     assert names == {"final_measures.csv", "measures.png", "snapshots.png"}

@@ -46,10 +46,11 @@ Solver: the system is symmetric positive definite and well conditioned
 as a numba kernel around the measures' cotangent-Laplacian kernel solves it to
 a relative residual of 1e-10 in 25 / 51 / 103 iterations at 10k / 41k / 164k
 vertices of the fetal22 scene.  scipy ships no sparse Cholesky; its SuperLU
-``splu`` took 90 ms to factorise at 10k vertices and about 1 s at 41k (the
-existing measures take 40-70 ms and 250 ms there, mostly the convex hull), and
-``scipy.sparse.linalg.cg`` spends its time in threaded BLAS dot products on a
-shared machine.  SuperLU stays as the fallback should the iteration not converge.
+``splu`` (COLAMD, symmetric mode) took 90 ms to factorise at 10k vertices and
+1.0-1.5 s at 41k, where the other per-snapshot measures take about 0.1 and
+0.4 s (mostly the convex hull), and ``scipy.sparse.linalg.cg`` spent most of its
+time in threaded BLAS dot products on a busy machine.  SuperLU stays as the
+fallback should the iteration not converge.
 """
 from __future__ import annotations
 
