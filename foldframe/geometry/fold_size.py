@@ -44,8 +44,9 @@ the smoothing (natural, no-flux boundary).
 Solver: the system is symmetric positive definite and well conditioned
 (``cond ~ 1 + 8 t / h^2``); a Jacobi-preconditioned conjugate gradient written
 as a numba kernel around the measures' cotangent-Laplacian kernel solves it to
-a relative residual of 1e-10 in 25 / 51 / 103 iterations at 10k / 41k / 164k
-vertices of the fetal22 scene.  scipy ships no sparse Cholesky; its SuperLU
+a relative residual of 1e-7 in 18 / 36 / 69 iterations at 10k / 41k / 164k
+vertices of the fetal22 scene (the measures then agree with a 1e-12 solve to
+2e-8).  scipy ships no sparse Cholesky; its SuperLU
 ``splu`` (COLAMD, symmetric mode) took 90 ms to factorise at 10k vertices and
 1.0-1.5 s at 41k, where the other per-snapshot measures take about 0.1 and
 0.4 s (mostly the convex hull), and ``scipy.sparse.linalg.cg`` spent most of its
@@ -84,7 +85,7 @@ __all__ = [
 DEFAULT_SIGMA_MM = 1.0
 
 # Relative residual |r| / |b| at which the heat step's solve stops.
-SOLVER_RTOL = 1e-10
+SOLVER_RTOL = 1e-7
 SOLVER_MAX_ITERATIONS = 5000
 
 # fold_wavelength is NaN when the RMS of H_s - <H_s> times sqrt(area) (a

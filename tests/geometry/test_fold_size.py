@@ -218,7 +218,8 @@ def test_solver_agrees_with_the_sparse_factorisation(monkeypatch):
     iterative = smooth_field(vertices, faces, values)
     monkeypatch.setattr(fold_size, "SOLVER_MAX_ITERATIONS", 1)  # force the SuperLU fallback
     direct = smooth_field(vertices, faces, values)
-    np.testing.assert_allclose(iterative, direct, rtol=0, atol=1e-8 * np.abs(values).max())
+    # the iteration stops at a relative residual of SOLVER_RTOL = 1e-7 (measured difference 1e-7 of the field)
+    np.testing.assert_allclose(iterative, direct, rtol=0, atol=10 * fold_size.SOLVER_RTOL * np.abs(values).max())
 
 
 def test_zero_scale_leaves_a_field_unchanged():
