@@ -15,7 +15,7 @@ import trimesh
 import xarray as xr
 
 from foldframe.report import figures
-from foldframe.geometry.measures import measure_snapshot
+from foldframe.geometry.snapshot_measures import measure_snapshot
 
 DPI = 110
 

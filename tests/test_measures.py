@@ -15,8 +15,8 @@ import trimesh
 from scipy.integrate import quad
 from scipy.special import elliprg
 
+from foldframe.geometry.snapshot_measures import SnapshotMeasures, measure_snapshot
 from foldframe.geometry.measures import (
-    SnapshotMeasures,
     convex_hull_area,
     curvature_map_difference,
     face_areas,
@@ -24,7 +24,6 @@ from foldframe.geometry.measures import (
     gyrification_index,
     mean_abs_gaussian_curvature,
     mean_curvature,
-    measure_snapshot,
     region_mean,
     total_area,
     vertex_areas,

@@ -127,7 +127,7 @@ def run_experiment(spec: Spec, out: str | Path, *, progress: bool = True, resume
     With ``resume``, continue from the checkpoint of an earlier, unfinished run in
     ``out``; the final state is the one an uninterrupted run reaches.
     """
-    from foldframe.geometry.measures import measure_snapshot
+    from foldframe.geometry.snapshot_measures import measure_snapshot
 
     registry = registry or discover()
     sim = build_simulation(spec, registry, base_dir)

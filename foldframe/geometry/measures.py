@@ -17,13 +17,10 @@ Measures (units in brackets):
 * convex hull area [mm^2] and the 3D gyrification index (surface area over
   hull area, dimensionless);
 * region means and curvature-map differences over boolean vertex masks;
-* in :func:`measure_snapshot`, the fold-size measures of
-  :mod:`foldframe.geometry.fold_size` (curvatures smoothed at a scale in mm,
-  a fold wavelength).
 
 Per-element loops are numba kernels over plain contiguous arrays; the public
-functions are thin wrappers.  :func:`measure_snapshot` computes every
-per-snapshot measure sharing the per-face work (areas, angles, cotangents).
+functions are thin wrappers.  :mod:`foldframe.geometry.snapshot_measures` computes every
+per-snapshot measure, these and the fold-size ones, sharing the per-face work.
 
 Degenerate triangles: a face whose doubled area is below
 ``_DEGENERATE_RELATIVE_AREA`` times its longest squared edge gets zero
@@ -50,8 +47,6 @@ __all__ = [
     "gyrification_index",
     "region_mean",
     "curvature_map_difference",
-    "SnapshotMeasures",
-    "measure_snapshot",
 ]
 
 # A face is treated as degenerate (zero cotangent weights) when
@@ -418,52 +413,3 @@ def curvature_map_difference(
     if mask.all():
         raise ValueError("region mask selects every vertex, so there is no outside")
     return {"rms_inside": _rms(difference[mask]), "rms_outside": _rms(difference[~mask])}
-
-
-@dataclass(frozen=True, eq=False)
-class SnapshotMeasures:
-    """Measures of one surface snapshot.
-
-    ``area`` mm^2, ``gyrification_index`` dimensionless,
-    ``mean_abs_gaussian_curvature`` 1/mm^2, ``mean_curvature`` ``(n_vertices,)``
-    1/mm (read-only array), and the fold-size measures of
-    :mod:`foldframe.geometry.fold_size` at its default scale
-    ``DEFAULT_SIGMA_MM``: ``smoothed_abs_gaussian_curvature`` 1/mm^2,
-    ``smoothed_abs_mean_curvature`` 1/mm, ``integral_abs_gaussian_curvature``
-    dimensionless, ``fold_wavelength`` mm.
-    """
-
-    area: float
-    gyrification_index: float
-    mean_abs_gaussian_curvature: float
-    mean_curvature: np.ndarray
-    smoothed_abs_gaussian_curvature: float
-    smoothed_abs_mean_curvature: float
-    integral_abs_gaussian_curvature: float
-    fold_wavelength: float
-
-
-def measure_snapshot(vertices: np.ndarray, faces: np.ndarray) -> SnapshotMeasures:
-    """Compute all :class:`SnapshotMeasures` of a surface, sharing the per-face work.
-
-    ``vertices (n_vertices, 3)`` mm, ``faces (n_faces, 3)`` int.
-    """
-    from foldframe.geometry.fold_size import DEFAULT_SIGMA_MM, _fold_size  # it builds on this module
-
-    geometry = _face_geometry(vertices, faces)
-    area = float(geometry.areas.sum())
-    angle_defects = _angle_defects(geometry)
-    mean_h, mixed_areas = _mean_curvature_and_areas(geometry)
-    fold = _fold_size(geometry, angle_defects, mean_h, mixed_areas, DEFAULT_SIGMA_MM)
-    mean_h.flags.writeable = False
-    return SnapshotMeasures(
-        area=area,
-        gyrification_index=area / convex_hull_area(geometry.vertices),
-        mean_abs_gaussian_curvature=float(np.mean(np.abs(
-            _divide_or_zero(angle_defects, _barycentric_areas(geometry))))),
-        mean_curvature=mean_h,
-        smoothed_abs_gaussian_curvature=fold.smoothed_abs_gaussian_curvature,
-        smoothed_abs_mean_curvature=fold.smoothed_abs_mean_curvature,
-        integral_abs_gaussian_curvature=fold.integral_abs_gaussian_curvature,
-        fold_wavelength=fold.fold_wavelength,
-    )

@@ -48,7 +48,7 @@ def mesh_study(levels: tuple[int, ...] = (4, 5, 6), reference_level: int | None 
     mean_abs_k_error, against}]}``: the mesh error of each level's explicit run against the
     next finer level run.
     """
-    from foldframe.geometry.measures import measure_snapshot
+    from foldframe.geometry.snapshot_measures import measure_snapshot
 
     configs = configs or MESH_CONFIGS
     end = round(t_end, 6)

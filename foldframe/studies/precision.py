@@ -91,7 +91,7 @@ def run_config(integrator: dict, dt: float, subdivisions: int, t_end: float) -> 
 
 def precision_study(subdivisions: int = 4, t_end: float = 200.0, configs=None) -> dict:
     """Run the reference and every configuration; return rows, the reference and the Richardson check."""
-    from foldframe.geometry.measures import measure_snapshot
+    from foldframe.geometry.snapshot_measures import measure_snapshot
 
     configs = configs or DEFAULT_CONFIGS
     early, mid, end = round(t_end / 4, 6), round(t_end / 2, 6), round(t_end, 6)

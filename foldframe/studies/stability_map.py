@@ -311,7 +311,7 @@ def run_case(case: HardCase, subdivisions: int | None = None, t_end: float | Non
     from foldframe.experiments.experiment import build_scene, build_simulation
     from foldframe.core.health import motion_health_kernel
     from foldframe.geometry.intersections import check_surface_positions
-    from foldframe.geometry.measures import measure_snapshot
+    from foldframe.geometry.snapshot_measures import measure_snapshot
 
     sub = case.subdivisions if subdivisions is None else subdivisions
     t_end = case.t_end if t_end is None else t_end

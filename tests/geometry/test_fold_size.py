@@ -32,7 +32,8 @@ from foldframe.geometry.fold_size import (
     zero_line_length,
 )
 from foldframe.geometry.measures import _face_geometry, _mean_curvature_and_areas
-from foldframe.geometry.measures import mean_abs_gaussian_curvature, measure_snapshot
+from foldframe.geometry.measures import mean_abs_gaussian_curvature
+from foldframe.geometry.snapshot_measures import measure_snapshot
 
 RADIUS = 30.0  # mm: a fetal-brain-sized sphere; icosphere level 4 / 5 have edges of 2.3 / 1.1 mm
 
