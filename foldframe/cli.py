@@ -6,8 +6,10 @@ exit status 2; no traceback.  Results already written are kept.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
+import warnings
 from pathlib import Path
 
 from foldframe.errors import FoldframeError
@@ -19,6 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    show = warnings.showwarning
+    warnings.showwarning = functools.partial(_one_line_warning, show)
     try:
         return int(args.func(args) or 0)
     except FoldframeError as exc:
@@ -27,9 +31,23 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into head & co.
         sys.stderr.close()
         return 0
-    except KeyboardInterrupt:
-        print("foldframe: interrupted; snapshots written so far are kept (continue with --resume)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", 2)
+        print(f"foldframe: {exc}" if getattr(exc, "signum", None) else
+              "foldframe: interrupted; committed snapshots are kept (continue with --resume)", file=sys.stderr)
+        return 128 + signum
+    finally:
+        warnings.showwarning = show
+
+
+def _one_line_warning(show, message, category, filename, lineno, file=None, line=None) -> None:
+    """A StoreWarning as one line, ``foldframe: warning: ...``; any other warning as Python shows it."""
+    from foldframe.errors import StoreWarning
+
+    if issubclass(category, StoreWarning):
+        print(f"foldframe: warning: {message}", file=sys.stderr)
+    else:
+        show(message, category, filename, lineno, file, line)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -40,8 +58,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("spec", type=Path)
     run.add_argument("--out", type=Path, help="result store (default: results/<spec name>.zarr); "
                      "for a spec with a sweep, the folder of its stores (default: results/<spec name>/)")
-    run.add_argument("--resume", action="store_true", help="continue an unfinished run in --out "
-                     "(a sweep always skips complete runs and continues unfinished ones)")
+    run.add_argument("--resume", action="store_true", help="continue an unfinished run of this spec in --out "
+                     "from its last committed snapshot (a sweep always skips complete runs and continues "
+                     "unfinished ones)")
+    run.add_argument("--overwrite", action="store_true", help="replace what --out holds (a result of another "
+                     "spec, or an unfinished one) instead of refusing; a sweep reruns every run")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument("--workers", type=int, default=None, metavar="N",
                      help="sweep: local processes, one run each (default: one per core)")
@@ -111,8 +132,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from foldframe.experiments.sweep_runner import run_sweep
 
         result = run_sweep(spec, args.out or Path("results") / args.spec.stem, workers=args.workers,
-                           scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent)
-        print(f"{result.out_dir}: {len(result.runs) - len(result.failures)} of {len(result.runs)} runs complete "
+                           scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent,
+                           overwrite=args.overwrite)
+        n_done = sum(r.status == "complete" for r in result.runs)
+        elsewhere = f", {len(result.elsewhere)} running elsewhere" if result.elsewhere else ""
+        print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} "
               f"in {result.wall_time_s:.1f} s; open them with foldframe.experiments.results.open_runs('{result.out_dir}')")
         from foldframe.experiments.hypothesis import report
 
@@ -122,15 +146,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = args.out or Path("results") / f"{args.spec.stem}.zarr"
     out.parent.mkdir(parents=True, exist_ok=True)
     result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,
-                            base_dir=args.spec.parent)
+                            overwrite=args.overwrite, base_dir=args.spec.parent)
+    if result.note == "already complete":
+        print(f"{out}: already complete with this spec; nothing to do (rerun it with --overwrite to start again)")
     _print_run_summary(result.path)
     return 0
 
 
 def _print_run_summary(path: Path) -> None:
-    import xarray as xr
+    from foldframe.experiments.results import open_run
 
-    ds = xr.open_zarr(path)
+    ds = open_run(path)
     a0, a1 = float(ds.area[0]), float(ds.area[-1])
     print(f"{path}: {ds.attrs.get('status')}, {ds.sizes['time']} snapshots, t = 0..{float(ds.time[-1]):g}, "
           f"{ds.sizes['vertex']} vertices, wall time {float(ds.attrs.get('wall_time_s', 0)):.1f} s")

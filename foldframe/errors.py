@@ -34,3 +34,16 @@ class InstabilityError(FoldframeError):
 
 class ConstraintError(FoldframeError):
     """A constraint could not keep its guarantee (e.g. no safe position found)."""
+
+
+class StoreError(FoldframeError):
+    """A result store is written by another process, holds a result the run would replace,
+    is damaged, or could not be written (disk full, write error)."""
+
+
+class StoreBusyError(StoreError):
+    """Another process holds the store's lock (it is writing the store now)."""
+
+
+class StoreWarning(UserWarning):
+    """A result store was read up to its last committed snapshot; later data was left out."""

@@ -230,8 +230,9 @@ def test_a_failed_run_is_reported_while_the_others_complete_and_reruns_skip_or_r
     again = run_sweep(spec, out, workers=2, progress=False)
     assert again.runs[0].note == "already complete" and list(again.failures) == ["unstable"]
     assert "foldframe: run unstable: failed" in capsys.readouterr().err
-    group = zarr.open_group(str(out / "ok.zarr"), mode="r+")
+    group = zarr.open_group(str(out / "ok.zarr"), mode="r+", use_consolidated=False)
     group.attrs["status"] = "running"
+    zarr.consolidate_metadata(str(out / "ok.zarr"))  # what a run stopped after its last snapshot leaves
     resumed = run_sweep(spec, out, workers=1, progress=False)
     assert resumed.runs[0].note == "resumed" and resumed.runs[0].status == "complete"
     assert open_runs([out / "ok.zarr"]).sizes["time"] == 3

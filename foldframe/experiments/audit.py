@@ -53,12 +53,9 @@ def check_path(path: str | Path, mask_path: str | Path | None = None) -> CheckRe
 
 def check_result(path: Path, mask: VoxelMask | None = None) -> CheckReport:
     """Every snapshot of a result; without ``mask``, the run's own scene mask as its skull mode used it."""
-    import xarray as xr
+    from foldframe.experiments.results import open_run
 
-    try:
-        ds = xr.open_zarr(path)
-    except Exception as exc:
-        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__})") from None
+    ds = open_run(path)
     faces = np.ascontiguousarray(ds.faces.values, dtype=np.int64)
     note = f"mask {mask.source}, every nonzero label" if mask is not None else "no mask"
     notes = []
@@ -66,9 +63,18 @@ def check_result(path: Path, mask: VoxelMask | None = None) -> CheckReport:
         mask, note, notes = _run_mask(ds)
     edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1),
                       axis=0)
-    reports = [check_surface_positions(np.ascontiguousarray(ds.position.isel(time=k).values), faces, mask, edges)
+    reports = [check_surface_positions(_snapshot_positions(ds, k, path), faces, mask, edges)
                for k in range(ds.sizes["time"])]
     return CheckReport(str(path), reports, [float(t) for t in ds.time.values], note, notes)
+
+
+def _snapshot_positions(ds, k: int, path: Path) -> np.ndarray:
+    """Snapshot ``k``'s positions (n_vertices, 3) mm; a chunk that cannot be decoded is a one-line error."""
+    try:
+        return np.ascontiguousarray(ds.position.isel(time=k).values)
+    except Exception as exc:
+        raise FoldframeError(f"{path}: position at snapshot {k} cannot be read ({type(exc).__name__}: {exc}); "
+                             "the store is damaged") from None
 
 
 def _run_mask(ds) -> tuple[VoxelMask | None, str, list[str]]:

@@ -1,16 +1,22 @@
 """From a validated :class:`~foldframe.experiments.spec.Spec` to a finished run on disk."""
 from __future__ import annotations
 
+import json
 import platform
+import signal
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 import foldframe
-from foldframe.errors import FoldframeError, SpecError
+from foldframe.errors import FoldframeError, SpecError, StoreError
 from foldframe.core.health import HealthLimits
 from foldframe.io.run_store import RunWriter, load_checkpoint
+from foldframe.io.store_commit import is_store, read_commit
+from foldframe.io.store_lock import StoreLock
 from foldframe.core.registry import PluginRegistry, discover
 from foldframe.core.scene import Scene
 from foldframe.core.simulation import Simulation, TimeSettings
@@ -91,9 +97,12 @@ def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_di
 
 @dataclass
 class RunResult:
+    """What :func:`run_experiment` did: ``note`` is "" (ran), "resumed" or "already complete"."""
+
     path: Path
     status: str
     wall_time_s: float
+    note: str = ""
 
 
 def provenance(spec: Spec, registry: PluginRegistry) -> dict:
@@ -121,45 +130,166 @@ def provenance(spec: Spec, registry: PluginRegistry) -> dict:
 
 
 def run_experiment(spec: Spec, out: str | Path, *, progress: bool = True, resume: bool = False,
-                   registry: PluginRegistry | None = None, base_dir: Path | None = None) -> RunResult:
-    """Run one spec (no sweep) to ``out``; snapshots are written as they are made.
+                   overwrite: bool = False, registry: PluginRegistry | None = None,
+                   base_dir: Path | None = None) -> RunResult:
+    """Run one spec (no sweep) to ``out``; snapshots are written (and committed) as they are made.
 
-    With ``resume``, continue from the checkpoint of an earlier, unfinished run in
-    ``out``; the final state is the one an uninterrupted run reaches.
+    ``out`` is locked for the whole run: another process writing it makes this raise
+    :class:`~foldframe.errors.StoreBusyError` at once.  What is already in ``out`` decides
+    the rest (:func:`store_action`): a complete result of this spec is kept and reported
+    (``note = "already complete"``); with ``resume`` an unfinished run of this spec
+    continues from its last committed checkpoint, to the final state an uninterrupted run
+    reaches; with ``overwrite`` any result there is replaced; anything else raises
+    :class:`~foldframe.errors.StoreError` saying what is there and what to type.
+
+    SIGTERM and SIGINT (in the main thread) stop the run between two snapshots, never in
+    the middle of one: :class:`RunStopped` says what was kept.  A write error (full disk)
+    raises :class:`~foldframe.errors.StoreError`; the last commit is kept in both cases.
     """
+    registry = registry or discover()
+    out = Path(out)
+    with StoreLock(out):
+        action = store_action(out, spec.model_dump_json(), resume=resume, overwrite=overwrite)
+        if action == "done":
+            attrs = read_commit(out)
+            return RunResult(out, "complete", float(attrs.get("wall_time_s", 0.0)), "already complete")
+        sim = build_simulation(spec, registry, base_dir)
+        if action == "resume":
+            writer = RunWriter.resume(out)
+            restore_state(sim, load_checkpoint(out))
+        else:
+            declared = {name: {"units": var.units, "description": var.description}
+                        for plugin in [*sim.forces, *sim.constraints] for name, var in plugin.reports.items()}
+            writer = RunWriter(out, provenance(spec, registry), variable_attrs=declared)
+        _run_to_store(sim, writer, progress, skip_first=action == "resume")
+    return RunResult(out, "complete", float(writer.attrs.get("wall_time_s", 0.0)),
+                     "resumed" if action == "resume" else "")
+
+
+def _run_to_store(sim: Simulation, writer: RunWriter, progress: bool, skip_first: bool) -> None:
+    """Run ``sim`` to its end, one committed snapshot at a time; record how it ended."""
     from foldframe.geometry.measures import measure_snapshot
 
-    registry = registry or discover()
-    sim = build_simulation(spec, registry, base_dir)
-    if resume:
-        writer = RunWriter.resume(out)
-        if writer.attrs.get("status") == "complete":
-            return RunResult(Path(out), "complete", float(writer.attrs.get("wall_time_s", 0.0)))
-        restore_state(sim, load_checkpoint(out))
-    else:
-        declared = {name: {"units": var.units, "description": var.description}
-                    for plugin in [*sim.forces, *sim.constraints] for name, var in plugin.reports.items()}
-        writer = RunWriter(out, provenance(spec, registry), variable_attrs=declared)
+    start_step = sim.state.step
+    guard = _StopGuard()
 
     def on_snapshot(state) -> None:
-        if resume and state.step == sim_start_step:
+        if skip_first and state.step == start_step:
             return  # this snapshot is already in the store
         reports: dict[str, float] = {}
         for plugin in [*sim.forces, *sim.constraints]:
             reports.update(plugin.report(state))
-        writer.write_snapshot(state, measure_snapshot(state.position, state.surface.faces), reports)
+        with guard.deferred():
+            writer.write_snapshot(state, measure_snapshot(state.position, state.surface.faces), reports)
 
-    sim_start_step = sim.state.step
     try:
-        sim.run(on_snapshot=on_snapshot, progress=progress)
+        with guard.installed():
+            sim.run(on_snapshot=on_snapshot, progress=progress)
     except FoldframeError as exc:
         writer.close(status=f"failed: {exc}")
         raise
-    except KeyboardInterrupt:
+    except OSError as exc:  # the machine's fault: a full disk, a quota, a write error
+        writer.close(status=f"failed: {_one_line(exc)}")
+        raise StoreError(f"{writer.path}: writing snapshot {writer.n_committed + 1} failed ({_one_line(exc)}); "
+                         f"{_kept(writer)}; free space and continue with --resume") from None
+    except KeyboardInterrupt as exc:
         writer.close(status="interrupted")
-        raise
+        signum = exc.signum if isinstance(exc, RunStopped) else signal.SIGINT
+        raise RunStopped(signum, f"{writer.path}: stopped by {signal.Signals(signum).name}; "
+                                 f"{_kept(writer)}; continue with --resume") from None
     writer.close(status="complete")
-    return RunResult(Path(out), "complete", float(writer.attrs.get("wall_time_s", 0.0)))
+
+
+def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) -> str:
+    """What a run of ``spec_json`` does with what is in ``store``: "fresh", "resume" or "done".
+
+    Raises :class:`~foldframe.errors.StoreError` (one line: what is there, what to type) when
+    the store must be kept: a result of another spec, or an unfinished or damaged one, unless
+    ``overwrite``; ``resume`` continues an unfinished one of the same spec.  A folder that is
+    not a result store is never replaced.
+    """
+    if not store.exists() or (store.is_dir() and not any(store.iterdir())):
+        return "fresh"
+    if not store.is_dir() or not is_store(store):
+        raise StoreError(f"{store}: exists and is not a foldframe result store; choose another --out")
+    try:
+        attrs = read_commit(store)
+    except StoreError as exc:
+        if overwrite or (resume and "no committed snapshot" in str(exc)):
+            return "fresh"  # nothing committed: nothing to keep
+        raise StoreError(f"{exc}; start it again with --overwrite") from None
+    if overwrite:
+        return "fresh"
+    status, n = attrs.get("status"), attrs["n_committed"]
+    if json.loads(attrs.get("spec") or "null") != json.loads(spec_json):
+        name = json.loads(attrs.get("spec") or "{}").get("name")
+        raise StoreError(f"{store}: holds a result of a different spec ({name!r}, {status}, {n} snapshots); "
+                         f"{'--resume needs the same spec; ' if resume else ''}"
+                         "keep it and choose another --out, or replace it with --overwrite")
+    if status == "complete":
+        return "done"
+    if resume:
+        return "resume"
+    raise StoreError(f"{store}: holds an unfinished run of this spec ({n} snapshots committed, status {status!r}); "
+                     "continue it with --resume, or start it again with --overwrite")
+
+
+class RunStopped(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGTERM, SIGINT) between two snapshots; the message says what was kept."""
+
+    def __init__(self, signum: int, message: str = "") -> None:
+        super().__init__(message or signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+class _StopGuard:
+    """SIGTERM / SIGINT handlers that never stop a run in the middle of writing a snapshot."""
+
+    def __init__(self) -> None:
+        self.busy = False
+        self.pending: int | None = None
+
+    def _handler(self, signum: int, frame) -> None:
+        if self.busy:
+            self.pending = signum
+        else:
+            raise RunStopped(signum)
+
+    @contextmanager
+    def installed(self):
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = {s: signal.signal(s, self._handler) for s in (signal.SIGTERM, signal.SIGINT)}
+        try:
+            yield
+        finally:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+
+    @contextmanager
+    def deferred(self):
+        self.busy = True
+        try:
+            yield
+        finally:
+            self.busy = False
+        if self.pending is not None:
+            raise RunStopped(self.pending)
+
+
+def _kept(writer: RunWriter) -> str:
+    n = writer.n_committed
+    if n == 0:
+        return "no snapshot was committed"
+    t = writer.attrs.get("t_committed")
+    return f"the {n} committed snapshot{'s' if n > 1 else ''} and their checkpoint are kept" + (
+        f" (up to t = {t:g})" if isinstance(t, float) else "")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def restore_state(sim: Simulation, arrays: dict[str, np.ndarray]) -> None:

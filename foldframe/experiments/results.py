@@ -42,7 +42,8 @@ from foldframe.errors import FoldframeError
 from foldframe.experiments.sweep_grid import SWEEP_INDEX, coordinate_names
 
 #: attrs that belong to one run; they become ``run`` coordinates, not attrs of the combination
-PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "title")
+PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "n_committed",
+                 "t_committed", "title")
 #: top-level spec keys that never make runs differ
 _IGNORED_SPEC_KEYS = ("name", "description", "extends", "sweep", "claims")
 
@@ -58,14 +59,15 @@ class _Entry:
 
 
 def open_run(path: str | Path) -> xr.Dataset:
-    """One run's Dataset, lazily (``xr.open_zarr``); dims time, vertex, xyz, face, corner."""
-    path = Path(path)
-    if not path.exists():
-        raise FoldframeError(f"{path}: no such result")
-    try:
-        return xr.open_zarr(path)
-    except Exception as exc:
-        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__}: {exc})") from None
+    """One run's Dataset up to its last committed snapshot, lazily; dims time, vertex, xyz, face, corner.
+
+    A snapshot a kill or a full disk left half written is left out, with a
+    :class:`~foldframe.errors.StoreWarning` saying so; a damaged store raises
+    :class:`~foldframe.errors.StoreError` naming what is wrong.
+    """
+    from foldframe.io.run_store import open_committed
+
+    return open_committed(path)
 
 
 def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) -> xr.Dataset:
@@ -103,7 +105,9 @@ def _entries(source: str | Path | Sequence[str | Path]) -> tuple[list[_Entry], s
 
 
 def _is_store(path: Path) -> bool:
-    return (path / ".zgroup").exists() or (path / "zarr.json").exists()
+    from foldframe.io.store_commit import is_store
+
+    return is_store(path)
 
 
 def _entries_from_index(index: Path) -> tuple[list[_Entry], str | None]:
@@ -186,6 +190,10 @@ def _combine(entries: list[_Entry], datasets: list[xr.Dataset | None], coord_nam
                          join="override", combine_attrs="drop")
     combined = combined.assign_coords(_run_coords(entries, datasets, coord_names))
     combined["faces"] = faces
+    for name in combined.variables:  # concat dropped them: units and descriptions as each store has them
+        attrs = next((d[name].attrs for _, d in present if name in d.variables and d[name].attrs), None)
+        if attrs:
+            combined[name].attrs = dict(attrs)
     combined.attrs = _common_attrs([d for _, d in present])
     combined.attrs["padded_runs"] = "; ".join(padded)
     return combined

@@ -3,7 +3,10 @@
 :func:`run_sweep` runs each run of :func:`foldframe.experiments.sweep_grid.expand_sweep` into
 its own store ``<out_dir>/<run>.zarr`` on a local process pool (one run per core) or on a
 Dask distributed cluster, and keeps ``<out_dir>/sweep.json`` (runs, coordinates, stores,
-status) up to date.
+status) up to date.  Workers claim a run by taking its store's lock
+(:class:`foldframe.io.store_lock.StoreLock`), so several ``foldframe run`` of one sweep (or
+several clusters) share the runs: a run another process is writing is reported as
+"running elsewhere" and left to it, and no store is ever written by two processes.
 """
 from __future__ import annotations
 
@@ -27,8 +30,8 @@ from foldframe.experiments.sweep_grid import SWEEP_INDEX, expand_sweep, sweep_co
 class RunOutcome:
     """What happened to one run of a sweep.
 
-    status : "complete", "failed" or "pending" (not finished yet)
-    note : "" (ran), "resumed" or "already complete" (skipped)
+    status : "complete", "failed", "elsewhere" (another process holds its store) or "pending"
+    note : "" (ran), "resumed", "already complete" (skipped) or "running elsewhere"
     wall_time_s : wall time of the worker task, s (None when skipped)
     final_gi : gyrification index at the last snapshot written (None when there is none)
     """
@@ -54,6 +57,8 @@ class RunOutcome:
 
     def line(self) -> str:
         """One progress line: name, status, wall time, final GI (or the error)."""
+        if self.status == "elsewhere":
+            return f"{self.name}: running elsewhere ({self.error})"
         took = "" if self.wall_time_s is None else f" in {self.wall_time_s:.1f} s"
         gi = "" if self.final_gi is None else f", GI {self.final_gi:.4f}"
         note = f" ({self.note})" if self.note else ""
@@ -72,8 +77,13 @@ class SweepResult:
 
     @property
     def failures(self) -> dict[str, str]:
-        """Run name -> one-line error of every run that failed."""
-        return {r.name: r.error or r.status for r in self.runs if r.status != "complete"}
+        """Run name -> one-line error of every run that failed (or never reported)."""
+        return {r.name: r.error or r.status for r in self.runs if r.status in ("failed", "pending")}
+
+    @property
+    def elsewhere(self) -> list[str]:
+        """Runs another process was writing when this sweep came to them (not waited for)."""
+        return [r.name for r in self.runs if r.status == "elsewhere"]
 
     @property
     def ok(self) -> bool:
@@ -86,16 +96,18 @@ class SweepResult:
 
 def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, *, base_dir: Path | None = None, resume: bool = True,
-              registry=None) -> SweepResult:
+              overwrite: bool = False, registry=None) -> SweepResult:
     """Run every run of ``spec``'s sweep into ``out_dir/<run>.zarr``; return what happened.
 
     workers : local processes (default: one per available core, never more than the runs to do)
     scheduler : a Dask scheduler address (``"tcp://host:8786"``) to run on instead of the pool;
         the workers must have foldframe and the plugins installed and see ``out_dir``
     progress : print one line per finished run (failures are printed to stderr regardless)
-    resume : skip runs whose store is complete and continue unfinished ones from their
-        checkpoint (a store made from a different spec is rerun from the start);
-        False reruns everything
+    resume : continue unfinished runs from their last committed checkpoint (False: an
+        unfinished store is kept and its run reported as failed); runs whose store is
+        complete are skipped either way, and a store made from a different spec is kept and
+        its run reported as failed, with what to type
+    overwrite : rerun every run from the start, replacing its store
     base_dir : folder that relative scene files are relative to
     """
     started = time.perf_counter()
@@ -107,13 +119,11 @@ def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, sched
     tasks = []
     for plan, outcome in zip(plans, result.runs):
         spec_json = plan.spec.model_dump_json()
-        action = store_action(outcome.store, spec_json) if resume else "fresh"
-        if action == "skip":
+        if not overwrite and store_action(outcome.store, spec_json) == "skip":
             outcome.status, outcome.note, outcome.final_gi = "complete", "already complete", final_gi(outcome.store)
-        else:
-            outcome.note = "resumed" if action == "resume" else ""
+        else:  # the worker decides under the store's lock
             base = None if base_dir is None else str(Path(base_dir).resolve())
-            tasks.append((outcome, (spec_json, str(outcome.store), action == "resume", base)))
+            tasks.append((outcome, (spec_json, str(outcome.store), resume, overwrite, base)))
     write_index(result, spec)
     done = len(plans) - len(tasks)
     if progress and done:
@@ -125,22 +135,21 @@ def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, sched
         write_index(result, spec)
         if progress:
             print(f"[{done}/{len(plans)}] {outcome.line()}", flush=True)
-        elif outcome.status != "complete":
+        elif outcome.status == "failed":
             print(f"foldframe: run {outcome.line()}", file=sys.stderr, flush=True)
     result.wall_time_s = time.perf_counter() - started
     return result
 
 
 def store_action(store: Path, spec_json: str) -> str:
-    """What to do with a run's store: "skip" (complete, same spec), "resume" (unfinished, same spec,
-    has a checkpoint) or "fresh" (missing, unreadable, no checkpoint, or made from another spec)."""
-    import zarr
+    """What a run's store looks like from outside its lock: "skip" (complete, same spec), "resume"
+    (unfinished, same spec, with a committed checkpoint) or "fresh" (missing, damaged, empty, or
+    made from another spec).  Only a hint: the worker decides under the lock."""
+    from foldframe.io.store_commit import read_commit
 
-    if not store.exists():
-        return "fresh"
     try:
-        attrs = dict(zarr.open_group(str(store), mode="r", use_consolidated=False).attrs)
-    except Exception:
+        attrs = read_commit(store)
+    except FoldframeError:
         return "fresh"
     if json.loads(attrs.get("spec", "null") or "null") != json.loads(spec_json):
         return "fresh"
@@ -150,35 +159,44 @@ def store_action(store: Path, spec_json: str) -> str:
 
 
 def final_gi(store: str | Path) -> float | None:
-    """The gyrification index at a store's last snapshot (None without a readable one)."""
+    """The gyrification index at a store's last committed snapshot (None without a readable one)."""
     import zarr
 
+    from foldframe.io.store_commit import read_commit
+
     try:
-        gi = zarr.open_group(str(store), mode="r", use_consolidated=False)["gyrification_index"]
-        value = float(gi[-1]) if gi.shape[0] else None
+        n = read_commit(store)["n_committed"]
+        gi = zarr.open_group(str(store), mode="r", use_consolidated=True)["gyrification_index"]
+        value = float(gi[n - 1]) if n else None
     except Exception:
         return None
     return None if value is None or math.isnan(value) else value
 
 
-def run_one(spec_json: str, store: str, resume: bool, base_dir: str | None) -> dict[str, Any]:
-    """Worker task: run one spec (JSON text) into ``store``; never raises for a failed run.
+def run_one(spec_json: str, store: str, resume: bool, overwrite: bool, base_dir: str | None) -> dict[str, Any]:
+    """Worker task: claim ``store`` (its lock) and run one spec (JSON text) into it; never raises for a failed run.
 
-    Returns ``{"status", "error", "traceback", "wall_time_s", "final_gi"}`` (plain, picklable).
+    Returns ``{"status", "note", "error", "traceback", "wall_time_s", "final_gi"}`` (plain,
+    picklable); status "elsewhere" when another process holds the store.
     """
     started = time.perf_counter()
+    from foldframe.errors import StoreBusyError
     from foldframe.experiments.experiment import run_experiment
 
-    status, error, tb = "complete", None, None
+    status, note, error, tb = "complete", "", None, None
     try:
         spec = Spec.model_validate_json(spec_json)
-        run_experiment(spec, store, progress=False, resume=resume,
-                       base_dir=None if base_dir is None else Path(base_dir))
+        note = run_experiment(spec, store, progress=False, resume=resume, overwrite=overwrite,
+                              base_dir=None if base_dir is None else Path(base_dir)).note
+    except StoreBusyError as exc:
+        status, note, error = "elsewhere", "running elsewhere", str(exc).split("; ")[0].split(": ", 1)[-1]
     except FoldframeError as exc:
+        status, error = "failed", one_line(exc)
+    except KeyboardInterrupt as exc:  # SIGTERM / SIGINT to this worker: the run stopped, the store is kept
         status, error = "failed", one_line(exc)
     except Exception as exc:  # a bug: keep the traceback for the report, let the other runs finish
         status, error, tb = "failed", one_line(exc), traceback.format_exc()
-    return {"status": status, "error": error, "traceback": tb,
+    return {"status": status, "note": note, "error": error, "traceback": tb,
             "wall_time_s": time.perf_counter() - started, "final_gi": final_gi(store)}
 
 
@@ -193,25 +211,46 @@ def _apply(outcome: RunOutcome, report: dict[str, Any] | BaseException) -> None:
     if isinstance(report, BaseException):  # the worker process itself died (or the cluster lost it)
         outcome.status, outcome.error, outcome.final_gi = "failed", one_line(report), final_gi(outcome.store)
         return
-    outcome.status, outcome.error = report["status"], report["error"]
+    outcome.status, outcome.error, outcome.note = report["status"], report["error"], report.get("note", "")
     outcome.traceback, outcome.wall_time_s, outcome.final_gi = (report["traceback"], report["wall_time_s"],
                                                                 report["final_gi"])
 
 
 def write_index(result: SweepResult, spec: Spec) -> None:
-    """Write ``sweep.json`` (atomically: a reader never sees half a file)."""
-    index = {
-        "name": spec.name,
-        "coords": result.coords,
-        "spec": spec.model_dump(mode="json"),
-        "runs": [r.record(result.out_dir) for r in result.runs],
-    }
-    tmp = result.index.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(index, indent=1, default=str))
-    tmp.replace(result.index)
+    """Write ``sweep.json``, merged with what other processes of this sweep recorded.
+
+    Under the sweep's lock (``sweep.json.lock``), atomically (a reader never sees half a
+    file): a run this process has not finished, or left to another process, keeps the
+    entry already there.
+    """
+    from filelock import FileLock
+
+    from foldframe.io.store_lock import write_json_atomic
+
+    with FileLock(result.index.with_name(SWEEP_INDEX + ".lock"), timeout=60, thread_local=False):
+        known = _recorded_runs(result.index, spec.name)
+        runs = []
+        for outcome in result.runs:
+            entry = outcome.record(result.out_dir)
+            if outcome.status in ("pending", "elsewhere") and outcome.name in known:
+                entry = known[outcome.name]
+            runs.append(entry)
+        index = {"name": spec.name, "coords": result.coords, "spec": spec.model_dump(mode="json"), "runs": runs}
+        write_json_atomic(result.index, index, indent=1, default=str)
 
 
-Task = tuple[RunOutcome, tuple[str, str, bool, str | None]]
+def _recorded_runs(index: Path, name: str) -> dict[str, dict[str, Any]]:
+    """Run name -> entry of an existing ``sweep.json`` of the sweep ``name`` (empty when none)."""
+    try:
+        data = json.loads(index.read_text())
+    except (OSError, ValueError):
+        return {}
+    if data.get("name") != name:
+        return {}
+    return {r["name"]: r for r in data.get("runs", []) if isinstance(r, dict) and "name" in r}
+
+
+Task = tuple[RunOutcome, tuple[str, str, bool, bool, str | None]]
 
 
 def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[RunOutcome, Any]]:
@@ -237,7 +276,7 @@ def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[Run
 
 #: modules a run imports on its first snapshot (about 2 s): the fork server imports them once
 PRELOAD = ("foldframe.experiments.sweep_runner", "foldframe.experiments.experiment", "foldframe.geometry.measures", "foldframe.io.run_store", "foldframe.io.scenes",
-           "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh")
+           "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh", "filelock")
 
 
 def available_cores() -> int:

@@ -10,27 +10,31 @@ Layout (dims ``time``, ``vertex``, ``face``, ``corner``, ``xyz``)::
     mean_curvature(time, vertex)         1/mm
     <plugin reports>(time)               e.g. intracranial_volume from the dynamic skull
 
-Each snapshot is appended along ``time`` (zarr appends whole chunks), so a run
-killed at any moment keeps every snapshot written before.  Beside the arrays the
-store keeps the full state at the last snapshot in one of two groups,
-``checkpoint_a`` and ``checkpoint_b``, written alternately; the root attribute
-``checkpoint`` names the last complete one and is set only after it is written,
-so a kill during a checkpoint leaves the previous one usable.  ``foldframe run
---resume`` continues from it.  The store is zarr format 2 with consolidated
-metadata, which every zarr reader opens without warnings.
+Each snapshot is appended along ``time``; beside the arrays the store keeps the full
+state at the last snapshot in one of two groups, ``checkpoint_a`` and ``checkpoint_b``,
+written alternately, from which ``foldframe run --resume`` continues.  A snapshot and its
+checkpoint become visible together, when the commit record is rewritten
+(:mod:`foldframe.io.store_commit`); :func:`open_committed` reads a store up to its last
+commit and says when later data was left out.  One process at a time writes a store
+(:mod:`foldframe.io.store_lock`).  The store is zarr format 2 with consolidated metadata,
+which every zarr reader opens without warnings.
 """
 from __future__ import annotations
 
 import json
 import shutil
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from foldframe.errors import FoldframeError
 from foldframe.core.state import State
+from foldframe.errors import StoreError, StoreWarning
+from foldframe.io.store_commit import (commit, is_store, read_commit, read_metadata, rollback,
+                                       uncommitted_snapshots, verify)
+from foldframe.io.store_lock import writer_alive
 
 CHECKPOINT_GROUPS = ("checkpoint_a", "checkpoint_b")
 ZARR_FORMAT = 2
@@ -46,152 +50,186 @@ MEASURE_ATTRS = {
 }
 
 
-class RunWriter:
-    """Writes snapshots of one run to ``path`` (a zarr store folder)."""
+def snapshot_variables(state: State, measures, reports: dict[str, float]) -> dict[str, tuple[tuple[str, ...], Any]]:
+    """The variables of one snapshot: name -> (dims, data with a leading ``time`` axis of length 1).
 
-    def __init__(self, path: str | Path, attrs: dict[str, Any], overwrite: bool = True,
+    Add a variable here (and its units to :data:`MEASURE_ATTRS`) to store it with every snapshot.
+    """
+    data = {
+        "position": (("time", "vertex", "xyz"), state.position[None].copy()),
+        "area": (("time",), [measures.area]),
+        "gyrification_index": (("time",), [measures.gyrification_index]),
+        "mean_abs_gaussian_curvature": (("time",), [measures.mean_abs_gaussian_curvature]),
+        "mean_curvature": (("time", "vertex"), measures.mean_curvature[None]),
+    }
+    for name, value in reports.items():
+        data[name] = (("time",), [float(value)])
+    return data
+
+
+class RunWriter:
+    """Writes snapshots of one run to ``path`` (a zarr store folder).
+
+    The caller holds the store's lock (:class:`foldframe.io.store_lock.StoreLock`) and has
+    decided that ``path`` may be written: :meth:`create` replaces whatever store is there.
+    """
+
+    def __init__(self, path: str | Path, attrs: dict[str, Any],
                  variable_attrs: dict[str, dict[str, str]] | None = None) -> None:
         self.path = Path(path)
         self.variable_attrs = {**MEASURE_ATTRS, **(variable_attrs or {})}
         if self.path.exists():
-            if not overwrite:
-                raise FoldframeError(f"{self.path}: output exists; use --resume to continue it or choose another --out")
-            if not (self.path / "zarr.json").exists() and not (self.path / ".zgroup").exists() and any(self.path.iterdir()):
-                raise FoldframeError(f"{self.path}: exists and is not a foldframe result; refusing to overwrite it")
-            shutil.rmtree(self.path)
+            if self.path.is_dir() and any(self.path.iterdir()) and not is_store(self.path):
+                raise StoreError(f"{self.path}: exists and is not a foldframe result; refusing to overwrite it")
+            if self.path.is_dir():
+                shutil.rmtree(self.path)
+            else:
+                raise StoreError(f"{self.path}: exists and is a file, not a result store; choose another --out")
+        #: root attrs of the last commit (or, before the first, the ones it will have)
         self.attrs = {k: _attr_value(v) for k, v in attrs.items()}
         self.started = time.perf_counter()
-        self.n_written = 0
+        self.n_committed = 0
 
     @classmethod
     def resume(cls, path: str | Path) -> "RunWriter":
-        """Reopen an existing store to append after its last complete snapshot.
+        """Reopen a store to append after its last committed snapshot (whose checkpoint is complete).
 
-        The store is read without its consolidated metadata (which a kill can leave
-        stale); the newest complete checkpoint decides how many snapshots are kept.
+        Anything written after that commit (a snapshot a kill or a full disk interrupted) is cut off.
         """
-        import xarray as xr
-
         path = Path(path)
-        if not path.exists():
-            raise FoldframeError(f"{path}: no such result to resume")
-        slot, n_complete = latest_checkpoint(path)
-        truncate_to_snapshots(path, n_complete)
-        ds = xr.open_zarr(path)
+        meta = read_metadata(path)
+        attrs = read_commit(path)
+        n = attrs["n_committed"]
+        slot = attrs.get("checkpoint")
+        if n == 0 or slot not in CHECKPOINT_GROUPS:
+            raise StoreError(f"{path}: the commit record names no checkpoint (checkpoint = {slot!r}); "
+                             "it cannot be resumed; start it again with --overwrite")
+        verify(path, meta, n, groups=(slot,))
+        dropped = uncommitted_snapshots(path, n)
+        rollback(path, n)
+        if dropped:
+            warnings.warn(f"{path}: {_snapshots(dropped)} written after the last commit (snapshot {n}) "
+                          "discarded; continuing from the last committed one", StoreWarning, stacklevel=2)
         writer = cls.__new__(cls)
         writer.path = path
-        writer.attrs = dict(ds.attrs)
-        writer.attrs.update(checkpoint=slot, n_snapshots=n_complete)
-        writer.started = time.perf_counter() - float(ds.attrs.get("wall_time_s", 0.0))
-        writer.n_written = n_complete
+        writer.attrs = {k: v for k, v in attrs.items() if k != "n_snapshots"}
+        writer.started = time.perf_counter() - float(attrs.get("wall_time_s", 0.0))
+        writer.n_committed = n
         writer.variable_attrs = dict(MEASURE_ATTRS)
-        ds.close()
         return writer
 
     def write_snapshot(self, state: State, measures, reports: dict[str, float]) -> None:
-        """Append one snapshot (and replace the checkpoint) at ``state.t``."""
+        """Append one snapshot at ``state.t`` with the full state as its checkpoint, then commit both."""
         import xarray as xr
 
-        data = {
-            "position": (("time", "vertex", "xyz"), state.position[None].copy()),
-            "area": (("time",), [measures.area]),
-            "gyrification_index": (("time",), [measures.gyrification_index]),
-            "mean_abs_gaussian_curvature": (("time",), [measures.mean_abs_gaussian_curvature]),
-            "mean_curvature": (("time", "vertex"), measures.mean_curvature[None]),
-        }
-        for name, value in reports.items():
-            data[name] = (("time",), [float(value)])
-        ds = xr.Dataset(data, coords={"time": ("time", [float(state.t)], {"units": "model time"})})
+        ds = xr.Dataset(snapshot_variables(state, measures, reports),
+                        coords={"time": ("time", [float(state.t)], {"units": "model time"})})
         for name, attrs in self.variable_attrs.items():
             if name in ds:
                 ds[name].attrs.update(attrs)
         ds.attrs.update(self.attrs)  # xarray's append rewrites the group attrs: always give them all
-        if self.n_written == 0:
+        if self.n_committed == 0:
+            if self.path.exists():  # a first snapshot that did not commit
+                shutil.rmtree(self.path)
             ds["faces"] = (("face", "corner"), state.surface.faces)
             ds["faces"].attrs.update(MEASURE_ATTRS["faces"])
             ds = ds.assign_coords(xyz=("xyz", ["x", "y", "z"]))
-            ds.to_zarr(self.path, mode="w", consolidated=True, zarr_format=ZARR_FORMAT)
+            ds.to_zarr(self.path, mode="w", consolidated=False, zarr_format=ZARR_FORMAT, write_empty_chunks=True)
         else:
-            ds.to_zarr(self.path, append_dim="time", consolidated=True)
-        self.n_written += 1
-        self._write_checkpoint(state)
+            ds.to_zarr(self.path, append_dim="time", consolidated=False, write_empty_chunks=True)
+        n = self.n_committed + 1
+        slot = self._write_checkpoint(state, n)
+        self._commit(checkpoint=slot, n_committed=n, t_committed=float(state.t), status="running",
+                     wall_time_s=time.perf_counter() - self.started)
+        self.n_committed = n
 
-    def _write_checkpoint(self, state: State) -> None:
+    def _write_checkpoint(self, state: State, n: int) -> str:
+        """The state into the group the last commit does not name; returns that group."""
         import zarr
 
-        root = zarr.open_group(str(self.path), mode="r+")
-        slot = CHECKPOINT_GROUPS[self.n_written % 2]
-        group = root.require_group(slot)
+        slot = CHECKPOINT_GROUPS[n % 2]
+        group = zarr.open_group(str(self.path), mode="r+", use_consolidated=False).require_group(slot)
         for name, value in state.arrays().items():
-            group.create_array(name, data=np.ascontiguousarray(value), overwrite=True)
-        group.attrs.update({"t": float(state.t), "step": int(state.step), "n_snapshots": self.n_written})
-        # set last: these attrs say the snapshot and its checkpoint are complete
-        self._set_attrs(checkpoint=slot, n_snapshots=self.n_written, status="running",
-                        wall_time_s=time.perf_counter() - self.started)
+            group.create_array(name, data=np.ascontiguousarray(value), overwrite=True,
+                               config={"write_empty_chunks": True})
+        group.attrs.put({"t": float(state.t), "step": int(state.step), "n_committed": n})
+        return slot
 
     def close(self, status: str = "complete", **attrs: Any) -> None:
-        """Record the final status (``complete`` or ``failed: <one line>``) and wall time."""
-        if self.n_written == 0:
+        """Record the final status (``complete``, ``interrupted`` or ``failed: <one line>``) and wall time.
+
+        Anything written after the last commit (the snapshot an error or a signal interrupted)
+        is cut off first.  Never raises for a store the disk no longer lets us write: the last
+        commit stands.
+        """
+        if self.n_committed == 0 or not self.path.exists():
             return
-        self._set_attrs(status=status, wall_time_s=time.perf_counter() - self.started, **attrs)
+        try:
+            rollback(self.path, self.n_committed)
+            self._commit(status=status, wall_time_s=time.perf_counter() - self.started, **attrs)
+        except OSError:
+            if status == "complete":
+                raise
 
-    def _set_attrs(self, **attrs: Any) -> None:
-        import zarr
-
-        self.attrs.update({k: _attr_value(v) for k, v in attrs.items()})
-        group = zarr.open_group(str(self.path), mode="r+")
-        group.attrs.update(self.attrs)
-        zarr.consolidate_metadata(str(self.path))
+    def _commit(self, **attrs: Any) -> None:
+        new = {**self.attrs, **{k: _attr_value(v) for k, v in attrs.items()}}
+        commit(self.path, new)
+        self.attrs = new
 
 
-def latest_checkpoint(path: str | Path) -> tuple[str, int]:
-    """The newest complete checkpoint group of a store and how many snapshots it covers."""
-    import zarr
+def open_committed(path: str | Path):
+    """A store's Dataset up to its last commit, lazily (dask arrays); one :class:`StoreWarning`
+    when later data is left out.  Raises :class:`StoreError` (one line) naming what is wrong."""
+    import xarray as xr
 
+    path = Path(path)
+    meta = read_metadata(path)
+    attrs = read_commit(path)
+    n = attrs["n_committed"]
+    verify(path, meta, n)
     try:
-        root = zarr.open_group(str(path), mode="r", use_consolidated=False)
+        ds = xr.open_zarr(path, consolidated=True)
     except Exception as exc:
-        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__})") from None
-    found = []
-    for slot in CHECKPOINT_GROUPS:
-        if slot in root and "n_snapshots" in root[slot].attrs:  # attrs are written after the arrays
-            found.append((int(root[slot].attrs["n_snapshots"]), slot))
-    if not found:
-        raise FoldframeError(f"{path}: this result has no checkpoint; it cannot be resumed")
-    n, slot = max(found)
-    return slot, n
-
-
-def truncate_to_snapshots(path: str | Path, n: int) -> None:
-    """Cut every ``time`` array of a store back to its first ``n`` snapshots.
-
-    A run killed in the middle of an append can leave some arrays one snapshot longer
-    than others; the ``n_snapshots`` attr, written after the checkpoint, says how many
-    are complete.
-    """
-    import zarr
-
-    for partial in Path(path).rglob("*.partial"):  # a write the kill interrupted
-        partial.unlink()
-    root = zarr.open_group(str(path), mode="r+", use_consolidated=False)
-    for _, array in root.arrays():
-        dims = array.attrs.get("_ARRAY_DIMENSIONS", [])
-        if dims and dims[0] == "time" and array.shape[0] > n:
-            array.resize((n, *array.shape[1:]))
-    zarr.consolidate_metadata(str(path))
+        raise StoreError(f"{path}: not a readable foldframe result ({type(exc).__name__}: {exc})") from None
+    if "time" in ds.dims and ds.sizes["time"] != n:
+        ds = ds.isel(time=slice(0, n))
+    ds.attrs = attrs
+    extra = uncommitted_snapshots(path, n)
+    alive = writer_alive(path)
+    if extra and alive is False:
+        warnings.warn(f"{path}: {_snapshots(extra)} after the last commit (snapshot {n}, t = "
+                      f"{_last_time(ds)}) left out: the run stopped while writing; status '{attrs.get('status')}'",
+                      StoreWarning, stacklevel=2)
+    elif attrs.get("status") == "running" and alive is False:
+        warnings.warn(f"{path}: status 'running' but no process writes it: the run stopped after snapshot {n} "
+                      f"(t = {_last_time(ds)}); continue it with --resume", StoreWarning, stacklevel=2)
+    return ds
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """The state arrays at a result's last snapshot, plus ``t`` and ``step``."""
+    """The state arrays at a result's last committed snapshot, plus ``t`` and ``step``."""
     import zarr
 
-    slot, _ = latest_checkpoint(path)
-    group = zarr.open_group(str(path), mode="r", use_consolidated=False)[slot]
+    attrs = read_commit(path)
+    slot = attrs.get("checkpoint")
+    if slot not in CHECKPOINT_GROUPS:
+        raise StoreError(f"{path}: this result has no checkpoint; it cannot be resumed")
+    group = zarr.open_group(str(path), mode="r", use_consolidated=True)[slot]
+    if int(group.attrs.get("n_committed", group.attrs.get("n_snapshots", -1))) != attrs["n_committed"]:
+        raise StoreError(f"{path}: checkpoint '{slot}' is not the one of snapshot {attrs['n_committed']}; "
+                         "the store is damaged")
     out: dict[str, Any] = {name: np.asarray(array[...]) for name, array in group.arrays()}
-    out.pop("n_snapshots", None)
     out["t"] = float(group.attrs["t"])
     out["step"] = int(group.attrs["step"])
     return out
+
+
+def _snapshots(n: int) -> str:
+    return "1 snapshot" if n == 1 else f"{n} snapshots"
+
+
+def _last_time(ds) -> str:
+    return f"{float(ds.time[-1]):g}" if "time" in ds.coords and ds.sizes.get("time") else "none"
 
 
 def _attr_value(value: Any) -> Any:
