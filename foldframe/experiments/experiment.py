@@ -223,14 +223,14 @@ def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) 
     status, n = attrs.get("status"), attrs["n_committed"]
     if json.loads(attrs.get("spec") or "null") != json.loads(spec_json):
         name = json.loads(attrs.get("spec") or "{}").get("name")
-        raise StoreError(f"{store}: holds a result of a different spec ({name!r}, {status}, {n} snapshots); "
+        raise StoreError(f"{store}: holds a result of a different spec ({name!r}, {status}, {_count(n, 'snapshot')}); "
                          f"{'--resume needs the same spec; ' if resume else ''}"
                          "keep it and choose another --out, or replace it with --overwrite")
     if status == "complete":
         return "done"
     if resume:
         return "resume"
-    raise StoreError(f"{store}: holds an unfinished run of this spec ({n} snapshots committed, status {status!r}); "
+    raise StoreError(f"{store}: holds an unfinished run of this spec ({_count(n, 'snapshot')} committed, status {status!r}); "
                      "continue it with --resume, or start it again with --overwrite")
 
 
@@ -279,12 +279,17 @@ class _StopGuard:
 
 
 def _kept(writer: RunWriter) -> str:
+    """``the 4 committed snapshots (up to t = 3) and the checkpoint of the last are kept``."""
     n = writer.n_committed
     if n == 0:
         return "no snapshot was committed"
     t = writer.attrs.get("t_committed")
-    return f"the {n} committed snapshot{'s' if n > 1 else ''} and their checkpoint are kept" + (
-        f" (up to t = {t:g})" if isinstance(t, float) else "")
+    upto = f" (up to t = {t:g})" if isinstance(t, float) else ""
+    return f"{_count(n, 'committed snapshot')}{upto} and the checkpoint of the last are kept"
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}" + ("" if n == 1 else "s")
 
 
 def _one_line(exc: BaseException) -> str:

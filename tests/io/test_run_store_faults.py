@@ -1,0 +1,275 @@
+"""Results survive what happens to real processes: two writers, kill -9, SIGTERM, a full disk, a rerun.
+
+Every test here runs ``python -m foldframe.cli run ...`` in child processes on a small
+spec (642 vertices, a snapshot every step) and looks at the store they leave.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from foldframe.cli import main
+from foldframe.errors import StoreWarning
+from foldframe.experiments.experiment import run_experiment
+from foldframe.experiments.results import open_run
+from foldframe.experiments.spec import load_spec
+from foldframe.io.store_commit import read_commit, uncommitted_snapshots
+
+TINY = """
+name = "tiny"
+seed = 0
+
+[scene]
+builtin = "fetal22"
+params = {{ subdivisions = 3 }}
+noise = 0.01
+
+[time]
+t_end = {t_end}
+dt = 0.05
+snapshot_every = 0.05
+
+[forces.elasticity]
+Kc = 1.0
+[forces.bending]
+Kb = 5.0
+[forces.logistic-growth]
+m = {m}
+[forces.damping]
+mode = "relative"
+c = 0.5
+
+[constraints.skull]
+mode = "static"
+"""
+
+#: the CLI with a file-size limit (RLIMIT_FSIZE) set once N snapshots are committed: a disk that fills mid-run
+FULL_DISK = """
+import resource, sys
+from foldframe.cli import main
+from foldframe.io import run_store
+
+after, limit = int(sys.argv[1]), int(sys.argv[2])
+write = run_store.RunWriter.write_snapshot
+
+def write_then_limit(self, *args, **kwargs):
+    write(self, *args, **kwargs)
+    if self.n_committed == after:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+run_store.RunWriter.write_snapshot = write_then_limit
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    """``tiny(t_end=..., m=..., name=..., extra=...)`` writes a spec file and returns its path."""
+
+    def write(t_end=0.5, m=0.002, name="tiny.toml", extra=""):
+        path = tmp_path / name
+        path.write_text(textwrap.dedent(TINY.format(t_end=t_end, m=m)) + textwrap.dedent(extra))
+        return path
+
+    return write
+
+
+def cli(*args, **popen):
+    return subprocess.Popen([sys.executable, "-m", "foldframe.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **popen)
+
+
+def wait_for_commits(store, proc, n, timeout=120):
+    """Wait until ``store`` has ``n`` committed snapshots (or the process ended)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if read_commit(store)["n_committed"] >= n:
+                return
+        except Exception:
+            pass
+        time.sleep(0.005)
+
+
+def one_line(stderr):
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    return lines[0]
+
+
+def assert_same_result(store, reference):
+    """Every variable of ``store`` equals the reference run's, bitwise, and it is complete."""
+    got, want = open_run(store), open_run(reference)
+    assert got.attrs["status"] == "complete" and got.sizes == want.sizes
+    for name in want.variables:
+        np.testing.assert_array_equal(got[name].values, want[name].values, err_msg=name)
+
+
+def test_two_runs_on_one_out_one_writes_the_other_is_refused_in_one_line(tiny, tmp_path):
+    spec, store = tiny(t_end=1.5), tmp_path / "run.zarr"
+    first = cli("run", spec, "--out", store, "--no-progress")
+    wait_for_commits(store, first, 1)
+    second = cli("run", spec, "--out", store, "--no-progress")
+    _, err = second.communicate(timeout=120)
+    assert second.returncode == 2
+    line = one_line(err)
+    assert line.startswith(f"foldframe: error: {store}: being written by pid {first.pid} on "), line
+    assert first.wait(timeout=300) == 0
+
+    ds = open_run(store)
+    assert ds.attrs["status"] == "complete" and ds.sizes["time"] == 31
+    check = subprocess.run([sys.executable, "-m", "foldframe.cli", "check", str(store)], capture_output=True,
+                           text=True)
+    assert check.returncode == 0 and "clean" in check.stdout.splitlines()[0]
+
+
+def test_two_invocations_of_one_sweep_share_the_runs_and_finish_each_exactly_once(tiny, tmp_path):
+    grid = '[sweep.grid]\n"forces.logistic-growth.m" = [0.001, 0.002, 0.003, 0.004]\n'
+    spec, out = tiny(t_end=1.0, extra=grid), tmp_path / "sweep"
+    procs = [cli("run", spec, "--out", out, "--workers", "1") for _ in range(2)]
+    outputs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outputs
+    names = [f"logistic_growth_m={m}" for m in (0.001, 0.002, 0.003, 0.004)]
+    ran = {name: 0 for name in names}
+    for stdout, stderr in outputs:
+        for name in names:
+            line = next(l for l in stdout.splitlines() if l.startswith("[") and f"] {name}: " in l)
+            if f"{name}: complete in" in line:
+                ran[name] += 1
+            else:
+                assert "running elsewhere (being written by pid" in line or "(already complete)" in line, line
+    assert ran == {name: 1 for name in names}  # each run written by exactly one of the two
+    index = json.loads((out / "sweep.json").read_text())
+    assert [(r["name"], r["status"]) for r in index["runs"]] == [(n, "complete") for n in names]
+    for name in names:
+        assert open_run(out / f"{name}.zarr").sizes["time"] == 21
+
+
+@pytest.mark.slow
+def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_bitwise(tiny, tmp_path):
+    spec_path = tiny(t_end=0.5)
+    spec = load_spec(spec_path)
+    reference = run_experiment(spec, tmp_path / "reference.zarr", progress=False).path
+    ref_position = open_run(reference).position.values
+    rng = np.random.default_rng(12)
+    trials, torn, lost = 20, 0, 0
+    for trial in range(trials):
+        store = tmp_path / f"killed{trial}.zarr"
+        proc = cli("run", spec_path, "--out", store, "--no-progress")
+        wait_for_commits(store, proc, 1)
+        time.sleep(rng.uniform(0.0, 1.0))  # 11 snapshots take about 1.5 s: most moments are mid-write
+        proc.kill()
+        proc.wait()
+        n = read_commit(store)["n_committed"]
+        torn += uncommitted_snapshots(store, n) > 0
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", StoreWarning)
+            kept = open_run(store)
+            assert kept.sizes["time"] == n and n >= 1
+            np.testing.assert_array_equal(kept.position.values, ref_position[:n])
+            run_experiment(spec, store, progress=False, resume=True)
+        assert_same_result(store, reference)
+    print(f"kill -9 trials: {trials}, killed mid-write (torn tail): {torn}, stores lost: {lost}")
+    assert torn >= trials // 2, "the kills should mostly land while a snapshot is being written"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_stops_between_snapshots_in_one_line_and_resume_is_bitwise(tiny, tmp_path, signum):
+    spec_path = tiny(t_end=0.5)
+    reference = run_experiment(load_spec(spec_path), tmp_path / "reference.zarr", progress=False).path
+    store = tmp_path / "stopped.zarr"
+    proc = cli("run", spec_path, "--out", store, "--no-progress")
+    wait_for_commits(store, proc, 3)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signum
+    line = one_line(err)
+    name = signal.Signals(signum).name
+    assert f"{store}: stopped by {name}; " in line and "committed snapshots (up to t = " in line, line
+    assert line.endswith("continue with --resume")
+    attrs = read_commit(store)
+    assert attrs["status"] == "interrupted" and uncommitted_snapshots(store, attrs["n_committed"]) == 0
+
+    resumed = subprocess.run([sys.executable, "-m", "foldframe.cli", "run", str(spec_path), "--out", str(store),
+                              "--no-progress", "--resume"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert_same_result(store, reference)
+
+
+def test_a_disk_that_fills_mid_run_ends_in_one_line_and_the_store_resumes_bitwise(tiny, tmp_path):
+    spec_path = tiny(t_end=0.5)
+    reference = run_experiment(load_spec(spec_path), tmp_path / "reference.zarr", progress=False).path
+    store = tmp_path / "full.zarr"
+    harness = tmp_path / "full_disk.py"
+    harness.write_text(FULL_DISK)
+    limited = subprocess.run([sys.executable, str(harness), "3", "1024", "run", str(spec_path), "--out", str(store),
+                              "--no-progress"], capture_output=True, text=True)
+    assert limited.returncode == 2
+    line = one_line(limited.stderr)
+    assert line.startswith(f"foldframe: error: {store}: writing snapshot 4 failed (OSError: [Errno 27] File too "
+                           "large); 3 committed snapshots (up to t = 0.1)"), line
+    assert line.endswith("free space and continue with --resume")
+    assert read_commit(store)["n_committed"] == 3
+    with pytest.warns(StoreWarning, match=r"status 'running' but no process writes it: the run stopped after "
+                                          r"snapshot 3 \(t = 0.1\); continue it with --resume"):
+        assert open_run(store).sizes["time"] == 3
+
+    resumed = subprocess.run([sys.executable, "-m", "foldframe.cli", "run", str(spec_path), "--out", str(store),
+                              "--no-progress", "--resume"], capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert_same_result(store, reference)
+
+
+def test_a_rerun_keeps_what_is_there_unless_told_and_says_what_to_type(tiny, tmp_path, capsys):
+    store = tmp_path / "run.zarr"
+    spec_a, spec_b = tiny(t_end=0.1, name="a.toml"), tiny(t_end=0.1, m=0.004, name="b.toml")
+    assert main(["run", str(spec_a), "--out", str(store), "--no-progress"]) == 0
+    before = open_run(store).position.values
+    capsys.readouterr()
+
+    # another spec's result: kept, with or without --resume, until --overwrite
+    assert main(["run", str(spec_b), "--out", str(store), "--no-progress"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert line == (f"foldframe: error: {store}: holds a result of a different spec ('tiny', complete, 3 snapshots); "
+                    "keep it and choose another --out, or replace it with --overwrite")
+    assert main(["run", str(spec_b), "--out", str(store), "--no-progress", "--resume"]) == 2
+    assert "--resume needs the same spec" in one_line(capsys.readouterr().err)
+    np.testing.assert_array_equal(open_run(store).position.values, before)
+    assert json.loads(open_run(store).attrs["spec"])["forces"]["logistic-growth"]["m"] == 0.002
+
+    # the same spec, complete: done, untouched
+    record = store / ".zmetadata"
+    mtime = record.stat().st_mtime_ns
+    assert main(["run", str(spec_a), "--out", str(store), "--no-progress"]) == 0
+    assert "already complete with this spec; nothing to do" in capsys.readouterr().out
+    assert record.stat().st_mtime_ns == mtime
+
+    assert main(["run", str(spec_b), "--out", str(store), "--no-progress", "--overwrite"]) == 0
+    assert json.loads(open_run(store).attrs["spec"])["forces"]["logistic-growth"]["m"] == 0.004
+    capsys.readouterr()
+
+    # an unfinished run of the same spec: --resume or --overwrite
+    attrs = read_commit(store)
+    import zarr
+    zarr.open_group(str(store), mode="r+", use_consolidated=False).attrs.put({**attrs, "status": "interrupted"})
+    zarr.consolidate_metadata(str(store))
+    assert main(["run", str(spec_b), "--out", str(store), "--no-progress"]) == 2
+    assert one_line(capsys.readouterr().err) == (
+        f"foldframe: error: {store}: holds an unfinished run of this spec (3 snapshots committed, status "
+        "'interrupted'); continue it with --resume, or start it again with --overwrite")
+
+    # a folder that is not a result store is never replaced
+    other = tmp_path / "notes"
+    other.mkdir()
+    (other / "todo.txt").write_text("keep me")
+    assert main(["run", str(spec_a), "--out", str(other), "--no-progress", "--overwrite"]) == 2
+    assert "is not a foldframe result store" in one_line(capsys.readouterr().err)
+    assert (other / "todo.txt").read_text() == "keep me"
