@@ -259,3 +259,23 @@ def test_the_cli_runs_a_sweep_into_a_folder(write_spec, tmp_path, capsys):
     out = capsys.readouterr().out
     assert code == 0 and "cli: 1 of 1 runs complete" in out and "open_runs(" in out
     assert (tmp_path / "cli" / "skull_mode=none.zarr").exists() and (tmp_path / "cli" / "sweep.json").exists()
+
+
+def test_a_store_of_another_spec_is_kept_and_its_run_reported_while_the_others_finish(write_spec, tmp_path):
+    from foldframe.experiments.experiment import run_experiment
+
+    spec = sweep_spec(write_spec, '[sweep.grid]\n"constraints.skull.mode" = ["static", "none"]\n', t_end=1.0)
+    out = tmp_path / "sweep"
+    foreign = run_experiment(load_spec(write_spec(t_end=0.0, name="other.toml")), out / "skull_mode=none.zarr",
+                             progress=False).path
+    result = run_sweep(spec, out, workers=1, progress=False)
+    assert list(result.failures) == ["skull_mode=none"]
+    assert result.failures["skull_mode=none"] == (
+        f"StoreError: {foreign}: holds a result of a different spec ('small', complete, 1 snapshot); "
+        "keep it and choose another --out, or replace it with --overwrite")
+    assert result.runs[0].status == "complete" and open_runs([out / "skull_mode=static.zarr"]).sizes["time"] == 2
+    assert zarr.open_group(str(foreign), mode="r").attrs["n_committed"] == 1  # untouched
+
+    again = run_sweep(spec, out, workers=1, progress=False, overwrite=True)
+    assert again.ok and [r.note for r in again.runs] == ["", ""]
+    assert json.loads(open_runs(out).spec.sel(skull_mode="none").item())["constraints"]["skull"]["mode"] == "none"

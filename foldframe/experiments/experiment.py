@@ -224,7 +224,6 @@ def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) 
     if json.loads(attrs.get("spec") or "null") != json.loads(spec_json):
         name = json.loads(attrs.get("spec") or "{}").get("name")
         raise StoreError(f"{store}: holds a result of a different spec ({name!r}, {status}, {_count(n, 'snapshot')}); "
-                         f"{'--resume needs the same spec; ' if resume else ''}"
                          "keep it and choose another --out, or replace it with --overwrite")
     if status == "complete":
         return "done"

@@ -196,8 +196,9 @@ def run_one(spec_json: str, store: str, resume: bool, overwrite: bool, base_dir:
         status, error = "failed", one_line(exc)
     except Exception as exc:  # a bug: keep the traceback for the report, let the other runs finish
         status, error, tb = "failed", one_line(exc), traceback.format_exc()
+    own = status == "complete" or store_action(Path(store), spec_json) != "fresh"  # not another spec's store
     return {"status": status, "note": note, "error": error, "traceback": tb,
-            "wall_time_s": time.perf_counter() - started, "final_gi": final_gi(store)}
+            "wall_time_s": time.perf_counter() - started, "final_gi": final_gi(store) if own else None}
 
 
 def one_line(exc: BaseException) -> str:

@@ -160,7 +160,7 @@ def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_b
     reference = run_experiment(spec, tmp_path / "reference.zarr", progress=False).path
     ref_position = open_run(reference).position.values
     rng = np.random.default_rng(12)
-    trials, torn, lost = 20, 0, 0
+    trials, torn, lost = 20, 0, []
     for trial in range(trials):
         store = tmp_path / f"killed{trial}.zarr"
         proc = cli("run", spec_path, "--out", store, "--no-progress")
@@ -168,16 +168,20 @@ def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_b
         time.sleep(rng.uniform(0.0, 1.0))  # 11 snapshots take about 1.5 s: most moments are mid-write
         proc.kill()
         proc.wait()
-        n = read_commit(store)["n_committed"]
-        torn += uncommitted_snapshots(store, n) > 0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", StoreWarning)
-            kept = open_run(store)
-            assert kept.sizes["time"] == n and n >= 1
-            np.testing.assert_array_equal(kept.position.values, ref_position[:n])
-            run_experiment(spec, store, progress=False, resume=True)
-        assert_same_result(store, reference)
-    print(f"kill -9 trials: {trials}, killed mid-write (torn tail): {torn}, stores lost: {lost}")
+        try:
+            n = read_commit(store)["n_committed"]
+            torn += uncommitted_snapshots(store, n) > 0
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", StoreWarning)
+                kept = open_run(store)
+                assert kept.sizes["time"] == n and n >= 1
+                np.testing.assert_array_equal(kept.position.values, ref_position[:n])
+                run_experiment(spec, store, progress=False, resume=True)
+            assert_same_result(store, reference)
+        except Exception as exc:  # a store lost: count it, say why, fail at the end
+            lost.append(f"trial {trial}: {type(exc).__name__}: {exc}")
+    print(f"kill -9 trials: {trials}, killed mid-write (torn tail): {torn}, stores lost: {len(lost)}")
+    assert not lost, lost
     assert torn >= trials // 2, "the kills should mostly land while a snapshot is being written"
 
 
@@ -241,7 +245,7 @@ def test_a_rerun_keeps_what_is_there_unless_told_and_says_what_to_type(tiny, tmp
     assert line == (f"foldframe: error: {store}: holds a result of a different spec ('tiny', complete, 3 snapshots); "
                     "keep it and choose another --out, or replace it with --overwrite")
     assert main(["run", str(spec_b), "--out", str(store), "--no-progress", "--resume"]) == 2
-    assert "--resume needs the same spec" in one_line(capsys.readouterr().err)
+    assert "holds a result of a different spec" in one_line(capsys.readouterr().err)
     np.testing.assert_array_equal(open_run(store).position.values, before)
     assert json.loads(open_run(store).attrs["spec"])["forces"]["logistic-growth"]["m"] == 0.002
 
