@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from foldframe.errors import StoreWarning
+
 from foldframe.experiments.experiment import run_experiment
+from foldframe.experiments.results import open_run
 from foldframe.experiments.spec import load_spec
 
 
@@ -38,9 +41,10 @@ def test_same_spec_and_seed_give_the_same_numbers(write_spec, tmp_path):
 
 
 def _n_snapshots(path):
+    from foldframe.io.store_commit import read_commit
+
     try:
-        import zarr
-        return int(zarr.open_group(str(path), mode="r").attrs.get("n_snapshots", 0))
+        return read_commit(path)["n_committed"]
     except Exception:
         return 0
 
@@ -59,7 +63,8 @@ def test_sigkill_keeps_snapshots_and_resume_reaches_the_uninterrupted_state(writ
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    partial = xr.open_zarr(killed)
+    with pytest.warns(StoreWarning, match="no process writes it|left out"):  # killed, and said so
+        partial = open_run(killed)
     n_kept = partial.sizes["time"]
     assert 3 <= n_kept < 13, "the kill should land mid-run"
     assert np.array_equal(partial.position.values, xr.open_zarr(whole).position.values[:n_kept])

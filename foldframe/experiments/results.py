@@ -25,7 +25,9 @@ Nothing is read until used (dask arrays from ``xr.open_zarr``).  Runs must share
 the vertex count and their snapshot times (a run that stopped early has a prefix
 of them): a shorter run is padded with NaN along ``time`` and named in the attr
 ``padded_runs``; a run with no store at all (it failed before its first snapshot)
-is all NaN, with its status.
+is all NaN, with its status.  Each store is read up to its last committed snapshot
+(:func:`open_run`), so runs still being written, or stopped mid-write, can be combined.
+Every variable keeps its attrs (units, description) as the stores have them.
 """
 from __future__ import annotations
 
@@ -80,7 +82,7 @@ def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) 
         like a variant's, become coordinates along the dimension they follow)
     """
     entries, title = _entries(source)
-    datasets = [open_run(e.store) if e.store.exists() else None for e in entries]
+    datasets = [open_run(e.store) if _has_commit(e.store) else None for e in entries]
     coord_names = list(dict.fromkeys(name for e in entries for name in e.coords))
     ds = _combine(entries, datasets, coord_names)
     if title:
@@ -102,6 +104,14 @@ def _entries(source: str | Path | Sequence[str | Path]) -> tuple[list[_Entry], s
     if not source:
         raise FoldframeError("open_runs: no runs given")
     return _entries_from_stores([Path(p) for p in source]), None
+
+
+def _has_commit(store: Path) -> bool:
+    """False for a run with no store, or none committed yet (it stopped, or is starting, before its first
+    snapshot): such a run is all NaN in the combination, with its status."""
+    from foldframe.io.store_commit import COMMIT_FILE
+
+    return (store / COMMIT_FILE).exists()
 
 
 def _is_store(path: Path) -> bool:
