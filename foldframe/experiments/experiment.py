@@ -205,17 +205,18 @@ def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) 
 
     Raises :class:`~foldframe.errors.StoreError` (one line: what is there, what to type) when
     the store must be kept: a result of another spec, or an unfinished or damaged one, unless
-    ``overwrite``; ``resume`` continues an unfinished one of the same spec.  A folder that is
-    not a result store is never replaced.
+    ``overwrite``; ``resume`` continues an unfinished one of the same spec.  A store with no
+    committed snapshot holds nothing and is started again; a folder or zarr store that
+    foldframe did not write is never replaced.
     """
     if not store.exists() or (store.is_dir() and not any(store.iterdir())):
         return "fresh"
-    if not store.is_dir() or not is_store(store):
+    if not store.is_dir() or not is_store(store) or not _written_by_foldframe(store):
         raise StoreError(f"{store}: exists and is not a foldframe result store; choose another --out")
     try:
         attrs = read_commit(store)
     except StoreError as exc:
-        if overwrite or (resume and "no committed snapshot" in str(exc)):
+        if overwrite or "no committed snapshot" in str(exc):
             return "fresh"  # nothing committed: nothing to keep
         raise StoreError(f"{exc}; start it again with --overwrite") from None
     if overwrite:
@@ -231,6 +232,19 @@ def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) 
         return "resume"
     raise StoreError(f"{store}: holds an unfinished run of this spec ({_count(n, 'snapshot')} committed, status {status!r}); "
                      "continue it with --resume, or start it again with --overwrite")
+
+
+def _written_by_foldframe(store: Path) -> bool:
+    """Whether a zarr store's root attrs (committed or as on disk) say foldframe made it."""
+    for name in (".zmetadata", ".zattrs"):
+        try:
+            data = json.loads((store / name).read_text())
+        except (OSError, ValueError):
+            continue
+        attrs = data.get("metadata", {}).get(".zattrs", {}) if name == ".zmetadata" else data
+        if isinstance(attrs, dict) and "foldframe_version" in attrs:
+            return True
+    return False
 
 
 class RunStopped(KeyboardInterrupt):

@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 import pytest
 import xarray as xr
+import zarr
 
 from foldframe.cli import main
 from foldframe.errors import StoreWarning
@@ -262,7 +263,6 @@ def test_a_rerun_keeps_what_is_there_unless_told_and_says_what_to_type(tiny, tmp
 
     # an unfinished run of the same spec: --resume or --overwrite
     attrs = read_commit(store)
-    import zarr
     zarr.open_group(str(store), mode="r+", use_consolidated=False).attrs.put({**attrs, "status": "interrupted"})
     zarr.consolidate_metadata(str(store))
     assert main(["run", str(spec_b), "--out", str(store), "--no-progress"]) == 2
@@ -277,3 +277,8 @@ def test_a_rerun_keeps_what_is_there_unless_told_and_says_what_to_type(tiny, tmp
     assert main(["run", str(spec_a), "--out", str(other), "--no-progress", "--overwrite"]) == 2
     assert "is not a foldframe result store" in one_line(capsys.readouterr().err)
     assert (other / "todo.txt").read_text() == "keep me"
+    foreign = tmp_path / "theirs.zarr"
+    zarr.open_group(str(foreign), mode="w", zarr_format=2).create_array("x", data=np.arange(3))
+    assert main(["run", str(spec_a), "--out", str(foreign), "--no-progress", "--overwrite"]) == 2
+    assert "is not a foldframe result store" in one_line(capsys.readouterr().err)
+    assert list(zarr.open_group(str(foreign), mode="r")["x"][:]) == [0, 1, 2]
