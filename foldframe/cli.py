@@ -136,8 +136,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                            overwrite=args.overwrite)
         n_done = sum(r.status == "complete" for r in result.runs)
         elsewhere = f", {len(result.elsewhere)} running elsewhere" if result.elsewhere else ""
-        print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} "
-              f"in {result.wall_time_s:.1f} s; open them with foldframe.experiments.results.open_runs('{result.out_dir}')")
+        print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} in "
+              f"{result.wall_time_s:.1f} s; open them with foldframe.experiments.results.open_runs('{result.out_dir}')")
         from foldframe.experiments.hypothesis import report
 
         text, _ = report(spec, result.out_dir, base_dir=args.spec.parent)

@@ -230,7 +230,8 @@ def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) 
         return "done"
     if resume:
         return "resume"
-    raise StoreError(f"{store}: holds an unfinished run of this spec ({_count(n, 'snapshot')} committed, status {status!r}); "
+    raise StoreError(f"{store}: holds an unfinished run of this spec ({_count(n, 'snapshot')} committed, "
+                     f"status {status!r}); "
                      "continue it with --resume, or start it again with --overwrite")
 
 

@@ -4,7 +4,6 @@ Every test here runs ``python -m foldframe.cli run ...`` in child processes on a
 spec (642 vertices, a snapshot every step) and looks at the store they leave.
 """
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -14,7 +13,6 @@ import warnings
 
 import numpy as np
 import pytest
-import xarray as xr
 import zarr
 
 from foldframe.cli import main

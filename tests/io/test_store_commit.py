@@ -1,5 +1,4 @@
 """The commit record and the store lock: what a reader sees of a torn or damaged store, who may write it."""
-import json
 import os
 import subprocess
 import sys
