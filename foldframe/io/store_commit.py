@@ -12,7 +12,8 @@ A store is zarr format 2.  Every snapshot is written in this order:
 ``.zmetadata`` is the commit record.  Readers open the store through it only, so they
 see the shapes, attrs and checkpoint of the last commit, whatever a kill, a full disk or
 an error left after it; :func:`rollback` cuts that uncommitted tail off before a run
-continues.  Committed chunks are never rewritten.
+continues.  Every chunk of a ``time`` variable holds one snapshot, so committed chunks are
+never rewritten.
 """
 from __future__ import annotations
 

@@ -102,7 +102,7 @@ def writer_alive(store: str | Path) -> bool | None:
     info = holder(store)
     if not info:
         return False
-    if info.get("host") != socket.gethostname():
+    if info.get("host") != socket.gethostname() or os.name == "nt":  # os.kill(pid, 0) would end it there
         return None
     try:
         os.kill(int(info["pid"]), 0)

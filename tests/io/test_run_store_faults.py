@@ -116,6 +116,9 @@ def test_two_runs_on_one_out_one_writes_the_other_is_refused_in_one_line(tiny, t
     spec, store = tiny(t_end=1.5), tmp_path / "run.zarr"
     first = cli("run", spec, "--out", store, "--no-progress")
     wait_for_commits(store, first, 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StoreWarning)  # a store being written is read quietly ...
+        live = open_run(store).position.load()  # ... up to its last commit
     second = cli("run", spec, "--out", store, "--no-progress")
     _, err = second.communicate(timeout=120)
     assert second.returncode == 2
@@ -125,6 +128,7 @@ def test_two_runs_on_one_out_one_writes_the_other_is_refused_in_one_line(tiny, t
 
     ds = open_run(store)
     assert ds.attrs["status"] == "complete" and ds.sizes["time"] == 31
+    np.testing.assert_array_equal(live.values, ds.position.values[:live.sizes["time"]])
     check = subprocess.run([sys.executable, "-m", "foldframe.cli", "check", str(store)], capture_output=True,
                            text=True)
     assert check.returncode == 0 and "clean" in check.stdout.splitlines()[0]
