@@ -25,7 +25,9 @@ Nothing is read until used (dask arrays from ``xr.open_zarr``).  Runs must share
 the vertex count and their snapshot times (a run that stopped early has a prefix
 of them): a shorter run is padded with NaN along ``time`` and named in the attr
 ``padded_runs``; a run with no store at all (it failed before its first snapshot)
-is all NaN, with its status.
+is all NaN, with its status.  Each store is read up to its last committed snapshot
+(:func:`open_run`), so runs still being written, or stopped mid-write, can be combined.
+Every variable keeps its attrs (units, description) as the stores have them.
 """
 from __future__ import annotations
 
@@ -43,7 +45,8 @@ from foldframe.errors import FoldframeError
 from foldframe.experiments.sweep_grid import SWEEP_INDEX, coordinate_names
 
 #: attrs that belong to one run; they become ``run`` coordinates, not attrs of the combination
-PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "title")
+PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "n_committed",
+                 "t_committed", "title")
 #: top-level spec keys that never make runs differ
 _IGNORED_SPEC_KEYS = ("name", "description", "extends", "sweep", "claims")
 
@@ -59,14 +62,15 @@ class _Entry:
 
 
 def open_run(path: str | Path) -> xr.Dataset:
-    """One run's Dataset, lazily (``xr.open_zarr``); dims time, vertex, xyz, face, corner."""
-    path = Path(path)
-    if not path.exists():
-        raise FoldframeError(f"{path}: no such result")
-    try:
-        return xr.open_zarr(path)
-    except Exception as exc:
-        raise FoldframeError(f"{path}: not a readable foldframe result ({type(exc).__name__}: {exc})") from None
+    """One run's Dataset up to its last committed snapshot, lazily; dims time, vertex, xyz, face, corner.
+
+    A snapshot a kill or a full disk left half written is left out, with a
+    :class:`~foldframe.errors.StoreWarning` saying so; a damaged store raises
+    :class:`~foldframe.errors.StoreError` naming what is wrong.
+    """
+    from foldframe.io.run_store import open_committed
+
+    return open_committed(path)
 
 
 def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) -> xr.Dataset:
@@ -79,7 +83,7 @@ def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) 
         like a variant's, become coordinates along the dimension they follow)
     """
     entries, title = _entries(source)
-    datasets = [open_run(e.store) if e.store.exists() else None for e in entries]
+    datasets = [open_run(e.store) if _has_commit(e.store) else None for e in entries]
     coord_names = list(dict.fromkeys(name for e in entries for name in e.coords))
     ds = _combine(entries, datasets, coord_names)
     if title:
@@ -103,8 +107,18 @@ def _entries(source: str | Path | Sequence[str | Path]) -> tuple[list[_Entry], s
     return _entries_from_stores([Path(p) for p in source]), None
 
 
+def _has_commit(store: Path) -> bool:
+    """False for a run with no store, or none committed yet (it stopped, or is starting, before its first
+    snapshot): such a run is all NaN in the combination, with its status."""
+    from foldframe.io.store_commit import COMMIT_FILE
+
+    return (store / COMMIT_FILE).exists()
+
+
 def _is_store(path: Path) -> bool:
-    return (path / ".zgroup").exists() or (path / "zarr.json").exists()
+    from foldframe.io.store_commit import is_store
+
+    return is_store(path)
 
 
 def _entries_from_index(index: Path) -> tuple[list[_Entry], str | None]:
@@ -187,6 +201,10 @@ def _combine(entries: list[_Entry], datasets: list[xr.Dataset | None], coord_nam
                          join="override", combine_attrs="drop")
     combined = combined.assign_coords(_run_coords(entries, datasets, coord_names))
     combined["faces"] = faces
+    for name in combined.variables:  # concat dropped them: units and descriptions as each store has them
+        attrs = next((d[name].attrs for _, d in present if name in d.variables and d[name].attrs), None)
+        if attrs:
+            combined[name].attrs = dict(attrs)
     combined.attrs = _common_attrs([d for _, d in present])
     combined.attrs["padded_runs"] = "; ".join(padded)
     return combined
