@@ -81,6 +81,7 @@ class RunWriter:
                  variable_attrs: dict[str, dict[str, str]] | None = None) -> None:
         self.path = Path(path)
         self.variable_attrs = {**MEASURE_ATTRS, **(variable_attrs or {})}
+        self._resumed = False  # a resumed writer checks its first append against the store
         if self.path.exists():
             if self.path.is_dir() and any(self.path.iterdir()) and not is_store(self.path):
                 raise StoreError(f"{self.path}: exists and is not a foldframe result; refusing to overwrite it")
@@ -119,6 +120,7 @@ class RunWriter:
         writer.started = time.perf_counter() - float(attrs.get("wall_time_s", 0.0))
         writer.n_committed = n
         writer.variable_attrs = dict(MEASURE_ATTRS)
+        writer._resumed = True
         return writer
 
     def write_snapshot(self, state: State, measures, reports: dict[str, float]) -> None:
@@ -139,12 +141,29 @@ class RunWriter:
             ds = ds.assign_coords(xyz=("xyz", ["x", "y", "z"]))
             ds.to_zarr(self.path, mode="w", consolidated=False, zarr_format=ZARR_FORMAT, write_empty_chunks=True)
         else:
+            if self._resumed:
+                self._check_same_variables(ds)
+                self._resumed = False
             ds.to_zarr(self.path, append_dim="time", consolidated=False, write_empty_chunks=True)
         n = self.n_committed + 1
         slot = self._write_checkpoint(state, n)
         self._commit(checkpoint=slot, n_committed=n, t_committed=float(state.t), status="running",
                      wall_time_s=time.perf_counter() - self.started)
         self.n_committed = n
+
+    def _check_same_variables(self, ds) -> None:
+        """Appending needs the store to hold exactly the snapshot's time series (a store written by
+        another version of foldframe may lack one): one line, before anything is written."""
+        import xarray as xr
+
+        stored = xr.open_zarr(self.path, consolidated=False)
+        have = {name for name, var in stored.data_vars.items() if "time" in var.dims}
+        want = {name for name, var in ds.data_vars.items() if "time" in var.dims}
+        if have != want:
+            differ = ", ".join(sorted(have ^ want))
+            raise StoreError(f"{self.path}: cannot append: the store's time series differ from this version's "
+                             f"snapshots ({differ}); it was written by another foldframe version or spec: rerun "
+                             "with --overwrite (or open it as it is)")
 
     def _write_checkpoint(self, state: State, n: int) -> str:
         """The state into the group the last commit does not name; returns that group."""

@@ -128,3 +128,20 @@ def test_one_writer_per_store_and_the_lock_dies_with_its_process(tmp_path):
         except StoreBusyError:
             assert time.time() < deadline, "the kernel should release the lock of a killed process"
             time.sleep(0.05)
+
+
+def test_resuming_a_store_that_lacks_a_snapshot_variable_is_refused_in_one_line(store):
+    """A store written by a version of foldframe that recorded fewer measures cannot be appended to."""
+    import shutil
+
+    from foldframe.io.run_store import CHECKPOINT_GROUPS
+
+    path, spec = store
+    root = zarr.open_group(str(path), mode="r+", use_consolidated=False)
+    root.attrs.update(status="running", n_committed=2, checkpoint=CHECKPOINT_GROUPS[0], t_committed=1.0)
+    shutil.rmtree(path / "fold_wavelength")  # as an older version wrote it
+    zarr.consolidate_metadata(str(path))
+    with pytest.raises(StoreError, match=r"cannot append: the store's time series differ from this version's "
+                                         r"snapshots \(fold_wavelength\).*--overwrite"):
+        with pytest.warns(StoreWarning):
+            run_experiment(spec, path, progress=False, resume=True)
