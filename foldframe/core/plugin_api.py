@@ -60,9 +60,14 @@ class MatrixBlocks:
         blocks ``(i, i)`` and ``(j, j)`` and ``-B_s`` to ``(i, j)`` and ``(j, i)`` (a spring's
         or a dashpot's Hessian);
     diagonal : (n_vertices,) float64 ``d_i``: adds ``d_i I_3`` to the block ``(i, i)``
-        (absolute drag ``c m_i``).
+        (absolute drag ``c m_i``);
+    elements : (n_elements, k) int64, the vertices of k-body terms (a hinge's four, a
+        triangle's three, one vertex's own 3x3 block with k = 1); with
+    element_blocks : (n_elements, k, k, 3, 3) float64, the element's whole matrix: block
+        ``[e, a, b]`` is added at ``(elements[e, a], elements[e, b])``; it must be symmetric,
+        ``element_blocks[e, b, a] = element_blocks[e, a, b].T``.
 
-    A plugin should return the same ``pairs`` array object every call (a surface
+    A plugin should return the same ``pairs`` (and ``elements``) array object every call (a surface
     array, or one made at setup): the core builds the sparsity pattern once per
     ``pairs`` object and only refills the numbers afterwards.
     """
@@ -70,6 +75,8 @@ class MatrixBlocks:
     pairs: np.ndarray | None = None
     blocks: np.ndarray | None = None
     diagonal: np.ndarray | None = None
+    elements: np.ndarray | None = None
+    element_blocks: np.ndarray | None = None
 
 
 class Plugin:

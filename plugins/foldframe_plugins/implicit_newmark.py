@@ -124,6 +124,22 @@ def subtract_pair_product_kernel(pairs: np.ndarray, blocks: np.ndarray, vec: np.
 
 
 @njit(cache=True)
+def subtract_element_product_kernel(elements: np.ndarray, blocks: np.ndarray, vec: np.ndarray,
+                                    out: np.ndarray) -> None:
+    """``out -= B vec`` for a k-body :class:`MatrixBlocks` term: ``out_{el[a]} -= sum_b B_ab vec_{el[b]}``.
+    elements (n_elements, k) int64; blocks (n_elements, k, k, 3, 3); vec, out (n_vertices, 3)."""
+    k = elements.shape[1]
+    for e in range(elements.shape[0]):
+        for a in range(k):
+            i = elements[e, a]
+            for b in range(k):
+                j = elements[e, b]
+                for r in range(3):
+                    out[i, r] -= (blocks[e, a, b, r, 0] * vec[j, 0] + blocks[e, a, b, r, 1] * vec[j, 1]
+                                  + blocks[e, a, b, r, 2] * vec[j, 2])
+
+
+@njit(cache=True)
 def subtract_diagonal_product_kernel(diagonal: np.ndarray, vec: np.ndarray, out: np.ndarray) -> None:
     """``out_i -= d_i vec_i`` (a diagonal :class:`MatrixBlocks` term).  vec, out (n_vertices, 3)."""
     for i in range(vec.shape[0]):
@@ -189,6 +205,32 @@ def scatter_pair_blocks_kernel(diag: np.ndarray, off: np.ndarray, pairs: np.ndar
                 diag[i, a, b] += w
                 diag[j, a, b] += w
                 off[u, a, b] -= w
+
+
+@njit(cache=True)
+def scatter_element_blocks_kernel(diag: np.ndarray, off: np.ndarray, elements: np.ndarray, slots: np.ndarray,
+                                  blocks: np.ndarray, coef: float) -> None:
+    """Add a k-body term ``coef B``: block ``[e, a, b]`` at ``(el[a], el[b])``; of the two off-diagonal
+    blocks of a pair only the one with ``el[a] < el[b]`` is stored (``off[slots[e, a, b]]``).
+
+    diag (n_vertices, 3, 3); off (n_unique_pairs, 3, 3); elements (n_elements, k), slots
+    (n_elements, k, k) int64 (-1 where not stored); blocks (n_elements, k, k, 3, 3).
+    """
+    k = elements.shape[1]
+    for e in range(elements.shape[0]):
+        for a in range(k):
+            i = elements[e, a]
+            for b in range(k):
+                j = elements[e, b]
+                if i == j:
+                    for r in range(3):
+                        for c in range(3):
+                            diag[i, r, c] += coef * blocks[e, a, b, r, c]
+                elif i < j:
+                    u = slots[e, a, b]
+                    for r in range(3):
+                        for c in range(3):
+                            off[u, r, c] += coef * blocks[e, a, b, r, c]
 
 
 @njit(cache=True)
@@ -336,18 +378,27 @@ class BlockMatrix:
     :meth:`scipy_matrix` gives the same matrix as a scipy BSR (3x3 blocks) for scipy's solvers.
     """
 
-    def __init__(self, n_vertices: int, pair_arrays: list[np.ndarray]) -> None:
+    def __init__(self, n_vertices: int, pair_arrays: list[np.ndarray],
+                 element_arrays: tuple[np.ndarray, ...] | list[np.ndarray] = ()) -> None:
         n = n_vertices
         keys_of = []
         for pairs in pair_arrays:
             i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
             keys_of.append(np.minimum(i, j) * n + np.maximum(i, j))
-        keys = np.unique(np.concatenate(keys_of)) if keys_of else np.zeros(0, dtype=np.int64)
+        element_keys = []
+        for elements in element_arrays:  # (n_elements, k): key of every ordered corner pair (a, b)
+            el = elements.astype(np.int64)
+            i, j = el[:, :, None], el[:, None, :]
+            element_keys.append((np.minimum(i, j) * n + np.maximum(i, j), i < j))
+        stored = [k[upper] for k, upper in element_keys]
+        keys = (np.unique(np.concatenate(keys_of + stored)) if keys_of or stored else np.zeros(0, dtype=np.int64))
         self.n_vertices = n
         self.pairs = np.ascontiguousarray(np.stack([keys // n, keys % n], axis=1), dtype=np.int64)
         if np.any(self.pairs[:, 0] == self.pairs[:, 1]):
             raise ValueError("a two-body matrix term joins a vertex to itself")
         self.slots = {id(pairs): np.searchsorted(keys, k).astype(np.int64) for pairs, k in zip(pair_arrays, keys_of)}
+        self.element_slots = {id(el): np.where(upper, np.searchsorted(keys, k), -1).astype(np.int64)
+                              for el, (k, upper) in zip(element_arrays, element_keys)}
         self.diag = np.zeros((n, 3, 3))
         self.off = np.zeros((len(keys), 3, 3))
         self.inverse_diagonal = np.zeros((n, 3, 3))
@@ -364,6 +415,9 @@ class BlockMatrix:
             if blocks.pairs is not None:
                 scatter_pair_blocks_kernel(self.diag, self.off, blocks.pairs, self.slots[id(blocks.pairs)],
                                            blocks.blocks, coef)
+            if blocks.elements is not None:
+                scatter_element_blocks_kernel(self.diag, self.off, blocks.elements,
+                                              self.element_slots[id(blocks.elements)], blocks.element_blocks, coef)
         invert_blocks_kernel(self.diag, self.inverse_diagonal)
 
     def scipy_matrix(self) -> sp.bsr_matrix:
@@ -479,16 +533,20 @@ class ImplicitNewmark(Integrator):
                 subtract_pair_product_kernel(blocks.pairs, blocks.blocks, vec, r)
             if blocks.diagonal is not None:
                 subtract_diagonal_product_kernel(np.ascontiguousarray(blocks.diagonal, dtype=np.float64), vec, r)
+            if blocks.elements is not None:
+                subtract_element_product_kernel(blocks.elements, blocks.element_blocks, vec, r)
         return r
 
     def _assemble(self, state: "State", terms: Terms) -> BlockMatrix:
         pair_arrays = [blocks.pairs for blocks, _, _ in terms if blocks.pairs is not None]
-        key = tuple(id(a) for a in pair_arrays)
+        element_arrays = [blocks.elements for blocks, _, _ in terms if blocks.elements is not None]
+        key = tuple(id(a) for a in pair_arrays) + (-1,) + tuple(id(a) for a in element_arrays)
         if self._matrix is None or key != self._pattern_key:
             unique = list({id(a): a for a in pair_arrays}.values())
-            self._matrix = BlockMatrix(state.position.shape[0], unique)
+            unique_elements = list({id(a): a for a in element_arrays}.values())
+            self._matrix = BlockMatrix(state.position.shape[0], unique, unique_elements)
             self._pattern_key = key
-            self._keep = pair_arrays  # keep the arrays alive: the pattern is keyed on their ids
+            self._keep = pair_arrays + element_arrays  # keep the arrays alive: the pattern is keyed on their ids
         self._matrix.fill(state.mass, [(blocks, coef) for blocks, _, coef in terms])
         return self._matrix
 

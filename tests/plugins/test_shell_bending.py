@@ -1,0 +1,176 @@
+"""shell-bending: the discrete-shell energy's continuum constant, its exact forces, momentum, sign,
+plasticity, the stability rows and the Hessian blocks the implicit integrator assembles."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from foldframe.core.registry import PluginRegistry
+from foldframe_plugins import shell_bending
+from foldframe_plugins.implicit_newmark import BlockMatrix
+from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams, flexural_rigidity
+from foldframe_plugins.shell_kernels import bending_energy, hinge_angles, oriented_hinges
+from shell_meshes import open_hinges, sphere_state, tube
+
+
+def make_shell(state, **params) -> ShellBending:
+    plugin = ShellBending(ShellBendingParams(**params))
+    plugin.setup(state)
+    return plugin
+
+
+def dense(blocks, n: int) -> np.ndarray:
+    """The (3n, 3n) matrix of a MatrixBlocks term made of elements."""
+    out = np.zeros((3 * n, 3 * n))
+    for el, b in zip(blocks.elements, blocks.element_blocks):
+        for a, i in enumerate(el):
+            for c, j in enumerate(el):
+                out[3 * i:3 * i + 3, 3 * j:3 * j + 3] += b[a, c]
+    return out
+
+
+def test_registered_under_its_name():
+    registry = PluginRegistry()
+    registry.add_module(shell_bending)
+    assert registry.force("shell-bending").cls is ShellBending
+
+
+def test_rigidity_is_the_plate_formula():
+    assert flexural_rigidity(2.0, 1.5, 0.45) == pytest.approx(2.0 * 1.5 ** 3 / (12 * (1 - 0.45 ** 2)))
+
+
+@pytest.mark.parametrize("n_around", [48, 96, 192, 384])
+def test_cylinder_energy_per_area_is_half_D_kappa_squared(n_around):
+    """Koiter's density on a cylinder, (D/2) kappa^2, has no Poisson content: the discrete sum
+    must give it within 3% (near-equilateral tube, flat rest angles)."""
+    radius, D = 5.0, 0.8
+    vertices, faces = tube(radius, n_around, max(6, n_around // 8))
+    edge_faces, tips, area = open_hinges(vertices, faces)
+    quads = oriented_hinges(faces, edge_faces, tips)
+    lengths = np.linalg.norm(vertices[quads[:, 0]] - vertices[quads[:, 1]], axis=1)
+    per_edge = np.zeros(len(quads))
+    bending_energy(vertices, quads, edge_faces, lengths, area, np.zeros(len(quads)), D, per_edge)
+    # each hinge's energy shared by its two faces; faces on the open ends (fewer than 3 hinges) left out
+    face_energy = np.bincount(edge_faces.ravel(), np.repeat(per_edge / 2, 2), minlength=len(faces))
+    inner = np.bincount(edge_faces.ravel(), minlength=len(faces)) == 3
+    density = face_energy[inner].sum() / area[inner].sum()
+    assert density == pytest.approx(0.5 * D / radius ** 2, rel=0.03)
+
+
+@pytest.mark.parametrize("subdivisions", [2, 3, 4, 5])
+def test_sphere_energy_is_eight_pi_D_over_three_at_every_radius(subdivisions):
+    """(D/2)((k1 + k2)^2 - (8/3) k1 k2) integrated over a sphere: 8 pi D / 3, i.e. Koiter's
+    4 pi D (1 + nu) at nu = -1/3 (0.67 D / R^2 per area), whatever nu sets D."""
+    for radius in (3.0, 20.0):
+        state = sphere_state(subdivisions, radius)
+        plugin = make_shell(state, rest_angle="flat", nu=0.3)
+        assert plugin.energy(state) == pytest.approx(8.0 * math.pi * plugin.D / 3.0, rel=0.03)
+
+
+def displaced(state, seed: int = 1, amount: float = 0.05):
+    rng = np.random.default_rng(seed)
+    state.position += amount * state.surface.mean_edge_length() * rng.normal(size=state.position.shape)
+    return state
+
+
+def test_force_is_minus_the_energy_gradient(make_state, mechanics):
+    state = make_state(subdivisions=1)
+    plugin = make_shell(state, E_c=3.0, thickness=0.7)
+    displaced(state)
+    f = mechanics.forces_of(plugin, state)
+    grad = mechanics.numeric_gradient(lambda: plugin.energy(state), state.position)
+    assert np.abs(f).max() > 0
+    assert np.abs(f + grad).max() <= 1e-6 * np.abs(f).max()
+
+
+def test_forces_and_torques_sum_to_zero(make_state, mechanics):
+    state = make_state(subdivisions=2)
+    plugin = make_shell(state, rest_angle="flat")
+    f = mechanics.forces_of(plugin, state)
+    scale = np.abs(f).max() * len(f)
+    assert np.abs(f.sum(axis=0)).max() <= 1e-13 * scale
+    assert np.abs(mechanics.net_torque(state.position, f)).max() <= 1e-12 * scale * np.abs(state.position).max()
+
+
+def test_no_force_in_the_initial_shape_and_under_uniform_scaling(make_state, mechanics):
+    state = make_state(subdivisions=2)
+    plugin = make_shell(state)
+    assert np.abs(mechanics.forces_of(plugin, state)).max() < 1e-12
+    state.position *= 1.3  # angles are scale-free
+    assert np.abs(mechanics.forces_of(plugin, state)).max() < 1e-12
+
+
+def test_a_gyrus_and_a_sulcus_have_opposite_angles_and_differ_in_energy():
+    state = sphere_state(2, radius=10.0)
+    plugin = make_shell(state, tau=math.inf)  # rest angles: the sphere's, all convex
+    normals = state.surface.vertex_normals()
+    vertex = 0
+    angles = {}
+    energies = {}
+    for name, sign in (("gyrus", 1.0), ("sulcus", -1.0)):
+        x = state.surface.vertices.copy()
+        x[vertex] += sign * 1.0 * normals[vertex]
+        state.position[:] = x
+        theta = np.empty(state.surface.n_edges)
+        hinge_angles(state.position, plugin.quads, theta)
+        angles[name] = theta - plugin.theta0
+        energies[name] = plugin.energy(state)
+    at_vertex = np.any(state.surface.edges == vertex, axis=1)  # the spokes: pushed out they sharpen
+    assert np.all(angles["gyrus"][at_vertex] > 0) and np.all(angles["sulcus"][at_vertex] < 0)
+    assert abs(energies["gyrus"] - energies["sulcus"]) > 0.05 * energies["gyrus"]
+
+
+def test_rest_angles_relax_exactly_over_a_step(make_state):
+    state = make_state(subdivisions=1)
+    plugin = make_shell(state, tau=50.0)
+    state.position *= 1.0  # keep the shape; bend it instead
+    state.position[0] *= 1.1
+    theta = np.empty(state.surface.n_edges)
+    hinge_angles(state.position, plugin.quads, theta)
+    before = plugin.theta0.copy()
+    plugin.update(state, 5.0)
+    assert np.allclose(plugin.theta0 - before, (1 - math.exp(-5.0 / 50.0)) * (theta - before), atol=1e-14)
+    frozen = make_shell(make_state(subdivisions=1), tau=math.inf)
+    kept = frozen.theta0.copy()
+    frozen.update(state, 5.0)
+    assert np.array_equal(frozen.theta0, kept)
+
+
+def test_stiffness_rows_bound_the_highest_mode(make_state, mechanics):
+    state = make_state(subdivisions=1)
+    plugin = make_shell(state, rest_angle="flat")  # far from the rest angles: the curvature term counts
+    displaced(state, amount=0.1)
+    true = mechanics.largest_mass_normalised_eigenvalue(mechanics.numeric_hessian(plugin, state), state.mass)
+    bound = mechanics.gershgorin_bound(plugin, state)
+    assert true <= bound <= 10.0 * true
+
+
+def test_gauss_newton_blocks_are_the_hessian_at_the_rest_angles(make_state, mechanics):
+    state = make_state(subdivisions=1)
+    plugin = make_shell(state)  # at its rest angles: the Gauss-Newton part is the whole Hessian
+    n = state.surface.n_vertices
+    blocks = plugin.stiffness_blocks(state)
+    numeric = mechanics.numeric_hessian(plugin, state)
+    assert np.allclose(dense(blocks, n), numeric, atol=1e-6 * np.abs(numeric).max())
+    displaced(state, amount=0.2)
+    assert np.linalg.eigvalsh(dense(plugin.stiffness_blocks(state, psd=False), n)).min() > -1e-9
+
+
+def test_the_block_matrix_assembles_and_applies_element_terms(make_state):
+    state = make_state(subdivisions=1)
+    plugin = make_shell(state)
+    displaced(state)
+    blocks = plugin.stiffness_blocks(state)
+    n = state.surface.n_vertices
+    matrix = BlockMatrix(n, [state.surface.edges], [blocks.elements])
+    matrix.fill(state.mass, [(blocks, 0.3)])
+    expected = np.diag(np.repeat(state.mass, 3)) + 0.3 * dense(blocks, n)
+    assert np.allclose(matrix.scipy_matrix().toarray(), expected, atol=1e-12)
+    from foldframe_plugins.implicit_newmark import subtract_element_product_kernel
+
+    vec = np.random.default_rng(3).normal(size=(n, 3))
+    out = np.zeros((n, 3))
+    subtract_element_product_kernel(blocks.elements, blocks.element_blocks, vec, out)
+    assert np.allclose(out.reshape(-1), -dense(blocks, n) @ vec.reshape(-1), atol=1e-10)
