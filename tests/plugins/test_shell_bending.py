@@ -174,3 +174,33 @@ def test_the_block_matrix_assembles_and_applies_element_terms(make_state):
     out = np.zeros((n, 3))
     subtract_element_product_kernel(blocks.elements, blocks.element_blocks, vec, out)
     assert np.allclose(out.reshape(-1), -dense(blocks, n) @ vec.reshape(-1), atol=1e-10)
+
+
+def test_the_hinge_spring_has_no_quadratic_bending_term_where_the_shell_has_one():
+    """A flat sheet rolled onto a cylinder (R = 5 mm): the paper's hinge springs (eq. 3, rest distances
+    of the flat sheet) store an energy per area that falls as h^4 (ratio ~16 per halving of h), the
+    discrete shell's stays at D kappa^2 / 2.  ``pytest -k hinge_spring -s`` prints the numbers."""
+    from foldframe_plugins.spring_kernels import spring_energy
+
+    radius, Kb, D = 5.0, 5.0, 1.0
+    hinge, shell = [], []
+    for n_around in (24, 48, 96):
+        vertices, faces = tube(radius, n_around, n_around // 4)
+        phi = np.arctan2(vertices[:, 1], vertices[:, 0])
+        flat = np.stack([radius * np.unwrap(phi.reshape(-1, n_around), axis=1).ravel(), vertices[:, 2],
+                         np.zeros(len(vertices))], axis=1)  # the unrolled sheet: the same arc lengths
+        edge_faces, tips, area = open_hinges(vertices, faces)
+        inner = np.abs(flat[tips[:, 0], 0] - flat[tips[:, 1], 0]) < np.pi * radius  # skip the seam
+        pairs = np.ascontiguousarray(tips[inner])
+        rest = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
+        per_area = area[edge_faces[inner]].sum() / 3.0
+        hinge.append(spring_energy(vertices, pairs, rest, Kb, False) / per_area)
+        quads = oriented_hinges(faces, edge_faces, tips)
+        lengths = np.linalg.norm(vertices[quads[:, 0]] - vertices[quads[:, 1]], axis=1)
+        per_edge = np.zeros(len(quads))
+        bending_energy(vertices, quads, edge_faces, lengths, area, np.zeros(len(quads)), D, per_edge)
+        shell.append(per_edge.sum() / (area[edge_faces].sum() / 3.0))
+    ratios = [hinge[k] / hinge[k + 1] for k in range(2)]
+    print("hinge-spring energy per area", hinge, "ratios", ratios, "shell", shell)
+    assert all(12.0 < r < 20.0 for r in ratios)
+    assert shell[-1] == pytest.approx(shell[0], rel=0.1)

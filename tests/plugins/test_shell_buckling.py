@@ -1,0 +1,133 @@
+"""The continuum shell's key property: a sphere on a foundation, growing uniformly against a fixed
+reference, buckles at the classical wavelength and the classical strain, at two resolutions.
+
+Linear bifurcation analysis of the discrete model: for a growth ``g`` (rest lengths x (1 + g), rest
+areas x (1 + g)^2) the sphere takes its radially symmetric equilibrium (the radius where the radial
+force sum vanishes); the stiffness ``K`` there (membrane exact, shell-bending exact because every
+dihedral angle is still its rest angle, foundation exact) is positive definite until the onset
+growth ``g_c``, where its lowest normal mode crosses zero (a secant search on ``g``).  That mode's
+spherical-harmonic degree ``l`` (least squares of its normal component on a real harmonic basis)
+gives the wavelength ``2 pi R / sqrt(l (l + 1))``.
+
+Classical values (shallow shell on a Winkler foundation, prestress ``N`` isotropic): a normal mode
+of wavenumber ``q`` costs ``D q^4 + k_eff - |N| q^2`` with ``k_eff = k_f + Y / R^2`` (``Y = E_c t``),
+so it buckles at ``|N_c| = 2 sqrt(D k_eff)``, ``lambda = 2 pi (D / k_eff)^(1/4)``, and the
+membrane strain at onset is ``eps_c = |N_c| (1 - nu) / Y`` (equibiaxial).  Parameters: R = 10 mm,
+t = 0.5 mm, E_c = 1, nu = 0.3, k_f = 0.004275: ``lambda = 6.62 mm`` (``l ~ 9.5``), 8.8 / 17.5 mean
+edges per wavelength on 2,562 / 10,242 vertices.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.optimize import brentq
+from scipy.special import sph_harm_y
+
+from foldframe_plugins.foundation import Foundation, FoundationParams
+from foldframe_plugins.membrane import Membrane, MembraneParams
+from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams
+from shell_meshes import sphere_state
+
+RADIUS, E_C, NU, THICKNESS, K_F = 10.0, 1.0, 0.3, 0.5, 0.004275
+
+
+def sparse_matrix(blocks, n: int) -> sp.csr_matrix:
+    """A MatrixBlocks term made of elements as a (3n, 3n) scipy matrix."""
+    el, b = blocks.elements, blocks.element_blocks
+    rows = 3 * el[:, :, None, None, None] + np.arange(3)[:, None]
+    cols = 3 * el[:, None, :, None, None] + np.arange(3)[None, :]
+    rows, cols = np.broadcast_to(rows, b.shape), np.broadcast_to(cols, b.shape)
+    return sp.csr_matrix((b.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * n, 3 * n))
+
+
+class GrowingSphere:
+    """A sphere with membrane, shell-bending and a fixed foundation whose rest state grows by ``g``."""
+
+    def __init__(self, subdivisions: int) -> None:
+        self.state = state = sphere_state(subdivisions, RADIUS)
+        self.x0 = state.position.copy()
+        self.rest_length, self.rest_area = state.rest_edge_length.copy(), state.rest_face_area.copy()
+        self.radial = self.x0 / np.linalg.norm(self.x0, axis=1, keepdims=True)
+        shell = dict(E_c=E_C, nu=NU, thickness=THICKNESS)
+        self.bending = ShellBending(ShellBendingParams(**shell, tau=math.inf))
+        self.forces = [Membrane(MembraneParams(**shell)), self.bending,
+                       Foundation(FoundationParams(k_f=K_F, reference="fixed"))]
+        for force in self.forces:
+            force.setup(state)
+
+    def _radial_force(self, scale: float) -> float:
+        self.state.position[:] = scale * self.x0
+        self.state.force[:] = 0.0
+        for force in self.forces:
+            force.add_force(self.state)
+        return float(np.sum(self.state.force * self.radial))
+
+    def equilibrium(self, g: float) -> float:
+        """Grow the rest state by ``g``, put the sphere at its radial equilibrium; its radial scale."""
+        self.state.rest_edge_length[:] = self.rest_length * (1 + g)
+        self.state.rest_face_area[:] = self.rest_area * (1 + g) ** 2
+        scale = brentq(self._radial_force, 1.0, 1.0 + g)
+        self.state.position[:] = scale * self.x0
+        return scale
+
+    def lowest_normal_mode(self, g: float) -> tuple[float, np.ndarray]:
+        """The lowest eigenvalue of ``M^-1 K`` (1/time^2) among modes mostly along the normal, and its
+        normal component per vertex (rotation-like tangential modes are skipped)."""
+        self.equilibrium(g)
+        n = len(self.x0)
+        stiffness = sum(sparse_matrix(f.stiffness_blocks(self.state), n) for f in self.forces).tocsc()
+        mass = sp.diags(np.repeat(self.state.mass, 3)).tocsc()
+        values, vectors = spla.eigsh(stiffness, k=8, M=mass, sigma=-1.5e-3, which="LM")
+        for k in np.argsort(values):
+            v = vectors[:, k].reshape(-1, 3)
+            normal = np.sum(v * self.radial, axis=1)
+            if np.sum(normal ** 2) > 0.5 * np.sum(v ** 2):
+                return float(values[k]), normal
+        raise AssertionError("no normal mode among the lowest eight")
+
+    def onset(self, guess: float) -> tuple[float, np.ndarray]:
+        """Secant search for the growth where the lowest normal mode's eigenvalue crosses 0."""
+        a, b = 0.8 * guess, guess
+        fa, fb = self.lowest_normal_mode(a)[0], self.lowest_normal_mode(b)[0]
+        for _ in range(6):
+            a, fa, b = b, fb, b - fb * (b - a) / (fb - fa)
+            fb, mode = self.lowest_normal_mode(b)
+            if abs(b - a) < 1e-4 * guess:
+                return b, mode
+        raise AssertionError(f"the onset search did not converge (last g = {b})")
+
+
+def dominant_degree(radial: np.ndarray, values: np.ndarray, max_degree: int = 20) -> int:
+    """The spherical-harmonic degree with the most power in ``values`` (least squares on real harmonics)."""
+    polar = np.arccos(np.clip(radial[:, 2], -1.0, 1.0))
+    azimuth = np.arctan2(radial[:, 1], radial[:, 0])
+    columns, degrees = [], []
+    for degree in range(max_degree + 1):
+        for order in range(-degree, degree + 1):
+            y = sph_harm_y(degree, abs(order), polar, azimuth)
+            columns.append(y.imag if order < 0 else y.real)
+            degrees.append(degree)
+    coefficients = np.linalg.lstsq(np.stack(columns, axis=1), values, rcond=None)[0]
+    return int(np.argmax(np.bincount(degrees, weights=coefficients ** 2)))
+
+
+@pytest.mark.parametrize("subdivisions", [4, pytest.param(5, marks=pytest.mark.slow)])
+def test_sphere_on_a_foundation_buckles_at_the_classical_wavelength_and_strain(subdivisions):
+    sphere = GrowingSphere(subdivisions)
+    D, Y = sphere.bending.D, E_C * THICKNESS
+    k_eff = K_F + Y / RADIUS ** 2
+    wavelength = 2 * math.pi * (D / k_eff) ** 0.25
+    critical_strain = 2 * math.sqrt(D * k_eff) * (1 - NU) / Y
+    assert wavelength / sphere.state.surface.mean_edge_length() >= 8.0
+    # the linearised prebuckling growth at which the strain reaches critical_strain: the start of the search
+    guess = critical_strain * (1 + 2 * Y / ((1 - NU) * K_F * RADIUS ** 2))
+    growth, mode = sphere.onset(guess)
+    strain = 1.0 - sphere.equilibrium(growth) / (1 + growth)
+    degree = dominant_degree(sphere.radial, mode)
+    measured = 2 * math.pi * RADIUS / math.sqrt(degree * (degree + 1))
+    assert measured == pytest.approx(wavelength, rel=0.10)
+    assert strain == pytest.approx(critical_strain, rel=0.10)
