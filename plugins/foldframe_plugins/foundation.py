@@ -23,7 +23,12 @@ pushed back.
 
 Only the normal deviation is resisted (no tangential stiffness, so the surface slides freely over
 the foundation) and ``N_i`` stays the initial normal, which makes the energy exactly quadratic.
-The force is external: it anchors the surface to the frame (no momentum conservation).  With
+The force is external: it anchors the surface to the frame (no momentum conservation).  Each
+vertex is tied to its own reference point along its own initial normal, so a surface held off its
+reference (outward by ``delta``) lowers the energy at second order by sliding tangentially: on a
+sphere a rigid rotation by ``phi`` changes ``N . x`` by ``-R phi^2 / 2``, a negative stiffness
+``-k_f a delta / R`` for tangential motion, small against the membrane's for any deformation
+but not for the three rotations, which a dynamic run should see damped or pinned.  With
 ``shell-bending`` of rigidity ``D`` it sets the classical fold length ``2 pi (D / k_f)^(1/4)``.
 """
 from __future__ import annotations
