@@ -12,7 +12,10 @@ gives the wavelength ``2 pi R / sqrt(l (l + 1))``.
 Classical values (shallow shell on a Winkler foundation, prestress ``N`` isotropic): a normal mode
 of wavenumber ``q`` costs ``D q^4 + k_eff - |N| q^2`` with ``k_eff = k_f + Y / R^2`` (``Y = E_c t``),
 so it buckles at ``|N_c| = 2 sqrt(D k_eff)``, ``lambda = 2 pi (D / k_eff)^(1/4)``, and the
-membrane strain at onset is ``eps_c = |N_c| (1 - nu) / Y`` (equibiaxial).  Parameters: R = 10 mm,
+membrane strain at onset is ``eps_c = |N_c| (1 - nu) / Y`` (equibiaxial).  They are evaluated on the
+prebuckled sphere (it has expanded by about 8% at onset: its radius, and the foundation stiffness
+per current area, ``k_f (1 + g)^2 / s^2``); with the initial radius and ``k_f`` the model's wavelength
+is 0.90 and its strain 0.95 of the classical ones.  Parameters: R = 10 mm,
 t = 0.5 mm, E_c = 1, nu = 0.3, k_f = 0.004275: ``lambda = 6.62 mm`` (``l ~ 9.5``), 8.8 / 17.5 mean
 edges per wavelength on 2,562 / 10,242 vertices.
 """
@@ -119,15 +122,18 @@ def dominant_degree(radial: np.ndarray, values: np.ndarray, max_degree: int = 20
 def test_sphere_on_a_foundation_buckles_at_the_classical_wavelength_and_strain(subdivisions):
     sphere = GrowingSphere(subdivisions)
     D, Y = sphere.bending.D, E_C * THICKNESS
-    k_eff = K_F + Y / RADIUS ** 2
+    # where to start the search: the linearised prebuckling growth at the classical strain
+    strain_guess = 2 * math.sqrt(D * (K_F + Y / RADIUS ** 2)) * (1 - NU) / Y
+    growth, mode = sphere.onset(strain_guess * (1 + 2 * Y / ((1 - NU) * K_F * RADIUS ** 2)))
+    # the classical values on the prebuckled sphere: its radius, its foundation per current area
+    scale = sphere.equilibrium(growth)
+    radius = scale * RADIUS
+    k_eff = K_F * (1 + growth) ** 2 / scale ** 2 + Y / radius ** 2
     wavelength = 2 * math.pi * (D / k_eff) ** 0.25
     critical_strain = 2 * math.sqrt(D * k_eff) * (1 - NU) / Y
-    assert wavelength / sphere.state.surface.mean_edge_length() >= 8.0
-    # the linearised prebuckling growth at which the strain reaches critical_strain: the start of the search
-    guess = critical_strain * (1 + 2 * Y / ((1 - NU) * K_F * RADIUS ** 2))
-    growth, mode = sphere.onset(guess)
-    strain = 1.0 - sphere.equilibrium(growth) / (1 + growth)
+    assert wavelength / sphere.state.surface.mean_edge_length(sphere.state.position) >= 8.0
+    strain = 1.0 - scale / (1 + growth)
     degree = dominant_degree(sphere.radial, mode)
-    measured = 2 * math.pi * RADIUS / math.sqrt(degree * (degree + 1))
+    measured = 2 * math.pi * radius / math.sqrt(degree * (degree + 1))
     assert measured == pytest.approx(wavelength, rel=0.10)
     assert strain == pytest.approx(critical_strain, rel=0.10)
