@@ -34,8 +34,8 @@ Python per iteration on shared cores).
 What is implicit and what is not:
 
 * the stiffness of every force that provides :meth:`stiffness_blocks` (elasticity and
-  bending springs) and the damping matrix of :meth:`damping_blocks` (the damping plugin)
-  are in the matrix;
+  bending springs; shell-bending, membrane and foundation as k-vertex ``elements``) and the
+  damping matrix of :meth:`damping_blocks` (the damping and viscosity plugins) are in the matrix;
 * forces that provide neither (growth adds none; axon tension, contact, a user's plugin)
   are **treated explicitly**: evaluated at the start of the step, in ``R``, but not in the
   matrix (their change over the step is ignored);  so are the position derivatives of the

@@ -44,7 +44,7 @@ def test_rigidity_is_the_plate_formula():
 @pytest.mark.parametrize("n_around", [48, 96, 192, 384])
 def test_cylinder_energy_per_area_is_half_D_kappa_squared(n_around):
     """Koiter's density on a cylinder, (D/2) kappa^2, has no Poisson content: the discrete sum
-    must give it within 3% (near-equilateral tube, flat rest angles)."""
+    gives it within 1% (near-equilateral tube, flat rest angles)."""
     radius, D = 5.0, 0.8
     vertices, faces = tube(radius, n_around, max(6, n_around // 8))
     edge_faces, tips, area = open_hinges(vertices, faces)
@@ -56,7 +56,7 @@ def test_cylinder_energy_per_area_is_half_D_kappa_squared(n_around):
     face_energy = np.bincount(edge_faces.ravel(), np.repeat(per_edge / 2, 2), minlength=len(faces))
     inner = np.bincount(edge_faces.ravel(), minlength=len(faces)) == 3
     density = face_energy[inner].sum() / area[inner].sum()
-    assert density == pytest.approx(0.5 * D / radius ** 2, rel=0.03)
+    assert density == pytest.approx(0.5 * D / radius ** 2, rel=0.01)  # measured: 0.04% at 48, 0.001% at 384
 
 
 @pytest.mark.parametrize("subdivisions", [2, 3, 4, 5])
