@@ -1,11 +1,12 @@
 """The tissue under the cortex as an elastic (Winkler) foundation along the surface normal.
 
-    ``E = (k_f / 2) sum_i a_i (N_i . (x_i - X_i) - d_i)^2``,  ``f_i = -k_f a_i (N_i . (x_i - X_i) - d_i) N_i``
+    ``E = (k_f / 2) sum_i a_i phi_i^2``,  ``phi_i = N_i . d_i + (H_i / 2 s) |P_i d_i|^2 - o_i``,  ``d_i = x_i - X_i``
 
 ``k_f`` (force/mm^3: force per mm^2 of surface per mm of normal deviation), ``a_i`` the vertex's
 rest area (a third of its faces' ``state.rest_face_area``, so the foundation under a face grows
-with it), ``N_i`` the unit outward normal of the initial surface at vertex ``i`` and ``X_i`` the
-reference position:
+with it), ``N_i`` the unit outward normal of the initial surface at vertex ``i``, ``P_i = I - N_i N_i^T``,
+``H_i`` the initial surface's mean curvature there (:func:`foldframe.geometry.measures.mean_curvature`)
+and ``X_i`` the reference position:
 
 * ``reference = "growth"`` (default): the initial surface scaled about its centroid ``c`` by the
   mean linear growth, ``X_i = c + s (X0_i - c)``, ``s = sqrt(sum of rest areas / their initial
@@ -13,23 +14,22 @@ reference position:
   the foundation resists only the surface's deviation from it along the normal: folding.  With
   regional growth it still refers to the mean growth, so a region growing faster than the mean is
   held back as a whole (pushed in along its normal) as well as resisted when it folds;
-* ``reference = "fixed"``: ``X_i = X0_i``: the tissue below does not grow; a growing surface is
-  held at its initial place and put in compression (the classical buckling set-up).
+* ``reference = "fixed"``: ``X_i = X0_i`` (``s = 1``): the tissue below does not grow; a growing
+  surface is held at its initial place and put in compression (the classical buckling set-up).
 
-``d_i`` (mm, ``state.extra["foundation_offset"]``, 0 at t = 0) lets the reference relax toward
-the surface, ``dd_i/dt = (N_i . (x_i - X_i) - d_i) / tau`` (exact over a step; ``tau = inf`` or 0:
+``phi_i`` is the distance from ``x_i`` to the reference surface approximated at ``X_i`` by the
+paraboloid of mean curvature ``H_i / s``: a vertex sliding tangentially over a curved reference
+keeps its distance (with the plain ``N . d`` a sphere held off its reference by ``delta`` would
+gain a negative tangential stiffness ``-k_f a delta / R`` and turn in the foundation); only normal
+deviations are resisted, the surface slides over the foundation (to second order in the slide;
+exactly so where the reference is umbilic, e.g. a sphere).
+
+``o_i`` (mm, ``state.extra["foundation_offset"]``, 0 at t = 0) lets the reference relax toward
+the surface, ``do_i/dt = phi_i / tau`` (exact over a step at fixed positions; ``tau = inf`` or 0:
 no relaxation), a slowly remodelling substrate: a fold held longer than ``tau`` stops being
-pushed back.
-
-Only the normal deviation is resisted (no tangential stiffness, so the surface slides freely over
-the foundation) and ``N_i`` stays the initial normal, which makes the energy exactly quadratic.
-The force is external: it anchors the surface to the frame (no momentum conservation).  Each
-vertex is tied to its own reference point along its own initial normal, so a surface held off its
-reference (outward by ``delta``) lowers the energy at second order by sliding tangentially: on a
-sphere a rigid rotation by ``phi`` changes ``N . x`` by ``-R phi^2 / 2``, a negative stiffness
-``-k_f a delta / R`` for tangential motion, small against the membrane's for any deformation
-but not for the three rotations, which a dynamic run should see damped or pinned.  With
-``shell-bending`` of rigidity ``D`` it sets the classical fold length ``2 pi (D / k_f)^(1/4)``.
+pushed back.  The force is external: it anchors the surface to the frame (no momentum
+conservation).  With ``shell-bending`` of rigidity ``D`` it sets the classical fold length
+``2 pi (D / k_f)^(1/4)``.
 """
 from __future__ import annotations
 
@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numba import njit
 
+from foldframe.geometry.measures import mean_curvature
 from foldframe.plugin import Force, MatrixBlocks, Params, Variable, hookimpl, param
 
 if TYPE_CHECKING:
@@ -56,25 +57,53 @@ def vertex_rest_areas(faces: np.ndarray, rest_area: np.ndarray, out: np.ndarray)
 
 
 @njit(cache=True)
-def normal_deviation(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, centre: np.ndarray, scale: float,
-                     offset: np.ndarray, out: np.ndarray) -> None:
-    """``out_i = N_i . (x_i - c - s (x0_i - c)) - d_i`` (mm). x, x0, normals (n, 3); centre (3,)."""
+def foundation_terms(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature: np.ndarray, centre: np.ndarray,
+                     scale: float, offset: np.ndarray, phi: np.ndarray, grad: np.ndarray) -> None:
+    """``phi_i`` (mm) into ``phi`` (n,) and ``grad phi_i = N_i + (H_i / s) P_i d_i`` into ``grad`` (n, 3).
+    x, x0, normals (n, 3) mm; curvature (n,) 1/mm (of the initial surface); centre (3,); scale s."""
     for i in range(x.shape[0]):
-        acc = 0.0
-        for k in range(3):
-            acc += normals[i, k] * (x[i, k] - centre[k] - scale * (x0[i, k] - centre[k]))
-        out[i] = acc - offset[i]
+        d0 = x[i, 0] - centre[0] - scale * (x0[i, 0] - centre[0])
+        d1 = x[i, 1] - centre[1] - scale * (x0[i, 1] - centre[1])
+        d2 = x[i, 2] - centre[2] - scale * (x0[i, 2] - centre[2])
+        dn = normals[i, 0] * d0 + normals[i, 1] * d1 + normals[i, 2] * d2
+        t0 = d0 - dn * normals[i, 0]
+        t1 = d1 - dn * normals[i, 1]
+        t2 = d2 - dn * normals[i, 2]
+        h = curvature[i] / scale
+        phi[i] = dn + 0.5 * h * (t0 * t0 + t1 * t1 + t2 * t2) - offset[i]
+        grad[i, 0] = normals[i, 0] + h * t0
+        grad[i, 1] = normals[i, 1] + h * t1
+        grad[i, 2] = normals[i, 2] + h * t2
 
 
 @njit(cache=True)
-def add_foundation_forces(deviation: np.ndarray, area: np.ndarray, normals: np.ndarray, k_f: float,
-                          f: np.ndarray) -> None:
-    """``f_i += -k_f a_i delta_i N_i``; deviation, area (n,); normals, f (n, 3)."""
-    for i in range(deviation.shape[0]):
-        s = -k_f * area[i] * deviation[i]
-        f[i, 0] += s * normals[i, 0]
-        f[i, 1] += s * normals[i, 1]
-        f[i, 2] += s * normals[i, 2]
+def add_foundation_forces(phi: np.ndarray, grad: np.ndarray, area: np.ndarray, k_f: float, f: np.ndarray) -> None:
+    """``f_i += -k_f a_i phi_i grad phi_i``; phi, area (n,); grad, f (n, 3)."""
+    for i in range(phi.shape[0]):
+        s = -k_f * area[i] * phi[i]
+        f[i, 0] += s * grad[i, 0]
+        f[i, 1] += s * grad[i, 1]
+        f[i, 2] += s * grad[i, 2]
+
+
+@njit(cache=True)
+def foundation_blocks(phi: np.ndarray, grad: np.ndarray, normals: np.ndarray, curvature: np.ndarray, scale: float,
+                      area: np.ndarray, k_f: float, clamp: bool, out: np.ndarray, rows: np.ndarray) -> None:
+    """Each vertex's Hessian ``k_f a_i (g g^T + phi_i (H_i / s) P_i)`` into ``out`` (n, 1, 1, 3, 3), force/mm
+    (``clamp``: the second term dropped where negative: positive semi-definite), and its norm bound
+    ``k_f a_i (|g|^2 + |phi_i H_i / s|)``, halved in the core's convention, added into ``rows`` (n,)."""
+    for i in range(phi.shape[0]):
+        k = k_f * area[i]
+        c = phi[i] * curvature[i] / scale
+        if clamp and c < 0.0:
+            c = 0.0
+        g2 = 0.0
+        for a in range(3):
+            g2 += grad[i, a] * grad[i, a]
+            for b in range(3):
+                p = (1.0 if a == b else 0.0) - normals[i, a] * normals[i, b]
+                out[i, 0, 0, a, b] = k * (grad[i, a] * grad[i, b] + c * p)
+        rows[i] += 0.5 * k * (g2 + abs(phi[i] * curvature[i] / scale))
 
 
 class FoundationParams(Params):
@@ -104,10 +133,13 @@ class Foundation(Force):
         self.offset = extra.setdefault("foundation_offset", np.zeros(len(state.position)))
         self.initial_area = extra.setdefault("foundation_initial_area", np.array([state.rest_face_area.sum()]))
         self.normals = np.ascontiguousarray(state.surface.vertex_normals(self.x0))
+        self.curvature = np.ascontiguousarray(mean_curvature(self.x0, state.surface.faces))
         self.centre = np.ascontiguousarray(self.x0.mean(axis=0))
         n = len(state.position)
         self._area = np.zeros(n)
-        self._deviation = np.zeros(n)
+        self._phi = np.zeros(n)
+        self._grad = np.zeros((n, 3))
+        self._blocks = np.zeros((n, 1, 1, 3, 3))
         self.elements = np.arange(n, dtype=np.int64)[:, None]
 
     def restored(self, state: State) -> None:
@@ -121,39 +153,44 @@ class Foundation(Force):
 
     def _refresh(self, state: State) -> None:
         vertex_rest_areas(state.surface.faces, state.rest_face_area, self._area)
-        normal_deviation(state.position, self.x0, self.normals, self.centre, self.scale(state), self.offset,
-                         self._deviation)
+        foundation_terms(state.position, self.x0, self.normals, self.curvature, self.centre, self.scale(state),
+                         self.offset, self._phi, self._grad)
 
     def deviation(self, state: State) -> np.ndarray:
-        """Each vertex's normal deviation from the reference, (n_vertices,) mm (a fresh array)."""
+        """Each vertex's distance ``phi`` from the reference surface, (n_vertices,) mm (a fresh array)."""
         self._refresh(state)
-        return self._deviation.copy()
+        return self._phi.copy()
 
     def add_force(self, state: State) -> None:
         self._refresh(state)
-        add_foundation_forces(self._deviation, self._area, self.normals, float(self.params.k_f), state.force)
+        add_foundation_forces(self._phi, self._grad, self._area, float(self.params.k_f), state.force)
 
     def energy(self, state: State) -> float:
         self._refresh(state)
-        return 0.5 * float(self.params.k_f) * float(np.dot(self._area, self._deviation ** 2))
+        return 0.5 * float(self.params.k_f) * float(np.dot(self._area, self._phi ** 2))
 
     def update(self, state: State, dt: float) -> None:
         tau = float(self.params.tau)
         if tau == 0.0 or math.isinf(tau):
             return
         self._refresh(state)
-        self.offset += -math.expm1(-dt / tau) * self._deviation  # deviation already has d subtracted
+        self.offset += -math.expm1(-dt / tau) * self._phi  # phi already has the offset subtracted
+
+    def _matrix(self, state: State, clamp: bool) -> np.ndarray:
+        self._refresh(state)
+        self._rows = np.zeros(len(self._phi))
+        foundation_blocks(self._phi, self._grad, self.normals, self.curvature, self.scale(state), self._area,
+                          float(self.params.k_f), clamp, self._blocks, self._rows)
+        return self._blocks
 
     def add_stiffness(self, state: State, out: np.ndarray) -> None:
-        vertex_rest_areas(state.surface.faces, state.rest_face_area, self._area)
-        out += 0.5 * float(self.params.k_f) * self._area
+        self._matrix(state, False)
+        out += self._rows
 
     def stiffness_blocks(self, state: State, psd: bool = False) -> MatrixBlocks:
-        """``k_f a_i N_i N_i^T`` per vertex, as one-vertex elements (exact; positive semi-definite)."""
-        vertex_rest_areas(state.surface.faces, state.rest_face_area, self._area)
-        blocks = (float(self.params.k_f) * self._area)[:, None, None] * np.einsum("ia,ib->iab", self.normals,
-                                                                                  self.normals)
-        return MatrixBlocks(elements=self.elements, element_blocks=blocks[:, None, None])
+        """Each vertex's exact 3x3 Hessian as a one-vertex element (``psd``: its negative curvature
+        term dropped)."""
+        return MatrixBlocks(elements=self.elements, element_blocks=self._matrix(state, psd))
 
 
 @hookimpl

@@ -76,7 +76,29 @@ def test_stiffness_blocks_and_rows(make_state, mechanics):
     numeric = mechanics.numeric_hessian(plugin, state)
     assert np.allclose(matrix, numeric, atol=1e-6)
     true = mechanics.largest_mass_normalised_eigenvalue(numeric, state.mass)
-    assert mechanics.gershgorin_bound(plugin, state) == pytest.approx(true, rel=1e-6)  # diagonal: exact
+    assert true <= mechanics.gershgorin_bound(plugin, state) <= 1.5 * true  # 3x3 diagonal blocks: nearly exact
+
+
+def test_a_sphere_held_off_its_reference_may_turn_freely():
+    """The curvature term keeps the distance to a curved reference when a vertex slides: rotating a
+    sphere held 5% outside a fixed reference by 0.05 rad raises the energy by 0.2% (second order in
+    (s - 1) and the angle); the plain ``N . d`` would lower it by 3.5%: the sphere would turn."""
+    import trimesh
+
+    from foldframe.core.scene import Scene
+    from foldframe.core.state import State
+    from foldframe.core.surface import Surface
+
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=10.0)
+    state = State.initial(Scene(surface=Surface.from_arrays(mesh.vertices, mesh.faces)))
+    plugin = make_foundation(state, reference="fixed")
+    state.position *= 1.05
+    held = plugin.energy(state)
+    angle = 0.05
+    c, s = math.cos(angle), math.sin(angle)
+    state.position[:] = state.position @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+    turned = plugin.energy(state)
+    assert held <= turned <= held * (1 + 5e-3)
 
 
 def test_reference_relaxes_toward_the_surface(make_state, mechanics):

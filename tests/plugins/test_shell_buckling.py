@@ -137,3 +137,46 @@ def test_sphere_on_a_foundation_buckles_at_the_classical_wavelength_and_strain(s
     measured = 2 * math.pi * radius / math.sqrt(degree * (degree + 1))
     assert measured == pytest.approx(wavelength, rel=0.10)
     assert strain == pytest.approx(critical_strain, rel=0.10)
+
+
+def test_quasi_static_growth_buckles_at_the_onset_into_the_classical_wavelength():
+    """The same sphere grown by logistic-growth and relaxed by the quasi-static integrator (2,562
+    vertices, radial noise 1e-4 of the radius): it stays spherical until the bifurcation growth and
+    then folds into a pattern whose dominant degree gives the classical wavelength within 10%."""
+    import trimesh
+
+    from foldframe.core.scene import Scene
+    from foldframe.core.simulation import Simulation, TimeSettings
+    from foldframe.core.surface import Surface
+    from foldframe_plugins.logistic_growth import LogisticGrowth, LogisticGrowthParams
+    from foldframe_plugins.quasi_static import QuasiStatic, QuasiStaticParams
+
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=RADIUS)
+    radial = np.asarray(mesh.vertices) / RADIUS
+    shell = dict(E_c=E_C, nu=NU, thickness=THICKNESS)
+    forces = [Membrane(MembraneParams(**shell)), ShellBending(ShellBendingParams(**shell, tau=math.inf)),
+              Foundation(FoundationParams(k_f=K_F, reference="fixed")), LogisticGrowth(LogisticGrowthParams(m=0.004))]
+    start = mesh.vertices * (1 + 1e-4 * np.random.default_rng(0).normal(size=(len(radial), 1)))
+    sim = Simulation(Scene(surface=Surface.from_arrays(mesh.vertices, mesh.faces)), forces,
+                     integrator=QuasiStatic(QuasiStaticParams(tol=1e-6, max_iterations=20000)),
+                     time_settings=TimeSettings(t_end=100.0, dt=1.0), positions=start)
+    history = []  # (linear growth, mean radius, rms deviation from the mean radius)
+    while sim.state.t < 100.0 - 1e-9:
+        sim.step()
+        r = np.linalg.norm(sim.state.position, axis=1)
+        history.append((math.sqrt(sim.state.growth.mean()) - 1, r.mean(), r.std()))
+    growth, mean_radius, rms = np.array(history).T
+    before = np.flatnonzero(growth < 0.10)
+    assert rms[before].max() < 10 * 1e-4 * RADIUS            # spherical up to 10% growth (onset: 10.97%)
+    buckled = int(np.flatnonzero(rms > 100 * 1e-4 * RADIUS)[0])
+    assert 0.10 < growth[buckled] < 0.12
+    g, scale = growth[buckled - 1], mean_radius[buckled - 1] / RADIUS  # the last spherical state
+    D, Y = forces[1].D, E_C * THICKNESS
+    k_eff = K_F * (1 + g) ** 2 / scale ** 2 + Y / (scale * RADIUS) ** 2
+    wavelength = 2 * math.pi * (D / k_eff) ** 0.25
+    r = np.linalg.norm(sim.state.position, axis=1)
+    degree = dominant_degree(radial, r - r.mean())
+    measured = 2 * math.pi * r.mean() / math.sqrt(degree * (degree + 1))
+    print(f"buckled between growth {g:.4f} and {growth[buckled]:.4f}; degree {degree}, wavelength {measured:.2f} "
+          f"mm against {wavelength:.2f}")
+    assert measured == pytest.approx(wavelength, rel=0.10)
