@@ -128,10 +128,19 @@ class Foundation(Force):
     }
 
     def setup(self, state: State) -> None:
+        extra = state.extra  # the core allocated these (provides); a resumed run restores them afterwards
+        extra["foundation_reference"][:] = state.position
+        extra["foundation_offset"][:] = 0.0
+        extra["foundation_initial_area"][0] = state.rest_face_area.sum()
+        self.restored(state)
+
+    def restored(self, state: State) -> None:
+        """Everything derived from the reference, from the state's arrays (at setup, or after they
+        were replaced: a resumed checkpoint, a rejected sub-step)."""
         extra = state.extra
-        self.x0 = extra.setdefault("foundation_reference", state.position.copy())
-        self.offset = extra.setdefault("foundation_offset", np.zeros(len(state.position)))
-        self.initial_area = extra.setdefault("foundation_initial_area", np.array([state.rest_face_area.sum()]))
+        self.x0 = extra["foundation_reference"]
+        self.offset = extra["foundation_offset"]
+        self.initial_area = extra["foundation_initial_area"]
         self.normals = np.ascontiguousarray(state.surface.vertex_normals(self.x0))
         self.curvature = np.ascontiguousarray(mean_curvature(self.x0, state.surface.faces))
         self.centre = np.ascontiguousarray(self.x0.mean(axis=0))
@@ -141,9 +150,6 @@ class Foundation(Force):
         self._grad = np.zeros((n, 3))
         self._blocks = np.zeros((n, 1, 1, 3, 3))
         self.elements = np.arange(n, dtype=np.int64)[:, None]
-
-    def restored(self, state: State) -> None:
-        self.setup(state)
 
     def scale(self, state: State) -> float:
         """``s``: the reference's linear scale (1 for a fixed reference)."""

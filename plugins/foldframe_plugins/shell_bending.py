@@ -4,7 +4,7 @@
     ``D = E_c t^3 / (12 (1 - nu^2))``
 
 over every edge ``e``: ``theta_e`` its **signed** dihedral angle (positive on a convex crown,
-negative in a concave fundus; :mod:`foldframe_plugins.shell_kernels`), ``r_e`` its rest length
+negative in a concave fundus; :mod:`foldframe_plugins._shell_kernels`), ``r_e`` its rest length
 (``state.rest_edge_length``) and ``S_A + S_B`` the rest area of its two faces
 (``state.rest_face_area``): the growth plugins rescale both, so ``D`` keeps its meaning as the
 surface grows.  The rest angles ``theta0`` start at the angles of the initial surface
@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from foldframe.plugin import Force, MatrixBlocks, Params, PluginError, Variable, hookimpl, param
-from foldframe_plugins.shell_kernels import (add_bending_forces, add_bending_stiffness, bending_energy,
+from foldframe_plugins._shell_kernels import (add_bending_forces, add_bending_stiffness, bending_energy,
                                              bending_gauss_newton_blocks, hinge_angles, oriented_hinges,
                                              relax_rest_angles)
 
@@ -99,7 +99,8 @@ class ShellBending(Force):
             raise PluginError(f"{self.name}: edge {bad} has a degenerate face (zero area) at t = 0")
         if self.params.rest_angle == "flat":
             angles[:] = 0.0
-        self.theta0 = state.extra.setdefault("shell_bending_rest_angle", angles)
+        self.theta0 = state.extra["shell_bending_rest_angle"]  # allocated by the core (provides)
+        self.theta0[:] = angles
         self._energies = np.zeros(surface.n_edges)
 
     def restored(self, state: State) -> None:

@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.plugin import Force, MatrixBlocks, Params, hookimpl, param
-from foldframe_plugins.shell_kernels import hinge_angle_gradient, hinge_weight, oriented_hinges
+from foldframe_plugins._shell_kernels import hinge_angle_gradient, hinge_weight, oriented_hinges
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -71,7 +71,7 @@ def add_edge_dashpots(x: np.ndarray, v: np.ndarray, edges: np.ndarray, c: np.nda
 @njit(cache=True)
 def add_hinge_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray,
                        rest_length: np.ndarray, rest_area: np.ndarray, eta_b: float, f: np.ndarray) -> None:
-    """``f += -eta_b w_e (g_e . v) g_e`` per hinge (force); arrays as in :mod:`shell_kernels`, v mm/time."""
+    """``f += -eta_b w_e (g_e . v) g_e`` per hinge (force); arrays as in :mod:`foldframe_plugins._shell_kernels`, v mm/time."""
     g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
         theta = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)

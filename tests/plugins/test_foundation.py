@@ -9,11 +9,12 @@ import pytest
 from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import foundation
 from foldframe_plugins.foundation import Foundation, FoundationParams
+from foldframe.core.declarations import setup_plugins
 
 
 def make_foundation(state, **params) -> Foundation:
     plugin = Foundation(FoundationParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

@@ -9,12 +9,13 @@ from foldframe.core.registry import PluginRegistry
 from foldframe.errors import PluginError
 from foldframe_plugins import membrane
 from foldframe_plugins.membrane import Membrane, MembraneParams
+from foldframe.core.declarations import setup_plugins
 from shell_meshes import sphere_state
 
 
 def make_membrane(state, **params) -> Membrane:
     plugin = Membrane(MembraneParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 

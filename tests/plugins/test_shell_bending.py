@@ -11,13 +11,14 @@ from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import shell_bending
 from foldframe_plugins.implicit_newmark import BlockMatrix
 from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams, flexural_rigidity
-from foldframe_plugins.shell_kernels import bending_energy, hinge_angles, oriented_hinges
+from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges
+from foldframe.core.declarations import setup_plugins
 from shell_meshes import open_hinges, sphere_state, tube
 
 
 def make_shell(state, **params) -> ShellBending:
     plugin = ShellBending(ShellBendingParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 
@@ -180,7 +181,7 @@ def test_the_hinge_spring_has_no_quadratic_bending_term_where_the_shell_has_one(
     """A flat sheet rolled onto a cylinder (R = 5 mm): the paper's hinge springs (eq. 3, rest distances
     of the flat sheet) store an energy per area that falls as h^4 (ratio ~16 per halving of h), the
     discrete shell's stays at D kappa^2 / 2.  ``pytest -k hinge_spring -s`` prints the numbers."""
-    from foldframe_plugins.spring_kernels import spring_energy
+    from foldframe_plugins._spring_kernels import spring_energy
 
     radius, Kb, D = 5.0, 5.0, 1.0
     hinge, shell = [], []

@@ -33,6 +33,7 @@ from scipy.special import sph_harm_y
 from foldframe_plugins.foundation import Foundation, FoundationParams
 from foldframe_plugins.membrane import Membrane, MembraneParams
 from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams
+from foldframe.core.declarations import setup_plugins
 from shell_meshes import sphere_state
 
 RADIUS, E_C, NU, THICKNESS, K_F = 10.0, 1.0, 0.3, 0.5, 0.004275
@@ -60,7 +61,7 @@ class GrowingSphere:
         self.forces = [Membrane(MembraneParams(**shell)), self.bending,
                        Foundation(FoundationParams(k_f=K_F, reference="fixed"))]
         for force in self.forces:
-            force.setup(state)
+            setup_plugins(state, [force])
 
     def _radial_force(self, scale: float) -> float:
         self.state.position[:] = scale * self.x0

@@ -9,12 +9,13 @@ from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import viscosity
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.viscosity import Viscosity, ViscosityParams
+from foldframe.core.declarations import setup_plugins
 from shell_meshes import sphere_state
 
 
 def make_viscosity(state, **params) -> Viscosity:
     plugin = Viscosity(ViscosityParams(**params))
-    plugin.setup(state)
+    setup_plugins(state, [plugin])
     return plugin
 
 
@@ -74,7 +75,7 @@ def test_the_mass_weighted_dashpots_fade_with_h_where_these_do_not():
     for subdivisions in (3, 4):
         state = sphere_state(subdivisions, radius=10.0)
         plugin = Damping(DampingParams(c=1.0))
-        plugin.setup(state)
+        setup_plugins(state, [plugin])
         rates.append(rate(plugin, state, mode(state, "tangential")))
     assert rates[0] / rates[1] > 3.0  # about 4: the coefficient c m_ij goes as h^2
 
