@@ -47,7 +47,8 @@ if TYPE_CHECKING:
 RegionSpec = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 __all__ = [
-    "check_adds_not_assigns", "check_force_is_gradient", "check_momentum", "check_stiffness_rows", "find_plugin",
+    "check_adds_not_assigns", "check_force_is_gradient", "check_momentum", "check_stiffness_rows", "dense_matrix",
+    "find_plugin",
     "forces_of", "gershgorin_bound", "hessian_row_sums", "largest_mass_normalised_eigenvalue", "make_plugin",
     "make_scene", "make_state", "net_torque", "numeric_gradient", "numeric_hessian",
 ]
@@ -165,6 +166,25 @@ def numeric_hessian(plugin: Any, state: State, h: float = 1e-6, symmetrise: bool
         x[k] = keep
         hessian[:, k] = -(up - down) / (2 * h)
     return 0.5 * (hessian + hessian.T) if symmetrise else hessian
+
+
+def dense_matrix(blocks: Any, n_vertices: int) -> np.ndarray:
+    """The (3 n_vertices, 3 n_vertices) dense matrix of one :class:`~foldframe.plugin.MatrixBlocks`
+    term (two-body pairs, k-body elements and the diagonal), to compare a plugin's
+    ``stiffness_blocks`` / ``damping_blocks`` with :func:`numeric_hessian` on a small state."""
+    out = np.zeros((3 * n_vertices, 3 * n_vertices))
+    if blocks.pairs is not None:
+        for (i, j), b in zip(blocks.pairs, blocks.blocks):
+            for r, c, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+                out[3 * r:3 * r + 3, 3 * c:3 * c + 3] += sign * b
+    if getattr(blocks, "elements", None) is not None:
+        for element, b in zip(blocks.elements, blocks.element_blocks):
+            for a, i in enumerate(element):
+                for c, j in enumerate(element):
+                    out[3 * i:3 * i + 3, 3 * j:3 * j + 3] += b[a, c]
+    if blocks.diagonal is not None:
+        out += np.diag(np.repeat(blocks.diagonal, 3))
+    return out
 
 
 def largest_mass_normalised_eigenvalue(hessian: np.ndarray, mass: np.ndarray) -> float:

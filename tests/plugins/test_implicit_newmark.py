@@ -17,18 +17,8 @@ from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 from foldframe_plugins.implicit_newmark import BlockMatrix, ImplicitNewmark, ImplicitNewmarkParams, pcg_kernel
 from foldframe.core.declarations import setup_plugins
+from foldframe.testing import dense_matrix
 
-
-def dense(matrix_blocks, n):
-    """The (3n, 3n) dense matrix of one MatrixBlocks term."""
-    out = np.zeros((3 * n, 3 * n))
-    if matrix_blocks.pairs is not None:
-        for (i, j), b in zip(matrix_blocks.pairs, matrix_blocks.blocks):
-            for r, c, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
-                out[3 * r:3 * r + 3, 3 * c:3 * c + 3] += sign * b
-    if matrix_blocks.diagonal is not None:
-        out += np.diag(np.repeat(matrix_blocks.diagonal, 3))
-    return out
 
 
 def test_spring_stiffness_blocks_are_the_hessian_of_the_energy(make_state, mechanics):
@@ -39,7 +29,7 @@ def test_spring_stiffness_blocks_are_the_hessian_of_the_energy(make_state, mecha
     for plugin in (Elasticity(ElasticityParams(Kc=1.3)), Bending(BendingParams(Kb=5.0, form="strain"))):
         numeric = mechanics.numeric_hessian(plugin, state)
         for psd in (False, True):
-            assert np.allclose(dense(plugin.stiffness_blocks(state, psd=psd), n), numeric, atol=1e-6)
+            assert np.allclose(dense_matrix(plugin.stiffness_blocks(state, psd=psd), n), numeric, atol=1e-6)
 
 
 def test_compressed_springs_give_an_indefinite_exact_and_a_psd_clamped_stiffness(make_state, mechanics):
@@ -47,10 +37,10 @@ def test_compressed_springs_give_an_indefinite_exact_and_a_psd_clamped_stiffness
     state.rest_edge_length *= 1.2            # every spring compressed
     plugin = Elasticity(ElasticityParams())
     n = state.surface.n_vertices
-    exact = dense(plugin.stiffness_blocks(state), n)
+    exact = dense_matrix(plugin.stiffness_blocks(state), n)
     assert np.allclose(exact, mechanics.numeric_hessian(plugin, state), atol=1e-6)
     assert np.linalg.eigvalsh(exact).min() < -1e-3
-    assert np.linalg.eigvalsh(dense(plugin.stiffness_blocks(state, psd=True), n)).min() > -1e-9
+    assert np.linalg.eigvalsh(dense_matrix(plugin.stiffness_blocks(state, psd=True), n)).min() > -1e-9
 
 
 @pytest.mark.parametrize("mode", ["relative", "absolute"])
@@ -66,7 +56,7 @@ def test_damping_blocks_are_minus_the_velocity_derivative_of_the_force(make_stat
         v[k] += 1.0
         numeric[:, k] = -(mechanics.forces_of(plugin, state).reshape(-1) - base)
         v[k] -= 1.0
-    assert np.allclose(dense(plugin.damping_blocks(state), n), numeric, atol=1e-9)
+    assert np.allclose(dense_matrix(plugin.damping_blocks(state), n), numeric, atol=1e-9)
 
 
 def test_the_block_matrix_and_the_numba_cg_solve_agree_with_dense_algebra(make_state):
@@ -78,7 +68,7 @@ def test_the_block_matrix_and_the_numba_cg_solve_agree_with_dense_algebra(make_s
              (forces[2].damping_blocks(state), 0.05)]
     matrix = BlockMatrix(n, [t.pairs for t, _ in terms[:2]] + [terms[2][0].pairs])
     matrix.fill(state.mass, terms)
-    expected = np.diag(np.repeat(state.mass, 3)) + sum(c * dense(t, n) for t, c in terms)
+    expected = np.diag(np.repeat(state.mass, 3)) + sum(c * dense_matrix(t, n) for t, c in terms)
     assert np.allclose(matrix.scipy_matrix().toarray(), expected)
     b = np.random.default_rng(0).normal(size=(n, 3))
     x = np.zeros((n, 3))

@@ -10,6 +10,7 @@ from foldframe.errors import PluginError
 from foldframe_plugins import membrane
 from foldframe_plugins.membrane import Membrane, MembraneParams
 from foldframe.core.declarations import setup_plugins
+from foldframe.testing import dense_matrix
 from shell_meshes import sphere_state
 
 
@@ -18,14 +19,6 @@ def make_membrane(state, **params) -> Membrane:
     setup_plugins(state, [plugin])
     return plugin
 
-
-def dense(blocks, n: int) -> np.ndarray:
-    out = np.zeros((3 * n, 3 * n))
-    for el, b in zip(blocks.elements, blocks.element_blocks):
-        for a, i in enumerate(el):
-            for c, j in enumerate(el):
-                out[3 * i:3 * i + 3, 3 * j:3 * j + 3] += b[a, c]
-    return out
 
 
 def test_registered_under_its_name():
@@ -84,10 +77,10 @@ def test_hessian_blocks_are_exact_and_the_clamped_ones_psd(make_state, mechanics
     plugin = make_membrane(state, nu=0.3)
     n = state.surface.n_vertices
     numeric = mechanics.numeric_hessian(plugin, state)
-    exact = dense(plugin.stiffness_blocks(state), n)
+    exact = dense_matrix(plugin.stiffness_blocks(state), n)
     assert np.allclose(exact, numeric, atol=1e-6 * np.abs(numeric).max())
     assert np.linalg.eigvalsh(exact).min() < 0
-    assert np.linalg.eigvalsh(dense(plugin.stiffness_blocks(state, psd=True), n)).min() > -1e-9
+    assert np.linalg.eigvalsh(dense_matrix(plugin.stiffness_blocks(state, psd=True), n)).min() > -1e-9
 
 
 def test_rest_lengths_that_make_no_triangle_are_refused(make_state):

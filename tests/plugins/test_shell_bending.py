@@ -13,6 +13,7 @@ from foldframe_plugins.implicit_newmark import BlockMatrix
 from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams, flexural_rigidity
 from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges
 from foldframe.core.declarations import setup_plugins
+from foldframe.testing import dense_matrix
 from shell_meshes import open_hinges, sphere_state, tube
 
 
@@ -21,15 +22,6 @@ def make_shell(state, **params) -> ShellBending:
     setup_plugins(state, [plugin])
     return plugin
 
-
-def dense(blocks, n: int) -> np.ndarray:
-    """The (3n, 3n) matrix of a MatrixBlocks term made of elements."""
-    out = np.zeros((3 * n, 3 * n))
-    for el, b in zip(blocks.elements, blocks.element_blocks):
-        for a, i in enumerate(el):
-            for c, j in enumerate(el):
-                out[3 * i:3 * i + 3, 3 * j:3 * j + 3] += b[a, c]
-    return out
 
 
 def test_registered_under_its_name():
@@ -154,9 +146,9 @@ def test_gauss_newton_blocks_are_the_hessian_at_the_rest_angles(make_state, mech
     n = state.surface.n_vertices
     blocks = plugin.stiffness_blocks(state)
     numeric = mechanics.numeric_hessian(plugin, state)
-    assert np.allclose(dense(blocks, n), numeric, atol=1e-6 * np.abs(numeric).max())
+    assert np.allclose(dense_matrix(blocks, n), numeric, atol=1e-6 * np.abs(numeric).max())
     displaced(state, amount=0.2)
-    assert np.linalg.eigvalsh(dense(plugin.stiffness_blocks(state, psd=False), n)).min() > -1e-9
+    assert np.linalg.eigvalsh(dense_matrix(plugin.stiffness_blocks(state, psd=False), n)).min() > -1e-9
 
 
 def test_the_block_matrix_assembles_and_applies_element_terms(make_state):
@@ -167,14 +159,14 @@ def test_the_block_matrix_assembles_and_applies_element_terms(make_state):
     n = state.surface.n_vertices
     matrix = BlockMatrix(n, [state.surface.edges], [blocks.elements])
     matrix.fill(state.mass, [(blocks, 0.3)])
-    expected = np.diag(np.repeat(state.mass, 3)) + 0.3 * dense(blocks, n)
+    expected = np.diag(np.repeat(state.mass, 3)) + 0.3 * dense_matrix(blocks, n)
     assert np.allclose(matrix.scipy_matrix().toarray(), expected, atol=1e-12)
     from foldframe_plugins.implicit_newmark import subtract_element_product_kernel
 
     vec = np.random.default_rng(3).normal(size=(n, 3))
     out = np.zeros((n, 3))
     subtract_element_product_kernel(blocks.elements, blocks.element_blocks, vec, out)
-    assert np.allclose(out.reshape(-1), -dense(blocks, n) @ vec.reshape(-1), atol=1e-10)
+    assert np.allclose(out.reshape(-1), -dense_matrix(blocks, n) @ vec.reshape(-1), atol=1e-10)
 
 
 def test_the_hinge_spring_has_no_quadratic_bending_term_where_the_shell_has_one():

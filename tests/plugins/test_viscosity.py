@@ -10,6 +10,7 @@ from foldframe_plugins import viscosity
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.viscosity import Viscosity, ViscosityParams
 from foldframe.core.declarations import setup_plugins
+from foldframe.testing import dense_matrix
 from shell_meshes import sphere_state
 
 
@@ -18,19 +19,6 @@ def make_viscosity(state, **params) -> Viscosity:
     setup_plugins(state, [plugin])
     return plugin
 
-
-def dense(blocks, n: int) -> np.ndarray:
-    out = np.zeros((3 * n, 3 * n))
-    if blocks.pairs is not None:
-        for (i, j), b in zip(blocks.pairs, blocks.blocks):
-            for r, c, sign in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
-                out[3 * r:3 * r + 3, 3 * c:3 * c + 3] += sign * b
-    if blocks.elements is not None:
-        for el, b in zip(blocks.elements, blocks.element_blocks):
-            for a, i in enumerate(el):
-                for c, j in enumerate(el):
-                    out[3 * i:3 * i + 3, 3 * j:3 * j + 3] += b[a, c]
-    return out
 
 
 def mode(state, kind: str) -> np.ndarray:
@@ -91,7 +79,7 @@ def test_damping_blocks_are_minus_the_velocity_derivative_and_rigid_motion_is_fr
         v[k] += 1.0
         numeric[:, k] = -(mechanics.forces_of(plugin, state).reshape(-1) - base)
         v[k] -= 1.0
-    blocks = dense(plugin.damping_blocks(state), n)
+    blocks = dense_matrix(plugin.damping_blocks(state), n)
     assert np.allclose(blocks, numeric, atol=1e-9 * np.abs(numeric).max())
     assert np.linalg.eigvalsh(blocks).min() > -1e-9  # power never positive
     state.velocity[:] = np.cross([0.3, -1.0, 0.5], state.position) + [1.0, 2.0, 3.0]
@@ -104,7 +92,7 @@ def test_damping_rows_bound_the_highest_damping_rate(make_state, mechanics):
     rows = np.zeros(state.surface.n_vertices)
     plugin.add_damping(state, rows)
     n = state.surface.n_vertices
-    c = dense(plugin.damping_blocks(state), n)
+    c = dense_matrix(plugin.damping_blocks(state), n)
     scale = 1.0 / np.sqrt(np.repeat(state.mass, 3))
     true = np.linalg.eigvalsh(scale[:, None] * c * scale[None, :]).max()
     assert true <= (rows / state.mass).max() <= 10 * true
