@@ -23,9 +23,13 @@ def skull_like() -> xr.Dataset:
 
 @pytest.fixture(scope="session")
 def browser():
-    """A headless Chromium, or a skip naming what is missing."""
+    """A headless Chromium, or a skip naming what is missing (a failure where the environment says
+    the browser must be there: ``FOLDFRAME_REQUIRE_BROWSER=1``, set by .ci/run once it installed it)."""
     if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
-        pytest.skip(f"no Chromium at {CHROMIUM}: install it (apt-get install -y chromium) to run the browser tests")
+        missing = f"no Chromium at {CHROMIUM}: install it (apt-get install -y chromium) to run the browser tests"
+        if os.environ.get("FOLDFRAME_REQUIRE_BROWSER") == "1":
+            pytest.fail(missing)
+        pytest.skip(missing)
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
