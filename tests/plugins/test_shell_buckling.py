@@ -94,13 +94,16 @@ class GrowingSphere:
         raise AssertionError("no normal mode among the lowest eight")
 
     def onset(self, guess: float) -> tuple[float, np.ndarray]:
-        """Secant search for the growth where the lowest normal mode's eigenvalue crosses 0."""
-        a, b = 0.8 * guess, guess
+        """Secant search for the growth where the lowest normal mode's eigenvalue crosses 0, to 0.05%
+        of the guess (each step is a shift-invert eigen-solve: the costly part at 10k vertices).
+        The linearised guess neglects the finite prebuckling expansion, which puts the onset about
+        12% lower: the search starts bracketing that."""
+        a, b = 0.85 * guess, 0.9 * guess
         fa, fb = self.lowest_normal_mode(a)[0], self.lowest_normal_mode(b)[0]
         for _ in range(6):
             a, fa, b = b, fb, b - fb * (b - a) / (fb - fa)
             fb, mode = self.lowest_normal_mode(b)
-            if abs(b - a) < 1e-4 * guess:
+            if abs(b - a) < 5e-4 * guess:
                 return b, mode
         raise AssertionError(f"the onset search did not converge (last g = {b})")
 
