@@ -52,7 +52,13 @@ def initial_positions(spec: Spec, scene: Scene) -> np.ndarray:
             raise SpecError(f"scene.push.region = {push.region!r}: no such region in scene '{scene.name}'; "
                             f"known: {', '.join(sorted(scene.regions)) or 'none'}")
         x -= push.depth * region_weight(x, scene.regions[push.region], push.smooth)[:, None] * normals
-    if spec.scene.noise > 0:
+    if spec.scene.noise > 0 and spec.scene.noise_length > 0:
+        from foldframe.geometry.smooth_noise import smooth_field
+
+        # the field of the unperturbed scene's points, so it does not depend on the push
+        field = smooth_field(surface.vertices, spec.scene.noise_length, spec.seed)
+        x += (spec.scene.noise / np.sqrt(3.0)) * field[:, None] * normals
+    elif spec.scene.noise > 0:
         rng = np.random.default_rng(spec.seed)
         x += spec.scene.noise * rng.uniform(-1.0, 1.0, len(x))[:, None] * normals
     return x

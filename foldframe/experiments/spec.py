@@ -50,6 +50,9 @@ class SceneSpec(_Strict):
     mask: str | None = Field(None, description="NIfTI voxel mask of constraint tissues (nonzero = constraint)")
     regions: str | None = Field(None, description="region file (GIFTI label, FreeSurfer annot/label, .npy)")
     noise: float = Field(0.01, description="seeded random displacement along the normals at t = 0, mm", ge=0)
+    noise_length: float = Field(0.0, description="correlation length of the noise, mm (0: independent per-vertex "
+                                "noise, uniform in +-noise; > 0: a smooth field of the same RMS, the same in mm "
+                                "at every resolution)", ge=0)
     push: PushSpec | None = None
 
     @model_validator(mode="after")
