@@ -124,10 +124,11 @@ def test_schema_lists_every_plugins_parameters_with_units(capsys):
     assert quasi_static["properties"]["tol"]["units"] == "mm/time^2"
 
 
-HYPOTHESES = sorted((Path(__file__).parents[1] / "hypotheses").glob("*.toml"))
+HYPOTHESES_DIR = Path(__file__).parents[1] / "hypotheses"
+HYPOTHESES = sorted(HYPOTHESES_DIR.glob("**/*.toml"))
 
 
-@pytest.mark.parametrize("path", HYPOTHESES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", HYPOTHESES, ids=lambda p: p.relative_to(HYPOTHESES_DIR).as_posix())
 def test_check_passes_every_hypothesis_and_runs_nothing(capsys, tmp_path, monkeypatch, path):
     monkeypatch.chdir(tmp_path)
     code, out, err = run_cli(capsys, "run", path, "--check")

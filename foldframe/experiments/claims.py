@@ -34,8 +34,9 @@ import numpy as np
 
 from foldframe.errors import SpecError
 from foldframe.experiments.spec import Claim, Origin
+from foldframe.geometry.fold_size import VARIABLE_ATTRS as _FOLD_SIZE
 
-SCALAR_MEASURES = {"area", "gyrification_index", "mean_abs_gaussian_curvature"}
+SCALAR_MEASURES = {"area", "gyrification_index", "mean_abs_gaussian_curvature"} | set(_FOLD_SIZE)
 MAP_MEASURES = {"mean_curvature"}
 OPS = {">": np.greater, "<": np.less, ">=": np.greater_equal, "<=": np.less_equal}
 
