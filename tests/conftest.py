@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 SMALL_SPEC = """
-name = "small"
+name = "{spec_name}"
 seed = 0
 
 [scene]
@@ -28,7 +28,7 @@ Kc = 1.0
 [forces.bending]
 Kb = 5.0
 [forces.logistic-growth]
-m = 0.002
+m = {m}
 [forces.damping]
 mode = "relative"
 c = 0.5
@@ -40,11 +40,12 @@ mode = "static"
 
 @pytest.fixture
 def write_spec(tmp_path: Path):
-    """Write a spec file; ``write_spec(text)`` or ``write_spec(t_end=..., extra=...)``."""
+    """Write a spec file; ``write_spec(text)`` or ``write_spec(t_end=..., m=..., extra=...)``."""
 
     def write(text: str | None = None, name: str = "spec.toml", t_end: float = 4.0,
-              snapshot_every: float = 1.0, extra: str = "") -> Path:
-        body = text if text is not None else SMALL_SPEC.format(t_end=t_end, snapshot_every=snapshot_every)
+              snapshot_every: float = 1.0, extra: str = "", m: float = 0.002, spec_name: str = "small") -> Path:
+        body = text if text is not None else SMALL_SPEC.format(t_end=t_end, snapshot_every=snapshot_every, m=m,
+                                                               spec_name=spec_name)
         path = tmp_path / name
         path.write_text(textwrap.dedent(body) + textwrap.dedent(extra))
         return path

@@ -7,7 +7,6 @@ import json
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 import warnings
 
@@ -21,34 +20,6 @@ from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run
 from foldframe.experiments.spec_loader import load_spec
 from foldframe.io.store_commit import read_commit, uncommitted_snapshots
-
-TINY = """
-name = "tiny"
-seed = 0
-
-[scene]
-builtin = "fetal22"
-params = {{ subdivisions = 3 }}
-noise = 0.01
-
-[time]
-t_end = {t_end}
-dt = 0.05
-snapshot_every = 0.05
-
-[forces.elasticity]
-Kc = 1.0
-[forces.bending]
-Kb = 5.0
-[forces.logistic-growth]
-m = {m}
-[forces.damping]
-mode = "relative"
-c = 0.5
-
-[constraints.skull]
-mode = "static"
-"""
 
 #: the CLI with a file-size limit (RLIMIT_FSIZE) set once N snapshots are committed: a disk that fills mid-run
 FULL_DISK = """
@@ -70,13 +41,12 @@ sys.exit(main(sys.argv[3:]))
 
 
 @pytest.fixture
-def tiny(tmp_path):
-    """``tiny(t_end=..., m=..., name=..., extra=...)`` writes a spec file and returns its path."""
+def tiny(write_spec):
+    """``tiny(t_end=..., m=..., name=..., extra=...)`` writes the small spec of tests/conftest.py with a
+    snapshot every step (so that kills land in snapshot writes) and returns its path."""
 
     def write(t_end=0.5, m=0.002, name="tiny.toml", extra=""):
-        path = tmp_path / name
-        path.write_text(textwrap.dedent(TINY.format(t_end=t_end, m=m)) + textwrap.dedent(extra))
-        return path
+        return write_spec(name=name, t_end=t_end, snapshot_every=0.05, extra=extra, m=m, spec_name="tiny")
 
     return write
 
