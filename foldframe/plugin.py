@@ -22,10 +22,13 @@ group::
     def foldframe_register_plugins():
         return [Pull]
 
+A force acting on each edge or hinge can instead declare :class:`ElementTerm` s
+(``element_terms``): the core then runs it inside the one fused pass over that element set.
 ``docs/write_a_force_plugin.md`` walks through a whole package; :mod:`foldframe.testing`
 has the checks its tests should run.
 """
 from foldframe.core import stages
+from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
 from foldframe.core.param_types import RegionName
@@ -37,7 +40,7 @@ from foldframe.core.variables import CORE_VARIABLES, Variable
 from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginError
 
 __all__ = [
-    "CORE_VARIABLES", "Constraint", "ConstraintError", "ExplicitIntegrator", "FoldframeError", "Force",
+    "CORE_VARIABLES", "Constraint", "ConstraintError", "ELEMENT_SETS", "ElementTerm", "ExplicitIntegrator", "FoldframeError", "Force",
     "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
     "RegionName", "StepContext", "Surface", "Variable", "hookimpl", "param", "stages",
 ]

@@ -47,7 +47,7 @@ if TYPE_CHECKING:
 RegionSpec = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 __all__ = [
-    "check_adds_not_assigns", "check_force_is_gradient", "check_momentum", "check_stiffness_rows", "dense_matrix",
+    "check_adds_not_assigns", "check_element_terms", "check_force_is_gradient", "check_momentum", "check_stiffness_rows", "dense_matrix",
     "find_plugin",
     "forces_of", "gershgorin_bound", "hessian_row_sums", "largest_mass_normalised_eigenvalue", "make_plugin",
     "make_scene", "make_state", "net_torque", "numeric_gradient", "numeric_hessian",
@@ -336,3 +336,75 @@ def check_stiffness_rows(plugin: Any, state: State, tight: float | None = 4.0, p
                              f"|eigenvalue| {true:.6g} 1/time^2 (more than {tight:g}): valid but loose, so the "
                              "stability check refuses steps that are stable")
     return true, bound
+
+
+def _state_arrays(state: State) -> dict[str, np.ndarray]:
+    arrays = {name: getattr(state, name) for name in ("position", "velocity", "force", "mass", "rest_edge_length",
+                                                      "rest_hinge_length", "rest_face_area", "growth", "growth_rate")}
+    arrays.update({f"extra[{name}]": value for name, value in state.extra.items()})
+    return arrays
+
+
+def check_element_terms(plugin: Any, state: State, dt: float = 0.05, rtol: float = 1e-12,
+                        threads: int = 2) -> dict[str, float]:
+    """Check that ``plugin``'s element terms do what its ``add_force`` and ``update`` do.
+
+    On copies of ``state``'s arrays, compares (relative to each array's largest entry):
+    ``force``: the fused pass's force against ``add_force``; ``update``: ``fused_update`` plus the
+    pass's updates against ``update(state, dt)``, on every state array; ``threads``: the parallel
+    kernel (``threads`` threads, if numba has them) against the serial one, forces and updates.
+    Raises AssertionError naming the first mismatch; returns the largest difference of each check.
+    """
+    import numba
+
+    from foldframe.core.fusion import Fusion
+
+    who = _who(plugin)
+    fusion = Fusion([plugin], state)
+    if not fusion.passes:
+        raise AssertionError(f"{who}: element_terms returned no terms")
+    start = {name: value.copy() for name, value in _state_arrays(state).items()}
+
+    def reset() -> None:
+        for name, value in _state_arrays(state).items():
+            value[...] = start[name]
+
+    def run(kind: str, n_threads: int = 1) -> dict[str, np.ndarray]:
+        reset()
+        state.force.fill(0.0)
+        for fused in fusion.passes:
+            fused.min_parallel_elements = 0
+        previous = numba.get_num_threads()
+        numba.set_num_threads(n_threads)
+        try:
+            if kind == "own force":
+                plugin.add_force(state)
+            elif kind == "own update":
+                plugin.update(state, dt)
+            elif kind == "fused force":
+                fusion.run(state, False, True, True)
+            else:
+                plugin.fused_update(state, dt)
+                fusion.run(state, True, True, kind == "fused update+force")
+        finally:
+            numba.set_num_threads(previous)
+        return {name: value.copy() for name, value in _state_arrays(state).items()}
+
+    def worst(a: dict, b: dict, names: list[str], what: str) -> float:
+        largest = 0.0
+        for name in names:
+            scale = max(float(np.abs(a[name]).max(initial=0.0)), 1e-300)
+            diff = float(np.abs(a[name] - b[name]).max(initial=0.0)) / scale
+            if not diff <= rtol:
+                raise AssertionError(f"{who}: {what}: {name} differs by {diff:.3g} relative (rtol {rtol:g})")
+            largest = max(largest, diff)
+        return largest
+
+    everything = list(start)
+    result = {"force": worst(run("own force"), run("fused force"), ["force"], "fused force != add_force")}
+    result["update"] = worst(run("own update"), run("fused update"), everything, "fused update != update")
+    if numba.config.NUMBA_NUM_THREADS >= 2 and threads >= 2:
+        serial, parallel = run("fused update+force"), run("fused update+force", threads)
+        result["threads"] = worst(serial, parallel, everything, f"{threads} threads != 1 thread")
+    reset()
+    return result

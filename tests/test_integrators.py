@@ -25,10 +25,10 @@ def scene():
     return builtin_scene("fetal22", subdivisions=3)
 
 
-def paper_model(scene, integrator=None, dt=0.05, stability="error"):
+def paper_model(scene, integrator=None, dt=0.05, stability="error", fuse=True):
     forces = [Elasticity(ElasticityParams()), Bending(BendingParams()), Damping(DampingParams())]
     return Simulation(scene, forces, [SkullConstraint(SkullParams())], integrator,
-                      TimeSettings(t_end=100.0, dt=dt, snapshot_every=1.0), stability=stability)
+                      TimeSettings(t_end=100.0, dt=dt, snapshot_every=1.0), stability=stability, fuse=fuse)
 
 
 def test_the_explicit_newmark_is_built_in_and_the_others_are_discovered():
@@ -96,9 +96,10 @@ def _with_integrator(write_spec, body: str) -> str:
 
 
 def test_the_explicit_newmark_plugin_step_is_bitwise_the_stage_order_replayed_by_hand(scene):
-    """Move, constraints, rest-state updates (alternating their order), forces, correction."""
-    sim = paper_model(scene)
-    ref = paper_model(scene)
+    """Move, constraints, rest-state updates (alternating their order), forces, correction.
+    (Without fused passes: they sum the same forces in another order, tests/core/test_fusion.py.)"""
+    sim = paper_model(scene, fuse=False)
+    ref = paper_model(scene, fuse=False)
     rng = np.random.default_rng(3)
     kick = 0.05 * rng.normal(size=sim.state.position.shape)
     sim.state.velocity[:] = kick
@@ -205,5 +206,6 @@ def test_timed_step_splits_an_integrators_step_into_forces_constraints_and_the_r
     sim = paper_model(scene, ImplicitNewmark(), dt=0.5)
     for _ in range(3):
         sim.timed_step()
-    assert {"integrator", "force:elasticity", "constraint:skull", "update:elasticity"} <= set(sim.timings)
+    assert {"integrator", "force:pass:edges[elasticity+damping]", "constraint:skull",
+            "update:elasticity", "update:pass:edges[elasticity+damping]"} <= set(sim.timings)
     assert all(len(v) == 3 for v in sim.timings.values())

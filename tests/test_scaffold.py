@@ -113,4 +113,4 @@ def test_the_package_installs_is_listed_and_its_tests_pass(installed_package):
     tests = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=installed_package,
                            capture_output=True, text=True, timeout=600)
     assert tests.returncode == 0, tests.stdout[-3000:] + tests.stderr[-2000:]
-    assert "6 passed" in tests.stdout
+    assert "7 passed" in tests.stdout

@@ -96,6 +96,10 @@ class StepContext(Protocol):
         constraints, in spec order on odd updates and reversed on even ones; called by integrators
         with :attr:`Integrator.calls_rest_update`, else by the core after the step."""
 
+    def update_and_sum_forces(self, dt: float) -> None:
+        """``update_rest_state(dt)`` then ``sum_forces()`` with no move between: the core runs the
+        fused passes' per-element updates inside their force pass."""
+
 
 class Integrator:
     """Base of every integrator plugin (see the module docstring for the contract of :meth:`step`).
@@ -169,7 +173,8 @@ class ExplicitIntegrator(Integrator):
     1. ``x_old, x_new = propose(state, dt)``: the move, from the current state only;
     2. ``ctx.constrain(x_old, x_new)``: the constraints restrict ``x_new`` in place;
     3. ``accept(state, dt)``: the state takes ``x_new`` and the velocities the forces see;
-    4. with :attr:`calls_rest_update`: ``ctx.update_rest_state(dt)``, so that the forces of
+    4. with :attr:`calls_rest_update`: ``ctx.update_rest_state(dt)`` (with step 5 as one
+       ``ctx.update_and_sum_forces(dt)``), so that the forces of
        step 5, which the next step starts from, see the rest state of the new time (else the
        core updates after the step, and the next step starts from forces of the old rest
        state: a first-order error, measured in docs/speed_vs_error.md);
@@ -202,6 +207,7 @@ class ExplicitIntegrator(Integrator):
         ctx.constrain(x_old, x_new)
         self.accept(state, dt)
         if self.calls_rest_update:
-            ctx.update_rest_state(dt)
-        ctx.sum_forces()
+            ctx.update_and_sum_forces(dt)
+        else:
+            ctx.sum_forces()
         self.finish(state, dt)

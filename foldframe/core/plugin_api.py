@@ -29,12 +29,17 @@ simulation is built (:mod:`foldframe.core.declarations`); the core allocates ``p
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from foldframe.core.variables import Variable
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from foldframe.core.element_terms import ElementTerm
 
 
 class Params(BaseModel):
@@ -149,6 +154,22 @@ class Force(Plugin):
 
     def add_force(self, state: "State") -> None:  # noqa: F821
         raise NotImplementedError
+
+    def element_terms(self, state: "State") -> "Sequence[ElementTerm]":  # noqa: F821
+        """Optional: this force as per-element terms (:mod:`foldframe.core.element_terms`), called
+        once after setup.  When it returns terms, the core runs them in the fused pass of their
+        element set and calls neither :meth:`add_force` (the terms must carry the whole force)
+        nor :meth:`update` (it calls :meth:`fused_update` instead); ``add_force`` and ``update``
+        must still do the same on their own, for code that calls a plugin by itself (tests, the
+        stability bound's finite differences, a simulation built with ``fuse = False``).
+        Default: none."""
+        return ()
+
+    def fused_update(self, state: "State", dt: float) -> None:  # noqa: F821
+        """In place of :meth:`update` when this plugin's terms are fused: the part of the
+        rest-state update they do not do (per-face or per-vertex arrays, constants of the step
+        that the terms' data carry, such as a plasticity fraction of ``dt``).  The terms'
+        ``update`` functions then run at the start of the next pass.  Default: nothing."""
 
     def add_stiffness(self, state: "State", out: np.ndarray) -> None:  # noqa: F821
         """Add per-vertex stiffness row sums, (n_vertices,) float64, force/mm. Default: none."""

@@ -15,6 +15,7 @@ import numpy as np
 
 from foldframe.core import stages
 from foldframe.core.declarations import setup_plugins
+from foldframe.core.fusion import Fusion
 from foldframe.core.health import Diagnosis, HealthLimits, diagnose
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.registry import plugin_manager
@@ -74,7 +75,7 @@ class Simulation:
     def __init__(self, scene: Scene, forces: Sequence[Force], constraints: Sequence[Constraint] = (),
                  integrator: Integrator | None = None, time_settings: TimeSettings = TimeSettings(),
                  *, positions: np.ndarray | None = None, density: float = 1.0, stability: str = "error",
-                 health: HealthLimits = HealthLimits()) -> None:
+                 health: HealthLimits = HealthLimits(), fuse: bool = True) -> None:
         if time_settings.dt <= 0:
             raise InstabilityError(f"time.dt = {time_settings.dt}: the time step must be positive")
         if time_settings.t_end < 0:
@@ -95,6 +96,9 @@ class Simulation:
         self._inner_seconds = 0.0
         self.variables = setup_plugins(self.state, [*self.forces, *self.constraints], self.integrator)
         """Every variable of the run, core and provided, by name (checked declarations)."""
+        self.fusion = Fusion(self.forces, self.state, enabled=fuse)
+        """The fused passes over element sets (:mod:`foldframe.core.fusion`); ``fuse = False``: none."""
+        self._own_forces = [force for force in self.forces if force not in self.fusion]
         for constraint in self.constraints:
             problem = constraint.check(self.state, self.state.position)
             if problem:
@@ -116,13 +120,21 @@ class Simulation:
 
     # -- the step context the integrator works in (the stages of foldframe.core.stages) ---------
     def sum_forces(self) -> None:
-        """Stage ``forces``: zero ``state.force``; every force plugin adds its force, in spec order."""
-        self.state.force.fill(0.0)
+        """Stage ``forces``: zero ``state.force``; every force plugin adds its force, in spec order
+        (the plugins that joined a fused pass through it, after the others)."""
+        self._sum_forces(False, True)
+
+    def _sum_forces(self, do_update: bool, forward: bool) -> None:
+        state = self.state
+        state.force.fill(0.0)
         if self._observed:
-            self._observed_stage(stages.FORCES, self.forces, lambda force: force.add_force(self.state))
+            self._observed_stage(stages.FORCES, self._own_forces, lambda force: force.add_force(state))
+            self._observed_stage(stages.FORCES, self.fusion.passes,
+                                 lambda fused: fused.run(state, do_update, forward, True), prefix="pass:")
             return
-        for force in self.forces:
-            force.add_force(self.state)
+        for force in self._own_forces:
+            force.add_force(state)
+        self.fusion.run(state, do_update, forward, True)
 
     def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
         """Stage ``constrain``: clear ``state.restricted``; every constraint, in spec order,
@@ -140,18 +152,42 @@ class Simulation:
     def update_rest_state(self, dt: float) -> None:
         """Stage ``rest-update``: every plugin's ``update(state, dt)``, forces first, then
         constraints, in spec order on odd calls (the first, the third, ...) and in the reverse
-        order on even ones.
+        order on even ones; the fused passes' per-element updates in the same order.
 
         Plasticity and growth both change the rest lengths and do not commute (relaxing towards
         the current length, then scaling, is not scaling, then relaxing); one fixed order is a
         first-order splitting error however accurate each update is, alternating the order
         cancels it over two steps (docs/speed_vs_error.md)."""
-        plugins = self._update_order()
+        forward = self._plugin_updates(dt)
         if self._observed:
-            self._observed_stage(stages.REST_UPDATE, plugins, lambda plugin: plugin.update(self.state, dt))
+            self._observed_stage(stages.REST_UPDATE, self.fusion.passes,
+                                 lambda fused: fused.run(self.state, True, forward, False), prefix="pass:")
             return
-        for plugin in plugins:
-            plugin.update(self.state, dt)
+        self.fusion.run(self.state, True, forward, False)
+
+    def update_and_sum_forces(self, dt: float) -> None:
+        """:meth:`update_rest_state` then :meth:`sum_forces` at the same positions, with the fused
+        passes' per-element updates run inside their force pass (one pass, not two)."""
+        self._sum_forces(True, self._plugin_updates(dt))
+
+    def _plugin_updates(self, dt: float) -> bool:
+        """The plugins' own part of the rest-state update; True when this update runs in spec order."""
+        plugins = self._update_order()
+        forward = self.state.extra["rest_updates"][0] % 2 == 1
+        fusion = self.fusion
+
+        def call(plugin) -> None:
+            if plugin in fusion:
+                plugin.fused_update(self.state, dt)
+            else:
+                plugin.update(self.state, dt)
+
+        if self._observed:
+            self._observed_stage(stages.REST_UPDATE, plugins, call)
+        else:
+            for plugin in plugins:
+                call(plugin)
+        return forward
 
     def _update_order(self) -> list:
         """The plugins in this update's order; counts the update (``state.extra["rest_updates"]``,
@@ -169,7 +205,7 @@ class Simulation:
         self._observers.register(observer)
         self._observed = True
 
-    def _observed_stage(self, stage: str, plugins: Sequence, call: Callable) -> int:
+    def _observed_stage(self, stage: str, plugins: Sequence, call: Callable, prefix: str = "") -> int:
         clock, hook = time.perf_counter, self._observers.hook.foldframe_stage_done
         total = 0
         for plugin in plugins:
@@ -177,7 +213,7 @@ class Simulation:
             total += call(plugin) or 0
             seconds = clock() - started
             self._inner_seconds += seconds
-            hook(simulation=self, stage=stage, name=plugin.name, seconds=seconds)
+            hook(simulation=self, stage=stage, name=prefix + plugin.name, seconds=seconds)
         return total
 
     # -- one step -----------------------------------------------------------------------------

@@ -77,13 +77,15 @@ def region_weight(x: np.ndarray, region: np.ndarray, smooth: float) -> np.ndarra
 
 
 def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_dir: Path | None = None,
-                     scene: Scene | None = None, positions: np.ndarray | None = None) -> Simulation:
+                     scene: Scene | None = None, positions: np.ndarray | None = None,
+                     fuse: bool = True) -> Simulation:
     """Instantiate scene, plugins and integrator, in spec order.
 
     The integrator is the registry's ``spec.integrator.name`` built from its validated
     parameters (``spec.integrator.params``); the default is the explicit ``newmark``.
     ``scene`` replaces the spec's scene, ``positions`` (n_vertices, 3) mm the start the spec
-    would make (its noise and push); the rest state follows the start.
+    would make (its noise and push); the rest state follows the start.  ``fuse = False`` runs
+    every force plugin on its own (no fused passes: :mod:`foldframe.core.fusion`).
     """
     registry = registry or discover()
     scene = scene or build_scene(spec, base_dir)
@@ -98,7 +100,7 @@ def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_di
     start = initial_positions(spec, scene) if positions is None else positions
     return Simulation(scene, forces, constraints, integrator, ts, positions=start,
                       density=spec.density, stability=spec.integrator.stability,
-                      health=HealthLimits(**spec.health.model_dump()))
+                      health=HealthLimits(**spec.health.model_dump()), fuse=fuse)
 
 
 @dataclass

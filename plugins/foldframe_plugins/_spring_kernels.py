@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import Force, InstabilityError, MatrixBlocks, PluginError
+from foldframe.plugin import ElementTerm, Force, InstabilityError, MatrixBlocks, PluginError
 from foldframe.geometry.pair_offsets import pair_offset
 
 if TYPE_CHECKING:
@@ -173,6 +173,27 @@ def spring_energy(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, 
     return total
 
 
+@njit(cache=True)
+def spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
+    """Element term (pair kind, :mod:`foldframe.core.element_terms`): the spring's ``-k (d - r)``
+    (``/ r`` in the strain form), 0 for a degenerate spring.  ``data``: :meth:`SpringForce.term_data`."""
+    rest, k, strain_form, alpha, last_length, average = data
+    r = rest[e]
+    if d <= LENGTH_GUARD * r:
+        return 0.0
+    q = -k * (d - r)
+    return q / r if strain_form else q
+
+
+@njit(cache=True)
+def spring_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
+    """Element term: plasticity of one spring, as :func:`relax_rest_lengths` does for all."""
+    rest, k, strain_form, alpha, last_length, average = data
+    target = 0.5 * (d + last_length[e]) if average else d
+    rest[e] += alpha * (target - rest[e])
+    last_length[e] = d
+
+
 def plasticity_fraction(dt: float, tau: float, update: PlasticityUpdate, who: str) -> float:
     """The fraction ``alpha`` of the gap ``d - r`` that plasticity closes in a step of ``dt``.
 
@@ -235,6 +256,21 @@ class SpringForce(Force):
     def last_length_name(self) -> str:
         """The ``state.extra`` array of the springs' lengths at the last plasticity update, mm."""
         return f"{self.name}_last_length"
+
+    def element_terms(self, state: State) -> list[ElementTerm]:
+        """The springs as one term of the pass over their pairs: force and plasticity."""
+        self._rest = getattr(state, self.rest_name)
+        self._alpha = 0.0
+        return [ElementTerm(self.pairs_name, self.term_data, spring_term_force, spring_term_update)]
+
+    def term_data(self) -> tuple:
+        """``(rest, k, strain_form, alpha, last_length, average)`` for the term's functions."""
+        return (self._rest, self.spring_constant, self.strain_form, self._alpha, self._last_length,
+                self.params.plasticity_lengths == "step-average")
+
+    def fused_update(self, state: State, dt: float) -> None:
+        self._alpha = plasticity_fraction(dt, self.relaxation_time, self.params.plasticity_update,
+                                          f"{self.name}.{self.tau_name}")
 
     def add_force(self, state: State) -> None:
         pairs, rest = self._arrays(state)

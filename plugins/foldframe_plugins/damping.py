@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import Force, MatrixBlocks, Params, hookimpl, param
+from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -118,6 +118,13 @@ def pair_damping_blocks(x: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: f
         out[s, 1, 2] = out[s, 2, 1] = scale * dy * dz
 
 
+@njit(cache=True)
+def dashpot_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
+    """Element term (pair kind): the dashpot's ``-c m_ij rate``; ``data = (mass, c)``."""
+    mass, c = data
+    return -c * 0.5 * (mass[i] + mass[j]) * rate
+
+
 class DampingParams(Params):
     mode: Literal["relative", "absolute"] = param(
         "relative", "", "'relative': dashpots along edges (no drag on rigid motion or uniform growth); "
@@ -143,6 +150,14 @@ class Damping(Force):
             self.dashpots = np.ascontiguousarray(np.concatenate([surface.edges, surface.hinges]))
         else:
             self.dashpots = surface.edges
+
+    def element_terms(self, state: State) -> list[ElementTerm]:
+        """Relative mode: a dashpot term on the edges (and the hinges); absolute mode runs on its own."""
+        if self.params.mode == "absolute":
+            return []
+        data = (state.mass, float(self.params.c))
+        sets = ("edges", "hinges") if self.params.hinges else ("edges",)
+        return [ElementTerm(name, lambda: data, dashpot_term_force) for name in sets]
 
     def add_force(self, state: State) -> None:
         c = float(self.params.c)

@@ -29,10 +29,34 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import Force, Params, hookimpl, param
+from foldframe.plugin import ElementTerm, Force, Params, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
+
+
+@njit(cache=True)
+def grow_faces(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float, faces: np.ndarray,
+               density: float, rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray) -> None:
+    """The per-face and per-vertex part of a growth step, in place: growth, rest areas, masses.
+
+    growth, growth_rate (1/time), rest_face_area (mm^2), area_factor (``S_new / S``, written) :
+    (n_faces,) float64; faces (n_faces, 3) int64; mass (n_vertices,) float64, recomputed as
+    ``density * sum of incident rest areas / 3``.
+    """
+    n_faces = growth.shape[0]
+    for f in range(n_faces):
+        size = growth[f]
+        new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-growth_rate[f] * dt))
+        area_factor[f] = new_size / size
+        growth[f] = new_size
+        rest_face_area[f] *= area_factor[f]
+    mass[:] = 0.0
+    for f in range(n_faces):
+        third = density * rest_face_area[f] / 3.0
+        mass[faces[f, 0]] += third
+        mass[faces[f, 1]] += third
+        mass[faces[f, 2]] += third
 
 
 @njit(cache=True)
@@ -48,23 +72,45 @@ def logistic_growth_step(growth: np.ndarray, growth_rate: np.ndarray, capacity: 
     mass (n_vertices,) float64, recomputed as ``density * sum of incident rest areas / 3``;
     area_factor : (n_faces,) float64 scratch buffer (allocated once by the plugin).
     """
-    n_faces = growth.shape[0]
-    for f in range(n_faces):
-        size = growth[f]
-        new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-growth_rate[f] * dt))
-        area_factor[f] = new_size / size
-        growth[f] = new_size
-        rest_face_area[f] *= area_factor[f]
+    grow_faces(growth, growth_rate, capacity, dt, faces, density, rest_face_area, mass, area_factor)
     for e in range(edge_faces.shape[0]):
         length_factor = math.sqrt(0.5 * (area_factor[edge_faces[e, 0]] + area_factor[edge_faces[e, 1]]))
         rest_edge_length[e] *= length_factor
         rest_hinge_length[e] *= length_factor
-    mass[:] = 0.0
-    for f in range(n_faces):
-        third = density * rest_face_area[f] / 3.0
-        mass[faces[f, 0]] += third
-        mass[faces[f, 1]] += third
-        mass[faces[f, 2]] += third
+
+
+@njit(cache=True)
+def grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
+                   rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray) -> bool:
+    """If every face has the same size and rate: one growth step of that size, in place, and True.
+
+    The new size ``S_new`` is computed once; ``growth`` takes it, ``area_factor`` and the
+    ``rest_face_area`` and ``mass`` are scaled by ``g = S_new / S`` (the mass is the sum of rest
+    areas, so scaling it is recomputing it).  Otherwise nothing is changed and it returns False.
+    Arrays as in :func:`grow_faces`.
+    """
+    size, rate = growth[0], growth_rate[0]
+    for f in range(growth.shape[0]):
+        if growth[f] != size or growth_rate[f] != rate:
+            return False
+    new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-rate * dt))
+    g = new_size / size
+    for f in range(growth.shape[0]):
+        growth[f] = new_size
+        area_factor[f] = g
+        rest_face_area[f] *= g
+    for i in range(mass.shape[0]):
+        mass[i] *= g
+    return True
+
+
+@njit(cache=True)
+def growth_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
+    """Element term (pair kind): scale one rest length by this step's growth, ``sqrt((g_a + g_b) / 2)``
+    of the edge's two faces.  ``data``: ``(rest, edge_faces, area_factor)``.  (No branch for uniform
+    growth: a branch in the element loop costs more than the two loads it saves.)"""
+    rest, edge_faces, area_factor = data
+    rest[e] *= math.sqrt(0.5 * (area_factor[edge_faces[e, 0]] + area_factor[edge_faces[e, 1]]))
 
 
 class LogisticGrowthParams(Params):
@@ -87,6 +133,24 @@ class LogisticGrowth(Force):
         """Growth acts through the rest state only: nothing to add."""
 
     _area_factor: np.ndarray | None = None  # scratch, (n_faces,): allocated once, not per step
+
+    def element_terms(self, state: State) -> list[ElementTerm]:
+        """The rest lengths' growth as update-only terms of the edge and hinge passes (the rest of
+        the step, per face and per vertex, is :meth:`fused_update`)."""
+        self._area_factor = np.ones(state.surface.n_faces)
+        edges = (state.rest_edge_length, state.surface.edge_faces, self._area_factor)
+        hinges = (state.rest_hinge_length, state.surface.edge_faces, self._area_factor)
+        return [ElementTerm("edges", lambda: edges, update=growth_term_update),
+                ElementTerm("hinges", lambda: hinges, update=growth_term_update)]
+
+    def fused_update(self, state: State, dt: float) -> None:
+        """Growth of the faces and masses now, the rest lengths in the next pass.  When every face has
+        the same size and rate (the paper's isometric growth) that is one number per step: the
+        areas and masses are scaled by it instead of recomputed."""
+        growth, rate, capacity = state.growth, state.growth_rate, float(self.params.k)
+        if not grow_uniformly(growth, rate, capacity, float(dt), state.rest_face_area, state.mass, self._area_factor):
+            grow_faces(growth, rate, capacity, float(dt), state.surface.faces, float(state.density),
+                       state.rest_face_area, state.mass, self._area_factor)
 
     def update(self, state: State, dt: float) -> None:
         surface = state.surface

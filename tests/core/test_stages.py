@@ -132,7 +132,8 @@ def test_an_observer_hears_every_plugin_call_of_a_step_in_order():
         (stages.CONSTRAIN, "recording-constraint"),
         (stages.REST_UPDATE, "elasticity"), (stages.REST_UPDATE, "damping"),
         (stages.REST_UPDATE, "recording-force"), (stages.REST_UPDATE, "recording-constraint"),
-        (stages.FORCES, "elasticity"), (stages.FORCES, "damping"), (stages.FORCES, "recording-force"),
+        (stages.FORCES, "recording-force"),  # plugins on their own first, then the fused passes
+        (stages.FORCES, "pass:edges[elasticity+damping]"), (stages.FORCES, "pass:hinges[damping]"),
         (stages.INTEGRATOR, "newmark"),
     ]
     unobserved.step()

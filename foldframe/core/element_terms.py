@@ -1,0 +1,100 @@
+"""Element terms: a force's per-element contribution to one fused pass over an element set.
+
+A force plugin may, instead of (or beside) its own ``add_force``, declare *element terms*
+(:meth:`foldframe.core.plugin_api.Force.element_terms`).  When the simulation is built, the core
+composes every term acting on the same element set into one numba pass
+(:mod:`foldframe.core.fused_pass`): each element's geometry is computed once, every term reads
+it, the generalized forces are summed and scattered once, and the rest-state updates of the
+step (plasticity, growth) run in the same pass, just before the forces read them.
+
+Element sets (:data:`ELEMENT_SETS`) are of one *kind*, which fixes the generalized coordinate the
+terms see.  The kind implemented here is ``"pair"``: two vertices ``i, j``, the coordinate is
+their distance ``d = |x_i - x_j|`` (mm) and its rate ``rate = (v_i - v_j) . u`` (mm/time), with
+``u = (x_i - x_j) / d``.  A pair term's functions are module-level ``@njit`` functions::
+
+    force(e, i, j, d, rate, data) -> float
+        the generalized force Q = -dE/dd (for a dissipative term -dR/d(rate)), force units:
+        the pass adds Q u to vertex i and -Q u to vertex j.  A spring: -k (d - r[e]);
+        a dashpot: -c rate.
+    update(e, i, j, d, data) -> None
+        the element's rest-state update at this pass's positions (plasticity: move r[e]
+        towards d), called before any force of the pass reads it, in the step's update order.
+
+``e`` is the element's row in the set's connectivity array, ``data`` the tuple of arrays and
+scalars :attr:`ElementTerm.data` returns (called once per pass, so it may carry constants of the
+step, such as a plasticity fraction that depends on dt).  Either function may be None.
+
+Pair sets: ``"edges"`` (``surface.edges``) and ``"hinges"`` (``surface.hinges``: the two
+vertices opposite each edge, the paper's bending springs).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from foldframe.errors import PluginError
+
+if TYPE_CHECKING:
+    from foldframe.core.surface import Surface
+
+
+@dataclass(frozen=True)
+class ElementSet:
+    """A family of elements the core can run a fused pass over.
+
+    name : the name terms use (``"edges"``)
+    kind : the generalized coordinate's kind (``"pair"``)
+    connectivity : the :class:`~foldframe.core.surface.Surface` attribute holding the
+        (n_elements, k) int64 vertex indices
+    """
+
+    name: str
+    kind: str
+    connectivity: str
+
+    def elements(self, surface: "Surface") -> np.ndarray:
+        return getattr(surface, self.connectivity)
+
+
+ELEMENT_SETS: dict[str, ElementSet] = {
+    "edges": ElementSet("edges", "pair", "edges"),
+    "hinges": ElementSet("hinges", "pair", "hinges"),
+}
+"""The element sets a term may name."""
+
+
+@dataclass(frozen=True)
+class ElementTerm:
+    """One plugin's per-element contribution to the fused pass over ``elements``.
+
+    elements : a key of :data:`ELEMENT_SETS`
+    data : called once per pass, returns the tuple handed to ``force`` and ``update`` as their
+        last argument (arrays, floats, bools; the same types on every call)
+    force : ``@njit`` function, the generalized force (see the module docstring), or None
+    update : ``@njit`` function, the rest-state update, or None
+    """
+
+    elements: str
+    data: Callable[[], tuple]
+    force: Any = None
+    update: Any = None
+
+    def check(self, who: str) -> None:
+        """Raise :class:`PluginError` (one line naming ``who``) unless this term can be composed."""
+        if self.elements not in ELEMENT_SETS:
+            raise PluginError(f"{who}: element term on {self.elements!r}: expected one of {sorted(ELEMENT_SETS)}")
+        if self.force is None and self.update is None:
+            raise PluginError(f"{who}: element term on {self.elements!r} has neither a force nor an update")
+        for role in ("force", "update"):
+            fn = getattr(self, role)
+            if fn is None:
+                continue
+            if not hasattr(fn, "py_func"):
+                raise PluginError(f"{who}: the {role} of its term on {self.elements!r} is not a numba @njit function")
+            module = __import__(fn.__module__, fromlist=[fn.__name__])
+            if getattr(module, fn.__name__, None) is not fn:
+                raise PluginError(f"{who}: the {role} of its term on {self.elements!r}, {fn.__name__}, must be a "
+                                  f"module-level @njit function of {fn.__module__} (the core imports it by name)")

@@ -1,0 +1,212 @@
+"""`FusedPass`: the numba pass over one element set that runs every element term acting on it.
+
+The pass's source is generated when the simulation is built, from the terms' functions
+(:mod:`foldframe.core.element_terms`), and compiled by numba like any kernel.  numba composes
+functions only when they are known at compile time, and its on-disk cache needs a source file:
+so the generated module is written once to a cache folder (``FOLDFRAME_CACHE_DIR``, default
+``~/.cache/foldframe/fused``), named by a hash of the template and of the terms' modules' source,
+and imported from there (``@njit(cache=True)``: later runs load the machine code).  This is
+written here rather than taken from a library: numba has no composition of a variable list of
+jitted functions (first-class function objects are called through pointers and not inlined).
+
+Each pass has a serial kernel (elements in index order) and a parallel one (numba ``prange``
+over blocks of elements whose vertices are disjoint, then the few elements between blocks
+serially: :mod:`foldframe.core.partition`).  Both are deterministic; they differ from each other
+only in the order of the sums.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+
+from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
+from foldframe.core.partition import element_blocks
+
+if TYPE_CHECKING:
+    from foldframe.core.state import State
+
+TEMPLATE_VERSION = 6
+PARALLEL_MIN_ELEMENTS = 40_000
+"""Below this many elements the parallel kernel does not pay for its launch (measured: docs/speed.md)."""
+
+_PAIR_GEOMETRY = """\
+i = pairs[e, 0]
+j = pairs[e, 1]
+dx = x[i, 0] - x[j, 0]
+dy = x[i, 1] - x[j, 1]
+dz = x[i, 2] - x[j, 2]
+d = math.sqrt(dx * dx + dy * dy + dz * dz)
+"""
+
+_PAIR_FORCE = """\
+if d > 0.0:
+    inv = 1.0 / d
+    rate = ((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) * inv
+    q = 0.0
+{forces}
+    s = q * inv
+    f[i, 0] += s * dx
+    f[i, 1] += s * dy
+    f[i, 2] += s * dz
+    f[j, 0] -= s * dx
+    f[j, 1] -= s * dy
+    f[j, 2] -= s * dz
+"""
+
+_PAIR_ARGS = "x, v, pairs, f"
+
+def cache_dir() -> Path:
+    """Where generated pass modules live: ``FOLDFRAME_CACHE_DIR`` or ``~/.cache/foldframe/fused``."""
+    root = os.environ.get("FOLDFRAME_CACHE_DIR")
+    path = Path(root) if root else Path.home() / ".cache" / "foldframe" / "fused"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+    except OSError:
+        fallback = Path(tempfile.gettempdir()) / "foldframe-fused"
+        fallback.mkdir(parents=True, exist_ok=True)
+        return fallback
+
+
+def _module_fingerprint(module_name: str) -> str:
+    module = sys.modules[module_name]
+    try:
+        return hashlib.sha256(inspect.getsource(module).encode()).hexdigest()
+    except (OSError, TypeError):
+        return module_name
+
+
+def _indent(text: str, spaces: int) -> str:
+    return "".join(" " * spaces + line if line.strip() else line for line in text.splitlines(True))
+
+
+def _loops(body: str, args: str, name: str) -> str:
+    """Kernels running ``body`` (on element ``e``) over every element: ``serial_NAME`` in element
+    order, ``parallel_NAME`` over the blocks of :func:`foldframe.core.partition.element_blocks`.
+
+    The parallel loop calls ``block_NAME`` for each block rather than holding the body: inside a
+    numba ``prange`` body, two names for one array (two terms' data holding the same rest
+    lengths) were taken as distinct, and a term read a value another had just overwritten
+    (found by tests/core/test_fused_pass.py); a plain function call keeps the serial semantics.
+    """
+    serial = (f"@njit(cache=True)\ndef serial_{name}({args}):\n"
+              f"    for e in range(pairs.shape[0]):\n{_indent(body, 8)}")
+    block = (f"@njit(cache=True)\ndef block_{name}(lo, hi, order, {args}):\n"
+             f"    for k in range(lo, hi):\n"
+             f"        e = order[k]\n{_indent(body, 8)}")
+    parallel = (f"@njit(cache=True, parallel=True)\ndef parallel_{name}(block_start, order, {args}):\n"
+                f"    n_blocks = block_start.shape[0] - 2\n"
+                f"    for b in prange(n_blocks):\n"
+                f"        block_{name}(block_start[b], block_start[b + 1], order, {args})\n"
+                f"    block_{name}(block_start[n_blocks], block_start[n_blocks + 1], order, {args})\n")
+    return "\n\n".join((serial, block, parallel))
+
+
+def pair_pass_source(terms: list[ElementTerm]) -> str:
+    """The generated module's source for a pair set with these terms (in order).
+
+    Its kernels, each serial and parallel: ``force`` (the forces), ``forward`` and ``reverse`` (the
+    updates in term order or reversed) and ``forward_force``, ``reverse_force`` (the updates, then
+    the forces).  Separate kernels, not flags: a branch inside the element loop, even on a
+    constant, cost as much as the spring itself (measured); numba compiles only those called.
+    """
+    imports, updates, forces = [], [], []
+    for k, term in enumerate(terms):
+        if term.force is not None:
+            imports.append(f"from {term.force.__module__} import {term.force.__name__} as force_{k}")
+            forces.append(f"    q += force_{k}(e, i, j, d, rate, data_{k})")
+        if term.update is not None:
+            imports.append(f"from {term.update.__module__} import {term.update.__name__} as update_{k}")
+            updates.append(f"update_{k}(e, i, j, d, data_{k})")
+    args = _PAIR_ARGS + "".join(f", data_{k}" for k in range(len(terms)))
+    force = _PAIR_FORCE.format(forces="\n".join(forces)) if forces else ""
+    parts = ["# Generated by foldframe.core.fused_pass: one pass over a pair set. Do not edit.",
+             "import math\nfrom numba import njit, prange", "\n".join(imports)]
+    if forces:
+        parts.append(_loops(_PAIR_GEOMETRY + force, args, "force"))
+    for name, sequence in (("forward", updates), ("reverse", updates[::-1])):
+        if updates:
+            body = _PAIR_GEOMETRY + "".join(line + "\n" for line in sequence)
+            parts.append(_loops(body, args, name))
+            if forces:
+                parts.append(_loops(body + force, args, name + "_force"))
+    return "\n\n\n".join(parts) + "\n"
+
+
+def load_pass_module(source: str, modules: list[str]):
+    """Write ``source`` to the cache folder (once; named by its hash and the terms' modules') and import it."""
+    key = hashlib.sha256(
+        "\n".join([f"v{TEMPLATE_VERSION}", source, *(_module_fingerprint(m) for m in sorted(set(modules)))]).encode()
+    ).hexdigest()[:20]
+    name = f"foldframe_fused_{key}"
+    if name in sys.modules:
+        return sys.modules[name]
+    path = cache_dir() / f"{name}.py"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as handle:
+            handle.write(source)
+        os.replace(tmp, path)  # atomic: sweep workers may write the same file at once
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+class FusedPass:
+    """One pass over the element set ``elements`` running ``terms`` (owners' names in ``owners``).
+
+    Call :meth:`run` with the state: it adds the terms' forces into ``state.force`` (``do_force``)
+    and applies their rest-state updates first (``do_update``; ``forward``: in term order, else
+    reversed).
+    """
+
+    def __init__(self, elements: str, terms: list[ElementTerm], owners: list[str]) -> None:
+        self.elements = elements
+        self.terms = terms
+        self.owners = owners
+        self.name = f"{elements}[{'+'.join(dict.fromkeys(owners))}]"
+        modules = [fn.__module__ for t in terms for fn in (t.force, t.update) if fn is not None]
+        self.source = pair_pass_source(terms)
+        self._module = load_pass_module(self.source, modules)
+        self._blocks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.has_update = any(t.update is not None for t in terms)
+        self.has_force = any(t.force is not None for t in terms)
+
+    min_parallel_elements = PARALLEL_MIN_ELEMENTS
+    """Below this many elements the serial kernel runs whatever numba's thread count (0: never)."""
+
+    def threads(self, n_elements: int) -> int:
+        """The threads the pass uses now: numba's count, or 1 below :attr:`min_parallel_elements`."""
+        n = numba.get_num_threads()
+        return n if n > 1 and n_elements >= self.min_parallel_elements else 1
+
+    def run(self, state: "State", do_update: bool, forward: bool, do_force: bool) -> None:
+        do_force = do_force and self.has_force
+        do_update = do_update and self.has_update
+        if not (do_update or do_force):
+            return
+        pairs = ELEMENT_SETS[self.elements].elements(state.surface)
+        args = (state.position, state.velocity, pairs, state.force, *(term.data() for term in self.terms))
+        if do_update:
+            kernel = ("forward" if forward else "reverse") + ("_force" if do_force else "")
+        else:
+            kernel = "force"
+        n_threads = self.threads(pairs.shape[0])
+        if n_threads == 1:
+            getattr(self._module, "serial_" + kernel)(*args)
+            return
+        blocks = self._blocks.get(n_threads)
+        if blocks is None:
+            blocks = self._blocks[n_threads] = element_blocks(state.position, pairs, n_threads)
+        getattr(self._module, "parallel_" + kernel)(*blocks, *args)

@@ -1,0 +1,123 @@
+"""The fused passes: every term of an element set in one numba pass, equal to the plugins run one by one."""
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+from numba import njit
+
+from foldframe.core.element_terms import ElementTerm
+from foldframe.core.fused_pass import FusedPass, load_pass_module, pair_pass_source
+from foldframe.errors import PluginError
+from foldframe.testing import check_element_terms, find_plugin, make_plugin, make_state
+
+
+@njit(cache=True)
+def double_rest(e, i, j, d, data):
+    rest, = data
+    rest[e] *= 2.0
+
+
+@njit(cache=True)
+def pull_to_rest(e, i, j, d, rate, data):
+    rest, = data
+    return -(d - rest[e])
+
+
+def rest_edges(state):
+    return (state.rest_edge_length,)
+
+
+@pytest.mark.parametrize("name, params", [
+    ("elasticity", {}), ("elasticity", {"form": "strain", "plasticity_lengths": "end"}),
+    ("bending", {"tau_cb": 10.0}), ("damping", {}), ("damping", {"hinges": False}), ("logistic-growth", {"m": 0.05}),
+])
+def test_each_plugins_terms_do_what_its_own_kernels_do(name, params):
+    state = make_state(subdivisions=3)
+    plugin = make_plugin(find_plugin(name).cls, state, **params)
+    result = check_element_terms(plugin, state, dt=0.5)
+    assert result["force"] <= 1e-12 and result["update"] <= 1e-12
+
+
+def test_growth_terms_follow_regional_rates_face_by_face():
+    state = make_state(subdivisions=3)
+    growth = make_plugin(find_plugin("logistic-growth").cls, state, m=0.05)
+    state.growth_rate[: state.surface.n_faces // 2] *= 0.5  # as regional growth would
+    check_element_terms(growth, state, dt=1.0)
+
+
+def test_one_pass_composes_the_terms_of_every_plugin_on_its_set_in_spec_order():
+    state = make_state(subdivisions=3)
+    plugins = [make_plugin(find_plugin(n).cls, state) for n in ("elasticity", "bending", "logistic-growth", "damping")]
+    from foldframe.core.fusion import Fusion
+
+    fusion = Fusion(plugins, state)
+    assert [p.name for p in fusion.passes] == ["edges[elasticity+logistic-growth+damping]",
+                                               "hinges[bending+logistic-growth+damping]"]
+    assert all(plugin in fusion for plugin in plugins)
+
+
+def test_two_terms_writing_one_array_see_each_other_in_the_parallel_kernel():
+    # numba's prange body took two names of one array for two arrays: the second update read a stale value
+    state = make_state(subdivisions=3)
+    terms = [ElementTerm("edges", lambda: (state.rest_edge_length,), update=double_rest),
+             ElementTerm("edges", lambda: (state.rest_edge_length,), update=double_rest),
+             ElementTerm("edges", lambda: (state.rest_edge_length,), force=pull_to_rest)]
+    fused = FusedPass("edges", terms, ["a", "b", "c"])
+    fused.min_parallel_elements = 0
+    start = state.rest_edge_length.copy()
+    results = []
+    for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        state.rest_edge_length[:] = start
+        state.force.fill(0.0)
+        numba.set_num_threads(threads)
+        fused.run(state, do_update=True, forward=True, do_force=True)
+        results.append((state.rest_edge_length.copy(), state.force.copy()))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for rest, force in results:
+        np.testing.assert_array_equal(rest, 4.0 * start)
+        x = state.position
+        d = np.linalg.norm(x[state.surface.edges[:, 0]] - x[state.surface.edges[:, 1]], axis=1)
+        expected = np.zeros_like(force)
+        u = (x[state.surface.edges[:, 0]] - x[state.surface.edges[:, 1]]) / d[:, None]
+        np.add.at(expected, state.surface.edges[:, 0], -(d - rest)[:, None] * u)
+        np.add.at(expected, state.surface.edges[:, 1], (d - rest)[:, None] * u)
+        np.testing.assert_allclose(force, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+
+
+def test_parallel_kernel_is_bitwise_the_same_run_to_run():
+    state = make_state(subdivisions=4)
+    plugins = [make_plugin(find_plugin(n).cls, state) for n in ("elasticity", "damping")]
+    from foldframe.core.fusion import Fusion
+
+    fusion = Fusion(plugins, state)
+    fusion.passes[0].min_parallel_elements = 0
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    forces = []
+    for _ in range(3):
+        state.force.fill(0.0)
+        fusion.run(state, False, True, True)
+        forces.append(state.force.copy())
+    assert all(np.array_equal(forces[0], f) for f in forces[1:])
+
+
+def test_the_generated_module_is_written_once_and_reused(tmp_path, monkeypatch):
+    monkeypatch.setenv("FOLDFRAME_CACHE_DIR", str(tmp_path))
+    state = make_state(subdivisions=1)
+    terms = [ElementTerm("edges", lambda: (state.rest_edge_length,), force=pull_to_rest)]
+    source = pair_pass_source(terms)
+    first = load_pass_module(source + "\n# variant for this test\n", [__name__])
+    again = load_pass_module(source + "\n# variant for this test\n", [__name__])
+    assert first is again
+    assert len(list(tmp_path.glob("foldframe_fused_*.py"))) == 1
+    assert "def serial_force" in source and "def parallel_force" in source
+
+
+def test_a_term_that_is_not_a_module_level_numba_function_is_refused_in_one_line():
+    def not_jitted(e, i, j, d, rate, data):
+        return 0.0
+
+    with pytest.raises(PluginError, match="my-force: the force of its term on 'edges' is not a numba"):
+        ElementTerm("edges", lambda: (), force=not_jitted).check("my-force")
+    with pytest.raises(PluginError, match="element term on 'faces': expected one of"):
+        ElementTerm("faces", lambda: (), force=pull_to_rest).check("my-force")

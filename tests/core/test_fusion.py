@@ -1,0 +1,66 @@
+"""A simulation with fused passes runs the same model as one calling each plugin by itself."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from foldframe.core.registry import discover
+from foldframe.experiments.experiment import build_simulation
+from foldframe.experiments.paper_model import paper_model
+from foldframe.experiments.spec_loader import spec_from_dict
+
+
+def paper_simulation(fuse: bool, integrator: dict | None = None, subdivisions: int = 3, **forces):
+    model = paper_model()
+    model["scene"] = {"builtin": "fetal22", "params": {"subdivisions": subdivisions}, "noise": 0.01}
+    model["time"] = {"t_end": 10.0, "dt": 0.05, "snapshot_every": 5.0}
+    if integrator:
+        model["integrator"] = {**model["integrator"], **integrator}
+    for name, params in forces.items():
+        model["forces"][name] = params
+    return build_simulation(spec_from_dict(model, "fusion-test"), discover(), fuse=fuse)
+
+
+def assert_same_run(fused, alone, steps: int, rtol: float = 1e-12) -> None:
+    for _ in range(steps):
+        fused.step()
+        alone.step()
+    for name in ("position", "velocity", "force", "rest_edge_length", "rest_hinge_length", "mass"):
+        a, b = getattr(fused.state, name), getattr(alone.state, name)
+        assert np.abs(a - b).max() <= rtol * np.abs(b).max(), name
+
+
+def test_the_paper_model_fuses_into_one_pass_per_element_set():
+    sim = paper_simulation(True)
+    assert [p.elements for p in sim.fusion.passes] == ["edges", "hinges"]
+    assert {f.name for f in sim.fusion.members} == {"elasticity", "bending", "logistic-growth", "damping"}
+
+
+def test_fused_steps_equal_the_plugins_steps_of_the_paper_model():
+    assert_same_run(paper_simulation(True), paper_simulation(False), steps=60)
+
+
+def test_fused_steps_equal_with_the_papers_update_order_after_the_step():
+    # the rest update is not followed by a force sum here: the passes run it on its own
+    order = {"rest_update": "after-step"}
+    assert_same_run(paper_simulation(True, order), paper_simulation(False, order), steps=60)
+
+
+@pytest.mark.parametrize("integrator", [{"name": "implicit-newmark", "beta": 0.25, "gamma": 0.5},
+                                        {"name": "adaptive-newmark", "tol": 1e-4}])
+def test_fused_steps_equal_under_other_integrators(integrator):
+    fused, alone = (paper_simulation(f, integrator) for f in (True, False))
+    assert_same_run(fused, alone, steps=10, rtol=1e-10)
+
+
+def test_absolute_damping_has_no_terms_and_runs_on_its_own():
+    sim = paper_simulation(True, damping={"mode": "absolute", "c": 0.5})
+    assert "damping" not in {f.name for f in sim.fusion.members}
+    assert_same_run(sim, paper_simulation(False, damping={"mode": "absolute", "c": 0.5}), steps=20)
+
+
+def test_timed_steps_name_each_pass():
+    sim = paper_simulation(True)
+    sim.timed_step()
+    assert "force:pass:edges[elasticity+logistic-growth+damping]" in sim.timings
+    assert "update:elasticity" in sim.timings
