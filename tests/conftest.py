@@ -4,7 +4,13 @@ from __future__ import annotations
 import textwrap
 from pathlib import Path
 
+import numba
 import pytest
+
+# One thread, as a sweep worker runs: on a machine whose cores are busy a parallel kernel waits for
+# its slowest thread (docs/architecture.md, "Fused passes"); the tests of the parallel kernels
+# raise the count themselves.  Subprocesses started by tests inherit it.
+numba.set_num_threads(1)
 
 SMALL_SPEC = """
 name = "{spec_name}"

@@ -182,6 +182,12 @@ class FusedPass:
         self._blocks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.has_update = any(t.update is not None for t in terms)
         self.has_force = any(t.force is not None for t in terms)
+        kernels = [k for k in ("force", "forward", "reverse", "forward_force", "reverse_force")
+                   if hasattr(self._module, "serial_" + k)]
+        self._serial = {k: getattr(self._module, "serial_" + k) for k in kernels}
+        self._parallel = {k: getattr(self._module, "parallel_" + k) for k in kernels}
+        self._data = [term.data for term in terms]
+        self._connectivity = ELEMENT_SETS[elements].elements
 
     min_parallel_elements = PARALLEL_MIN_ELEMENTS
     """Below this many elements the serial kernel runs whatever numba's thread count (0: never)."""
@@ -196,17 +202,17 @@ class FusedPass:
         do_update = do_update and self.has_update
         if not (do_update or do_force):
             return
-        pairs = ELEMENT_SETS[self.elements].elements(state.surface)
-        args = (state.position, state.velocity, pairs, state.force, *(term.data() for term in self.terms))
         if do_update:
             kernel = ("forward" if forward else "reverse") + ("_force" if do_force else "")
         else:
             kernel = "force"
+        pairs = self._connectivity(state.surface)
+        args = (state.position, state.velocity, pairs, state.force, *[data() for data in self._data])
         n_threads = self.threads(pairs.shape[0])
         if n_threads == 1:
-            getattr(self._module, "serial_" + kernel)(*args)
+            self._serial[kernel](*args)
             return
         blocks = self._blocks.get(n_threads)
         if blocks is None:
             blocks = self._blocks[n_threads] = element_blocks(state.position, pairs, n_threads)
-        getattr(self._module, "parallel_" + kernel)(*blocks, *args)
+        self._parallel[kernel](*blocks, *args)

@@ -99,6 +99,10 @@ class Simulation:
         self.fusion = Fusion(self.forces, self.state, enabled=fuse)
         """The fused passes over element sets (:mod:`foldframe.core.fusion`); ``fuse = False``: none."""
         self._own_forces = [force for force in self.forces if force not in self.fusion]
+        self._plugins = [*self.forces, *self.constraints]
+        self._plugins_reversed = self._plugins[::-1]
+        self._update_calls = [p.fused_update if p in self.fusion else p.update for p in self._plugins]
+        self._update_calls_reversed = self._update_calls[::-1]
         for constraint in self.constraints:
             problem = constraint.check(self.state, self.state.position)
             if problem:
@@ -173,29 +177,21 @@ class Simulation:
     def _plugin_updates(self, dt: float) -> bool:
         """The plugins' own part of the rest-state update; True when this update runs in spec order."""
         plugins = self._update_order()
-        forward = self.state.extra["rest_updates"][0] % 2 == 1
-        fusion = self.fusion
-
-        def call(plugin) -> None:
-            if plugin in fusion:
-                plugin.fused_update(self.state, dt)
-            else:
-                plugin.update(self.state, dt)
-
+        forward = plugins is self._plugins
+        calls = self._update_calls if forward else self._update_calls_reversed
         if self._observed:
-            self._observed_stage(stages.REST_UPDATE, plugins, call)
+            self._observed_stage(stages.REST_UPDATE, plugins, lambda plugin: calls[plugins.index(plugin)](self.state, dt))
         else:
-            for plugin in plugins:
-                call(plugin)
+            for call in calls:
+                call(self.state, dt)
         return forward
 
     def _update_order(self) -> list:
         """The plugins in this update's order; counts the update (``state.extra["rest_updates"]``,
         so checkpoints and a sub-stepping integrator's roll-back keep the parity)."""
         count = self.state.extra["rest_updates"]
-        plugins = [*self.forces, *self.constraints]
         count[0] += 1
-        return plugins[::-1] if count[0] % 2 == 0 else plugins
+        return self._plugins_reversed if count[0] % 2 == 0 else self._plugins
 
     # -- observers ------------------------------------------------------------------------------
     def observe(self, observer: object) -> None:

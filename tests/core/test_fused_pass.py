@@ -73,7 +73,7 @@ def test_two_terms_writing_one_array_see_each_other_in_the_parallel_kernel():
         numba.set_num_threads(threads)
         fused.run(state, do_update=True, forward=True, do_force=True)
         results.append((state.rest_edge_length.copy(), state.force.copy()))
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(1)
     for rest, force in results:
         np.testing.assert_array_equal(rest, 4.0 * start)
         x = state.position
@@ -98,6 +98,7 @@ def test_parallel_kernel_is_bitwise_the_same_run_to_run():
         state.force.fill(0.0)
         fusion.run(state, False, True, True)
         forces.append(state.force.copy())
+    numba.set_num_threads(1)
     assert all(np.array_equal(forces[0], f) for f in forces[1:])
 
 

@@ -3,11 +3,47 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
+
+from foldframe.plugin import ElementTerm, Force, Params, param
 
 from foldframe.core.registry import discover
 from foldframe.experiments.experiment import build_simulation
 from foldframe.experiments.paper_model import paper_model
 from foldframe.experiments.spec_loader import spec_from_dict
+
+
+@njit(cache=True)
+def surface_tension(e, i, j, d, rate, data):
+    k, = data
+    return -k * d
+
+
+@njit(cache=True)
+def add_surface_tension(x, edges, k, f):
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        for axis in range(3):
+            pull = k * (x[i, axis] - x[j, axis])
+            f[i, axis] -= pull
+            f[j, axis] += pull
+
+
+class SurfaceTension(Force):
+    """A third-party force both ways: its own kernel, and an element term of the edges."""
+
+    name = "tension"
+    reads = ("position",)
+    writes = ("force",)
+
+    class Params(Params):
+        k: float = param(0.01, "force/mm", "zero-rest-length edge springs", ge=0)
+
+    def add_force(self, state):
+        add_surface_tension(state.position, state.surface.edges, self.params.k, state.force)
+
+    def element_terms(self, state):
+        return [ElementTerm("edges", lambda: (self.params.k,), force=surface_tension)]
 
 
 def paper_simulation(fuse: bool, integrator: dict | None = None, subdivisions: int = 3, **forces):
@@ -64,3 +100,19 @@ def test_timed_steps_name_each_pass():
     sim.timed_step()
     assert "force:pass:edges[elasticity+logistic-growth+damping]" in sim.timings
     assert "update:elasticity" in sim.timings
+
+
+def test_a_third_party_term_joins_the_papers_edge_pass():
+    def with_tension(fuse):
+        sim = paper_simulation(fuse)
+        tension = SurfaceTension(SurfaceTension.Params(k=0.002))
+        from foldframe.core.simulation import Simulation
+
+        return Simulation(sim.scene, [*sim.forces[:2], tension, *sim.forces[2:]], sim.constraints, sim.integrator,
+                          sim.time, positions=sim.state.position, fuse=fuse)
+
+    fused, alone = with_tension(True), with_tension(False)
+    fused.timed_step()
+    alone.step()
+    assert "force:pass:edges[elasticity+tension+logistic-growth+damping]" in fused.timings
+    assert_same_run(fused, alone, steps=30)
