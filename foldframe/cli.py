@@ -115,6 +115,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=400)
     bench.add_argument("--subdivisions", type=int, default=None,
                        help="icosphere subdivisions of the scene (default 5; with --stability: each case's own)")
+    bench.add_argument("--stream-mb", type=int, default=256, metavar="MB",
+                       help="size of each array of the bandwidth measurement behind the floor (MiB)")
+    bench.add_argument("--no-continuum", action="store_true", help="leave the continuum model's row out")
     bench.add_argument("--scaling", action="store_true",
                        help="also time 2.5k / 10k / 40k / 160k vertices (a few minutes)")
     bench.add_argument("--precision", action="store_true",
@@ -375,7 +378,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             plot_precision(study, args.plot)
         print(json.dumps(study) if args.json else format_precision(study))
         return 0
-    result = run_bench(n_steps=args.steps, subdivisions=subdivisions)
+    result = run_bench(n_steps=args.steps, subdivisions=subdivisions, stream_bytes=args.stream_mb * 2**20,
+                       continuum=not args.no_continuum)
     if args.scaling:
         from foldframe.studies.bench import run_scaling
 
