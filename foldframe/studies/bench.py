@@ -384,7 +384,8 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5, stream_bytes: int = ben
     ``floor_ms`` / ``over_floor`` (single thread; ``*_all_cores`` with all threads' bandwidth;
     None for the continuum) and, for the continuum, ``over_own_yardstick`` when
     ``foldframe.studies.bench_continuum`` provides one.  ``bandwidth_gb_s`` and ``floor``: the
-    streaming bandwidths measured on ``stream_bytes`` arrays and the bytes counted.
+    streaming bandwidths (the best passes on ``stream_bytes`` arrays, measured before and after
+    the timing loop, so that a burst of load during one leaves the other) and the bytes counted.
     The keys of the earlier bench keep their meaning: ``yardstick_*`` is the own fused loop,
     ``ms_per_step`` the whole model, all on one thread.
     """
@@ -399,8 +400,10 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5, stream_bytes: int = ben
             steps["continuum_yardstick"] = cont["yardstick"]
     threads = thread_counts()
     one, every = threads[0], threads[-1]
+    before = {t: bench_floor.stream_bandwidth(stream_bytes, repeats=4, threads=t) for t in threads}
     ms = time_interleaved_threads(steps, n_steps, threads)
-    bandwidth = {t: bench_floor.stream_bandwidth(stream_bytes, threads=t) for t in threads}
+    bandwidth = {t: _faster(before[t], bench_floor.stream_bandwidth(stream_bytes, repeats=4, threads=t))
+                 for t in threads}
     surface = forces_only.state.surface
     floors = {}
     for model in bench_floor.MODELS:
@@ -443,6 +446,11 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5, stream_bytes: int = ben
     if cont is not None:
         result["continuum_components"] = time_components(cont["simulation"], max(20, n_steps // 4))
     return result
+
+
+def _faster(first: dict, second: dict) -> dict:
+    """The best rates of two bandwidth measurements (before and after the timing loop)."""
+    return {**first, "copy": max(first["copy"], second["copy"]), "triad": max(first["triad"], second["triad"])}
 
 
 def _floor(counted: dict[str, int], bandwidth: dict) -> float:

@@ -47,18 +47,21 @@ def stream_triad(a: np.ndarray, b: np.ndarray, c: np.ndarray, s: float) -> None:
         a[i] = b[i] + s * c[i]
 
 
-def _median_seconds(run, repeats: int) -> float:
+def _best_seconds(run, repeats: int) -> float:
     run()  # compile (first call) and touch every page before timing
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         run()
         samples.append(time.perf_counter() - t0)
-    return statistics.median(samples)
+    return min(samples)
 
 
-def stream_bandwidth(n_bytes: int = STREAM_BYTES, repeats: int = 5, threads: int | None = None) -> dict[str, float]:
-    """The machine's streaming bandwidth in GB/s (1e9 bytes per second), medians of ``repeats`` passes.
+def stream_bandwidth(n_bytes: int = STREAM_BYTES, repeats: int = 7, threads: int | None = None) -> dict[str, float]:
+    """The machine's streaming bandwidth in GB/s (1e9 bytes per second), the best of ``repeats`` passes.
+
+    The best pass, as STREAM reports it, not the median: a floor needs the rate the machine
+    can reach, and on a shared machine most passes share the memory bus with other work.
 
     ``n_bytes``: the size of each array (the copy uses two, the triad three); ``threads``:
     numba threads for the passes (None: numba's current setting), restored afterwards.
@@ -79,8 +82,8 @@ def stream_bandwidth(n_bytes: int = STREAM_BYTES, repeats: int = 5, threads: int
     if threads is not None:
         numba.set_num_threads(threads)
     try:
-        copy_s = _median_seconds(lambda: stream_copy(b, a), repeats)
-        triad_s = _median_seconds(lambda: stream_triad(a, b, c, 3.0), repeats)
+        copy_s = _best_seconds(lambda: stream_copy(b, a), repeats)
+        triad_s = _best_seconds(lambda: stream_triad(a, b, c, 3.0), repeats)
         used = numba.get_num_threads()
     finally:
         numba.set_num_threads(previous)
@@ -88,12 +91,12 @@ def stream_bandwidth(n_bytes: int = STREAM_BYTES, repeats: int = 5, threads: int
             "threads": used}
 
 
-def numpy_copy_bandwidth(n_bytes: int = STREAM_BYTES, repeats: int = 5) -> float:
-    """GB/s of ``np.copyto`` between two float64 arrays of ``n_bytes`` each (16 bytes per element)."""
+def numpy_copy_bandwidth(n_bytes: int = STREAM_BYTES, repeats: int = 7) -> float:
+    """GB/s of ``np.copyto`` between two float64 arrays of ``n_bytes`` each (16 bytes per element), best pass."""
     n = max(1, n_bytes // 8)
     dst = np.zeros(n)
     src = np.ones(n)
-    return 16.0 * n / _median_seconds(lambda: np.copyto(dst, src), repeats) / 1e9
+    return 16.0 * n / _best_seconds(lambda: np.copyto(dst, src), repeats) / 1e9
 
 
 def step_bytes(n_vertices: int, n_edges: int, n_faces: int, model: str = "paper", float_bytes: int = 8,
