@@ -2,12 +2,15 @@
 from __future__ import annotations
 
 import json
+import sys
+import types
 
 import numpy as np
 import pytest
 
-from foldframe.studies.bench import (build_minimal_simulation, format_bench, minimal_arrays, minimal_fused_step,
-                                     minimal_parameters, thread_counts, time_interleaved_threads)
+from foldframe.studies.bench import (build_minimal_simulation, continuum_row, format_bench, minimal_arrays,
+                                     minimal_fused_step, minimal_parameters, run_bench, thread_counts,
+                                     time_interleaved_threads)
 
 
 def _stretched_moving_start(seed: int = 0):
@@ -93,10 +96,9 @@ def test_the_table_shows_the_json_it_is_given():
     assert "copy 26.8 GB/s, triad 31.1 GB/s" in table
 
 
-@pytest.mark.parametrize("missing", ["over_own_yardstick"])
-def test_a_row_without_its_own_yardstick_has_no_such_line(missing):
+def test_a_row_without_its_own_yardstick_has_no_such_line():
     result = json.loads(json.dumps(RESULT))
-    del result["rows"][2][missing]
+    del result["rows"][2]["over_own_yardstick"]
     assert "its own yardstick" not in format_bench(result)
 
 
@@ -116,3 +118,32 @@ def test_foldframe_bench_json_runs(capsys):
     assert result["yardstick_ms_per_step"] == rows["own_fused_loop"]["ms_1_thread"]
     assert result["ms_per_step"] == rows["whole_model"]["ms_1_thread"]
     assert format_bench(result).count("\n") > 10
+
+
+def _fake_bench_continuum(monkeypatch, calls: list) -> None:
+    """Stand in for the continuum's own-physics yardstick module (``foldframe.studies.bench_continuum``)."""
+    fake = types.ModuleType("foldframe.studies.bench_continuum")
+
+    def yardstick_for(sim):
+        assert "membrane" in [force.name for force in sim.forces]
+        return lambda: calls.append(sim.state.surface.n_vertices)
+
+    fake.yardstick_for = yardstick_for
+    monkeypatch.setitem(sys.modules, "foldframe.studies.bench_continuum", fake)
+
+
+def test_the_continuum_row_has_no_own_yardstick_without_bench_continuum(monkeypatch):
+    monkeypatch.setitem(sys.modules, "foldframe.studies.bench_continuum", None)  # import fails
+    row = continuum_row(3)
+    assert row["yardstick"] is None
+    assert {"membrane", "shell-bending", "foundation", "viscosity"} <= {f.name for f in row["simulation"].forces}
+
+
+def test_the_continuum_row_is_compared_with_its_own_yardstick_when_there_is_one(monkeypatch):
+    calls: list = []
+    _fake_bench_continuum(monkeypatch, calls)
+    result = run_bench(n_steps=3, subdivisions=3, stream_bytes=2**20)
+    continuum = next(row for row in result["rows"] if row["name"] == "continuum")
+    assert calls and set(calls) == {642}
+    assert continuum["over_own_yardstick"] == pytest.approx(continuum["ms_1_thread"] / continuum["own_yardstick_ms"],
+                                                            rel=0.01)
