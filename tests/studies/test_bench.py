@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 import types
 
 import numpy as np
@@ -126,7 +127,11 @@ def _fake_bench_continuum(monkeypatch, calls: list) -> None:
 
     def yardstick_for(sim):
         assert "membrane" in [force.name for force in sim.forces]
-        return lambda: calls.append(sim.state.surface.n_vertices)
+        def step() -> None:
+            calls.append(sim.state.surface.n_vertices)
+            time.sleep(1e-3)  # long enough for the row's rounding to 0.1 microsecond not to matter
+
+        return step
 
     fake.yardstick_for = yardstick_for
     monkeypatch.setitem(sys.modules, "foldframe.studies.bench_continuum", fake)
