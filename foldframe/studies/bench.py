@@ -32,11 +32,18 @@ import numba
 import numpy as np
 from numba import njit
 
-from foldframe.experiments.paper_model import hypotheses_dir, paper_constraints, paper_forces
+from foldframe.experiments.paper_model import hypotheses_dir, paper_constraints, paper_forces, paper_model
 from foldframe.studies import bench_floor
 
-MINIMAL_PARAMS = {"Kc": 1.0, "Kb": 5.0, "tau": 1000.0, "c": 0.5, "dt": 0.05}
-"""The minimal yardstick's parameters: the paper model's (hypotheses/base.toml), dt in model time."""
+def minimal_params() -> dict[str, float]:
+    """The minimal yardstick's parameters, read from the paper model (hypotheses/base.toml): ``Kc``,
+    ``Kb`` (force/mm), ``tau_ce``, ``tau_cb``, ``dt`` (time), ``c`` (1/time); today 1, 5, 1000, 1000, 0.05, 0.5."""
+    model = paper_model()
+    forces = model["forces"]
+    return {"Kc": float(forces["elasticity"]["Kc"]), "Kb": float(forces["bending"]["Kb"]),
+            "tau_ce": float(forces["elasticity"]["tau_ce"]), "tau_cb": float(forces["bending"]["tau_cb"]),
+            "c": float(forces["damping"]["c"]), "dt": float(model["time"]["dt"])}
+
 
 LENGTH_GUARD = 1e-12
 """As the spring plugins': a spring shorter than this fraction of its rest length gets no force."""
@@ -211,9 +218,8 @@ def _pair_lengths(x: np.ndarray, pairs: np.ndarray) -> np.ndarray:
 
 def minimal_parameters(dt: float) -> tuple[float, ...]:
     """:func:`minimal_fused_step`'s scalars (kc, kb, c, alpha_e, alpha_h, dt) for step ``dt``."""
-    p = MINIMAL_PARAMS
-    alpha = -math.expm1(-dt / p["tau"])
-    return (p["Kc"], p["Kb"], p["c"], alpha, alpha, dt)
+    p = minimal_params()
+    return (p["Kc"], p["Kb"], p["c"], -math.expm1(-dt / p["tau_ce"]), -math.expm1(-dt / p["tau_cb"]), dt)
 
 
 def minimal_yardstick_for(sim) -> Callable[[], None]:
@@ -229,9 +235,9 @@ def minimal_yardstick_for(sim) -> Callable[[], None]:
 
 def build_minimal_simulation(subdivisions: int, dt: float | None = None):
     """The plugins doing what :func:`minimal_fused_step` does: elasticity, bending and absolute damping
-    with :data:`MINIMAL_PARAMS`, explicit newmark (gamma = 1/2), no growth, no constraints."""
-    p = MINIMAL_PARAMS
-    forces = {"elasticity": {"Kc": p["Kc"], "tau_ce": p["tau"]}, "bending": {"Kb": p["Kb"], "tau_cb": p["tau"]},
+    with :func:`minimal_params`, explicit newmark (gamma = 1/2), no growth, no constraints."""
+    p = minimal_params()
+    forces = {"elasticity": {"Kc": p["Kc"], "tau_ce": p["tau_ce"]}, "bending": {"Kb": p["Kb"], "tau_cb": p["tau_cb"]},
               "damping": {"mode": "absolute", "c": p["c"]}}
     return _build(subdivisions, forces, {}, p["dt"] if dt is None else dt)
 
