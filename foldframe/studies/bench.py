@@ -527,6 +527,12 @@ def _cell(value, spec: str, width: int) -> str:
     return f"{'-':>{width}s}" if value is None else f"{value:{width}{spec}}"
 
 
+def _component_lines(components: dict[str, float]) -> list[str]:
+    """One line per component, slowest first, the names in a column as wide as the longest."""
+    width = max(32, *(len(key) for key in components))
+    return [f"    {key:{width}s} {value:8.4f}" for key, value in sorted(components.items(), key=lambda kv: -kv[1])]
+
+
 def format_bench(result: dict) -> str:
     """A readable table of :func:`run_bench`'s result (the JSON dict it returns)."""
     threads = result.get("threads", {"one": 1, "all": 1})
@@ -548,14 +554,11 @@ def format_bench(result: dict) -> str:
         lines.append(f"  streaming bandwidth, {t} thread(s): copy {bw['copy']:.1f} GB/s, triad {bw['triad']:.1f} GB/s")
     if "working_set_bytes" in result:
         lines.append(f"  working set of the minimal step: {result['working_set_bytes'] / 1e6:.2f} MB")
-    lines += [f"  constraints' share of a whole-model step: {100 * result['constraint_share']:.0f}%",
-              "  components of the whole model (ms/step, 1 thread):"]
-    for key, value in sorted(result["components"].items(), key=lambda kv: -kv[1]):
-        lines.append(f"    {key:32s} {value:8.4f}")
-    if result.get("continuum_components"):
-        lines.append("  components of the continuum model (ms/step, 1 thread):")
-        for key, value in sorted(result["continuum_components"].items(), key=lambda kv: -kv[1]):
-            lines.append(f"    {key:32s} {value:8.4f}")
+    lines.append(f"  constraints' share of a whole-model step: {100 * result['constraint_share']:.0f}%")
+    for model, key in (("whole", "components"), ("continuum", "continuum_components")):
+        if result.get(key):
+            lines.append(f"  components of the {model} model (ms/step, 1 thread):")
+            lines += _component_lines(result[key])
     for row in result.get("scaling", []):
         lines.append(f"  {row['n_vertices']:>7d} vertices: {row['ms_per_step']:9.3f} ms/step, "
                      f"{row['us_per_vertex_step']:.3f} us per vertex-step, constraints {100 * row['constraint_share']:.0f}%")

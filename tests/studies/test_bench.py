@@ -152,3 +152,10 @@ def test_the_continuum_row_is_compared_with_its_own_yardstick_when_there_is_one(
     assert calls and set(calls) == {642}
     assert continuum["over_own_yardstick"] == pytest.approx(continuum["ms_1_thread"] / continuum["own_yardstick_ms"],
                                                             rel=0.01)
+
+
+def test_long_component_names_keep_the_times_in_one_column():
+    result = json.loads(json.dumps(RESULT))
+    result["components"] = {"force:pass:edges[elasticity+logistic-growth+damping]": 0.371, "integrator": 0.225}
+    lines = [line for line in format_bench(result).splitlines() if line.endswith(("0.3710", "0.2250"))]
+    assert len(lines) == 2 and len({len(line) for line in lines}) == 1
