@@ -73,10 +73,16 @@ def logistic_growth_step(growth: np.ndarray, growth_rate: np.ndarray, capacity: 
     area_factor : (n_faces,) float64 scratch buffer (allocated once by the plugin).
     """
     grow_faces(growth, growth_rate, capacity, dt, faces, density, rest_face_area, mass, area_factor)
-    for e in range(edge_faces.shape[0]):
-        length_factor = math.sqrt(0.5 * (area_factor[edge_faces[e, 0]] + area_factor[edge_faces[e, 1]]))
-        rest_edge_length[e] *= length_factor
-        rest_hinge_length[e] *= length_factor
+    scale_rest_lengths(edge_faces, area_factor, rest_edge_length, rest_hinge_length)
+
+
+@njit(cache=True)
+def is_uniform(a: np.ndarray, b: np.ndarray) -> bool:
+    """True when every entry of ``a`` equals ``a[0]`` and every entry of ``b`` equals ``b[0]``."""
+    for k in range(a.shape[0]):
+        if a[k] != a[0] or b[k] != b[0]:
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -102,6 +108,24 @@ def grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float,
     for i in range(mass.shape[0]):
         mass[i] *= g
     return True
+
+
+@njit(cache=True)
+def scale_rest_lengths(edge_faces: np.ndarray, area_factor: np.ndarray, rest_edge_length: np.ndarray,
+                       rest_hinge_length: np.ndarray) -> None:
+    """Each edge's rest length and its hinge's rest distance ``*= sqrt((g_a + g_b) / 2)``, in place."""
+    for e in range(edge_faces.shape[0]):
+        length_factor = math.sqrt(0.5 * (area_factor[edge_faces[e, 0]] + area_factor[edge_faces[e, 1]]))
+        rest_edge_length[e] *= length_factor
+        rest_hinge_length[e] *= length_factor
+
+
+@njit(cache=True)
+def uniform_growth_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
+    """Element term (pair kind): scale one rest length by this step's uniform length factor.
+    ``data``: ``(rest, factor)``."""
+    rest, factor = data
+    rest[e] *= factor
 
 
 @njit(cache=True)
@@ -136,21 +160,39 @@ class LogisticGrowth(Force):
 
     def element_terms(self, state: State) -> list[ElementTerm]:
         """The rest lengths' growth as update-only terms of the edge and hinge passes (the rest of
-        the step, per face and per vertex, is :meth:`fused_update`)."""
-        self._area_factor = np.ones(state.surface.n_faces)
-        edges = (state.rest_edge_length, state.surface.edge_faces, self._area_factor)
-        hinges = (state.rest_hinge_length, state.surface.edge_faces, self._area_factor)
+        the step, per face and per vertex, is :meth:`fused_update`).
+
+        Growth that is uniform when the simulation is built (the paper's: every face the same size
+        and rate) scales every rest length by one number, so its term reads that number rather than
+        each edge's two faces (two gathers and a root per element, 15% of the pass, measured)."""
+        surface = state.surface
+        self._area_factor = np.ones(surface.n_faces)
+        self._length_factor = 1.0
+        self._uniform_terms = bool(is_uniform(state.growth, state.growth_rate))
+        if self._uniform_terms:
+            return [ElementTerm(name, lambda rest=rest: (rest, self._length_factor), update=uniform_growth_term_update)
+                    for name, rest in (("edges", state.rest_edge_length), ("hinges", state.rest_hinge_length))]
+        edges = (state.rest_edge_length, surface.edge_faces, self._area_factor)
+        hinges = (state.rest_hinge_length, surface.edge_faces, self._area_factor)
         return [ElementTerm("edges", lambda: edges, update=growth_term_update),
                 ElementTerm("hinges", lambda: hinges, update=growth_term_update)]
 
     def fused_update(self, state: State, dt: float) -> None:
         """Growth of the faces and masses now, the rest lengths in the next pass.  When every face has
         the same size and rate (the paper's isometric growth) that is one number per step: the
-        areas and masses are scaled by it instead of recomputed."""
+        areas and masses are scaled by it instead of recomputed.  Growth that was uniform when the
+        simulation was built and no longer is (a plugin changed some rates during the run) is
+        applied to the rest lengths here, before plasticity, whatever the step's update order."""
         growth, rate, capacity = state.growth, state.growth_rate, float(self.params.k)
-        if not grow_uniformly(growth, rate, capacity, float(dt), state.rest_face_area, state.mass, self._area_factor):
-            grow_faces(growth, rate, capacity, float(dt), state.surface.faces, float(state.density),
-                       state.rest_face_area, state.mass, self._area_factor)
+        if grow_uniformly(growth, rate, capacity, float(dt), state.rest_face_area, state.mass, self._area_factor):
+            self._length_factor = math.sqrt(self._area_factor[0])
+            return
+        grow_faces(growth, rate, capacity, float(dt), state.surface.faces, float(state.density),
+                   state.rest_face_area, state.mass, self._area_factor)
+        if self._uniform_terms:
+            self._length_factor = 1.0
+            scale_rest_lengths(state.surface.edge_faces, self._area_factor, state.rest_edge_length,
+                               state.rest_hinge_length)
 
     def update(self, state: State, dt: float) -> None:
         surface = state.surface

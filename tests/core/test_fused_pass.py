@@ -42,8 +42,27 @@ def test_each_plugins_terms_do_what_its_own_kernels_do(name, params):
 def test_growth_terms_follow_regional_rates_face_by_face():
     state = make_state(subdivisions=3)
     growth = make_plugin(find_plugin("logistic-growth").cls, state, m=0.05)
-    state.growth_rate[: state.surface.n_faces // 2] *= 0.5  # as regional growth would
+    state.growth_rate[: state.surface.n_faces // 2] *= 0.5  # as regional growth does in its setup
     check_element_terms(growth, state, dt=1.0)
+
+
+def test_growth_that_stops_being_uniform_during_a_run_still_grows_each_edge_by_its_faces():
+    state = make_state(subdivisions=3)
+    growth = make_plugin(find_plugin("logistic-growth").cls, state, m=0.05)
+    from foldframe.core.fusion import Fusion
+
+    fusion = Fusion([growth], state)  # uniform now: its terms read one number
+    state.growth_rate[: state.surface.n_faces // 2] *= 0.5  # then a plugin changes some rates
+    expected = state.rest_edge_length.copy(), state.rest_hinge_length.copy()
+    reference = make_state(subdivisions=3)  # the same seeded state
+    own = make_plugin(find_plugin("logistic-growth").cls, reference, m=0.05)
+    reference.growth_rate[: reference.surface.n_faces // 2] *= 0.5
+    own.update(reference, 1.0)
+    growth.fused_update(state, 1.0)
+    fusion.run(state, True, True, False)
+    np.testing.assert_allclose(state.rest_edge_length, reference.rest_edge_length, rtol=1e-14)
+    np.testing.assert_allclose(state.rest_hinge_length, reference.rest_hinge_length, rtol=1e-14)
+    assert not np.allclose(state.rest_edge_length, expected[0])
 
 
 def test_one_pass_composes_the_terms_of_every_plugin_on_its_set_in_spec_order():
