@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
+from foldframe.core import newmark
 from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_kernel
 from foldframe.core.stability import amplification
 
@@ -104,3 +105,74 @@ def test_implicit_and_out_of_range_parameters_are_refused():
         NewmarkIntegrator(beta=0.25)
     with pytest.raises(InstabilityError, match="gamma"):
         NewmarkIntegrator(gamma=1.5)
+
+
+class NumpyNewmark(NewmarkIntegrator):
+    """The explicit Newmark step written out with numpy, one array operation after another: the
+    reference the fused kernels must reproduce bit for bit."""
+
+    def allocate(self, n_vertices: int) -> None:
+        self.x_old, self.x_new, self.v_pred = (np.zeros((n_vertices, 3)) for _ in range(3))
+
+    def propose(self, state, dt):
+        x, v, a = state.position, state.velocity, state.acceleration
+        self.x_old[:] = x
+        self.x_new[:] = x + dt * v + (0.5 * dt * dt) * a
+        self.v_pred[:] = v + (dt * (1.0 - self.gamma)) * a
+        return self.x_old, self.x_new
+
+    def accept(self, state, dt):
+        r = state.restricted
+        self.v_pred[r] = (self.x_new[r] - self.x_old[r]) * (1.0 / dt)
+        state.position[:] = self.x_new
+        if self.lam is None:
+            state.velocity[:] = self.v_pred
+        else:
+            state.velocity[:] = np.where(r[:, None], self.v_pred, self.v_pred + (dt * self.gamma) * state.acceleration)
+
+    def finish(self, state, dt):
+        state.acceleration[:] = state.force * (1.0 / state.mass)[:, None]
+        state.velocity[:] = self.v_pred + (dt * self.gamma) * state.acceleration
+
+
+def whole_model(integrator):
+    """The paper's whole model (forces, static skull, self-intersection) on the coarse default scene."""
+    from foldframe.core.registry import discover
+    from foldframe.experiments.experiment import build_simulation
+    from foldframe.experiments.paper_model import paper_constraints, paper_forces
+    from foldframe.experiments.spec_loader import spec_from_dict
+
+    spec = spec_from_dict({"scene": {"builtin": "fetal22", "params": {"subdivisions": 3}},
+                           "time": {"dt": 0.05, "snapshot_every": 1.0},
+                           "forces": paper_forces(), "constraints": paper_constraints()}, "test")
+    sim = build_simulation(spec, discover())
+    sim.integrator = integrator
+    integrator.setup(sim)
+    return sim
+
+
+@pytest.mark.parametrize("gamma, damping_velocity", [(0.5, "predictor"), (0.0, "predictor"),
+                                                      (0.5, "forward-euler")])
+@pytest.mark.parametrize("parallel", [False, True])
+def test_the_fused_step_is_bitwise_the_scheme_written_out(gamma, damping_velocity, parallel, monkeypatch):
+    """A kick outwards (4 mm per time unit) drives vertices into the skull and past the self-intersection's
+    largest move, so restricted vertices are in the comparison;
+    with ``parallel`` the threaded kernels run (on any mesh) and must give the same bits."""
+    if parallel:
+        monkeypatch.setattr(newmark, "PARALLEL_MIN_VERTICES", 1)
+        monkeypatch.setattr(newmark, "get_num_threads", lambda: 2)
+    sims = [whole_model(cls(gamma=gamma, damping_velocity=damping_velocity))
+            for cls in (NewmarkIntegrator, NumpyNewmark)]
+    centre = sims[0].state.position.mean(axis=0)
+    kick = 4.0 * (sims[0].state.position - centre) / np.linalg.norm(sims[0].state.position - centre, axis=1)[:, None]
+    for sim in sims:
+        sim.state.velocity[:] = kick
+    restricted = 0
+    for _ in range(12):
+        for sim in sims:
+            sim.step()
+        restricted += int(sims[0].state.restricted.sum())
+        assert np.array_equal(sims[0].state.restricted, sims[1].state.restricted)
+    assert restricted > 0
+    for name in ("position", "velocity", "acceleration", "force"):
+        assert np.array_equal(sims[0].state.get(name), sims[1].state.get(name)), name

@@ -21,7 +21,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 from pydantic import field_validator
 
 from foldframe.errors import InstabilityError
@@ -36,30 +36,48 @@ if TYPE_CHECKING:
 @njit(cache=True)
 def predict_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
                    x_new: np.ndarray, v_pred: np.ndarray) -> None:
-    """x_new = x + dt v + dt^2/2 a; v_pred = v + dt (1 - gamma) a. All (n_vertices, 3)."""
+    """x_new = x + dt v + dt^2/2 a; v_pred = v + dt (1 - gamma) a. All (n_vertices, 3) C-contiguous,
+    ``v_pred`` a separate buffer (for the update in place: :func:`predict_in_place_kernel`)."""
     half_dt2 = 0.5 * dt * dt
     w = dt * (1.0 - gamma)
-    for i in range(x.shape[0]):
-        for k in range(3):
-            x_new[i, k] = x[i, k] + dt * v[i, k] + half_dt2 * a[i, k]
-            v_pred[i, k] = v[i, k] + w * a[i, k]
+    xf, vf, af, xn, vp = x.reshape(-1), v.reshape(-1), a.reshape(-1), x_new.reshape(-1), v_pred.reshape(-1)
+    for j in range(xf.shape[0]):  # flat: the compiler vectorises it (a 2-d loop over k < 3 it does not)
+        xn[j] = xf[j] + dt * vf[j] + half_dt2 * af[j]
+        vp[j] = vf[j] + w * af[j]
 
 
 @njit(cache=True)
-def force_velocity_kernel(v_pred: np.ndarray, a: np.ndarray, restricted: np.ndarray, dt: float, gamma: float,
-                          out: np.ndarray) -> None:
-    """The velocity forces read with ``damping_velocity = "forward-euler"``: ``v + dt a`` =
-    ``v_pred + dt gamma a`` (restricted vertices: ``v_pred``, which the constraint set). (n_vertices, 3)."""
-    w = dt * gamma
-    for i in range(v_pred.shape[0]):
+def predict_in_place_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
+                            x_old: np.ndarray) -> None:
+    """In one pass: x_old = x; x <- x + dt v + dt^2/2 a; v <- v + dt (1 - gamma) a.
+    All (n_vertices, 3) float64, C-contiguous; ``x`` and ``v`` are updated in place."""
+    half_dt2 = 0.5 * dt * dt
+    w = dt * (1.0 - gamma)
+    xf, vf, af, xo = x.reshape(-1), v.reshape(-1), a.reshape(-1), x_old.reshape(-1)
+    for j in range(xf.shape[0]):
+        xo[j] = xf[j]
+        xf[j] = xf[j] + dt * vf[j] + half_dt2 * af[j]
+        vf[j] = vf[j] + w * af[j]
+
+
+@njit(cache=True, parallel=True)
+def predict_in_place_parallel_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
+                                     x_old: np.ndarray) -> None:
+    """:func:`predict_in_place_kernel` over numba's threads (the same results: no reductions)."""
+    half_dt2 = 0.5 * dt * dt
+    w = dt * (1.0 - gamma)
+    for i in prange(x.shape[0]):  # 2-d: under parallel=True a reshape inside the kernel is a copy
         for k in range(3):
-            out[i, k] = v_pred[i, k] if restricted[i] else v_pred[i, k] + w * a[i, k]
+            x_old[i, k] = x[i, k]
+            x[i, k] = x[i, k] + dt * v[i, k] + half_dt2 * a[i, k]
+            v[i, k] = v[i, k] + w * a[i, k]
 
 
 @njit(cache=True)
 def take_restricted_kernel(x_old: np.ndarray, x_new: np.ndarray, restricted: np.ndarray, dt: float,
                            v_pred: np.ndarray) -> None:
-    """For vertices a constraint moved: velocity consistent with the position taken."""
+    """For vertices a constraint moved: the velocity consistent with the position taken,
+    ``v_pred = (x_new - x_old) / dt``; the others are not read.  (n_vertices, 3); restricted (n_vertices,) bool."""
     inv_dt = 1.0 / dt
     for i in range(x_old.shape[0]):
         if restricted[i]:
@@ -68,15 +86,53 @@ def take_restricted_kernel(x_old: np.ndarray, x_new: np.ndarray, restricted: np.
 
 
 @njit(cache=True)
+def accept_forward_euler_kernel(x_old: np.ndarray, restricted: np.ndarray, a: np.ndarray, dt: float,
+                                gamma: float, position: np.ndarray, velocity: np.ndarray,
+                                v_pred: np.ndarray) -> None:
+    """After :func:`predict_in_place_kernel` and the constraints, with ``damping_velocity =
+    "forward-euler"``: keep the predictor in ``v_pred`` (a restricted vertex's: ``(position - x_old) / dt``)
+    and give the forces ``velocity = v_pred + dt gamma a`` (= ``v + dt a``; restricted: ``v_pred``).
+    (n_vertices, 3); restricted (n_vertices,) bool."""
+    inv_dt = 1.0 / dt
+    w = dt * gamma
+    for i in range(x_old.shape[0]):
+        if restricted[i]:
+            for k in range(3):
+                v_pred[i, k] = (position[i, k] - x_old[i, k]) * inv_dt
+                velocity[i, k] = v_pred[i, k]
+        else:
+            for k in range(3):
+                v_pred[i, k] = velocity[i, k]
+                velocity[i, k] = v_pred[i, k] + w * a[i, k]
+
+
+@njit(cache=True)
 def correct_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: float, gamma: float,
                    a: np.ndarray, v: np.ndarray) -> None:
-    """a = F / m; v = v_pred + dt gamma a. force, v_pred, a, v: (n_vertices, 3); mass: (n_vertices,)."""
+    """a = F / m; v = v_pred + dt gamma a. force, v_pred, a, v: (n_vertices, 3); mass: (n_vertices,).
+    ``v_pred`` may be ``v`` (the update in place)."""
     w = dt * gamma
     for i in range(force.shape[0]):
         inv_m = 1.0 / mass[i]
         for k in range(3):
             a[i, k] = force[i, k] * inv_m
             v[i, k] = v_pred[i, k] + w * a[i, k]
+
+
+@njit(cache=True, parallel=True)
+def correct_parallel_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: float, gamma: float,
+                            a: np.ndarray, v: np.ndarray) -> None:
+    """:func:`correct_kernel` over numba's threads."""
+    w = dt * gamma
+    for i in prange(force.shape[0]):
+        inv_m = 1.0 / mass[i]
+        for k in range(3):
+            a[i, k] = force[i, k] * inv_m
+            v[i, k] = v_pred[i, k] + w * a[i, k]
+
+
+PARALLEL_MIN_VERTICES = 20_000
+"""Smallest mesh on which the node kernels run over numba's threads (measured, docs/performance.md)."""
 
 
 class NewmarkParams(Params):
@@ -125,7 +181,6 @@ class NewmarkIntegrator(ExplicitIntegrator):
         self.lam = 1.0 if damping_velocity == "forward-euler" and gamma != 0.0 else None
         """``v + lam dt a`` is what the damping reads (None: the predictor, ``1 - gamma``)"""
         self.calls_rest_update = rest_update == "before-forces"
-        self._x_new: np.ndarray | None = None
         self._x_old: np.ndarray | None = None
         self._v_pred: np.ndarray | None = None
 
@@ -135,37 +190,47 @@ class NewmarkIntegrator(ExplicitIntegrator):
                    damping_velocity=params.damping_velocity)
 
     def allocate(self, n_vertices: int) -> None:
-        """Buffers for ``x_new``, ``x_old``, ``v_pred``: (n_vertices, 3) float64 each."""
-        self._x_new = np.zeros((n_vertices, 3))
+        """Buffers for ``x_old`` and (``damping_velocity = "forward-euler"``) ``v_pred``: (n_vertices, 3) float64."""
         self._x_old = np.zeros((n_vertices, 3))
-        self._v_pred = np.zeros((n_vertices, 3))
+        self._v_pred = np.zeros((n_vertices, 3)) if self.lam is not None else None
 
     def setup(self, ctx: StepContext) -> None:
         n = ctx.state.position.shape[0]
-        if self._x_new is None or self._x_new.shape[0] != n:
+        if self._x_old is None or self._x_old.shape[0] != n:
             self.allocate(n)
 
+    @staticmethod
+    def parallel(n_vertices: int) -> bool:
+        """Whether the node kernels run over numba's threads: with more than one thread and at
+        least :data:`PARALLEL_MIN_VERTICES` vertices (below, starting the threads costs more than
+        they save).  Both variants give bitwise the same results."""
+        return n_vertices >= PARALLEL_MIN_VERTICES and get_num_threads() > 1
+
     def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Write the proposed move; return ``(x_old, x_new)`` buffers, (n_vertices, 3) each."""
-        np.copyto(self._x_old, state.position)
-        predict_kernel(state.position, state.velocity, state.acceleration, dt, self.gamma,
-                       self._x_new, self._v_pred)
-        return self._x_old, self._x_new
+        """Move ``state.position`` to the proposal in place and return ``(x_old, x_new)``,
+        (n_vertices, 3) each: ``x_old`` the integrator's copy of the positions before the move,
+        ``x_new`` is ``state.position`` itself.  The same pass writes the predictor ``v_pred`` into
+        ``state.velocity``."""
+        x, v, a = state.position, state.velocity, state.acceleration
+        kernel = predict_in_place_parallel_kernel if self.parallel(x.shape[0]) else predict_in_place_kernel
+        kernel(x, v, a, dt, self.gamma, self._x_old)
+        return self._x_old, x
 
     def accept(self, state: "State", dt: float) -> None:
-        """Take the (possibly restricted) move: positions, and velocities forces will see."""
-        if state.restricted.any():
-            take_restricted_kernel(self._x_old, self._x_new, state.restricted, dt, self._v_pred)
-        np.copyto(state.position, self._x_new)
+        """The positions are taken (the constraints restricted them in place): restricted vertices
+        get the velocity consistent with the move taken, ``(x_new - x_old) / dt``; with
+        ``damping_velocity = "forward-euler"`` the others get ``v + dt a``."""
         if self.lam is None:
-            np.copyto(state.velocity, self._v_pred)
+            take_restricted_kernel(self._x_old, state.position, state.restricted, dt, state.velocity)
         else:
-            force_velocity_kernel(self._v_pred, state.acceleration, state.restricted, dt, self.gamma, state.velocity)
+            accept_forward_euler_kernel(self._x_old, state.restricted, state.acceleration, dt, self.gamma,
+                                        state.position, state.velocity, self._v_pred)
 
     def finish(self, state: "State", dt: float) -> None:
         """After forces were summed at the new positions: accelerations and velocities."""
-        correct_kernel(state.force, state.mass, self._v_pred, dt, self.gamma,
-                       state.acceleration, state.velocity)
+        v_pred = state.velocity if self.lam is None else self._v_pred
+        kernel = correct_parallel_kernel if self.parallel(v_pred.shape[0]) else correct_kernel
+        kernel(state.force, state.mass, v_pred, dt, self.gamma, state.acceleration, state.velocity)
 
     def check_stability(self, ctx: StepContext, dt: float) -> "StabilityReport":
         """The spectral bound of this explicit step on the mesh (docs/model.md, "Stability")."""
