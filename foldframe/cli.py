@@ -85,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument("--workers", type=int, default=None, metavar="N",
                      help="sweep: local processes, one run each (default: one per core)")
+    run.add_argument("--threads", type=int, default=None, metavar="N",
+                     help="numba threads of the run, 1 to the cores available (default: every core; a sweep: "
+                     "the cores shared out among its local workers, one each when every core has one)")
     run.add_argument("--scheduler", default=None, metavar="ADDR",
                      help="sweep: run on the Dask distributed scheduler at ADDR (tcp://host:8786)")
     run.add_argument("--check", action="store_true", help="only check the spec (plugins, parameters, "
@@ -176,8 +179,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from foldframe.core.threads import resolve_threads, use_threads
     from foldframe.experiments.spec_loader import load_runs
 
+    resolve_threads(args.threads)
     spec, plans = load_runs(args.spec)
     if args.check:
         print(f"{args.spec}: ok ({len(plans)} run{'s' if len(plans) != 1 else ''})")
@@ -189,7 +194,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         result = run_sweep(spec, args.out or Path("results") / args.spec.stem, workers=args.workers,
                            scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent,
-                           overwrite=args.overwrite)
+                           overwrite=args.overwrite, threads=args.threads)
         n_done = sum(r.status == "complete" for r in result.runs)
         elsewhere = f", {len(result.elsewhere)} running elsewhere" if result.elsewhere else ""
         print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} in "
@@ -205,8 +210,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 1 if result.failures else 0
     out = args.out or Path("results") / f"{args.spec.stem}.zarr"
     out.parent.mkdir(parents=True, exist_ok=True)
-    result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,
-                            overwrite=args.overwrite, base_dir=args.spec.parent)
+    with use_threads(args.threads):
+        result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,
+                                overwrite=args.overwrite, base_dir=args.spec.parent)
     if result.note == "already complete":
         print(f"{out}: already complete with this spec; nothing to do (rerun it with --overwrite to start again)")
     _print_run_summary(result.path)

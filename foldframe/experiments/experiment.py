@@ -131,6 +131,7 @@ def provenance(spec: Spec, registry: PluginRegistry) -> dict:
         "plugin_versions": used,
         "numpy_version": np.__version__,
         "numba_version": numba.__version__,
+        "numba_threads": numba.get_num_threads(),  # the run's threads (foldframe.core.threads)
         "python_version": platform.python_version(),
     }
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from foldframe.errors import FoldframeError
+from foldframe.core.threads import available_cores, resolve_threads, set_threads, threads_per_worker
 from foldframe.experiments.spec import Spec
 from foldframe.experiments.sweep_grid import SWEEP_INDEX, expand_sweep, sweep_coordinates
 
@@ -96,10 +97,12 @@ class SweepResult:
 
 def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True, *, base_dir: Path | None = None, resume: bool = True,
-              overwrite: bool = False, registry=None) -> SweepResult:
+              overwrite: bool = False, registry=None, threads: int | None = None) -> SweepResult:
     """Run every run of ``spec``'s sweep into ``out_dir/<run>.zarr``; return what happened.
 
     workers : local processes (default: one per available core, never more than the runs to do)
+    threads : numba threads of each local worker (default: the cores shared out, ``cores // workers``,
+        at least 1: one per worker when every core has one); a Dask cluster's workers keep their own
     scheduler : a Dask scheduler address (``"tcp://host:8786"``) to run on instead of the pool;
         the workers must have foldframe and the plugins installed and see ``out_dir``
     progress : print one line per finished run (failures are printed to stderr regardless)
@@ -128,8 +131,10 @@ def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, sched
     done = len(plans) - len(tasks)
     if progress and done:
         print(f"sweep {spec.name}: {done} of {len(plans)} runs already complete in {out_dir}")
-    execute = _execute_dask if scheduler else _execute_local
-    for outcome, report in execute(tasks, scheduler or workers):
+    if threads is not None:
+        resolve_threads(threads)  # before any run starts: a bad count is one line, not n failed runs
+    runs = _execute_dask(tasks, scheduler) if scheduler else _execute_local(tasks, workers, threads)
+    for outcome, report in runs:
         _apply(outcome, report)
         done += 1
         write_index(result, spec)
@@ -254,15 +259,19 @@ def _recorded_runs(index: Path, name: str) -> dict[str, dict[str, Any]]:
 Task = tuple[RunOutcome, tuple[str, str, bool, bool, str | None]]
 
 
-def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[RunOutcome, Any]]:
-    """Run ``tasks`` on a local process pool; yield (outcome, report or exception) as they finish."""
+def _execute_local(tasks: list[Task], workers: int | None,
+                   threads: int | None = None) -> Iterator[tuple[RunOutcome, Any]]:
+    """Run ``tasks`` on a local process pool; yield (outcome, report or exception) as they finish.
+
+    Each worker sets its numba threads as it starts (:func:`foldframe.core.threads.threads_per_worker`)."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     if not tasks:
         return
     n = max(1, min(workers or available_cores(), len(tasks)))
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context())
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context(), initializer=set_threads,
+                               initargs=(threads_per_worker(n, threads),))
     try:
         futures = {pool.submit(run_one, *args): outcome for outcome, args in tasks}
         for future in as_completed(futures):
@@ -278,13 +287,6 @@ def _execute_local(tasks: list[Task], workers: int | None) -> Iterator[tuple[Run
 #: modules a run imports on its first snapshot (about 2 s): the fork server imports them once
 PRELOAD = ("foldframe.experiments.sweep_runner", "foldframe.experiments.experiment", "foldframe.geometry.measures", "foldframe.io.run_store", "foldframe.io.scenes",
            "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh", "filelock")
-
-
-def available_cores() -> int:
-    """Cores this process may run on (its CPU affinity where the OS has one, else os.cpu_count())."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0)) or 1
-    return os.cpu_count() or 1
 
 
 def pool_context() -> multiprocessing.context.BaseContext:

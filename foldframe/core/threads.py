@@ -1,0 +1,79 @@
+"""How many threads numba's parallel kernels of a run use: the one place that sets it.
+
+A single run uses every core the process may run on (its CPU affinity, not the machine's
+count); the local workers of a sweep share the cores, ``cores // workers`` threads each
+(one per worker when there are as many workers as cores), set in each worker process as it
+starts (:mod:`foldframe.experiments.sweep_runner`).  The count chosen is recorded in the
+run's store (attribute ``numba_threads``).
+
+Kernels that run over threads give bitwise the same results for any count (the node updates
+have no reductions), so the count changes the speed of a run, never its numbers.
+
+More threads than cores are refused: the kernels are bound by memory and a core's
+arithmetic, and oversubscribing only adds switching; numba's own ceiling
+(``NUMBA_NUM_THREADS``, the machine's count unless set) bounds the count too.
+"""
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numba
+
+from foldframe.errors import FoldframeError
+
+__all__ = ["available_cores", "max_threads", "resolve_threads", "set_threads", "use_threads",
+           "threads_per_worker"]
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS has one, else os.cpu_count())."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
+
+
+def max_threads() -> int:
+    """The largest count :func:`set_threads` accepts: the cores available, at most numba's ``NUMBA_NUM_THREADS``."""
+    return max(1, min(available_cores(), numba.config.NUMBA_NUM_THREADS))
+
+
+def resolve_threads(n: int | None, what: str = "--threads") -> int:
+    """``n`` checked (None: :func:`max_threads`); a bad value raises a one-line FoldframeError naming ``what``."""
+    top = max_threads()
+    if n is None:
+        return top
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= top:
+        limit = "the cores this process may use" if top == available_cores() else "numba's NUMBA_NUM_THREADS"
+        raise FoldframeError(f"{what} {n!r}: expected a whole number from 1 to {top} ({limit})")
+    return n
+
+
+def set_threads(n: int | None = None) -> int:
+    """Set numba's thread count for this thread's parallel kernels; return it (None: every core)."""
+    n = resolve_threads(n)
+    numba.set_num_threads(n)
+    return n
+
+
+@contextmanager
+def use_threads(n: int | None = None) -> Iterator[int]:
+    """Run the block with ``n`` numba threads (None: every core), then restore the previous count::
+
+        with use_threads(1):
+            sim.run()
+    """
+    previous = numba.get_num_threads()
+    try:
+        yield set_threads(n)
+    finally:
+        numba.set_num_threads(previous)
+
+
+def threads_per_worker(n_workers: int, threads: int | None = None) -> int:
+    """Threads for each of ``n_workers`` local processes sharing this machine: ``threads`` if given
+    (checked), else ``cores // n_workers`` and at least 1."""
+    if threads is not None:
+        return resolve_threads(threads)
+    return max(1, max_threads() // max(1, n_workers))
