@@ -26,17 +26,31 @@ def _affine_offset2(x, i, x_ref, cy, cr, a) -> float:
 
 
 @njit(cache=True)
-def cap_moves_kernel(x_old, x_new, limit, x_ref, cy, cr, a, restricted, changed, step_id):
-    """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from the
-    affine image ``cy + a (x_ref - cr)`` of the reference (the identity right after a rebuild).
+def affine_image_kernel(x_ref, cr, a, out):
+    """``out[i] = a (x_ref[i] - cr)`` (n, 3) mm: the reference's affine image without its shift ``cy``,
+    with the arithmetic of :func:`_affine_offset2`, so that ``x - cy - out`` is its offset bit for bit."""
+    for i in range(x_ref.shape[0]):
+        r0 = x_ref[i, 0] - cr[0]
+        r1 = x_ref[i, 1] - cr[1]
+        r2 = x_ref[i, 2] - cr[2]
+        for k in range(3):
+            out[i, k] = a[k, 0] * r0 + a[k, 1] * r1 + a[k, 2] * r2
 
-    x_old, x_new, x_ref : (n, 3) float64 mm; limit : (n,) float64 mm; cy, cr : (3,) mm, a : (3, 3);
+
+@njit(cache=True)
+def cap_moves_kernel(x_old, x_new, limit, image, cy, restricted, changed, step_id):
+    """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from the
+    affine image ``cy + image`` of the reference (:func:`affine_image_kernel`; the reference itself
+    right after a rebuild).
+
+    x_old, x_new, image : (n, 3) float64 mm; limit : (n,) float64 mm; cy : (3,) mm;
     restricted : (n,) bool; changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this
     plugin moved).  Returns (number of capped vertices, largest squared distance of x_old or x_new
     from the image).
     """
     n_capped = 0
     drift2 = 0.0
+    c0, c1, c2 = cy[0], cy[1], cy[2]
     for i in range(x_old.shape[0]):
         d0 = x_new[i, 0] - x_old[i, 0]
         d1 = x_new[i, 1] - x_old[i, 1]
@@ -51,7 +65,13 @@ def cap_moves_kernel(x_old, x_new, limit, x_ref, cy, cr, a, restricted, changed,
             restricted[i] = True
             changed[i] = step_id
             n_capped += 1
-        drift2 = max(drift2, _affine_offset2(x_old, i, x_ref, cy, cr, a), _affine_offset2(x_new, i, x_ref, cy, cr, a))
+        e0 = x_old[i, 0] - c0 - image[i, 0]
+        e1 = x_old[i, 1] - c1 - image[i, 1]
+        e2 = x_old[i, 2] - c2 - image[i, 2]
+        f0 = x_new[i, 0] - c0 - image[i, 0]
+        f1 = x_new[i, 1] - c1 - image[i, 1]
+        f2 = x_new[i, 2] - c2 - image[i, 2]
+        drift2 = max(drift2, e0 * e0 + e1 * e1 + e2 * e2, f0 * f0 + f1 * f1 + f2 * f2)
     return n_capped, drift2
 
 

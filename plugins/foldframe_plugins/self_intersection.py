@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from foldframe.core.state import State
 
 from foldframe_plugins._self_intersection_kernels import (
+    affine_image_kernel,
     cap_moves_kernel,
     drifted_vertices_kernel,
     rereference_kernel,
@@ -141,6 +142,7 @@ class SelfIntersection(Constraint):
         self._setup_close_pairs(x)
         self._max_limit = float(self._limit.max())
         self._x_ref = x.copy()
+        self._image = np.empty((n, 3))
         self._move = np.zeros((n, 3))
         self._level = np.zeros(n, dtype=np.int64)
         self._scale = np.ones(n)
@@ -195,7 +197,10 @@ class SelfIntersection(Constraint):
         return 0.5 * (stretch * self.list_distance - self.min_distance)
 
     def _set_affine(self, cy: np.ndarray, cr: np.ndarray, a: np.ndarray, stretch: float) -> None:
+        """Cache the map ``x -> cy + a (x - cr)`` and the image of the reference under it (without ``cy``),
+        which the per-step drift measure reads; called whenever the map or the reference changes."""
         self._cy, self._cr, self._a = cy, cr, a
+        affine_image_kernel(self._x_ref, cr, a, self._image)
         self._allowed = self._allowed_offset(stretch)
 
     def _set_list(self, vt: np.ndarray, ee: np.ndarray) -> None:
@@ -328,8 +333,8 @@ class SelfIntersection(Constraint):
         p: SelfIntersectionParams = self.params
         self._step_id += 1
         step = self._step_id
-        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._x_ref, self._cy, self._cr, self._a,
-                                             state.restricted, self._changed, step)
+        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._image, self._cy, state.restricted,
+                                             self._changed, step)
         if not drift2 <= self._allowed ** 2:
             self._refresh(x_old, x_new)
         if self.n_near_pairs == 0:

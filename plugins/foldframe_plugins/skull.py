@@ -13,7 +13,9 @@ A vertex whose proposed position lies in a blocked voxel first slides: the part 
 its move that points into the blocked region (estimated from the blocked voxels
 around the target, in world mm) is removed; if that position is blocked too it
 backs off along the slid move (halving three times) and finally stays where it
-was, which is free by induction.  Only vertices are tested, as in the paper's
+was, which is free by induction.  A target within its vertex's free ball (around an earlier
+free target, its radius the distance from there to the nearest blocked voxel) is free without a
+voxel look-up, which saves nearly every look-up of a step.  Only vertices are tested, as in the paper's
 vertex rule; with voxels smaller than an edge a triangle can graze a voxel corner.
 """
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Literal
 
 import numpy as np
 from numba import njit
+from scipy.ndimage import distance_transform_cdt
 
 from foldframe.plugin import Constraint, Params, PluginError, Variable, hookimpl, param
 from foldframe.geometry.voxel_mask import SKULL, lookup_labels
@@ -51,68 +54,103 @@ def _is_blocked(p0: float, p1: float, p2: float, a: np.ndarray, blocked: np.ndar
 
 
 @njit(cache=True)
+def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray,
+                  affine: np.ndarray, blocked: np.ndarray) -> None:
+    """Move vertex ``v``, whose target ``x_new[v]`` is in the blocked voxel ``(i, j, k)``, to a free
+    position: slide along the blocked region, back off along the slid move, or stay at ``x_old[v]``."""
+    nx, ny, nz = blocked.shape
+    # direction into the blocked region: mean world offset of the blocked neighbours
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            for dk in range(-1, 2):
+                ii, jj, kk = i + di, j + dj, k + dk
+                if 0 <= ii < nx and 0 <= jj < ny and 0 <= kk < nz and blocked[ii, jj, kk] != 0:
+                    g0 += affine[0, 0] * di + affine[0, 1] * dj + affine[0, 2] * dk
+                    g1 += affine[1, 0] * di + affine[1, 1] * dj + affine[1, 2] * dk
+                    g2 += affine[2, 0] * di + affine[2, 1] * dj + affine[2, 2] * dk
+    d0 = x_new[v, 0] - x_old[v, 0]
+    d1 = x_new[v, 1] - x_old[v, 1]
+    d2 = x_new[v, 2] - x_old[v, 2]
+    norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    if norm > 0.0:
+        g0 /= norm
+        g1 /= norm
+        g2 /= norm
+        inward = d0 * g0 + d1 * g1 + d2 * g2
+        if inward > 0.0:
+            d0 -= inward * g0
+            d1 -= inward * g1
+            d2 -= inward * g2
+    scale = 1.0
+    for _ in range(4):
+        p0 = x_old[v, 0] + scale * d0
+        p1 = x_old[v, 1] + scale * d1
+        p2 = x_old[v, 2] + scale * d2
+        if not _is_blocked(p0, p1, p2, inv_affine, blocked):
+            x_new[v, 0] = p0
+            x_new[v, 1] = p1
+            x_new[v, 2] = p2
+            return
+        scale *= 0.5
+    x_new[v, 0] = x_old[v, 0]
+    x_new[v, 1] = x_old[v, 1]
+    x_new[v, 2] = x_old[v, 2]
+
+
+@njit(cache=True)
 def restrict_to_free_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray, affine: np.ndarray,
-                            blocked: np.ndarray, attempts: np.ndarray, record: bool,
-                            restricted: np.ndarray) -> int:
+                            blocked: np.ndarray, attempts: np.ndarray, record: bool, restricted: np.ndarray,
+                            clearance: np.ndarray, voxel_mm: float, free_centre: np.ndarray,
+                            free_radius2: np.ndarray) -> int:
     """Move every vertex whose target ``x_new[i]`` is in a blocked voxel to a free position.
 
     x_old, x_new : (n_vertices, 3) float64 mm (x_old free); blocked, attempts : (nx, ny, nz) uint8;
     record : mark attempted voxels in ``attempts`` (dynamic skull); restricted : (n_vertices,) bool.
-    Returns the number of vertices moved.
+    Free balls skip the voxel look-up of targets that cannot be blocked: no point closer than
+    ``sqrt(free_radius2[v])`` mm to ``free_centre[v]`` (n_vertices, 3) is in a blocked voxel.
+    A target found free becomes its vertex's centre, the radius from ``clearance`` (nx, ny, nz)
+    uint8, the chessboard distance in voxels from a voxel to the nearest blocked one (a
+    lower bound of it where voxels opened since), times ``voxel_mm``, the smallest scale of
+    the affine (mm per voxel).  Returns the number of vertices moved.
     """
     n_moved = 0
-    nx, ny, nz = blocked.shape
     for v in range(x_new.shape[0]):
-        i, j, k, inside = _voxel_index(x_new[v, 0], x_new[v, 1], x_new[v, 2], inv_affine, blocked.shape)
-        if not inside or blocked[i, j, k] == 0:
+        e0 = x_new[v, 0] - free_centre[v, 0]
+        e1 = x_new[v, 1] - free_centre[v, 1]
+        e2 = x_new[v, 2] - free_centre[v, 2]
+        if e0 * e0 + e1 * e1 + e2 * e2 < free_radius2[v]:
             continue
+        i, j, k, inside = _voxel_index(x_new[v, 0], x_new[v, 1], x_new[v, 2], inv_affine, blocked.shape)
+        if not inside:
+            free_radius2[v] = 0.0
+            continue
+        if blocked[i, j, k] == 0:
+            # the voxel's cube and a blocked voxel's cube are (chessboard distance - 1) voxels apart
+            r = 0.999 * (clearance[i, j, k] - 1.0) * voxel_mm
+            free_radius2[v] = r * r if r > 0.0 else 0.0
+            free_centre[v, 0] = x_new[v, 0]
+            free_centre[v, 1] = x_new[v, 1]
+            free_centre[v, 2] = x_new[v, 2]
+            continue
+        free_radius2[v] = 0.0
         if record:
             attempts[i, j, k] = 1
-        # direction into the blocked region: mean world offset of the blocked neighbours
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        for di in range(-1, 2):
-            for dj in range(-1, 2):
-                for dk in range(-1, 2):
-                    ii, jj, kk = i + di, j + dj, k + dk
-                    if 0 <= ii < nx and 0 <= jj < ny and 0 <= kk < nz and blocked[ii, jj, kk] != 0:
-                        g0 += affine[0, 0] * di + affine[0, 1] * dj + affine[0, 2] * dk
-                        g1 += affine[1, 0] * di + affine[1, 1] * dj + affine[1, 2] * dk
-                        g2 += affine[2, 0] * di + affine[2, 1] * dj + affine[2, 2] * dk
-        d0 = x_new[v, 0] - x_old[v, 0]
-        d1 = x_new[v, 1] - x_old[v, 1]
-        d2 = x_new[v, 2] - x_old[v, 2]
-        norm = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-        if norm > 0.0:
-            g0 /= norm
-            g1 /= norm
-            g2 /= norm
-            inward = d0 * g0 + d1 * g1 + d2 * g2
-            if inward > 0.0:
-                d0 -= inward * g0
-                d1 -= inward * g1
-                d2 -= inward * g2
-        scale = 1.0
-        placed = False
-        for _ in range(4):
-            p0 = x_old[v, 0] + scale * d0
-            p1 = x_old[v, 1] + scale * d1
-            p2 = x_old[v, 2] + scale * d2
-            if not _is_blocked(p0, p1, p2, inv_affine, blocked):
-                x_new[v, 0] = p0
-                x_new[v, 1] = p1
-                x_new[v, 2] = p2
-                placed = True
-                break
-            scale *= 0.5
-        if not placed:
-            x_new[v, 0] = x_old[v, 0]
-            x_new[v, 1] = x_old[v, 1]
-            x_new[v, 2] = x_old[v, 2]
+        _move_to_free(v, i, j, k, x_old, x_new, inv_affine, affine, blocked)
         restricted[v] = True
         n_moved += 1
     return n_moved
+
+
+def clearance_field(blocked: np.ndarray) -> np.ndarray:
+    """Chessboard distance (voxels, at most 255) from every voxel to the nearest blocked one; 0 in
+    blocked voxels.  (nx, ny, nz) uint8, from scipy's chamfer distance transform."""
+    if not blocked.any():
+        return np.full(blocked.shape, 255, dtype=np.uint8)
+    distance = distance_transform_cdt(blocked == 0, metric="chessboard")
+    return np.minimum(distance, 255).astype(np.uint8)
 
 
 class SkullConstraint(Constraint):
@@ -151,12 +189,24 @@ class SkullConstraint(Constraint):
         level[...] = np.where(is_skull, 1.0, 0.0)
         self._level = level
         self.blocked = np.zeros(mask.shape, dtype=np.uint8)
+        self._voxel_mm = float(np.linalg.svd(mask.affine[:3, :3], compute_uv=False).min())
+        n = state.position.shape[0]
+        self._free_centre = np.zeros((n, 3))
+        self._free_radius2 = np.zeros(n)
         self._refresh_blocked(state)
+        self._refresh_clearance()
         self._time_since_update = state.extra["skull_time_since_update"]
 
     def restored(self, state) -> None:
         if self.active:
             self._refresh_blocked(state)
+            self._refresh_clearance()
+
+    def _refresh_clearance(self) -> None:
+        """The clearance of every voxel from the blocked ones, and no free ball yet.  Needed when
+        voxels may have closed; when they only open (a skull update) the old field stays a lower bound."""
+        self._clearance = clearance_field(self.blocked)
+        self._free_radius2.fill(0.0)
 
     def _refresh_blocked(self, state) -> None:
         mode = self.params.mode
@@ -183,7 +233,8 @@ class SkullConstraint(Constraint):
             return 0
         return restrict_to_free_kernel(x_old, x_new, self.mask.inverse_affine, self.mask.affine, self.blocked,
                                        state.extra["skull_attempts"], self.params.mode == "dynamic",
-                                       state.restricted)
+                                       state.restricted, self._clearance, self._voxel_mm, self._free_centre,
+                                       self._free_radius2)
 
     def update(self, state, dt: float) -> None:
         if not self.active or self.params.mode != "dynamic":

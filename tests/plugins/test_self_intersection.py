@@ -446,3 +446,24 @@ def test_a_closing_fold_stays_clean_with_local_updates():
     assert plugin.n_local_updates >= 2
     assert plugin.n_local_updates > plugin.n_rebuilds - 1
     assert list_keys(plugin) == rebuild_keys(plugin)
+
+
+def test_the_drift_each_step_measures_is_the_offset_from_the_cached_maps_image():
+    """The per-step drift reads the reference's image cached with the map: after affine refits
+    and local updates it is still the largest offset of x_old or x_new from ``cy + a (x_ref - cr)``."""
+    from foldframe_plugins._self_intersection_kernels import cap_moves_kernel
+
+    v, f = icosphere(4)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    h = plugin.edge_length
+    bump = np.clip((v[:, 0] - 0.9) / 0.1, 0.0, 1.0)
+    drive(plugin, state, lambda x, step: 0.001 * x + 0.01 * h * bump[:, None] * v, 60)
+    assert plugin.stats["affine_fits"] > 0 and plugin.n_local_updates > 0
+    x_old = state.position.copy()
+    x_new = x_old + 0.01 * h * np.random.default_rng(0).normal(size=x_old.shape)
+    image = plugin._cy + (plugin._x_ref - plugin._cr) @ plugin._a.T
+    expected = max(((x - image) ** 2).sum(axis=1).max() for x in (x_old, x_new))
+    _, drift2 = cap_moves_kernel(x_old, x_new.copy(), plugin._limit, plugin._image, plugin._cy,
+                                 np.zeros(len(v), dtype=bool), np.zeros(len(v), dtype=np.int64), -1)
+    assert drift2 == pytest.approx(expected, rel=1e-9, abs=1e-24)

@@ -119,3 +119,27 @@ def test_a_start_inside_the_mask_is_reported_in_one_line():
     message = plugin.check(state, inside)
     assert message and "inside a 'skull' voxel of test-mask" in message and "\n" not in message
     assert plugin.check(state, state.position) is None
+
+
+def test_free_balls_hold_no_blocked_voxel_and_change_no_restriction():
+    """A target inside its vertex's free ball skips the look-up: every ball is clear of blocked
+    voxels, and small random moves are restricted exactly as by a plugin with no balls yet."""
+    plugin, state = constraint(sphere_scene(), mode="static")
+    rng = np.random.default_rng(0)
+    x = state.position * 0.8  # 8 mm: free balls of one to three voxels, and moves into the skull and tissue
+    for _ in range(6):
+        x_old = x.copy()
+        x_new = x_old + rng.normal(scale=1.5, size=x.shape)
+        fresh, fresh_state = constraint(sphere_scene(), mode="static")
+        expected = x_new.copy()
+        fresh.restrict(fresh_state, x_old, expected)
+        state.restricted[:] = False
+        plugin.restrict(state, x_old, x_new)
+        assert np.array_equal(x_new, expected) and np.array_equal(state.restricted, fresh_state.restricted)
+        x = x_new
+    radius = np.sqrt(plugin._free_radius2)
+    assert (radius > 0).sum() > state.surface.n_vertices // 4  # the balls are there to be tested
+    for v in np.flatnonzero(radius > 0):
+        u = rng.normal(size=(200, 3))
+        u *= (radius[v] * rng.random((200, 1)) ** (1 / 3)) / np.linalg.norm(u, axis=1, keepdims=True)
+        assert not blocked_at(plugin, state, plugin._free_centre[v] + u).any()
