@@ -132,7 +132,10 @@ def correct_parallel_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndar
 
 
 PARALLEL_MIN_VERTICES = 20_000
-"""Smallest mesh on which the node kernels run over numba's threads (measured, docs/performance.md)."""
+"""Smallest mesh on which the node kernels run over numba's threads.  On smaller meshes the force
+passes run serially (:data:`foldframe.core.fused_pass.PARALLEL_MIN_ELEMENTS`), so these kernels would
+be the only parallel regions of a step and each would wait for numba's sleeping workers to wake,
+which on a 2-core machine cost more than the whole serial kernel."""
 
 
 class NewmarkParams(Params):
