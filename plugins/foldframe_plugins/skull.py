@@ -24,7 +24,6 @@ from typing import Literal
 
 import numpy as np
 from numba import njit
-from scipy.ndimage import distance_transform_cdt
 
 from foldframe.plugin import Constraint, Params, PluginError, Variable, hookimpl, param
 from foldframe.geometry.voxel_mask import SKULL, lookup_labels
@@ -147,6 +146,8 @@ def restrict_to_free_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np
 def clearance_field(blocked: np.ndarray) -> np.ndarray:
     """Chessboard distance (voxels, at most 255) from every voxel to the nearest blocked one; 0 in
     blocked voxels.  (nx, ny, nz) uint8, from scipy's chamfer distance transform."""
+    from scipy.ndimage import distance_transform_cdt
+
     if not blocked.any():
         return np.full(blocked.shape, 255, dtype=np.uint8)
     distance = distance_transform_cdt(blocked == 0, metric="chessboard")
