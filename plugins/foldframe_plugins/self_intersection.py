@@ -19,7 +19,7 @@ from pydantic import model_validator
 from foldframe.plugin import Constraint, ConstraintError, Params, hookimpl, param
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.geometry.near_pairs import NearPairs, affine_fit, near_pairs, vertex_face_adjacency
-from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes, grid_cell_size
+from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 from foldframe_plugins._self_intersection_kernels import (
     affine_image_kernel,
     cap_moves_kernel,
+    mean_edge_length_kernel,
     drifted_vertices_kernel,
     rereference_kernel,
     faces_at_vertices_kernel,
@@ -233,7 +234,8 @@ class SelfIntersection(Constraint):
         self._x_grid = self._x_ref.copy()
         margin = 0.5 * self.list_distance + self.grid_slack * self.list_distance
         lo, hi = element_boxes(self._x_grid, self._faces, margin)
-        self._grid = build_grid(lo, hi, grid_cell_size(self._x_grid, self._edges, margin))
+        cell = mean_edge_length_kernel(self._x_grid, self._edges) + 2.0 * margin  # as grid_cell_size
+        self._grid = build_grid(lo, hi, cell)
         self._grid_shift = 0.0
         self.stats["grid_builds"] += 1
 
