@@ -189,7 +189,10 @@ class ExplicitIntegrator(Integrator):
         return (CONSTRAIN, REST_UPDATE, FORCES) if self.calls_rest_update else (CONSTRAIN, FORCES)
 
     def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return ``(x_old, x_new)`` buffers, (n_vertices, 3) mm each, owned by the integrator."""
+        """Return ``(x_old, x_new)``, (n_vertices, 3) mm each: the positions before the step and the
+        proposed ones, which the constraints restrict in place.  ``x_new`` may be ``state.position``
+        itself (the built-in ``newmark`` moves the state's positions and velocities in place, so
+        ``accept`` copies nothing); ``x_old`` is a buffer the integrator owns."""
         raise NotImplementedError
 
     def accept(self, state: "State", dt: float) -> None:
