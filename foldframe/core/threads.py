@@ -9,6 +9,13 @@ run's store (attribute ``numba_threads``).
 Kernels that run over threads give bitwise the same results for any count (the node updates
 have no reductions), so the count changes the speed of a run, never its numbers.
 
+numba's OpenMP workers sleep as soon as a parallel region ends, unless told to keep polling
+(``GOMP_SPINCOUNT``); a region that starts after they slept waits for them to wake, which cost
+1-7 ms per region here (two a step at 41k vertices: more than the step).  So before its first
+parallel kernel foldframe sets ``GOMP_SPINCOUNT`` to :data:`SPIN_COUNT` unless the user set it:
+measured at 41k vertices, 2 threads took 27.6 ms per step without it and 3.25 ms with it, against
+4.26 ms on 1 thread.  The price is a worker polling for about a millisecond after each region.
+
 More threads than cores are refused: the kernels are bound by memory and a core's
 arithmetic, and oversubscribing only adds switching; numba's own ceiling
 (``NUMBA_NUM_THREADS``, the machine's count unless set) bounds the count too.
@@ -22,6 +29,12 @@ from contextlib import contextmanager
 import numba
 
 from foldframe.errors import FoldframeError
+
+SPIN_COUNT = "1000000"
+"""``GOMP_SPINCOUNT`` set when the user has not: OpenMP workers poll about a millisecond for the next region."""
+
+# libgomp reads it when numba first starts its threads: before any parallel kernel of foldframe runs
+os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 
 __all__ = ["available_cores", "max_threads", "resolve_threads", "set_threads", "use_threads",
            "threads_per_worker"]

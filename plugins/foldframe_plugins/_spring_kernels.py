@@ -175,14 +175,24 @@ def spring_energy(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, 
 
 @njit(cache=True)
 def spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
-    """Element term (pair kind, :mod:`foldframe.core.element_terms`): the spring's ``-k (d - r)``
-    (``/ r`` in the strain form), 0 for a degenerate spring.  ``data``: :meth:`SpringForce.term_data`."""
+    """Element term (pair kind, :mod:`foldframe.core.element_terms`): the spring's ``-k (d - r)``,
+    0 for a degenerate spring.  ``data``: :meth:`SpringForce.term_data`."""
     rest, k, strain_form, alpha, last_length, average = data
     r = rest[e]
     if d <= LENGTH_GUARD * r:
         return 0.0
-    q = -k * (d - r)
-    return q / r if strain_form else q
+    return -k * (d - r)
+
+
+@njit(cache=True)
+def strain_spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
+    """:func:`spring_term_force` in the strain form, ``-k (d - r) / r`` (a function of its own: a
+    select between the two forms computed the division for every spring, 15% of the pass)."""
+    rest, k, strain_form, alpha, last_length, average = data
+    r = rest[e]
+    if d <= LENGTH_GUARD * r:
+        return 0.0
+    return -k * (d - r) / r
 
 
 @njit(cache=True)
@@ -261,7 +271,8 @@ class SpringForce(Force):
         """The springs as one term of the pass over their pairs: force and plasticity."""
         self._rest = getattr(state, self.rest_name)
         self._alpha = 0.0
-        return [ElementTerm(self.pairs_name, self.term_data, spring_term_force, spring_term_update)]
+        force = strain_spring_term_force if self.strain_form else spring_term_force
+        return [ElementTerm(self.pairs_name, self.term_data, force, spring_term_update)]
 
     def term_data(self) -> tuple:
         """``(rest, k, strain_form, alpha, last_length, average)`` for the term's functions."""
