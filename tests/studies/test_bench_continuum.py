@@ -1,0 +1,67 @@
+"""The continuum yardstick is an honest one: the same step as the plugin pipeline, fused."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from foldframe.errors import PluginError
+from foldframe.studies.bench_continuum import ContinuumYardstick, build_continuum_simulation, run_continuum_bench
+
+
+def relative_error(got: np.ndarray, want: np.ndarray) -> float:
+    return float(np.abs(got - want).max() / np.abs(want).max())
+
+
+@pytest.fixture(scope="module")
+def moving_sim():
+    """The continuum forces on 642 vertices, a few steps in: velocities, bending and dashpots all non-zero."""
+    sim = build_continuum_simulation(subdivisions=3, constraints=False)
+    for _ in range(5):
+        sim.step()
+    return sim
+
+
+def test_one_fused_step_gives_the_plugins_forces_and_state(moving_sim):
+    sim = moving_sim
+    yardstick = ContinuumYardstick(sim)
+    shell = next(force for force in sim.forces if force.name == "shell-bending")
+    assert np.abs(sim.state.velocity).max() > 0 and np.abs(shell.theta0 - shell.theta0.mean()).max() > 0
+    sim.step()
+    yardstick.step()
+    got, state = yardstick.arrays, sim.state
+    assert relative_error(got["force"], state.force) < 1e-12
+    assert relative_error(got["acceleration"], state.acceleration) < 1e-12
+    assert relative_error(got["velocity"], state.velocity) < 1e-12
+    assert relative_error(got["position"], state.position) < 1e-14
+    for name in ("mass", "rest_edge_length", "rest_hinge_length", "rest_face_area", "growth"):
+        assert relative_error(got[name], state.get(name)) < 1e-14, name
+    assert relative_error(got["shell_bending_rest_angle"], shell.theta0) < 1e-12
+
+
+def test_each_force_counts_in_the_yardstick(moving_sim):
+    """Switching one coefficient off changes the fused force: none of the terms is dead code."""
+    base = ContinuumYardstick(moving_sim)
+    base.step()
+    for name in ("mu", "D", "k_f", "eta_m", "eta_b"):
+        other = ContinuumYardstick(moving_sim)
+        other.coefficients[name] = 0.0
+        other.step()
+        assert relative_error(other.arrays["force"], base.arrays["force"]) > 1e-6, name
+
+
+def test_the_yardstick_refuses_another_force_set():
+    sim = build_continuum_simulation(subdivisions=3, constraints=False)
+    sim.forces = [force for force in sim.forces if force.name != "viscosity"]
+    with pytest.raises(PluginError, match="viscosity"):
+        ContinuumYardstick(sim)
+
+
+def test_bench_reports_ms_and_ratios_on_a_small_mesh():
+    result = run_continuum_bench(subdivisions=3, n_steps=5)
+    assert result["n_vertices"] == 642
+    assert result["model"]["constraints"] == ["skull", "self-intersection"]
+    for key in ("yardstick_ms_per_step", "continuum_forces_ms_per_step", "whole_model_ms_per_step"):
+        assert result[key] > 0
+    assert result["continuum_forces_over_yardstick"] == pytest.approx(
+        result["continuum_forces_ms_per_step"] / result["yardstick_ms_per_step"], rel=1e-2)
+    assert {"force:shell-bending", "force:membrane", "integrator"} <= set(result["continuum_forces_components"])
