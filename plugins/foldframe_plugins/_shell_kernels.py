@@ -44,11 +44,13 @@ def oriented_hinges(faces: np.ndarray, edge_faces: np.ndarray, tips: np.ndarray)
     return np.ascontiguousarray(np.stack([x0, x1, tips[:, 0], tips[:, 1]], axis=1), dtype=np.int64)
 
 
-@njit(cache=True)
-def hinge_angle_gradient(x: np.ndarray, q0: int, q1: int, q2: int, q3: int, g: np.ndarray) -> float:
-    """Signed dihedral angle of one hinge (rad) and its gradient into ``g`` (4, 3), 1/mm.
+@njit(cache=True, inline="always")
+def hinge_angle_and_tip_gradients(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> tuple:
+    """Signed dihedral angle of one hinge (rad, ``nan`` if degenerate) and the parts its gradient
+    is made of: ``(theta, g2x, g2y, g2z, g3x, g3y, g3z, sA, sB)`` (the tips' gradients, 1/mm, and
+    the feet of the tips on the edge); :func:`edge_gradients` gives ``g0``, ``g1``.
 
-    Returns ``nan`` (and leaves ``g`` zero) for a degenerate hinge."""
+    Scalar code, inlined into each kernel, so that a hot loop keeps the hinge in registers."""
     e0 = x[q1, 0] - x[q0, 0]
     e1 = x[q1, 1] - x[q0, 1]
     e2 = x[q1, 2] - x[q0, 2]
@@ -68,11 +70,8 @@ def hinge_angle_gradient(x: np.ndarray, q0: int, q1: int, q2: int, q3: int, g: n
     le2 = e0 * e0 + e1 * e1 + e2 * e2
     la2 = na0 * na0 + na1 * na1 + na2 * na2
     lb2 = nb0 * nb0 + nb1 * nb1 + nb2 * nb2
-    for r in range(4):
-        for c in range(3):
-            g[r, c] = 0.0
     if le2 == 0.0 or la2 == 0.0 or lb2 == 0.0:
-        return math.nan
+        return math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     le = math.sqrt(le2)
     la = math.sqrt(la2)
     lb = math.sqrt(lb2)
@@ -87,45 +86,138 @@ def hinge_angle_gradient(x: np.ndarray, q0: int, q1: int, q2: int, q3: int, g: n
     kb = -le / lb2
     sa = (a0 * e0 + a1 * e1 + a2 * e2) / le2
     sb = (b0 * e0 + b1 * e1 + b2 * e2) / le2
-    g2 = (ka * na0, ka * na1, ka * na2)
-    g3 = (kb * nb0, kb * nb1, kb * nb2)
-    for c in range(3):
-        g[2, c] = g2[c]
-        g[3, c] = g3[c]
-        g[0, c] = -(1.0 - sa) * g2[c] - (1.0 - sb) * g3[c]
-        g[1, c] = -sa * g2[c] - sb * g3[c]
-    return theta
+    return theta, ka * na0, ka * na1, ka * na2, kb * nb0, kb * nb1, kb * nb2, sa, sb
+
+
+@njit(cache=True, inline="always")
+def edge_gradients(g2x: float, g2y: float, g2z: float, g3x: float, g3y: float, g3z: float, sa: float,
+                   sb: float) -> tuple:
+    """The edge vertices' gradients ``(g0x, g0y, g0z, g1x, g1y, g1z)`` (1/mm) from the tips'."""
+    return (-(1.0 - sa) * g2x - (1.0 - sb) * g3x, -(1.0 - sa) * g2y - (1.0 - sb) * g3y,
+            -(1.0 - sa) * g2z - (1.0 - sb) * g3z, -sa * g2x - sb * g3x, -sa * g2y - sb * g3y, -sa * g2z - sb * g3z)
+
+
+@njit(cache=True, inline="always")
+def hinge_angle(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> float:
+    """Signed dihedral angle of one hinge (rad, ``nan`` if degenerate), without its gradient
+    (the same arithmetic as :func:`hinge_angle_and_tip_gradients`, so the same number)."""
+    e0 = x[q1, 0] - x[q0, 0]
+    e1 = x[q1, 1] - x[q0, 1]
+    e2 = x[q1, 2] - x[q0, 2]
+    a0 = x[q2, 0] - x[q0, 0]
+    a1 = x[q2, 1] - x[q0, 1]
+    a2 = x[q2, 2] - x[q0, 2]
+    b0 = x[q3, 0] - x[q0, 0]
+    b1 = x[q3, 1] - x[q0, 1]
+    b2 = x[q3, 2] - x[q0, 2]
+    na0 = e1 * a2 - e2 * a1
+    na1 = e2 * a0 - e0 * a2
+    na2 = e0 * a1 - e1 * a0
+    nb0 = b1 * e2 - b2 * e1
+    nb1 = b2 * e0 - b0 * e2
+    nb2 = b0 * e1 - b1 * e0
+    le2 = e0 * e0 + e1 * e1 + e2 * e2
+    la2 = na0 * na0 + na1 * na1 + na2 * na2
+    lb2 = nb0 * nb0 + nb1 * nb1 + nb2 * nb2
+    if le2 == 0.0 or la2 == 0.0 or lb2 == 0.0:
+        return math.nan
+    le = math.sqrt(le2)
+    la = math.sqrt(la2)
+    lb = math.sqrt(lb2)
+    cx = na1 * nb2 - na2 * nb1
+    cy = na2 * nb0 - na0 * nb2
+    cz = na0 * nb1 - na1 * nb0
+    return math.atan2((cx * e0 + cy * e1 + cz * e2) / (le * la * lb), (na0 * nb0 + na1 * nb1 + na2 * nb2) / (la * lb))
 
 
 @njit(cache=True)
+def hinge_angle_gradient(x: np.ndarray, q0: int, q1: int, q2: int, q3: int, g: np.ndarray) -> float:
+    """Signed dihedral angle of one hinge (rad) and its gradient into ``g`` (4, 3), 1/mm.
+
+    Returns ``nan`` (and leaves ``g`` zero) for a degenerate hinge."""
+    theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
+    g0x, g0y, g0z, g1x, g1y, g1z = edge_gradients(g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+    if math.isnan(theta):
+        g0x = g0y = g0z = g1x = g1y = g1z = 0.0
+    g[0, 0], g[0, 1], g[0, 2] = g0x, g0y, g0z
+    g[1, 0], g[1, 1], g[1, 2] = g1x, g1y, g1z
+    g[2, 0], g[2, 1], g[2, 2] = g2x, g2y, g2z
+    g[3, 0], g[3, 1], g[3, 2] = g3x, g3y, g3z
+    return theta
+
+
+@njit(cache=True, inline="always")
 def hinge_weight(e: int, edge_faces: np.ndarray, rest_length: np.ndarray, rest_area: np.ndarray) -> float:
     """``w_e = r_e^2 / (S_A + S_B)`` (dimensionless) of hinge ``e``."""
     return rest_length[e] * rest_length[e] / (rest_area[edge_faces[e, 0]] + rest_area[edge_faces[e, 1]])
 
 
+@njit(cache=True, inline="always")
+def add_hinge_force(f: np.ndarray, q0: int, q1: int, q2: int, q3: int, s: float, g2x: float, g2y: float,
+                    g2z: float, g3x: float, g3y: float, g3z: float, sa: float, sb: float) -> None:
+    """``f_q += s g_q`` for the four vertices of a hinge, from the tips' gradients."""
+    g0x, g0y, g0z, g1x, g1y, g1z = edge_gradients(g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+    f[q0, 0] += s * g0x
+    f[q0, 1] += s * g0y
+    f[q0, 2] += s * g0z
+    f[q1, 0] += s * g1x
+    f[q1, 1] += s * g1y
+    f[q1, 2] += s * g1z
+    f[q2, 0] += s * g2x
+    f[q2, 1] += s * g2y
+    f[q2, 2] += s * g2z
+    f[q3, 0] += s * g3x
+    f[q3, 1] += s * g3y
+    f[q3, 2] += s * g3z
+
+
+@njit(cache=True, inline="always")
+def hinge_rate(v: np.ndarray, q0: int, q1: int, q2: int, q3: int, g2x: float, g2y: float, g2z: float, g3x: float,
+               g3y: float, g3z: float, sa: float, sb: float) -> float:
+    """``dtheta/dt = g . v`` of a hinge (rad/time), v (n_vertices, 3) mm/time."""
+    g0x, g0y, g0z, g1x, g1y, g1z = edge_gradients(g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+    rate = g0x * v[q0, 0] + g0y * v[q0, 1] + g0z * v[q0, 2]
+    rate += g1x * v[q1, 0] + g1y * v[q1, 1] + g1z * v[q1, 2]
+    rate += g2x * v[q2, 0] + g2y * v[q2, 1] + g2z * v[q2, 2]
+    rate += g3x * v[q3, 0] + g3y * v[q3, 1] + g3z * v[q3, 2]
+    return rate
+
+
 @njit(cache=True)
 def hinge_angles(x: np.ndarray, quads: np.ndarray, out: np.ndarray) -> None:
     """The signed dihedral angle of every hinge into ``out`` (n_hinges,) rad (``nan`` if degenerate)."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        out[e] = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        out[e] = hinge_angle(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3])
 
 
 @njit(cache=True)
 def add_bending_forces(x: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray, rest_length: np.ndarray,
                        rest_area: np.ndarray, theta0: np.ndarray, D: float, f: np.ndarray) -> None:
     """Add ``-dE/dx = -D w_e (theta_e - theta0_e) grad theta_e`` of every hinge into ``f`` (n_vertices, 3)."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        theta = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        q0, q1, q2, q3 = quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3]
+        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
         if math.isnan(theta):
             continue
         scale = -D * hinge_weight(e, edge_faces, rest_length, rest_area) * (theta - theta0[e])
-        for r in range(4):
-            v = quads[e, r]
-            f[v, 0] += scale * g[r, 0]
-            f[v, 1] += scale * g[r, 1]
-            f[v, 2] += scale * g[r, 2]
+        add_hinge_force(f, q0, q1, q2, q3, scale, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+
+
+@njit(cache=True)
+def add_bending_and_hinge_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray,
+                                   rest_length: np.ndarray, rest_area: np.ndarray, theta0: np.ndarray, D: float,
+                                   eta_b: float, f: np.ndarray) -> None:
+    """:func:`add_bending_forces` and the hinge dashpots ``-eta_b w_e (g_e . v) g_e`` (viscosity's)
+    in one pass: each hinge's angle and gradient computed once.  v (n_vertices, 3) mm/time."""
+    for e in range(quads.shape[0]):
+        q0, q1, q2, q3 = quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3]
+        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
+        if math.isnan(theta):
+            continue
+        rate = hinge_rate(v, q0, q1, q2, q3, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+        w = hinge_weight(e, edge_faces, rest_length, rest_area)
+        scale = -D * w * (theta - theta0[e]) + -eta_b * w * rate
+        add_hinge_force(f, q0, q1, q2, q3, scale, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
 @njit(cache=True)
@@ -192,11 +284,20 @@ def bending_gauss_newton_blocks(x: np.ndarray, quads: np.ndarray, edge_faces: np
 def relax_rest_angles(x: np.ndarray, quads: np.ndarray, alpha: float, theta0: np.ndarray) -> None:
     """Plasticity: ``theta0 += alpha (theta - theta0)`` for every hinge, in place (rad).  The
     difference is wrapped into (-pi, pi] so a hinge never relaxes the long way round."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        theta = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        theta = hinge_angle(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3])
         if math.isnan(theta):
             continue
-        d = theta - theta0[e]
-        d = math.atan2(math.sin(d), math.cos(d))
-        theta0[e] += alpha * d
+        theta0[e] += alpha * wrapped(theta - theta0[e])
+
+
+@njit(cache=True, inline="always")
+def wrapped(d: float) -> float:
+    """``d`` (rad) moved into (-pi, pi] by a multiple of ``2 pi``: a branch, not ``atan2(sin d, cos d)``
+    (three transcendental calls per hinge) when ``|d| < 3 pi``, as for an angle and a rest angle
+    that has followed it."""
+    if -math.pi < d <= math.pi:
+        return d
+    if -3.0 * math.pi < d < 3.0 * math.pi:
+        return d - 2.0 * math.pi if d > 0.0 else d + 2.0 * math.pi
+    return math.atan2(math.sin(d), math.cos(d))

@@ -56,24 +56,43 @@ def vertex_rest_areas(faces: np.ndarray, rest_area: np.ndarray, out: np.ndarray)
             out[faces[f, k]] += third
 
 
+@njit(cache=True, inline="always")
+def _vertex_terms(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature: np.ndarray, centre: np.ndarray,
+                  scale: float, offset: np.ndarray, i: int) -> tuple:
+    """``(phi_i, grad phi_i)`` of vertex ``i`` as four scalars (mm, then the gradient's three components)."""
+    d0 = x[i, 0] - centre[0] - scale * (x0[i, 0] - centre[0])
+    d1 = x[i, 1] - centre[1] - scale * (x0[i, 1] - centre[1])
+    d2 = x[i, 2] - centre[2] - scale * (x0[i, 2] - centre[2])
+    dn = normals[i, 0] * d0 + normals[i, 1] * d1 + normals[i, 2] * d2
+    t0 = d0 - dn * normals[i, 0]
+    t1 = d1 - dn * normals[i, 1]
+    t2 = d2 - dn * normals[i, 2]
+    h = curvature[i] / scale
+    phi = dn + 0.5 * h * (t0 * t0 + t1 * t1 + t2 * t2) - offset[i]
+    return phi, normals[i, 0] + h * t0, normals[i, 1] + h * t1, normals[i, 2] + h * t2
+
+
 @njit(cache=True)
 def foundation_terms(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature: np.ndarray, centre: np.ndarray,
                      scale: float, offset: np.ndarray, phi: np.ndarray, grad: np.ndarray) -> None:
     """``phi_i`` (mm) into ``phi`` (n,) and ``grad phi_i = N_i + (H_i / s) P_i d_i`` into ``grad`` (n, 3).
     x, x0, normals (n, 3) mm; curvature (n,) 1/mm (of the initial surface); centre (3,); scale s."""
     for i in range(x.shape[0]):
-        d0 = x[i, 0] - centre[0] - scale * (x0[i, 0] - centre[0])
-        d1 = x[i, 1] - centre[1] - scale * (x0[i, 1] - centre[1])
-        d2 = x[i, 2] - centre[2] - scale * (x0[i, 2] - centre[2])
-        dn = normals[i, 0] * d0 + normals[i, 1] * d1 + normals[i, 2] * d2
-        t0 = d0 - dn * normals[i, 0]
-        t1 = d1 - dn * normals[i, 1]
-        t2 = d2 - dn * normals[i, 2]
-        h = curvature[i] / scale
-        phi[i] = dn + 0.5 * h * (t0 * t0 + t1 * t1 + t2 * t2) - offset[i]
-        grad[i, 0] = normals[i, 0] + h * t0
-        grad[i, 1] = normals[i, 1] + h * t1
-        grad[i, 2] = normals[i, 2] + h * t2
+        phi[i], grad[i, 0], grad[i, 1], grad[i, 2] = _vertex_terms(x, x0, normals, curvature, centre, scale,
+                                                                   offset, i)
+
+
+@njit(cache=True)
+def add_foundation_forces_at(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature: np.ndarray,
+                             centre: np.ndarray, scale: float, offset: np.ndarray, area: np.ndarray, k_f: float,
+                             f: np.ndarray) -> None:
+    """:func:`foundation_terms` and :func:`add_foundation_forces` in one pass, storing neither."""
+    for i in range(x.shape[0]):
+        phi, g0, g1, g2 = _vertex_terms(x, x0, normals, curvature, centre, scale, offset, i)
+        s = -k_f * area[i] * phi
+        f[i, 0] += s * g0
+        f[i, 1] += s * g1
+        f[i, 2] += s * g2
 
 
 @njit(cache=True)
@@ -168,8 +187,9 @@ class Foundation(Force):
         return self._phi.copy()
 
     def add_force(self, state: State) -> None:
-        self._refresh(state)
-        add_foundation_forces(self._phi, self._grad, self._area, float(self.params.k_f), state.force)
+        vertex_rest_areas(state.surface.faces, state.rest_face_area, self._area)
+        add_foundation_forces_at(state.position, self.x0, self.normals, self.curvature, self.centre,
+                                 self.scale(state), self.offset, self._area, float(self.params.k_f), state.force)
 
     def energy(self, state: State) -> float:
         self._refresh(state)

@@ -89,28 +89,60 @@ def face_strain(x: np.ndarray, faces: np.ndarray, face_edges: np.ndarray, rest: 
 def add_membrane_forces(x: np.ndarray, faces: np.ndarray, face_edges: np.ndarray, rest: np.ndarray, lam: float,
                         mu: float, thickness: float, f: np.ndarray) -> None:
     """Add every face's St. Venant-Kirchhoff forces into ``f`` (n_vertices, 3).  x mm; faces,
-    face_edges (n_faces, 3) int64; rest (n_edges,) mm; lam, mu force/mm^2; thickness mm."""
-    dminv = np.zeros((2, 2))
-    F = np.zeros((3, 2))
-    E = np.zeros((2, 2))
-    S = np.zeros((2, 2))
+    face_edges (n_faces, 3) int64; rest (n_edges,) mm; lam, mu force/mm^2; thickness mm.
+
+    Scalar code (the arithmetic of :func:`face_strain` with ``Dm^-1``'s zero entry dropped), so
+    that a face stays in registers."""
     for face in range(faces.shape[0]):
-        area = face_strain(x, faces, face_edges, rest, face, dminv, F, E)
-        if area == 0.0:
+        L01 = rest[face_edges[face, 0]]
+        L12 = rest[face_edges[face, 1]]
+        L20 = rest[face_edges[face, 2]]
+        px = (L01 * L01 + L20 * L20 - L12 * L12) / (2.0 * L01)
+        py2 = L20 * L20 - px * px
+        if not (py2 > 0.0):
             continue
-        tr = E[0, 0] + E[1, 1]
-        for a in range(2):
-            for b in range(2):
-                S[a, b] = 2.0 * mu * E[a, b] + (lam * tr if a == b else 0.0)
-        w = area * thickness
-        for r in range(3):
-            p0 = F[r, 0] * S[0, 0] + F[r, 1] * S[1, 0]
-            p1 = F[r, 0] * S[0, 1] + F[r, 1] * S[1, 1]
-            f1 = -w * (p0 * dminv[0, 0] + p1 * dminv[0, 1])
-            f2 = -w * (p0 * dminv[1, 0] + p1 * dminv[1, 1])
-            f[faces[face, 1], r] += f1
-            f[faces[face, 2], r] += f2
-            f[faces[face, 0], r] -= f1 + f2
+        py = math.sqrt(py2)
+        m00 = 1.0 / L01
+        m01 = -px / (L01 * py)
+        m11 = 1.0 / py
+        c0 = faces[face, 0]
+        c1 = faces[face, 1]
+        c2 = faces[face, 2]
+        u0 = x[c1, 0] - x[c0, 0]
+        u1 = x[c1, 1] - x[c0, 1]
+        u2 = x[c1, 2] - x[c0, 2]
+        v0 = x[c2, 0] - x[c0, 0]
+        v1 = x[c2, 1] - x[c0, 1]
+        v2 = x[c2, 2] - x[c0, 2]
+        F00 = u0 * m00
+        F10 = u1 * m00
+        F20 = u2 * m00
+        F01 = u0 * m01 + v0 * m11
+        F11 = u1 * m01 + v1 * m11
+        F21 = u2 * m01 + v2 * m11
+        E00 = 0.5 * (F00 * F00 + F10 * F10 + F20 * F20 - 1.0)
+        E01 = 0.5 * (F00 * F01 + F10 * F11 + F20 * F21)
+        E11 = 0.5 * (F01 * F01 + F11 * F11 + F21 * F21 - 1.0)
+        tr = lam * (E00 + E11)
+        S00 = 2.0 * mu * E00 + tr
+        S01 = 2.0 * mu * E01
+        S11 = 2.0 * mu * E11 + tr
+        w = 0.5 * L01 * py * thickness
+        _add_corner_forces(f, c0, c1, c2, 0, w, F00, F01, S00, S01, S11, m00, m01, m11)
+        _add_corner_forces(f, c0, c1, c2, 1, w, F10, F11, S00, S01, S11, m00, m01, m11)
+        _add_corner_forces(f, c0, c1, c2, 2, w, F20, F21, S00, S01, S11, m00, m01, m11)
+
+
+@njit(cache=True, inline="always")
+def _add_corner_forces(f, c0, c1, c2, r, w, Fr0, Fr1, S00, S01, S11, m00, m01, m11):
+    """Row ``r`` of ``f_{1,2} = -A0 t F S Dm^-T``, ``f0 = -(f1 + f2)``."""
+    p0 = Fr0 * S00 + Fr1 * S01
+    p1 = Fr0 * S01 + Fr1 * S11
+    f1 = -w * (p0 * m00 + p1 * m01)
+    f2 = -w * (p1 * m11)
+    f[c1, r] += f1
+    f[c2, r] += f2
+    f[c0, r] -= f1 + f2
 
 
 @njit(cache=True)

@@ -32,7 +32,8 @@ import numpy as np
 from numba import njit
 
 from foldframe.plugin import Force, MatrixBlocks, Params, hookimpl, param
-from foldframe_plugins._shell_kernels import hinge_angle_gradient, hinge_weight, oriented_hinges
+from foldframe_plugins._shell_kernels import (add_hinge_force, hinge_angle_and_tip_gradients, hinge_angle_gradient,
+                                             hinge_rate, hinge_weight, oriented_hinges)
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -46,47 +47,65 @@ def edge_dashpot_coefficients(edge_faces: np.ndarray, rest_length: np.ndarray, r
         out[e] = 2.0 * eta_m * hinge_weight(e, edge_faces, rest_length, rest_area)
 
 
+@njit(cache=True, inline="always")
+def add_edge_dashpot(x: np.ndarray, v: np.ndarray, i: int, j: int, c: float, f: np.ndarray) -> None:
+    """``f_i += -c ((v_i - v_j) . u) u``, ``f_j -= the same`` for one edge (the same numbers with
+    ``i`` and ``j`` swapped)."""
+    d0 = x[i, 0] - x[j, 0]
+    d1 = x[i, 1] - x[j, 1]
+    d2 = x[i, 2] - x[j, 2]
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    if dd == 0.0:
+        return
+    rate = (v[i, 0] - v[j, 0]) * d0 + (v[i, 1] - v[j, 1]) * d1 + (v[i, 2] - v[j, 2]) * d2
+    s = c * rate / dd
+    f[i, 0] -= s * d0
+    f[i, 1] -= s * d1
+    f[i, 2] -= s * d2
+    f[j, 0] += s * d0
+    f[j, 1] += s * d1
+    f[j, 2] += s * d2
+
+
 @njit(cache=True)
 def add_edge_dashpots(x: np.ndarray, v: np.ndarray, edges: np.ndarray, c: np.ndarray, f: np.ndarray) -> None:
     """``f_i += -c_e ((v_i - v_j) . u) u``, ``f_j -= the same``; x, v, f (n, 3); edges (m, 2); c (m,)."""
     for e in range(edges.shape[0]):
-        i = edges[e, 0]
-        j = edges[e, 1]
-        d0 = x[i, 0] - x[j, 0]
-        d1 = x[i, 1] - x[j, 1]
-        d2 = x[i, 2] - x[j, 2]
-        dd = d0 * d0 + d1 * d1 + d2 * d2
-        if dd == 0.0:
-            continue
-        rate = (v[i, 0] - v[j, 0]) * d0 + (v[i, 1] - v[j, 1]) * d1 + (v[i, 2] - v[j, 2]) * d2
-        s = c[e] * rate / dd
-        f[i, 0] -= s * d0
-        f[i, 1] -= s * d1
-        f[i, 2] -= s * d2
-        f[j, 0] += s * d0
-        f[j, 1] += s * d1
-        f[j, 2] += s * d2
+        add_edge_dashpot(x, v, edges[e, 0], edges[e, 1], c[e], f)
 
 
 @njit(cache=True)
 def add_hinge_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray,
                        rest_length: np.ndarray, rest_area: np.ndarray, eta_b: float, f: np.ndarray) -> None:
     """``f += -eta_b w_e (g_e . v) g_e`` per hinge (force); arrays as in :mod:`foldframe_plugins._shell_kernels`, v mm/time."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        theta = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        q0, q1, q2, q3 = quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3]
+        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
         if math.isnan(theta):
             continue
-        rate = 0.0
-        for r in range(4):
-            q = quads[e, r]
-            rate += g[r, 0] * v[q, 0] + g[r, 1] * v[q, 1] + g[r, 2] * v[q, 2]
+        rate = hinge_rate(v, q0, q1, q2, q3, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
         s = -eta_b * hinge_weight(e, edge_faces, rest_length, rest_area) * rate
-        for r in range(4):
-            q = quads[e, r]
-            f[q, 0] += s * g[r, 0]
-            f[q, 1] += s * g[r, 1]
-            f[q, 2] += s * g[r, 2]
+        add_hinge_force(f, q0, q1, q2, q3, s, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+
+
+@njit(cache=True)
+def add_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray, rest_length: np.ndarray,
+                 rest_area: np.ndarray, eta_m: float, eta_b: float, f: np.ndarray) -> None:
+    """Both families in one pass over the hinges (one per edge, ``quads[e, :2]`` its edge): the edge
+    dashpot ``c_e = 2 eta_m w_e`` and, for ``eta_b > 0``, the hinge dashpot, sharing ``w_e``."""
+    for e in range(quads.shape[0]):
+        q0, q1 = quads[e, 0], quads[e, 1]
+        w = hinge_weight(e, edge_faces, rest_length, rest_area)
+        if eta_m != 0.0:
+            add_edge_dashpot(x, v, q0, q1, 2.0 * eta_m * w, f)
+        if eta_b == 0.0:
+            continue
+        q2, q3 = quads[e, 2], quads[e, 3]
+        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
+        if math.isnan(theta):
+            continue
+        rate = hinge_rate(v, q0, q1, q2, q3, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+        add_hinge_force(f, q0, q1, q2, q3, -eta_b * w * rate, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
 @njit(cache=True)
@@ -153,12 +172,10 @@ class Viscosity(Force):
         return self._c
 
     def add_force(self, state: State) -> None:
-        s, p = state.surface, self.params
-        if p.eta_m > 0:
-            add_edge_dashpots(state.position, state.velocity, s.edges, self._coefficients(state), state.force)
-        if p.eta_b > 0:
-            add_hinge_dashpots(state.position, state.velocity, self.quads, s.edge_faces, state.rest_edge_length,
-                               state.rest_face_area, float(p.eta_b), state.force)
+        p = self.params
+        if p.eta_m > 0 or p.eta_b > 0:
+            add_dashpots(state.position, state.velocity, self.quads, state.surface.edge_faces,
+                         state.rest_edge_length, state.rest_face_area, float(p.eta_m), float(p.eta_b), state.force)
 
     def _hinge_terms(self, state: State) -> np.ndarray:
         if self._hinge_blocks is None:
