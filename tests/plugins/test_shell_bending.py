@@ -11,7 +11,7 @@ from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import shell_bending
 from foldframe_plugins.implicit_newmark import BlockMatrix
 from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams, flexural_rigidity
-from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges
+from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges, wrapped
 from foldframe.core.declarations import setup_plugins
 from foldframe.testing import dense_matrix
 from shell_meshes import open_hinges, sphere_state, tube
@@ -129,6 +129,16 @@ def test_rest_angles_relax_exactly_over_a_step(make_state):
     kept = frozen.theta0.copy()
     frozen.update(state, 5.0)
     assert np.array_equal(frozen.theta0, kept)
+
+
+def test_the_relaxation_takes_the_short_way_round():
+    """The wrap of ``theta - theta0`` into (-pi, pi] is a branch; it agrees with atan2(sin, cos)."""
+    for d in np.concatenate([np.linspace(-9.0, 9.0, 2001), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi]]):
+        want = math.atan2(math.sin(d), math.cos(d))
+        got = wrapped(float(d))
+        assert -math.pi < got <= math.pi
+        assert abs(got - want) < 1e-12 or abs(abs(got - want) - 2 * math.pi) < 1e-12  # +-pi: either end
+        assert abs((got - d) / (2 * math.pi) - round((got - d) / (2 * math.pi))) < 1e-12
 
 
 def test_stiffness_rows_bound_the_highest_mode(make_state, mechanics):

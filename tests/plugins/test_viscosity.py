@@ -86,6 +86,15 @@ def test_damping_blocks_are_minus_the_velocity_derivative_and_rigid_motion_is_fr
     assert np.abs(mechanics.forces_of(plugin, state)).max() < 1e-10
 
 
+def test_both_families_in_one_pass_are_the_sum_of_each(make_state, mechanics):
+    state = make_state(subdivisions=2)
+    both = mechanics.forces_of(make_viscosity(state, eta_m=0.4, eta_b=0.7), state)
+    edges = mechanics.forces_of(make_viscosity(state, eta_m=0.4), state)
+    hinges = mechanics.forces_of(make_viscosity(state, eta_b=0.7), state)
+    assert np.abs(hinges).max() > 0.1 * np.abs(edges).max() > 0
+    assert np.abs(both - (edges + hinges)).max() < 1e-13 * np.abs(both).max()
+
+
 def test_damping_rows_bound_the_highest_damping_rate(make_state, mechanics):
     state = make_state(subdivisions=1)
     plugin = make_viscosity(state, eta_m=0.4, eta_b=0.7)
