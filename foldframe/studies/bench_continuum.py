@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 import platform
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -315,6 +316,12 @@ class ContinuumYardstick:
     def step(self) -> None:
         """One fused step."""
         fused_continuum_step(*self._arrays, *self.coefficients.values())
+
+
+def yardstick_for(sim) -> Callable[[], None]:
+    """A closure running one :func:`fused_continuum_step` on a private copy of ``sim``'s state (the
+    continuum force set; the simulation's constraints, if any, are not part of the yardstick)."""
+    return ContinuumYardstick(sim).step
 
 
 def _lame(E_c: float, nu: float) -> tuple[float, float]:

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from foldframe.errors import PluginError
-from foldframe.studies.bench_continuum import ContinuumYardstick, build_continuum_simulation, run_continuum_bench
+from foldframe.studies.bench_continuum import (ContinuumYardstick, build_continuum_simulation, run_continuum_bench,
+                                              yardstick_for)
 
 
 def relative_error(got: np.ndarray, want: np.ndarray) -> float:
@@ -47,6 +48,14 @@ def test_each_force_counts_in_the_yardstick(moving_sim):
         other.coefficients[name] = 0.0
         other.step()
         assert relative_error(other.arrays["force"], base.arrays["force"]) > 1e-6, name
+
+
+def test_yardstick_for_a_whole_model_steps_a_copy_and_leaves_the_simulation_alone():
+    sim = build_continuum_simulation(subdivisions=3, constraints=True)
+    start = sim.state.position.copy()
+    step = yardstick_for(sim)
+    step()
+    assert np.array_equal(sim.state.position, start)
 
 
 def test_the_yardstick_refuses_another_force_set():
