@@ -113,13 +113,10 @@ def fused_continuum_step(x, v, a, f, mass, faces, face_edges, edge_faces, quads,
         if la2 == 0.0 or lb2 == 0.0:
             continue
         le = math.sqrt(le2)
-        la = math.sqrt(la2)
-        lb = math.sqrt(lb2)
         cx = na1 * nb2 - na2 * nb1
         cy = na2 * nb0 - na0 * nb2
         cz = na0 * nb1 - na1 * nb0
-        theta = math.atan2((cx * e0 + cy * e1 + cz * e2) / (le * la * lb),
-                           (na0 * nb0 + na1 * nb1 + na2 * nb2) / (la * lb))
+        theta = math.atan2(cx * e0 + cy * e1 + cz * e2, le * (na0 * nb0 + na1 * nb1 + na2 * nb2))
         d = theta - theta0[e]
         if d > math.pi:
             d -= 2.0 * math.pi

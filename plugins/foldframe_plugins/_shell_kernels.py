@@ -73,14 +73,7 @@ def hinge_angle_and_tip_gradients(x: np.ndarray, q0: int, q1: int, q2: int, q3: 
     if le2 == 0.0 or la2 == 0.0 or lb2 == 0.0:
         return math.nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     le = math.sqrt(le2)
-    la = math.sqrt(la2)
-    lb = math.sqrt(lb2)
-    cx = na1 * nb2 - na2 * nb1
-    cy = na2 * nb0 - na0 * nb2
-    cz = na0 * nb1 - na1 * nb0
-    sin_part = (cx * e0 + cy * e1 + cz * e2) / (le * la * lb)
-    cos_part = (na0 * nb0 + na1 * nb1 + na2 * nb2) / (la * lb)
-    theta = math.atan2(sin_part, cos_part)
+    theta = _atan2_of_normals(e0, e1, e2, le, na0, na1, na2, nb0, nb1, nb2)
     # g2 = -nA_hat / hA = -nA |e| / |nA|^2
     ka = -le / la2
     kb = -le / lb2
@@ -121,13 +114,19 @@ def hinge_angle(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> float:
     lb2 = nb0 * nb0 + nb1 * nb1 + nb2 * nb2
     if le2 == 0.0 or la2 == 0.0 or lb2 == 0.0:
         return math.nan
-    le = math.sqrt(le2)
-    la = math.sqrt(la2)
-    lb = math.sqrt(lb2)
+    return _atan2_of_normals(e0, e1, e2, math.sqrt(le2), na0, na1, na2, nb0, nb1, nb2)
+
+
+@njit(cache=True, inline="always")
+def _atan2_of_normals(e0: float, e1: float, e2: float, le: float, na0: float, na1: float, na2: float, nb0: float,
+                      nb1: float, nb2: float) -> float:
+    """``atan2((nA x nB) . e / |e|, nA . nB)`` of the unit normals, from the unnormalised ones
+    (twice the faces' areas): both arguments scaled by ``|e| |NA| |NB| > 0``, which atan2 ignores,
+    so no square root of the normals' lengths and no division."""
     cx = na1 * nb2 - na2 * nb1
     cy = na2 * nb0 - na0 * nb2
     cz = na0 * nb1 - na1 * nb0
-    return math.atan2((cx * e0 + cy * e1 + cz * e2) / (le * la * lb), (na0 * nb0 + na1 * nb1 + na2 * nb2) / (la * lb))
+    return math.atan2(cx * e0 + cy * e1 + cz * e2, le * (na0 * nb0 + na1 * nb1 + na2 * nb2))
 
 
 @njit(cache=True)
