@@ -8,7 +8,7 @@ it, the generalized forces are summed and scattered once, and the rest-state upd
 step (plasticity, growth) run in the same pass, just before the forces read them.
 
 Element sets (:data:`ELEMENT_SETS`) are of one *kind*, which fixes the generalized coordinate the
-terms see.  The kind implemented here is ``"pair"``: two vertices ``i, j``, the coordinate is
+terms see.  The first kind is ``"pair"``: two vertices ``i, j``, the coordinate is
 their distance ``d = |x_i - x_j|`` (mm) and its rate ``rate = (v_i - v_j) . u`` (mm/time), with
 ``u = (x_i - x_j) / d``.  A pair term's functions are module-level ``@njit`` functions::
 
@@ -26,6 +26,32 @@ step, such as a plasticity fraction that depends on dt).  Either function may be
 
 Pair sets: ``"edges"`` (``surface.edges``) and ``"hinges"`` (``surface.hinges``: the two
 vertices opposite each edge, the paper's bending springs).
+
+The ``"dihedral"`` kind (set ``"dihedrals"``, one per edge, rows ``(x0, x1, x2, x3)`` of
+:func:`foldframe.geometry.hinge_kernels.oriented_hinges`, ``e`` the edge's index): the coordinate
+is the signed dihedral angle ``theta`` (rad) and ``rate = dtheta/dt = grad theta . v``::
+
+    force(e, q0, q1, q2, q3, theta, rate, data) -> float
+        Q = -dE/dtheta (force*mm); the pass adds Q grad theta to the four vertices.
+    update(e, q0, q1, q2, q3, theta, data) -> None
+
+A hinge with a degenerate face (zero area or edge) is skipped by both.
+
+The ``"face"`` kind (set ``"faces"``, ``surface.faces``, corners ``c0, c1, c2``): the coordinate
+is the face's two edge vectors ``u = x_c1 - x_c0`` and ``w = x_c2 - x_c0`` (mm), from which a
+term makes its strain against its own rest shape (it has no rate: elastic terms only)::
+
+    force(e, c0, c1, c2, u0, u1, u2, w0, w1, w2, data) -> (Qu0, Qu1, Qu2, Qw0, Qw1, Qw2)
+        Q_u = -dE/du, Q_w = -dE/dw (force); the pass adds Q_u to c1, Q_w to c2, -(Q_u + Q_w) to c0.
+    update(e, c0, c1, c2, u0, u1, u2, w0, w1, w2, data) -> None
+
+Declare a term ``@njit(cache=True, inline="always")`` when it is more than a line or two (a face
+term's tuple went through memory when called: the membrane's pass took 0.645 ms at 10k vertices
+as a call, 0.532 ms inlined, its own loop 0.508 ms).
+
+Passes run in the order of :data:`ELEMENT_SETS` (edges, hinges, dihedrals, faces), each with its
+updates before its forces: a term of a later set reads rest lengths that an earlier set's
+update (growth on the edges) has already brought to the step's time.
 """
 from __future__ import annotations
 
@@ -36,6 +62,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from foldframe.errors import PluginError
+from foldframe.geometry.hinge_kernels import oriented_hinges
 
 if TYPE_CHECKING:
     from foldframe.core.surface import Surface
@@ -46,9 +73,9 @@ class ElementSet:
     """A family of elements the core can run a fused pass over.
 
     name : the name terms use (``"edges"``)
-    kind : the generalized coordinate's kind (``"pair"``)
+    kind : the generalized coordinate's kind (``"pair"``, ``"dihedral"``, ``"face"``)
     connectivity : the :class:`~foldframe.core.surface.Surface` attribute holding the
-        (n_elements, k) int64 vertex indices
+        (n_elements, k) int64 vertex indices (``"dihedrals"``: made from the faces and hinges)
     """
 
     name: str
@@ -56,12 +83,16 @@ class ElementSet:
     connectivity: str
 
     def elements(self, surface: "Surface") -> np.ndarray:
+        if self.connectivity == "dihedrals":
+            return oriented_hinges(surface.faces, surface.edge_faces, surface.hinges)
         return getattr(surface, self.connectivity)
 
 
 ELEMENT_SETS: dict[str, ElementSet] = {
     "edges": ElementSet("edges", "pair", "edges"),
     "hinges": ElementSet("hinges", "pair", "hinges"),
+    "dihedrals": ElementSet("dihedrals", "dihedral", "dihedrals"),
+    "faces": ElementSet("faces", "face", "faces"),
 }
 """The element sets a term may name."""
 

@@ -248,16 +248,16 @@ def continuum_spec_dict(subdivisions: int = 5) -> dict:
 
 
 
-def build_continuum_simulation(subdivisions: int = 5, constraints: bool = True):
+def build_continuum_simulation(subdivisions: int = 5, constraints: bool = True, fuse: bool = True):
     """The continuum model's :class:`~foldframe.core.simulation.Simulation` (``constraints=False``:
-    its forces only)."""
+    its forces only; ``fuse=False``: every force plugin runs its own kernels, no fused passes)."""
     from foldframe.experiments.experiment import build_simulation
     from foldframe.experiments.spec_loader import spec_from_dict
 
     data = continuum_spec_dict(subdivisions)
     if not constraints:
         data["constraints"] = {}
-    return build_simulation(spec_from_dict(data, f"continuum bench ({subdivisions} subdivisions)"))
+    return build_simulation(spec_from_dict(data, f"continuum bench ({subdivisions} subdivisions)"), fuse=fuse)
 
 
 class ContinuumYardstick:

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import Force, MatrixBlocks, Params, PluginError, hookimpl, param
+from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, PluginError, hookimpl, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -85,64 +85,84 @@ def face_strain(x: np.ndarray, faces: np.ndarray, face_edges: np.ndarray, rest: 
     return area
 
 
+@njit(cache=True, inline="always")
+def face_forces(face_edges: np.ndarray, rest: np.ndarray, lam: float, mu: float, thickness: float, face: int,
+                u0: float, u1: float, u2: float, w0: float, w1: float, w2: float) -> tuple:
+    """The forces ``(f1x, f1y, f1z, f2x, f2y, f2z)`` on corners 1 and 2 of ``face`` (corner 0 takes
+    ``-(f1 + f2)``) from its edge vectors ``u = x1 - x0``, ``w = x2 - x0`` (mm); zeros when its rest
+    lengths make no triangle.
+
+    Scalar code (:func:`face_strain`'s arithmetic with ``Dm^-1``'s zero entry dropped), so that a
+    face stays in registers: ``F = [u w] Dm^-1``, ``E``, ``S``, then ``-A0 t F S Dm^-T``."""
+    L01 = rest[face_edges[face, 0]]
+    L12 = rest[face_edges[face, 1]]
+    L20 = rest[face_edges[face, 2]]
+    px = (L01 * L01 + L20 * L20 - L12 * L12) / (2.0 * L01)
+    py2 = L20 * L20 - px * px
+    if not (py2 > 0.0):
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    py = math.sqrt(py2)
+    m00 = 1.0 / L01
+    m01 = -px / (L01 * py)
+    m11 = 1.0 / py
+    F00 = u0 * m00
+    F10 = u1 * m00
+    F20 = u2 * m00
+    F01 = u0 * m01 + w0 * m11
+    F11 = u1 * m01 + w1 * m11
+    F21 = u2 * m01 + w2 * m11
+    E00 = 0.5 * (F00 * F00 + F10 * F10 + F20 * F20 - 1.0)
+    E01 = 0.5 * (F00 * F01 + F10 * F11 + F20 * F21)
+    E11 = 0.5 * (F01 * F01 + F11 * F11 + F21 * F21 - 1.0)
+    tr = lam * (E00 + E11)
+    S00 = 2.0 * mu * E00 + tr
+    S01 = 2.0 * mu * E01
+    S11 = 2.0 * mu * E11 + tr
+    k = 0.5 * L01 * py * thickness
+    a0, b0 = _row_forces(k, F00, F01, S00, S01, S11, m00, m01, m11)
+    a1, b1 = _row_forces(k, F10, F11, S00, S01, S11, m00, m01, m11)
+    a2, b2 = _row_forces(k, F20, F21, S00, S01, S11, m00, m01, m11)
+    return a0, a1, a2, b0, b1, b2
+
+
+@njit(cache=True, inline="always")
+def _row_forces(w, Fr0, Fr1, S00, S01, S11, m00, m01, m11):
+    """Row ``r`` of ``f_{1,2} = -A0 t F S Dm^-T`` (``w = A0 t``)."""
+    p0 = Fr0 * S00 + Fr1 * S01
+    p1 = Fr0 * S01 + Fr1 * S11
+    return -w * (p0 * m00 + p1 * m01), -w * (p1 * m11)
+
+
 @njit(cache=True)
 def add_membrane_forces(x: np.ndarray, faces: np.ndarray, face_edges: np.ndarray, rest: np.ndarray, lam: float,
                         mu: float, thickness: float, f: np.ndarray) -> None:
     """Add every face's St. Venant-Kirchhoff forces into ``f`` (n_vertices, 3).  x mm; faces,
-    face_edges (n_faces, 3) int64; rest (n_edges,) mm; lam, mu force/mm^2; thickness mm.
-
-    Scalar code (the arithmetic of :func:`face_strain` with ``Dm^-1``'s zero entry dropped), so
-    that a face stays in registers."""
+    face_edges (n_faces, 3) int64; rest (n_edges,) mm; lam, mu force/mm^2; thickness mm."""
     for face in range(faces.shape[0]):
-        L01 = rest[face_edges[face, 0]]
-        L12 = rest[face_edges[face, 1]]
-        L20 = rest[face_edges[face, 2]]
-        px = (L01 * L01 + L20 * L20 - L12 * L12) / (2.0 * L01)
-        py2 = L20 * L20 - px * px
-        if not (py2 > 0.0):
-            continue
-        py = math.sqrt(py2)
-        m00 = 1.0 / L01
-        m01 = -px / (L01 * py)
-        m11 = 1.0 / py
         c0 = faces[face, 0]
         c1 = faces[face, 1]
         c2 = faces[face, 2]
-        u0 = x[c1, 0] - x[c0, 0]
-        u1 = x[c1, 1] - x[c0, 1]
-        u2 = x[c1, 2] - x[c0, 2]
-        v0 = x[c2, 0] - x[c0, 0]
-        v1 = x[c2, 1] - x[c0, 1]
-        v2 = x[c2, 2] - x[c0, 2]
-        F00 = u0 * m00
-        F10 = u1 * m00
-        F20 = u2 * m00
-        F01 = u0 * m01 + v0 * m11
-        F11 = u1 * m01 + v1 * m11
-        F21 = u2 * m01 + v2 * m11
-        E00 = 0.5 * (F00 * F00 + F10 * F10 + F20 * F20 - 1.0)
-        E01 = 0.5 * (F00 * F01 + F10 * F11 + F20 * F21)
-        E11 = 0.5 * (F01 * F01 + F11 * F11 + F21 * F21 - 1.0)
-        tr = lam * (E00 + E11)
-        S00 = 2.0 * mu * E00 + tr
-        S01 = 2.0 * mu * E01
-        S11 = 2.0 * mu * E11 + tr
-        w = 0.5 * L01 * py * thickness
-        _add_corner_forces(f, c0, c1, c2, 0, w, F00, F01, S00, S01, S11, m00, m01, m11)
-        _add_corner_forces(f, c0, c1, c2, 1, w, F10, F11, S00, S01, S11, m00, m01, m11)
-        _add_corner_forces(f, c0, c1, c2, 2, w, F20, F21, S00, S01, S11, m00, m01, m11)
+        f1x, f1y, f1z, f2x, f2y, f2z = face_forces(
+            face_edges, rest, lam, mu, thickness, face, x[c1, 0] - x[c0, 0], x[c1, 1] - x[c0, 1],
+            x[c1, 2] - x[c0, 2], x[c2, 0] - x[c0, 0], x[c2, 1] - x[c0, 1], x[c2, 2] - x[c0, 2])
+        f[c1, 0] += f1x
+        f[c1, 1] += f1y
+        f[c1, 2] += f1z
+        f[c2, 0] += f2x
+        f[c2, 1] += f2y
+        f[c2, 2] += f2z
+        f[c0, 0] -= f1x + f2x
+        f[c0, 1] -= f1y + f2y
+        f[c0, 2] -= f1z + f2z
 
 
 @njit(cache=True, inline="always")
-def _add_corner_forces(f, c0, c1, c2, r, w, Fr0, Fr1, S00, S01, S11, m00, m01, m11):
-    """Row ``r`` of ``f_{1,2} = -A0 t F S Dm^-T``, ``f0 = -(f1 + f2)``."""
-    p0 = Fr0 * S00 + Fr1 * S01
-    p1 = Fr0 * S01 + Fr1 * S11
-    f1 = -w * (p0 * m00 + p1 * m01)
-    f2 = -w * (p1 * m11)
-    f[c1, r] += f1
-    f[c2, r] += f2
-    f[c0, r] -= f1 + f2
+def membrane_term_force(e: int, c0: int, c1: int, c2: int, u0: float, u1: float, u2: float, w0: float, w1: float,
+                        w2: float, data: tuple) -> tuple:
+    """Element term (face kind, :mod:`foldframe.core.element_terms`): face ``e``'s forces on its edge
+    vectors, :func:`face_forces`; ``data = (face_edges, rest_edge_length, lam, mu, thickness)``."""
+    face_edges, rest, lam, mu, thickness = data
+    return face_forces(face_edges, rest, lam, mu, thickness, e, u0, u1, u2, w0, w1, w2)
 
 
 @njit(cache=True)
@@ -291,6 +311,14 @@ class Membrane(Force):
 
     def add_force(self, state: State) -> None:
         add_membrane_forces(*self._args(state), state.force)
+
+    def element_terms(self, state: State) -> list[ElementTerm]:
+        """The faces' forces as one term of the pass over the faces (reading the rest lengths the
+        edge pass has grown)."""
+        lam, mu = lame_constants(self.params.E_c, self.params.nu)
+        thickness = float(self.params.thickness)
+        return [ElementTerm("faces", lambda: (self._face_edges, state.rest_edge_length, lam, mu, thickness),
+                            membrane_term_force)]
 
     def energy(self, state: State) -> float:
         return float(membrane_energy(*self._args(state)))

@@ -47,10 +47,10 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from foldframe.plugin import Force, MatrixBlocks, Params, PluginError, Variable, hookimpl, param
+from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, PluginError, Variable, hookimpl, param
 from foldframe_plugins._shell_kernels import (add_bending_forces, add_bending_stiffness, bending_energy,
-                                             bending_gauss_newton_blocks, hinge_angles, oriented_hinges,
-                                             relax_rest_angles)
+                                             bending_gauss_newton_blocks, bending_term_force, bending_term_update,
+                                             hinge_angles, oriented_hinges, relax_rest_angles)
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -121,11 +121,32 @@ class ShellBending(Force):
         bending_energy(*self._args(state), self._energies)
         return self._energies.copy()
 
-    def update(self, state: State, dt: float) -> None:
+    def _relaxation(self, dt: float) -> float | None:
+        """The fraction of ``theta - theta0`` the rest angles close in ``dt``; None: no plasticity."""
         tau = float(self.params.tau)
         if tau == 0.0 or math.isinf(tau):
-            return
-        relax_rest_angles(state.position, self.quads, float(-math.expm1(-dt / tau)), self.theta0)
+            return None
+        return float(-math.expm1(-dt / tau))
+
+    def update(self, state: State, dt: float) -> None:
+        alpha = self._relaxation(dt)
+        if alpha is not None:
+            relax_rest_angles(state.position, self.quads, alpha, self.theta0)
+
+    _alpha = 0.0  # the fused update's relaxation fraction for the coming pass
+
+    def element_terms(self, state: State) -> list[ElementTerm]:
+        """The bending force and the rest angles' plasticity as one term of the pass over the
+        dihedrals (each hinge's angle and gradient computed once there, for every term on them)."""
+        update = None if self._relaxation(1.0) is None else bending_term_update
+        edge_faces = state.surface.edge_faces
+        return [ElementTerm("dihedrals", lambda: (edge_faces, state.rest_edge_length, state.rest_face_area,
+                                                  self.theta0, self.D, self._alpha),
+                            bending_term_force, update)]
+
+    def fused_update(self, state: State, dt: float) -> None:
+        alpha = self._relaxation(dt)
+        self._alpha = 0.0 if alpha is None else alpha
 
     def add_stiffness(self, state: State, out: np.ndarray) -> None:
         add_bending_stiffness(*self._args(state), out)

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import Force, MatrixBlocks, Params, hookimpl, param
+from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, hookimpl, param
 from foldframe_plugins._shell_kernels import (add_hinge_force, hinge_angle_and_tip_gradients, hinge_angle_gradient,
                                              hinge_rate, hinge_weight, oriented_hinges)
 
@@ -108,6 +108,28 @@ def add_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np
         add_hinge_force(f, q0, q1, q2, q3, -eta_b * w * rate, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
+@njit(cache=True, inline="always")
+def _weight(e: int, edge_faces: np.ndarray, rest_length: np.ndarray, rest_area: np.ndarray) -> float:
+    """``w_e = r_e^2 / (S_A + S_B)`` (as ``hinge_weight``; here so that the terms' module holds all they inline)."""
+    return rest_length[e] * rest_length[e] / (rest_area[edge_faces[e, 0]] + rest_area[edge_faces[e, 1]])
+
+
+@njit(cache=True, inline="always")
+def edge_dashpot_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
+    """Element term (pair kind, on the edges): ``-c_e rate``, ``c_e = 2 eta_m w_e``.
+    ``data = (edge_faces, rest_length, rest_area, eta_m)``."""
+    edge_faces, rest_length, rest_area, eta_m = data
+    return -(2.0 * eta_m * _weight(e, edge_faces, rest_length, rest_area)) * rate
+
+
+@njit(cache=True, inline="always")
+def hinge_dashpot_term_force(e: int, q0: int, q1: int, q2: int, q3: int, theta: float, rate: float,
+                             data: tuple) -> float:
+    """Element term (dihedral kind): ``-eta_b w_e dtheta/dt``; ``data = (edge_faces, rest_length, rest_area, eta_b)``."""
+    edge_faces, rest_length, rest_area, eta_b = data
+    return -eta_b * _weight(e, edge_faces, rest_length, rest_area) * rate
+
+
 @njit(cache=True)
 def hinge_dashpot_blocks(x: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray, rest_length: np.ndarray,
                          rest_area: np.ndarray, eta_b: float, out: np.ndarray, rows: np.ndarray) -> None:
@@ -176,6 +198,20 @@ class Viscosity(Force):
         if p.eta_m > 0 or p.eta_b > 0:
             add_dashpots(state.position, state.velocity, self.quads, state.surface.edge_faces,
                          state.rest_edge_length, state.rest_face_area, float(p.eta_m), float(p.eta_b), state.force)
+
+    def element_terms(self, state: State) -> list[ElementTerm]:
+        """The edge dashpots as a term of the pass over the edges, the hinge dashpots as one of the
+        pass over the dihedrals (sharing each hinge's angle and gradient with shell-bending's)."""
+        p, edge_faces, terms = self.params, state.surface.edge_faces, []
+        if p.eta_m > 0:
+            eta_m = float(p.eta_m)
+            terms.append(ElementTerm("edges", lambda: (edge_faces, state.rest_edge_length, state.rest_face_area,
+                                                       eta_m), edge_dashpot_term_force))
+        if p.eta_b > 0:
+            eta_b = float(p.eta_b)
+            terms.append(ElementTerm("dihedrals", lambda: (edge_faces, state.rest_edge_length,
+                                                           state.rest_face_area, eta_b), hinge_dashpot_term_force))
+        return terms
 
     def _hinge_terms(self, state: State) -> np.ndarray:
         if self._hinge_blocks is None:

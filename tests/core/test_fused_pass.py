@@ -120,5 +120,5 @@ def test_a_term_that_is_not_a_module_level_numba_function_is_refused_in_one_line
 
     with pytest.raises(PluginError, match="my-force: the force of its term on 'edges' is not a numba"):
         ElementTerm("edges", lambda: (), force=not_jitted).check("my-force")
-    with pytest.raises(PluginError, match="element term on 'faces': expected one of"):
-        ElementTerm("faces", lambda: (), force=pull_to_rest).check("my-force")
+    with pytest.raises(PluginError, match="element term on 'cells': expected one of"):
+        ElementTerm("cells", lambda: (), force=pull_to_rest).check("my-force")

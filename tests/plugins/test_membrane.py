@@ -10,7 +10,7 @@ from foldframe.errors import PluginError
 from foldframe_plugins import membrane
 from foldframe_plugins.membrane import Membrane, MembraneParams
 from foldframe.core.declarations import setup_plugins
-from foldframe.testing import dense_matrix
+from foldframe.testing import check_element_terms, dense_matrix
 from shell_meshes import sphere_state
 
 
@@ -25,6 +25,13 @@ def test_registered_under_its_name():
     registry = PluginRegistry()
     registry.add_module(membrane)
     assert registry.force("membrane").cls is Membrane
+
+
+def test_the_face_term_is_the_own_kernel(make_state):
+    """As a term of the fused pass over the faces the membrane computes what add_force does."""
+    state = make_state(subdivisions=2)
+    result = check_element_terms(make_membrane(state, E_c=2.0, nu=0.3), state)
+    assert result["force"] <= 1e-14
 
 
 @pytest.mark.parametrize("stretch", [0.9, 1.02, 1.3])

@@ -13,7 +13,7 @@ from foldframe_plugins.implicit_newmark import BlockMatrix
 from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams, flexural_rigidity
 from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges, wrapped
 from foldframe.core.declarations import setup_plugins
-from foldframe.testing import dense_matrix
+from foldframe.testing import check_element_terms, dense_matrix
 from shell_meshes import open_hinges, sphere_state, tube
 
 
@@ -28,6 +28,17 @@ def test_registered_under_its_name():
     registry = PluginRegistry()
     registry.add_module(shell_bending)
     assert registry.force("shell-bending").cls is ShellBending
+
+
+@pytest.mark.parametrize("tau", [10.0, math.inf])
+def test_the_dihedral_term_is_the_own_kernels(make_state, tau):
+    """As a term of the fused pass over the dihedrals: the force of add_force and, with plasticity,
+    the rest angles of update."""
+    state = make_state(subdivisions=2)
+    plugin = make_shell(state, tau=tau)
+    state.position *= 1.0 + 0.05 * np.sin(np.arange(state.surface.n_vertices))[:, None]  # off the rest angles
+    result = check_element_terms(plugin, state, dt=0.5)
+    assert result["force"] <= 1e-14 and result["update"] <= 1e-14
 
 
 def test_rigidity_is_the_plate_formula():

@@ -10,7 +10,7 @@ from foldframe_plugins import viscosity
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.viscosity import Viscosity, ViscosityParams
 from foldframe.core.declarations import setup_plugins
-from foldframe.testing import dense_matrix
+from foldframe.testing import check_element_terms, dense_matrix
 from shell_meshes import sphere_state
 
 
@@ -45,6 +45,15 @@ def test_registered_under_its_name():
     registry = PluginRegistry()
     registry.add_module(viscosity)
     assert registry.force("viscosity").cls is Viscosity
+
+
+@pytest.mark.parametrize("params", [{"eta_m": 0.4, "eta_b": 0.7}, {"eta_b": 0.7}, {"eta_m": 0.4}])
+def test_the_edge_and_dihedral_terms_are_the_own_kernels(make_state, params):
+    state = make_state(subdivisions=2)
+    plugin = make_viscosity(state, **params)
+    assert [term.elements for term in plugin.element_terms(state)] == [
+        name for name, key in (("edges", "eta_m"), ("dihedrals", "eta_b")) if key in params]
+    assert check_element_terms(plugin, state)["force"] <= 1e-12
 
 
 @pytest.mark.parametrize("params, kind", [({"eta_m": 0.3}, "tangential"), ({"eta_m": 0.3}, "normal"),

@@ -39,6 +39,23 @@ def test_one_fused_step_gives_the_plugins_forces_and_state(moving_sim):
     assert relative_error(got["shell_bending_rest_angle"], shell.theta0) < 1e-12
 
 
+def test_the_fused_passes_step_the_continuum_as_its_plugins_do_one_by_one():
+    fused = build_continuum_simulation(subdivisions=3, constraints=False)
+    alone = build_continuum_simulation(subdivisions=3, constraints=False, fuse=False)
+    assert [p.name for p in fused.fusion.passes] == [
+        "edges[viscosity+logistic-growth]", "hinges[logistic-growth]", "dihedrals[shell-bending+viscosity]",
+        "faces[membrane]"]
+    assert not alone.fusion.passes
+    for _ in range(4):  # both rest-update orders, twice
+        fused.step()
+        alone.step()
+        assert relative_error(fused.state.force, alone.state.force) < 1e-12
+    for name in ("position", "velocity", "rest_edge_length", "rest_face_area", "mass"):
+        assert relative_error(fused.state.get(name), alone.state.get(name)) < 1e-12, name
+    assert relative_error(fused.state.extra["shell_bending_rest_angle"],
+                          alone.state.extra["shell_bending_rest_angle"]) < 1e-12
+
+
 def test_each_force_counts_in_the_yardstick(moving_sim):
     """Switching one coefficient off changes the fused force: none of the terms is dead code."""
     base = ContinuumYardstick(moving_sim)
@@ -73,4 +90,5 @@ def test_bench_reports_ms_and_ratios_on_a_small_mesh():
         assert result[key] > 0
     assert result["continuum_forces_over_yardstick"] == pytest.approx(
         result["continuum_forces_ms_per_step"] / result["yardstick_ms_per_step"], rel=1e-2)
-    assert {"force:shell-bending", "force:membrane", "integrator"} <= set(result["continuum_forces_components"])
+    assert {"force:pass:dihedrals[shell-bending+viscosity]", "force:pass:faces[membrane]", "force:foundation",
+            "integrator"} <= set(result["continuum_forces_components"])
