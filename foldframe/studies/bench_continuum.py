@@ -326,29 +326,40 @@ def _lame(E_c: float, nu: float) -> tuple[float, float]:
     return E_c * nu / (1.0 - nu * nu), E_c / (2.0 * (1.0 + nu))
 
 
-def run_continuum_bench(subdivisions: int = 5, n_steps: int = 300) -> dict:
+def run_continuum_bench(subdivisions: int = 5, n_steps: int = 300, threads: int = 1) -> dict:
     """Time the continuum model's step (its forces only, and the whole model with its constraints)
     interleaved with the fused yardstick on the default scene; ms per step (medians) and the ratios.
 
     The yardstick runs on its own copy of the forces-only simulation's start, so all three advance
-    the same model from the same state."""
+    the same model from the same state.  ``threads``: numba's thread count while timing (1: the
+    framework's passes run serially, as the yardstick does; restored afterwards)."""
+    import numba
+
     forces_only = build_continuum_simulation(subdivisions, constraints=False)
     whole = build_continuum_simulation(subdivisions, constraints=True)
     yardstick = ContinuumYardstick(forces_only)
-    ms = time_interleaved({"yardstick": yardstick.step, "continuum_forces": forces_only.step,
-                           "whole_model": whole.step}, n_steps)
-    n_components = max(20, n_steps // 4)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        ms = time_interleaved({"yardstick": yardstick.step, "continuum_forces": forces_only.step,
+                               "whole_model": whole.step}, n_steps)
+        n_components = max(20, n_steps // 4)
+        forces_components = time_components(forces_only, n_components)
+        whole_components = time_components(whole, n_components)
+    finally:
+        numba.set_num_threads(previous)
     return {
         "n_vertices": forces_only.state.surface.n_vertices,
         "n_steps": n_steps,
+        "numba_threads": min(threads, numba.config.NUMBA_NUM_THREADS),
         "model": {"forces": [f.name for f in whole.forces], "constraints": [c.name for c in whole.constraints]},
         "yardstick_ms_per_step": round(ms["yardstick"], 4),
         "continuum_forces_ms_per_step": round(ms["continuum_forces"], 4),
         "whole_model_ms_per_step": round(ms["whole_model"], 4),
         "continuum_forces_over_yardstick": round(ms["continuum_forces"] / ms["yardstick"], 3),
         "whole_model_over_yardstick": round(ms["whole_model"] / ms["yardstick"], 3),
-        "continuum_forces_components": time_components(forces_only, n_components),
-        "whole_model_components": time_components(whole, n_components),
+        "continuum_forces_components": forces_components,
+        "whole_model_components": whole_components,
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                     "processor": platform.processor() or platform.machine(),
                     "load_average_1min": round(os.getloadavg()[0], 2)},
