@@ -86,23 +86,14 @@ def foundation_terms(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvatu
 def add_foundation_forces_at(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature: np.ndarray,
                              centre: np.ndarray, scale: float, offset: np.ndarray, area: np.ndarray, k_f: float,
                              f: np.ndarray) -> None:
-    """:func:`foundation_terms` and :func:`add_foundation_forces` in one pass, storing neither."""
+    """``f_i += -k_f a_i phi_i grad phi_i`` (:func:`foundation_terms`' numbers, in the same pass, stored
+    nowhere); area (n,) mm^2, k_f force/mm^3, f (n, 3)."""
     for i in range(x.shape[0]):
         phi, g0, g1, g2 = _vertex_terms(x, x0, normals, curvature, centre, scale, offset, i)
         s = -k_f * area[i] * phi
         f[i, 0] += s * g0
         f[i, 1] += s * g1
         f[i, 2] += s * g2
-
-
-@njit(cache=True)
-def add_foundation_forces(phi: np.ndarray, grad: np.ndarray, area: np.ndarray, k_f: float, f: np.ndarray) -> None:
-    """``f_i += -k_f a_i phi_i grad phi_i``; phi, area (n,); grad, f (n, 3)."""
-    for i in range(phi.shape[0]):
-        s = -k_f * area[i] * phi[i]
-        f[i, 0] += s * grad[i, 0]
-        f[i, 1] += s * grad[i, 1]
-        f[i, 2] += s * grad[i, 2]
 
 
 @njit(cache=True)

@@ -28,6 +28,10 @@ comparable to the edge springs' ``(2 / sqrt 3) Kc``.  Units: lengths mm, ``E_c``
 
 A face whose rest lengths break the triangle inequality or whose rest area is zero gets no force
 (it cannot happen under growth and plasticity from a valid start; setup refuses it).
+
+In a simulation the faces' forces run as a term of the core's fused pass over the faces
+(:mod:`foldframe.core.element_terms`), after the edge pass has grown the rest lengths;
+``add_force`` computes the same numbers on its own.
 """
 from __future__ import annotations
 

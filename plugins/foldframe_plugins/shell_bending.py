@@ -39,6 +39,11 @@ The stiffness for implicit integrators is the Gauss-Newton part ``D w_e g g^T`` 
 (``g = grad theta_e``), positive semi-definite, for ``psd`` True or False: the exact Hessian
 adds ``D w_e (theta - theta0) d2theta``, which vanishes at the rest angles.  It is given as
 4-vertex :class:`~foldframe.plugin.MatrixBlocks` elements.
+
+In a simulation the bending force and the rest angles' plasticity run as one term of the core's
+fused pass over the dihedrals (:mod:`foldframe.core.element_terms`), where each hinge's angle
+and gradient are computed once for every term on them (``viscosity``'s hinge dashpots);
+``add_force`` and ``update`` compute the same numbers on their own.
 """
 from __future__ import annotations
 

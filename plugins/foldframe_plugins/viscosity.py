@@ -22,6 +22,11 @@ Rigid motions feel no force (edge lengths and dihedral angles do not change); a 
 of a sphere does not change the angles (``eta_b`` ignores it) and is resisted by ``eta_m`` only as a
 viscous in-plane stress of the rate of areal growth.  It has no
 energy; its power is never positive.  Units: as ``shell-bending``'s (force = ``mass*mm/time^2``).
+
+In a simulation the edge dashpots run as a term of the core's fused pass over the edges and the
+hinge dashpots as one of the pass over the dihedrals, sharing each hinge's angle and gradient
+with ``shell-bending`` (:mod:`foldframe.core.element_terms`); ``add_force`` computes the same
+numbers on its own (both families in one loop over the hinges).
 """
 from __future__ import annotations
 
@@ -65,27 +70,6 @@ def add_edge_dashpot(x: np.ndarray, v: np.ndarray, i: int, j: int, c: float, f: 
     f[j, 0] += s * d0
     f[j, 1] += s * d1
     f[j, 2] += s * d2
-
-
-@njit(cache=True)
-def add_edge_dashpots(x: np.ndarray, v: np.ndarray, edges: np.ndarray, c: np.ndarray, f: np.ndarray) -> None:
-    """``f_i += -c_e ((v_i - v_j) . u) u``, ``f_j -= the same``; x, v, f (n, 3); edges (m, 2); c (m,)."""
-    for e in range(edges.shape[0]):
-        add_edge_dashpot(x, v, edges[e, 0], edges[e, 1], c[e], f)
-
-
-@njit(cache=True)
-def add_hinge_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray,
-                       rest_length: np.ndarray, rest_area: np.ndarray, eta_b: float, f: np.ndarray) -> None:
-    """``f += -eta_b w_e (g_e . v) g_e`` per hinge (force); arrays as in :mod:`foldframe_plugins._shell_kernels`, v mm/time."""
-    for e in range(quads.shape[0]):
-        q0, q1, q2, q3 = quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3]
-        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
-        if math.isnan(theta):
-            continue
-        rate = hinge_rate(v, q0, q1, q2, q3, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
-        s = -eta_b * hinge_weight(e, edge_faces, rest_length, rest_area) * rate
-        add_hinge_force(f, q0, q1, q2, q3, s, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
 @njit(cache=True)
