@@ -19,13 +19,15 @@ from pydantic import model_validator
 from foldframe.plugin import Constraint, ConstraintError, Params, hookimpl, param
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.geometry.near_pairs import NearPairs, affine_fit, near_pairs, vertex_face_adjacency
-from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes, grid_cell_size
+from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
 
 from foldframe_plugins._self_intersection_kernels import (
+    affine_image_kernel,
     cap_moves_kernel,
+    mean_edge_length_kernel,
     drifted_vertices_kernel,
     rereference_kernel,
     faces_at_vertices_kernel,
@@ -141,6 +143,7 @@ class SelfIntersection(Constraint):
         self._setup_close_pairs(x)
         self._max_limit = float(self._limit.max())
         self._x_ref = x.copy()
+        self._image = np.empty((n, 3))
         self._move = np.zeros((n, 3))
         self._level = np.zeros(n, dtype=np.int64)
         self._scale = np.ones(n)
@@ -195,7 +198,10 @@ class SelfIntersection(Constraint):
         return 0.5 * (stretch * self.list_distance - self.min_distance)
 
     def _set_affine(self, cy: np.ndarray, cr: np.ndarray, a: np.ndarray, stretch: float) -> None:
+        """Cache the map ``x -> cy + a (x - cr)`` and the image of the reference under it (without ``cy``),
+        which the per-step drift measure reads; called whenever the map or the reference changes."""
         self._cy, self._cr, self._a = cy, cr, a
+        affine_image_kernel(self._x_ref, cr, a, self._image)
         self._allowed = self._allowed_offset(stretch)
 
     def _set_list(self, vt: np.ndarray, ee: np.ndarray) -> None:
@@ -228,7 +234,8 @@ class SelfIntersection(Constraint):
         self._x_grid = self._x_ref.copy()
         margin = 0.5 * self.list_distance + self.grid_slack * self.list_distance
         lo, hi = element_boxes(self._x_grid, self._faces, margin)
-        self._grid = build_grid(lo, hi, grid_cell_size(self._x_grid, self._edges, margin))
+        cell = mean_edge_length_kernel(self._x_grid, self._edges) + 2.0 * margin  # as grid_cell_size
+        self._grid = build_grid(lo, hi, cell)
         self._grid_shift = 0.0
         self.stats["grid_builds"] += 1
 
@@ -328,8 +335,8 @@ class SelfIntersection(Constraint):
         p: SelfIntersectionParams = self.params
         self._step_id += 1
         step = self._step_id
-        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._x_ref, self._cy, self._cr, self._a,
-                                             state.restricted, self._changed, step)
+        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._image, self._cy, state.restricted,
+                                             self._changed, step)
         if not drift2 <= self._allowed ** 2:
             self._refresh(x_old, x_new)
         if self.n_near_pairs == 0:
