@@ -9,6 +9,7 @@ import types
 import numpy as np
 import pytest
 
+import foldframe.studies
 from foldframe.studies.bench import (build_minimal_simulation, continuum_row, format_bench, minimal_arrays,
                                      minimal_fused_step, minimal_parameters, run_bench, thread_counts,
                                      time_interleaved_threads)
@@ -135,10 +136,12 @@ def _fake_bench_continuum(monkeypatch, calls: list) -> None:
 
     fake.yardstick_for = yardstick_for
     monkeypatch.setitem(sys.modules, "foldframe.studies.bench_continuum", fake)
+    monkeypatch.setattr(foldframe.studies, "bench_continuum", fake, raising=False)
 
 
 def test_the_continuum_row_has_no_own_yardstick_without_bench_continuum(monkeypatch):
     monkeypatch.setitem(sys.modules, "foldframe.studies.bench_continuum", None)  # import fails
+    monkeypatch.delattr(foldframe.studies, "bench_continuum", raising=False)  # even once it was imported
     row = continuum_row(3)
     assert row["yardstick"] is None
     assert {"membrane", "shell-bending", "foundation", "viscosity"} <= {f.name for f in row["simulation"].forces}
