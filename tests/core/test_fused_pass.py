@@ -24,6 +24,24 @@ def pull_to_rest(e, i, j, d, rate, data):
     return -(d - rest[e])
 
 
+@njit(cache=True)
+def face_pull(e, c0, c1, c2, u0, u1, u2, w0, w1, w2, data):
+    k, = data  # E = k (|u|^2 + |w|^2) / 2
+    return -k * u0, -k * u1, -k * u2, -k * w0, -k * w1, -k * w2
+
+
+@njit(cache=True)
+def angle_spring(e, q0, q1, q2, q3, theta, rate, data):
+    k, = data  # E = k theta^2 / 2
+    return -k * theta
+
+
+@njit(cache=True)
+def record_angle(e, q0, q1, q2, q3, theta, data):
+    out, = data
+    out[e] = theta
+
+
 def rest_edges(state):
     return (state.rest_edge_length,)
 
@@ -141,3 +159,48 @@ def test_a_term_that_is_not_a_module_level_numba_function_is_refused_in_one_line
         ElementTerm("edges", lambda: (), force=not_jitted).check("my-force")
     with pytest.raises(PluginError, match="element term on 'cells': expected one of"):
         ElementTerm("cells", lambda: (), force=pull_to_rest).check("my-force")
+
+
+def test_a_face_term_gets_its_edge_vectors_and_its_forces_reach_the_corners():
+    state = make_state(subdivisions=2)
+    fused = FusedPass("faces", [ElementTerm("faces", lambda: (2.0,), force=face_pull)], ["pull"])
+    state.force.fill(0.0)
+    fused.run(state, do_update=False, forward=True, do_force=True)
+    x, faces = state.position, state.surface.faces
+    u, w = x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]
+    expected = np.zeros_like(x)
+    np.add.at(expected, faces[:, 1], -2.0 * u)
+    np.add.at(expected, faces[:, 2], -2.0 * w)
+    np.add.at(expected, faces[:, 0], 2.0 * (u + w))
+    np.testing.assert_allclose(state.force, expected, rtol=0, atol=1e-13 * np.abs(expected).max())
+
+
+def test_dihedral_terms_share_one_angle_and_its_gradient():
+    state = make_state(subdivisions=2)
+    angles = np.zeros(state.surface.n_edges)
+    terms = [ElementTerm("dihedrals", lambda: (1.0,), force=angle_spring),
+             ElementTerm("dihedrals", lambda: (angles,), update=record_angle),
+             ElementTerm("dihedrals", lambda: (2.0,), force=angle_spring)]
+    fused = FusedPass("dihedrals", terms, ["a", "b", "c"])
+    kernel = fused.source[fused.source.index("def serial_forward_force"):fused.source.index("def block_forward_force")]
+    assert kernel.count("hinge_angle_and_tip_gradients(") == 1
+    state.force.fill(0.0)
+    fused.run(state, do_update=True, forward=True, do_force=True)
+    force = state.force.copy()
+
+    def energy(x: np.ndarray) -> float:  # 3 theta^2 / 2 summed, the angles from the update term
+        saved = state.position.copy()
+        state.position[:] = x
+        fused.run(state, do_update=True, forward=True, do_force=False)
+        state.position[:] = saved
+        return 1.5 * float(np.sum(angles ** 2))
+
+    x = state.position.copy()
+    for vertex, axis in [(0, 0), (5, 1), (17, 2)]:
+        h = 1e-6
+        plus, minus = x.copy(), x.copy()
+        plus[vertex, axis] += h
+        minus[vertex, axis] -= h
+        numeric = -(energy(plus) - energy(minus)) / (2 * h)
+        assert force[vertex, axis] == pytest.approx(numeric, rel=1e-6, abs=1e-9)
+
