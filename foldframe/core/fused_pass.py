@@ -247,16 +247,13 @@ def dihedral_pass_source(terms: list[ElementTerm]) -> str:
     updates = [f"update_{k}(e, q0, q1, q2, q3, theta, data_{k})" for k in with_update]
     forces = "\n".join(f"    q += force_{k}(e, q0, q1, q2, q3, theta, rate, data_{k})" for k in with_force)
 
-    def update_lines(sequence: list[str]) -> str:
-        return "\n".join("    " + line for line in sequence) if sequence else "    pass"
-
     def force_body(sequence: list[str]) -> str:
         lines = "\n".join("    " + line for line in sequence) if sequence else ""
         body = _DIHEDRAL_FORCE.format(updates=lines, forces=forces)
         return _DIHEDRAL_ROWS + body.replace("\n\n", "\n")
 
     def update_body(sequence: list[str]) -> str:
-        return _DIHEDRAL_ROWS + _DIHEDRAL_ANGLE.format(updates=update_lines(sequence))
+        return _DIHEDRAL_ROWS + _DIHEDRAL_ANGLE.format(updates="\n".join("    " + line for line in sequence))
 
     return _kernels(_DIHEDRAL_IMPORTS, imports, "quads", args, force_body if with_force else None, update_body,
                     updates)
@@ -352,7 +349,7 @@ class FusedPass:
         else:
             kernel = "force"
         if state.surface is not self._surface:  # the rows are made once per surface (dihedrals: computed)
-            self._surface, self._rows = state.surface, self._connectivity(state.surface)
+            self._surface, self._rows, self._blocks = state.surface, self._connectivity(state.surface), {}
         pairs = self._rows
         args = (state.position, state.velocity, pairs, state.force, *[data() for data in self._data])
         n_threads = self.threads(pairs.shape[0])
