@@ -28,7 +28,7 @@ from collections.abc import Callable
 import numpy as np
 from numba import njit
 
-from foldframe.studies.bench import time_components, time_interleaved
+from foldframe.studies.timing import time_components, time_interleaved
 
 BASE = "base.toml"
 
