@@ -1,20 +1,9 @@
 """Numba kernels of the discrete-shell bending energy (Grinspun et al. 2003), one hinge per edge.
 
-A hinge is an edge ``(x0, x1)`` with its two faces ``A = (x0, x1, x2)`` and ``B = (x1, x0, x3)``,
-both counter-clockwise seen from outside (:func:`oriented_hinges` orders every edge so).  With
-``e = x1 - x0`` and the unit outward normals ``nA``, ``nB``, the **signed** dihedral angle is
-
-    ``theta = atan2((nA x nB) . e / |e|, nA . nB)``  (rad, in (-pi, pi])
-
-positive where the surface is convex (a gyral crown: the tips ``x2, x3`` lie below the edge,
-on the inner side) and negative where it is concave (a sulcal fundus).  Its gradient
-(heights ``hA = 2 A_A / |e|``, ``hB``; ``sA = (x2 - x0) . e / |e|^2`` the foot of tip ``x2`` on the
-edge, ``sB`` likewise):
-
-    ``g2 = -nA / hA``, ``g3 = -nB / hB``, ``g0 = -(1 - sA) g2 - (1 - sB) g3``, ``g1 = -sA g2 - sB g3``
-
-(the edge vertices' parts follow from invariance under translation and rotation).  The energy of
-hinge ``e`` is ``(D / 2) w_e (theta_e - theta0_e)^2`` with ``w_e = r_e^2 / (S_A + S_B)``, ``r_e``
+A hinge is an edge ``(x0, x1)`` with its two faces ``A = (x0, x1, x2)`` and ``B = (x1, x0, x3)``
+(:func:`~foldframe.geometry.hinge_kernels.oriented_hinges`); its **signed** dihedral angle
+``theta`` (positive on a convex crown, negative in a concave fundus) and its gradient come from
+:mod:`foldframe.geometry.hinge_kernels`.  The energy of hinge ``e`` is ``(D / 2) w_e (theta_e - theta0_e)^2`` with ``w_e = r_e^2 / (S_A + S_B)``, ``r_e``
 its rest length (``state.rest_edge_length``) and ``S`` the rest areas of its faces
 (``state.rest_face_area``), so growth rescales the weight and ``D`` keeps its meaning.
 
@@ -30,18 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
-
-def oriented_hinges(faces: np.ndarray, edge_faces: np.ndarray, tips: np.ndarray) -> np.ndarray:
-    """``(x0, x1, x2, x3)`` per edge, (n_edges, 4) int64, from the faces (n_faces, 3) int64, the two
-    faces of each edge (n_edges, 2) and their tips (the vertex of each face opposite the edge,
-    (n_edges, 2), as ``Surface.hinges``): ``(x0, x1, x2)`` is face ``A = edge_faces[:, 0]`` in its own
-    counter-clockwise order starting after the tip ``x2``, and ``x3`` the tip of face ``B``."""
-    face_a = faces[edge_faces[:, 0]]
-    corner = np.argmax(face_a == tips[:, :1], axis=1)
-    rows = np.arange(len(edge_faces))
-    x0 = face_a[rows, (corner + 1) % 3]
-    x1 = face_a[rows, (corner + 2) % 3]
-    return np.ascontiguousarray(np.stack([x0, x1, tips[:, 0], tips[:, 1]], axis=1), dtype=np.int64)
+from foldframe.geometry.hinge_kernels import (add_hinge_force, edge_gradients, hinge_angle,  # noqa: F401
+                                             hinge_angle_and_tip_gradients, hinge_rate, oriented_hinges)
 
 
 @njit(cache=True)
@@ -49,55 +28,18 @@ def hinge_angle_gradient(x: np.ndarray, q0: int, q1: int, q2: int, q3: int, g: n
     """Signed dihedral angle of one hinge (rad) and its gradient into ``g`` (4, 3), 1/mm.
 
     Returns ``nan`` (and leaves ``g`` zero) for a degenerate hinge."""
-    e0 = x[q1, 0] - x[q0, 0]
-    e1 = x[q1, 1] - x[q0, 1]
-    e2 = x[q1, 2] - x[q0, 2]
-    a0 = x[q2, 0] - x[q0, 0]
-    a1 = x[q2, 1] - x[q0, 1]
-    a2 = x[q2, 2] - x[q0, 2]
-    b0 = x[q3, 0] - x[q0, 0]
-    b1 = x[q3, 1] - x[q0, 1]
-    b2 = x[q3, 2] - x[q0, 2]
-    # nA = e x a, nB = b x e, |n| = twice the face area
-    na0 = e1 * a2 - e2 * a1
-    na1 = e2 * a0 - e0 * a2
-    na2 = e0 * a1 - e1 * a0
-    nb0 = b1 * e2 - b2 * e1
-    nb1 = b2 * e0 - b0 * e2
-    nb2 = b0 * e1 - b1 * e0
-    le2 = e0 * e0 + e1 * e1 + e2 * e2
-    la2 = na0 * na0 + na1 * na1 + na2 * na2
-    lb2 = nb0 * nb0 + nb1 * nb1 + nb2 * nb2
-    for r in range(4):
-        for c in range(3):
-            g[r, c] = 0.0
-    if le2 == 0.0 or la2 == 0.0 or lb2 == 0.0:
-        return math.nan
-    le = math.sqrt(le2)
-    la = math.sqrt(la2)
-    lb = math.sqrt(lb2)
-    cx = na1 * nb2 - na2 * nb1
-    cy = na2 * nb0 - na0 * nb2
-    cz = na0 * nb1 - na1 * nb0
-    sin_part = (cx * e0 + cy * e1 + cz * e2) / (le * la * lb)
-    cos_part = (na0 * nb0 + na1 * nb1 + na2 * nb2) / (la * lb)
-    theta = math.atan2(sin_part, cos_part)
-    # g2 = -nA_hat / hA = -nA |e| / |nA|^2
-    ka = -le / la2
-    kb = -le / lb2
-    sa = (a0 * e0 + a1 * e1 + a2 * e2) / le2
-    sb = (b0 * e0 + b1 * e1 + b2 * e2) / le2
-    g2 = (ka * na0, ka * na1, ka * na2)
-    g3 = (kb * nb0, kb * nb1, kb * nb2)
-    for c in range(3):
-        g[2, c] = g2[c]
-        g[3, c] = g3[c]
-        g[0, c] = -(1.0 - sa) * g2[c] - (1.0 - sb) * g3[c]
-        g[1, c] = -sa * g2[c] - sb * g3[c]
+    theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
+    g0x, g0y, g0z, g1x, g1y, g1z = edge_gradients(g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
+    if math.isnan(theta):
+        g0x = g0y = g0z = g1x = g1y = g1z = 0.0
+    g[0, 0], g[0, 1], g[0, 2] = g0x, g0y, g0z
+    g[1, 0], g[1, 1], g[1, 2] = g1x, g1y, g1z
+    g[2, 0], g[2, 1], g[2, 2] = g2x, g2y, g2z
+    g[3, 0], g[3, 1], g[3, 2] = g3x, g3y, g3z
     return theta
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hinge_weight(e: int, edge_faces: np.ndarray, rest_length: np.ndarray, rest_area: np.ndarray) -> float:
     """``w_e = r_e^2 / (S_A + S_B)`` (dimensionless) of hinge ``e``."""
     return rest_length[e] * rest_length[e] / (rest_area[edge_faces[e, 0]] + rest_area[edge_faces[e, 1]])
@@ -106,26 +48,21 @@ def hinge_weight(e: int, edge_faces: np.ndarray, rest_length: np.ndarray, rest_a
 @njit(cache=True)
 def hinge_angles(x: np.ndarray, quads: np.ndarray, out: np.ndarray) -> None:
     """The signed dihedral angle of every hinge into ``out`` (n_hinges,) rad (``nan`` if degenerate)."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        out[e] = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        out[e] = hinge_angle(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3])
 
 
 @njit(cache=True)
 def add_bending_forces(x: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray, rest_length: np.ndarray,
                        rest_area: np.ndarray, theta0: np.ndarray, D: float, f: np.ndarray) -> None:
     """Add ``-dE/dx = -D w_e (theta_e - theta0_e) grad theta_e`` of every hinge into ``f`` (n_vertices, 3)."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        theta = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        q0, q1, q2, q3 = quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3]
+        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
         if math.isnan(theta):
             continue
         scale = -D * hinge_weight(e, edge_faces, rest_length, rest_area) * (theta - theta0[e])
-        for r in range(4):
-            v = quads[e, r]
-            f[v, 0] += scale * g[r, 0]
-            f[v, 1] += scale * g[r, 1]
-            f[v, 2] += scale * g[r, 2]
+        add_hinge_force(f, q0, q1, q2, q3, scale, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
 @njit(cache=True)
@@ -192,11 +129,36 @@ def bending_gauss_newton_blocks(x: np.ndarray, quads: np.ndarray, edge_faces: np
 def relax_rest_angles(x: np.ndarray, quads: np.ndarray, alpha: float, theta0: np.ndarray) -> None:
     """Plasticity: ``theta0 += alpha (theta - theta0)`` for every hinge, in place (rad).  The
     difference is wrapped into (-pi, pi] so a hinge never relaxes the long way round."""
-    g = np.zeros((4, 3))
     for e in range(quads.shape[0]):
-        theta = hinge_angle_gradient(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3], g)
+        theta = hinge_angle(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3])
         if math.isnan(theta):
             continue
-        d = theta - theta0[e]
-        d = math.atan2(math.sin(d), math.cos(d))
-        theta0[e] += alpha * d
+        theta0[e] += alpha * wrapped(theta - theta0[e])
+
+
+@njit(cache=True, inline="always")
+def wrapped(d: float) -> float:
+    """``d`` (rad) moved into (-pi, pi] by a multiple of ``2 pi``: a branch, not ``atan2(sin d, cos d)``
+    (three transcendental calls per hinge) when ``|d| < 3 pi``, as for an angle and a rest angle
+    that has followed it."""
+    if -math.pi < d <= math.pi:
+        return d
+    if -3.0 * math.pi < d < 3.0 * math.pi:
+        return d - 2.0 * math.pi if d > 0.0 else d + 2.0 * math.pi
+    return math.atan2(math.sin(d), math.cos(d))
+
+
+@njit(cache=True, inline="always")
+def bending_term_force(e: int, q0: int, q1: int, q2: int, q3: int, theta: float, rate: float, data: tuple) -> float:
+    """Element term (dihedral kind, :mod:`foldframe.core.element_terms`): ``-D w_e (theta - theta0_e)``.
+    ``data = (edge_faces, rest_length, rest_area, theta0, D, alpha)``."""
+    edge_faces, rest_length, rest_area, theta0, D, alpha = data
+    return -D * hinge_weight(e, edge_faces, rest_length, rest_area) * (theta - theta0[e])
+
+
+@njit(cache=True, inline="always")
+def bending_term_update(e: int, q0: int, q1: int, q2: int, q3: int, theta: float, data: tuple) -> None:
+    """Element term: plasticity of one rest angle, as :func:`relax_rest_angles` does for all."""
+    edge_faces, rest_length, rest_area, theta0, D, alpha = data
+    theta0[e] += alpha * wrapped(theta - theta0[e])
+

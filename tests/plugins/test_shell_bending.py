@@ -11,9 +11,9 @@ from foldframe.core.registry import PluginRegistry
 from foldframe_plugins import shell_bending
 from foldframe_plugins.implicit_newmark import BlockMatrix
 from foldframe_plugins.shell_bending import ShellBending, ShellBendingParams, flexural_rigidity
-from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges
+from foldframe_plugins._shell_kernels import bending_energy, hinge_angles, oriented_hinges, wrapped
 from foldframe.core.declarations import setup_plugins
-from foldframe.testing import dense_matrix
+from foldframe.testing import check_element_terms, dense_matrix
 from shell_meshes import open_hinges, sphere_state, tube
 
 
@@ -28,6 +28,17 @@ def test_registered_under_its_name():
     registry = PluginRegistry()
     registry.add_module(shell_bending)
     assert registry.force("shell-bending").cls is ShellBending
+
+
+@pytest.mark.parametrize("tau", [10.0, math.inf])
+def test_the_dihedral_term_is_the_own_kernels(make_state, tau):
+    """As a term of the fused pass over the dihedrals: the force of add_force and, with plasticity,
+    the rest angles of update."""
+    state = make_state(subdivisions=2)
+    plugin = make_shell(state, tau=tau)
+    state.position *= 1.0 + 0.05 * np.sin(np.arange(state.surface.n_vertices))[:, None]  # off the rest angles
+    result = check_element_terms(plugin, state, dt=0.5)
+    assert result["force"] <= 1e-14 and result["update"] <= 1e-14
 
 
 def test_rigidity_is_the_plate_formula():
@@ -129,6 +140,16 @@ def test_rest_angles_relax_exactly_over_a_step(make_state):
     kept = frozen.theta0.copy()
     frozen.update(state, 5.0)
     assert np.array_equal(frozen.theta0, kept)
+
+
+def test_the_relaxation_takes_the_short_way_round():
+    """The wrap of ``theta - theta0`` into (-pi, pi] is a branch; it agrees with atan2(sin, cos)."""
+    for d in np.concatenate([np.linspace(-9.0, 9.0, 2001), [math.pi, -math.pi, 3 * math.pi, -3 * math.pi]]):
+        want = math.atan2(math.sin(d), math.cos(d))
+        got = wrapped(float(d))
+        assert -math.pi < got <= math.pi
+        assert abs(got - want) < 1e-12 or abs(abs(got - want) - 2 * math.pi) < 1e-12  # +-pi: either end
+        assert abs((got - d) / (2 * math.pi) - round((got - d) / (2 * math.pi))) < 1e-12
 
 
 def test_stiffness_rows_bound_the_highest_mode(make_state, mechanics):

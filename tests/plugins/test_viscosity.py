@@ -10,7 +10,7 @@ from foldframe_plugins import viscosity
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.viscosity import Viscosity, ViscosityParams
 from foldframe.core.declarations import setup_plugins
-from foldframe.testing import dense_matrix
+from foldframe.testing import check_element_terms, dense_matrix
 from shell_meshes import sphere_state
 
 
@@ -45,6 +45,15 @@ def test_registered_under_its_name():
     registry = PluginRegistry()
     registry.add_module(viscosity)
     assert registry.force("viscosity").cls is Viscosity
+
+
+@pytest.mark.parametrize("params", [{"eta_m": 0.4, "eta_b": 0.7}, {"eta_b": 0.7}, {"eta_m": 0.4}])
+def test_the_edge_and_dihedral_terms_are_the_own_kernels(make_state, params):
+    state = make_state(subdivisions=2)
+    plugin = make_viscosity(state, **params)
+    assert [term.elements for term in plugin.element_terms(state)] == [
+        name for name, key in (("edges", "eta_m"), ("dihedrals", "eta_b")) if key in params]
+    assert check_element_terms(plugin, state)["force"] <= 1e-12
 
 
 @pytest.mark.parametrize("params, kind", [({"eta_m": 0.3}, "tangential"), ({"eta_m": 0.3}, "normal"),
@@ -84,6 +93,15 @@ def test_damping_blocks_are_minus_the_velocity_derivative_and_rigid_motion_is_fr
     assert np.linalg.eigvalsh(blocks).min() > -1e-9  # power never positive
     state.velocity[:] = np.cross([0.3, -1.0, 0.5], state.position) + [1.0, 2.0, 3.0]
     assert np.abs(mechanics.forces_of(plugin, state)).max() < 1e-10
+
+
+def test_both_families_in_one_pass_are_the_sum_of_each(make_state, mechanics):
+    state = make_state(subdivisions=2)
+    both = mechanics.forces_of(make_viscosity(state, eta_m=0.4, eta_b=0.7), state)
+    edges = mechanics.forces_of(make_viscosity(state, eta_m=0.4), state)
+    hinges = mechanics.forces_of(make_viscosity(state, eta_b=0.7), state)
+    assert np.abs(hinges).max() > 0.1 * np.abs(edges).max() > 0
+    assert np.abs(both - (edges + hinges)).max() < 1e-13 * np.abs(both).max()
 
 
 def test_damping_rows_bound_the_highest_damping_rate(make_state, mechanics):
