@@ -20,21 +20,42 @@ if TYPE_CHECKING:
 
 
 class Fusion:
-    """The fused passes over ``forces``' element terms (none when ``enabled`` is False)."""
+    """The fused passes over ``forces``' element terms (none when ``enabled`` is False).
 
-    def __init__(self, forces: Sequence["Force"], state: "State", enabled: bool = True) -> None:
-        grouped: dict[str, tuple[list[ElementTerm], list[str]]] = {}
-        self.members: list["Force"] = []
+    ``others`` are the run's other plugins (constraints).  A force with terms stays out of the
+    passes when a plugin outside them writes a rest-state variable it writes (besides the force):
+    its updates run inside the next pass, after every plugin's own update, and so would no longer
+    alternate their order with that plugin's (docs/architecture.md, "Fused passes").
+    """
+
+    def __init__(self, forces: Sequence["Force"], state: "State", enabled: bool = True,
+                 others: Sequence[object] = ()) -> None:
+        terms_of = {}
         for force in forces if enabled else ():
             terms = list(force.element_terms(state) or ())
-            if not terms:
-                continue
             for term in terms:
                 term.check(force.name)
+            if terms:
+                terms_of[id(force)] = terms
+        plugins = [*forces, *others]
+        changed = True
+        while changed:  # leaving the passes may put another plugin in conflict: repeat until none
+            changed = False
+            for force in forces:
+                if id(force) not in terms_of:
+                    continue
+                written = set(force.writes) - {"force"}
+                if any(id(other) not in terms_of and written & set(getattr(other, "writes", ()))
+                       for other in plugins if other is not force):
+                    del terms_of[id(force)]
+                    changed = True
+        grouped: dict[str, tuple[list[ElementTerm], list[str]]] = {}
+        self.members: list["Force"] = [force for force in forces if id(force) in terms_of]
+        for force in self.members:
+            for term in terms_of[id(force)]:
                 group = grouped.setdefault(term.elements, ([], []))
                 group[0].append(term)
                 group[1].append(force.name)
-            self.members.append(force)
         self.passes = [FusedPass(name, *grouped[name]) for name in ELEMENT_SETS if name in grouped]
 
     def __contains__(self, plugin: object) -> bool:

@@ -96,7 +96,7 @@ class Simulation:
         self._inner_seconds = 0.0
         self.variables = setup_plugins(self.state, [*self.forces, *self.constraints], self.integrator)
         """Every variable of the run, core and provided, by name (checked declarations)."""
-        self.fusion = Fusion(self.forces, self.state, enabled=fuse)
+        self.fusion = Fusion(self.forces, self.state, enabled=fuse, others=self.constraints)
         """The fused passes over element sets (:mod:`foldframe.core.fusion`); ``fuse = False``: none."""
         self._own_forces = [force for force in self.forces if force not in self.fusion]
         self._plugins = [*self.forces, *self.constraints]
@@ -124,21 +124,23 @@ class Simulation:
 
     # -- the step context the integrator works in (the stages of foldframe.core.stages) ---------
     def sum_forces(self) -> None:
-        """Stage ``forces``: zero ``state.force``; every force plugin adds its force, in spec order
-        (the plugins that joined a fused pass through it, after the others)."""
+        """Stage ``forces``: zero ``state.force``; every force plugin adds its force: the fused passes
+        first (:mod:`foldframe.core.fusion`), then the plugins on their own, in spec order."""
         self._sum_forces(False, True)
 
     def _sum_forces(self, do_update: bool, forward: bool) -> None:
+        """The passes first: with ``do_update`` they finish this step's rest update (the rest lengths
+        they grow and relax), which a plugin on its own may read in its ``add_force``."""
         state = self.state
         state.force.fill(0.0)
         if self._observed:
-            self._observed_stage(stages.FORCES, self._own_forces, lambda force: force.add_force(state))
             self._observed_stage(stages.FORCES, self.fusion.passes,
                                  lambda fused: fused.run(state, do_update, forward, True), prefix="pass:")
+            self._observed_stage(stages.FORCES, self._own_forces, lambda force: force.add_force(state))
             return
+        self.fusion.run(state, do_update, forward, True)
         for force in self._own_forces:
             force.add_force(state)
-        self.fusion.run(state, do_update, forward, True)
 
     def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
         """Stage ``constrain``: clear ``state.restricted``; every constraint, in spec order,

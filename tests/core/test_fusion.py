@@ -116,3 +116,60 @@ def test_a_third_party_term_joins_the_papers_edge_pass():
     alone.step()
     assert "force:pass:edges[elasticity+tension+logistic-growth+damping]" in fused.timings
     assert_same_run(fused, alone, steps=30)
+
+
+class OwnPlasticity(Force):
+    """A third-party plugin on its own that also relaxes the edges' rest lengths (no terms)."""
+
+    name = "own-plasticity"
+    reads = ("position", "rest_edge_length")
+    writes = ("rest_edge_length",)
+
+    def add_force(self, state):
+        pass
+
+    def update(self, state, dt):
+        x, edges = state.position, state.surface.edges
+        state.rest_edge_length += 0.01 * (np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+                                          - state.rest_edge_length)
+
+
+def test_a_plugin_on_its_own_writing_what_fused_updates_write_keeps_those_plugins_out_of_the_passes():
+    def with_own_plasticity(fuse):
+        sim = paper_simulation(fuse)
+        from foldframe.core.simulation import Simulation
+
+        return Simulation(sim.scene, [*sim.forces, OwnPlasticity(OwnPlasticity.Params())], sim.constraints,
+                          sim.integrator, sim.time, positions=sim.state.position, fuse=fuse)
+
+    fused, alone = with_own_plasticity(True), with_own_plasticity(False)
+    # elasticity and growth write the edges' rest lengths too: their updates must keep the spec's order;
+    # then bending, which shares the hinges' rest lengths with growth, leaves as well
+    assert {f.name for f in fused.fusion.members} == {"damping"}
+    assert_same_run(fused, alone, steps=30)
+
+
+class RestLengthReader(Force):
+    """A plugin on its own whose force reads the rest lengths the passes grow in the same step."""
+
+    name = "rest-reader"
+    reads = ("position", "rest_edge_length")
+    writes = ("force",)
+
+    def add_force(self, state):
+        from foldframe_plugins._spring_kernels import add_spring_forces
+
+        add_spring_forces(state.position, state.surface.edges, state.rest_edge_length, 0.3, False, state.force)
+
+
+def test_a_plugin_on_its_own_reads_the_rest_lengths_the_passes_grew_this_step():
+    def with_reader(fuse):
+        sim = paper_simulation(fuse, **{"logistic-growth": {"m": 0.02, "k": 3.0}})
+        from foldframe.core.simulation import Simulation
+
+        return Simulation(sim.scene, [*sim.forces, RestLengthReader(RestLengthReader.Params())], sim.constraints,
+                          sim.integrator, sim.time, positions=sim.state.position, fuse=fuse)
+
+    fused, alone = with_reader(True), with_reader(False)
+    assert "rest-reader" not in {f.name for f in fused.fusion.members}
+    assert_same_run(fused, alone, steps=30)

@@ -132,8 +132,9 @@ def test_an_observer_hears_every_plugin_call_of_a_step_in_order():
         (stages.CONSTRAIN, "recording-constraint"),
         (stages.REST_UPDATE, "elasticity"), (stages.REST_UPDATE, "damping"),
         (stages.REST_UPDATE, "recording-force"), (stages.REST_UPDATE, "recording-constraint"),
-        (stages.FORCES, "recording-force"),  # plugins on their own first, then the fused passes
+        # the fused passes first (they finish the rest update), then the plugins on their own
         (stages.FORCES, "pass:edges[elasticity+damping]"), (stages.FORCES, "pass:hinges[damping]"),
+        (stages.FORCES, "recording-force"),
         (stages.INTEGRATOR, "newmark"),
     ]
     unobserved.step()
