@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
-from foldframe.core import threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
+from foldframe.core import threads as _threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
 from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
 from foldframe.core.partition import element_blocks
 

@@ -24,7 +24,7 @@ import numpy as np
 from numba import get_num_threads, njit, prange
 from pydantic import field_validator
 
-from foldframe.core import threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
+from foldframe.core import threads as _threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
 from foldframe.errors import InstabilityError
 from foldframe.core.integrator_api import ExplicitIntegrator, StepContext
 from foldframe.core.plugin_api import Params, param
