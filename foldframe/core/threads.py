@@ -9,12 +9,13 @@ run's store (attribute ``numba_threads``).
 Kernels that run over threads give bitwise the same results for any count (the node updates
 have no reductions), so the count changes the speed of a run, never its numbers.
 
-numba's OpenMP workers sleep as soon as a parallel region ends, unless told to keep polling
-(``GOMP_SPINCOUNT``); a region that starts after they slept waits for them to wake, which cost
-1-7 ms per region here (two a step at 41k vertices: more than the step).  So before its first
-parallel kernel foldframe sets ``GOMP_SPINCOUNT`` to :data:`SPIN_COUNT` unless the user set it:
-measured at 41k vertices, 2 threads took 27.6 ms per step without it and 3.25 ms with it, against
-4.26 ms on 1 thread.  The price is a worker polling for about a millisecond after each region.
+numba's OpenMP workers sleep soon after a parallel region ends unless told to keep polling
+(``GOMP_SPINCOUNT``); a region that starts after they slept waits for them to wake.  So before its
+first parallel kernel foldframe sets ``GOMP_SPINCOUNT`` to :data:`SPIN_COUNT` unless the user set it:
+measured here, two parallel regions after 4 ms of serial work took 30 us with it and 68 us without
+(``set_num_threads`` switching 1 <-> 2 between them, as a run's stages do).  The price is a worker
+polling for about a millisecond after each region.  On a machine whose other cores are busy no
+setting helps: the region waits for the scheduler (docs/architecture.md, "Fused passes").
 
 More threads than cores are refused: the kernels are bound by memory and a core's
 arithmetic, and oversubscribing only adds switching; numba's own ceiling
