@@ -39,12 +39,10 @@ def oriented_hinges(faces: np.ndarray, edge_faces: np.ndarray, tips: np.ndarray)
 
 
 @njit(inline="always")
-def hinge_angle_and_tip_gradients(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> tuple:
-    """Signed dihedral angle of one hinge (rad, ``nan`` if degenerate) and the parts its gradient
-    is made of: ``(theta, g2x, g2y, g2z, g3x, g3y, g3z, sA, sB)`` (the tips' gradients, 1/mm, and
-    the feet of the tips on the edge); :func:`edge_gradients` gives ``g0``, ``g1``.
-
-    Scalar code, inlined into each kernel, so that a hot loop keeps the hinge in registers."""
+def _hinge_vectors(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> tuple:
+    """``(e, a, b, nA, nB)`` of one hinge, 15 floats: the edge ``e = x1 - x0``, the tips' offsets
+    ``a = x2 - x0``, ``b = x3 - x0`` and the faces' normals ``nA = e x a``, ``nB = b x e`` (mm, mm^2;
+    ``|n|`` is twice the face area)."""
     e0 = x[q1, 0] - x[q0, 0]
     e1 = x[q1, 1] - x[q0, 1]
     e2 = x[q1, 2] - x[q0, 2]
@@ -54,13 +52,18 @@ def hinge_angle_and_tip_gradients(x: np.ndarray, q0: int, q1: int, q2: int, q3: 
     b0 = x[q3, 0] - x[q0, 0]
     b1 = x[q3, 1] - x[q0, 1]
     b2 = x[q3, 2] - x[q0, 2]
-    # nA = e x a, nB = b x e, |n| = twice the face area
-    na0 = e1 * a2 - e2 * a1
-    na1 = e2 * a0 - e0 * a2
-    na2 = e0 * a1 - e1 * a0
-    nb0 = b1 * e2 - b2 * e1
-    nb1 = b2 * e0 - b0 * e2
-    nb2 = b0 * e1 - b1 * e0
+    return (e0, e1, e2, a0, a1, a2, b0, b1, b2, e1 * a2 - e2 * a1, e2 * a0 - e0 * a2, e0 * a1 - e1 * a0,
+            b1 * e2 - b2 * e1, b2 * e0 - b0 * e2, b0 * e1 - b1 * e0)
+
+
+@njit(inline="always")
+def hinge_angle_and_tip_gradients(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> tuple:
+    """Signed dihedral angle of one hinge (rad, ``nan`` if degenerate) and the parts its gradient
+    is made of: ``(theta, g2x, g2y, g2z, g3x, g3y, g3z, sA, sB)`` (the tips' gradients, 1/mm, and
+    the feet of the tips on the edge); :func:`edge_gradients` gives ``g0``, ``g1``.
+
+    Scalar code, inlined into each kernel, so that a hot loop keeps the hinge in registers."""
+    e0, e1, e2, a0, a1, a2, b0, b1, b2, na0, na1, na2, nb0, nb1, nb2 = _hinge_vectors(x, q0, q1, q2, q3)
     le2 = e0 * e0 + e1 * e1 + e2 * e2
     la2 = na0 * na0 + na1 * na1 + na2 * na2
     lb2 = nb0 * nb0 + nb1 * nb1 + nb2 * nb2
@@ -88,21 +91,7 @@ def edge_gradients(g2x: float, g2y: float, g2z: float, g3x: float, g3y: float, g
 def hinge_angle(x: np.ndarray, q0: int, q1: int, q2: int, q3: int) -> float:
     """Signed dihedral angle of one hinge (rad, ``nan`` if degenerate), without its gradient
     (the same arithmetic as :func:`hinge_angle_and_tip_gradients`, so the same number)."""
-    e0 = x[q1, 0] - x[q0, 0]
-    e1 = x[q1, 1] - x[q0, 1]
-    e2 = x[q1, 2] - x[q0, 2]
-    a0 = x[q2, 0] - x[q0, 0]
-    a1 = x[q2, 1] - x[q0, 1]
-    a2 = x[q2, 2] - x[q0, 2]
-    b0 = x[q3, 0] - x[q0, 0]
-    b1 = x[q3, 1] - x[q0, 1]
-    b2 = x[q3, 2] - x[q0, 2]
-    na0 = e1 * a2 - e2 * a1
-    na1 = e2 * a0 - e0 * a2
-    na2 = e0 * a1 - e1 * a0
-    nb0 = b1 * e2 - b2 * e1
-    nb1 = b2 * e0 - b0 * e2
-    nb2 = b0 * e1 - b1 * e0
+    e0, e1, e2, a0, a1, a2, b0, b1, b2, na0, na1, na2, nb0, nb1, nb2 = _hinge_vectors(x, q0, q1, q2, q3)
     le2 = e0 * e0 + e1 * e1 + e2 * e2
     la2 = na0 * na0 + na1 * na1 + na2 * na2
     lb2 = nb0 * nb0 + nb1 * nb1 + nb2 * nb2
