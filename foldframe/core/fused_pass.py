@@ -37,7 +37,8 @@ if TYPE_CHECKING:
 
 TEMPLATE_VERSION = 7
 PARALLEL_MIN_ELEMENTS = 40_000
-"""Below this many elements the parallel kernel does not pay for its launch (measured: docs/speed.md)."""
+"""Below this many elements the serial kernel runs. At 10k vertices (30,720 elements per set) the two
+threads gained 0-16% on a quiet machine, and lost heavily on a busy one (docs/architecture.md)."""
 
 _PAIR_GEOMETRY = """\
 i = pairs[e, 0]
