@@ -118,7 +118,10 @@ def test_two_invocations_of_one_sweep_share_the_runs_and_finish_each_exactly_onc
             if f"{name}: complete in" in line:
                 ran[name] += 1
             else:
-                assert "running elsewhere (being written by pid" in line or "(already complete)" in line, line
+                # the holder's pid, or "another process" in the instant before its sidecar is written
+                assert ("running elsewhere (being written by pid" in line
+                        or "running elsewhere (being written by another process)" in line
+                        or "(already complete)" in line), line
     assert ran == {name: 1 for name in names}  # each run written by exactly one of the two
     index = json.loads((out / "sweep.json").read_text())
     assert [(r["name"], r["status"]) for r in index["runs"]] == [(n, "complete") for n in names]
