@@ -179,7 +179,7 @@ def test_whole_run_counts_rebuilds_and_shares():
     assert result["n_vertices"] == 642 and result["n_steps"] == 30
     assert result["rebuilds"] == len(result["rebuild_steps"]) == 0  # 30 steps stay within skin / 2
     assert result["near_pairs_end"] == 0 and result["pair_tests"] == 0
-    assert {SI_KEY, "constraint:skull", "force:pass:edges[elasticity+logistic-growth+damping]"} <= set(result["components"])
+    assert {SI_KEY, "constraint:skull", "force:pass:edges[elasticity+logistic-growth+damping]+hinges[bending+logistic-growth+damping]"} <= set(result["components"])
     assert 0.0 < result["self_intersection_share"] < 1.0
     text = format_scope_bench({"whole_run": result})
     assert text.startswith("(c) whole paper model") and "near-list rebuilds: 0" in text

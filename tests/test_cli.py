@@ -150,8 +150,7 @@ def test_bench_json_has_the_documented_fields(capsys):
                 "paper_forces_over_yardstick", "whole_model_over_yardstick"):
         assert key in result
     assert result["n_vertices"] == 642 and result["n_steps"] == 20
-    assert {"force:pass:edges[elasticity+logistic-growth+damping]", "force:pass:hinges[bending+logistic-growth+damping]",
-            "integrator", "constraint:skull"} <= set(result["components"])
+    assert {"force:pass:edges[elasticity+logistic-growth+damping]+hinges[bending+logistic-growth+damping]", "integrator", "constraint:skull"} <= set(result["components"])
     assert all(v >= 0 for v in result["components"].values())
 
 

@@ -206,6 +206,6 @@ def test_timed_step_splits_an_integrators_step_into_forces_constraints_and_the_r
     sim = paper_model(scene, ImplicitNewmark(), dt=0.5)
     for _ in range(3):
         sim.timed_step()
-    assert {"integrator", "force:pass:edges[elasticity+damping]", "constraint:skull",
-            "update:elasticity", "update:pass:edges[elasticity+damping]"} <= set(sim.timings)
+    assert {"integrator", "force:pass:edges[elasticity+damping]+hinges[bending+damping]", "constraint:skull",
+            "update:elasticity", "update:pass:edges[elasticity+damping]+hinges[bending+damping]"} <= set(sim.timings)
     assert all(len(v) == 3 for v in sim.timings.values())

@@ -1,4 +1,5 @@
 """The explicit Newmark scheme shows the amplification docs/model.md predicts."""
+import numba
 import numpy as np
 import pytest
 
@@ -154,13 +155,14 @@ def whole_model(integrator):
 @pytest.mark.parametrize("gamma, damping_velocity", [(0.5, "predictor"), (0.0, "predictor"),
                                                       (0.5, "forward-euler")])
 @pytest.mark.parametrize("parallel", [False, True])
-def test_the_fused_step_is_bitwise_the_scheme_written_out(gamma, damping_velocity, parallel, monkeypatch):
+def test_the_fused_step_is_bitwise_the_scheme_written_out(gamma, damping_velocity, parallel, monkeypatch, request):
     """A kick outwards (4 mm per time unit) drives vertices into the skull and past the self-intersection's
     largest move, so restricted vertices are in the comparison;
     with ``parallel`` the threaded kernels run (on any mesh) and must give the same bits."""
     if parallel:
         monkeypatch.setattr(newmark, "PARALLEL_MIN_VERTICES", 1)
-        monkeypatch.setattr(newmark, "get_num_threads", lambda: 2)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        request.addfinalizer(lambda: numba.set_num_threads(1))
     sims = [whole_model(cls(gamma=gamma, damping_velocity=damping_velocity))
             for cls in (NewmarkIntegrator, NumpyNewmark)]
     centre = sims[0].state.position.mean(axis=0)

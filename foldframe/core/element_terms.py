@@ -51,7 +51,9 @@ as a call, 0.532 ms inlined, its own loop 0.508 ms).
 
 Passes run in the order of :data:`ELEMENT_SETS` (edges, hinges, dihedrals, faces), each with its
 updates before its forces: a term of a later set reads rest lengths that an earlier set's
-update (growth on the edges) has already brought to the step's time.
+update (growth on the edges) has already brought to the step's time.  The edge and hinge sets
+share one loop (edge ``e``, then its hinge) when neither's updates write what the other reads
+(:func:`foldframe.core.fusion.may_share_a_loop`), which gives every term the same values.
 """
 from __future__ import annotations
 

@@ -2,7 +2,8 @@
 
 Built once from the force plugins (after their setup): every plugin whose
 :meth:`~foldframe.core.plugin_api.Force.element_terms` returns terms joins; its terms are grouped
-by element set, in spec order, one :class:`~foldframe.core.fused_pass.FusedPass` per set.  For
+by element set, in spec order, one :class:`~foldframe.core.fused_pass.FusedPass` per set (the
+edges and hinges in one joint pass when :func:`may_share_a_loop` allows it).  For
 a joined plugin the core no longer calls ``add_force`` (its terms carry its whole force) and
 calls ``fused_update`` instead of ``update`` (its terms carry the per-element part of the update).
 """
@@ -11,12 +12,33 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
 from foldframe.core.fused_pass import FusedPass
 
 if TYPE_CHECKING:
     from foldframe.core.plugin_api import Force
     from foldframe.core.state import State
+
+
+def _arrays(term: ElementTerm) -> list[np.ndarray]:
+    return [item for item in term.data() if isinstance(item, np.ndarray)]
+
+
+def may_share_a_loop(first: Sequence[ElementTerm], second: Sequence[ElementTerm]) -> bool:
+    """Whether the terms on two pair sets of one length (edges and hinges) may run in one loop,
+    element ``e`` of the first set, then element ``e`` of the second, instead of one pass after the
+    other: when no array that one set's updates may write is in the other set's data.  The values
+    every term sees are then those of the two passes; only the order of the force sums differs."""
+    def written(terms):
+        return [a for t in terms if t.update is not None for a in _arrays(t)]
+
+    def read(terms):
+        return [a for t in terms for a in _arrays(t)]
+
+    return not any(np.may_share_memory(a, b) for a in written(first) for b in read(second)) and \
+        not any(np.may_share_memory(a, b) for a in written(second) for b in read(first))
 
 
 class Fusion:
@@ -56,7 +78,12 @@ class Fusion:
                 group = grouped.setdefault(term.elements, ([], []))
                 group[0].append(term)
                 group[1].append(force.name)
-        self.passes = [FusedPass(name, *grouped[name]) for name in ELEMENT_SETS if name in grouped]
+        names = [name for name in ELEMENT_SETS if name in grouped]
+        if "edges" in grouped and "hinges" in grouped and may_share_a_loop(grouped["edges"][0], grouped["hinges"][0]):
+            edges, hinges = grouped.pop("edges"), grouped.pop("hinges")
+            grouped["edges+hinges"] = (edges[0] + hinges[0], edges[1] + hinges[1])
+            names = ["edges+hinges", *(name for name in names if name not in ("edges", "hinges"))]
+        self.passes = [FusedPass(name, *grouped[name]) for name in names]
 
     def __contains__(self, plugin: object) -> bool:
         return any(plugin is member for member in self.members)

@@ -21,7 +21,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 from pydantic import field_validator
 
 from foldframe.core import threads as _threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
@@ -132,11 +132,9 @@ def correct_parallel_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndar
             v[i, k] = v_pred[i, k] + w * a[i, k]
 
 
-PARALLEL_MIN_VERTICES = 20_000
-"""Smallest mesh on which the node kernels run over numba's threads.  On smaller meshes the force
-passes run serially (:data:`foldframe.core.fused_pass.PARALLEL_MIN_ELEMENTS`), so these kernels would
-be the only parallel regions of a step and each would wait for numba's sleeping workers to wake,
-which on a 2-core machine cost more than the whole serial kernel."""
+PARALLEL_MIN_VERTICES = _threads.PARALLEL_MIN_VERTICES
+"""Smallest mesh on which the node kernels run over numba's threads
+(:data:`foldframe.core.threads.PARALLEL_MIN_VERTICES`)."""
 
 
 class NewmarkParams(Params):
@@ -208,7 +206,7 @@ class NewmarkIntegrator(ExplicitIntegrator):
         """Whether the node kernels run over numba's threads: with more than one thread and at
         least :data:`PARALLEL_MIN_VERTICES` vertices (below, starting the threads costs more than
         they save).  Both variants give bitwise the same results."""
-        return n_vertices >= PARALLEL_MIN_VERTICES and get_num_threads() > 1
+        return _threads.node_kernels_parallel(n_vertices, PARALLEL_MIN_VERTICES)
 
     def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Move ``state.position`` to the proposal in place and return ``(x_old, x_new)``,

@@ -38,7 +38,22 @@ SPIN_COUNT = "1000000"
 os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 
 __all__ = ["available_cores", "max_threads", "resolve_threads", "set_threads", "use_threads",
-           "threads_per_worker"]
+           "threads_per_worker", "node_kernels_parallel", "PARALLEL_MIN_VERTICES"]
+
+PARALLEL_MIN_VERTICES = 20_000
+"""Smallest mesh on which per-vertex and per-face kernels (the integrator's node updates, uniform
+growth of the areas and masses) run over numba's threads.  On smaller meshes the force passes run
+serially (:data:`foldframe.core.fused_pass.PARALLEL_MIN_ELEMENTS`), so these kernels would be the
+only parallel regions of a step and each would wait for numba's sleeping workers to wake, which on
+a 2-core machine cost more than the whole serial kernel."""
+
+
+def node_kernels_parallel(n_vertices: int, minimum: int | None = None) -> bool:
+    """Whether a per-vertex (or per-face) kernel on a mesh of ``n_vertices`` runs over numba's
+    threads: with more than one thread and at least ``minimum`` (default
+    :data:`PARALLEL_MIN_VERTICES`) vertices.  Such kernels have no reductions over the mesh, so
+    both variants give bitwise the same results."""
+    return n_vertices >= (PARALLEL_MIN_VERTICES if minimum is None else minimum) and numba.get_num_threads() > 1
 
 
 def available_cores() -> int:

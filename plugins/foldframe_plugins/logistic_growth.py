@@ -27,9 +27,9 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from foldframe.plugin import ElementTerm, Force, Params, hookimpl, param
+from foldframe.plugin import ElementTerm, Force, Params, hookimpl, node_kernels_parallel, param
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -87,13 +87,15 @@ def is_uniform(a: np.ndarray, b: np.ndarray) -> bool:
 
 @njit(cache=True)
 def grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
-                   rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray) -> bool:
+                   rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray,
+                   every_factor: bool = True) -> bool:
     """If every face has the same size and rate: one growth step of that size, in place, and True.
 
-    The new size ``S_new`` is computed once; ``growth`` takes it, ``area_factor`` and the
-    ``rest_face_area`` and ``mass`` are scaled by ``g = S_new / S`` (the mass is the sum of rest
-    areas, so scaling it is recomputing it).  Otherwise nothing is changed and it returns False.
-    Arrays as in :func:`grow_faces`.
+    The new size ``S_new`` is computed once; ``growth`` takes it, the ``rest_face_area`` and
+    ``mass`` are scaled by ``g = S_new / S`` (the mass is the sum of rest areas, so scaling it is
+    recomputing it), and ``area_factor`` takes ``g`` (only ``area_factor[0]`` unless
+    ``every_factor``: the uniform terms read that one number).  Otherwise nothing is changed and
+    it returns False.  Arrays as in :func:`grow_faces`.
     """
     size, rate = growth[0], growth_rate[0]
     for f in range(growth.shape[0]):
@@ -103,9 +105,39 @@ def grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float,
     g = new_size / size
     for f in range(growth.shape[0]):
         growth[f] = new_size
-        area_factor[f] = g
         rest_face_area[f] *= g
+    if every_factor:
+        area_factor[:] = g
+    else:
+        area_factor[0] = g
     for i in range(mass.shape[0]):
+        mass[i] *= g
+    return True
+
+
+@njit(cache=True, parallel=True)
+def grow_uniformly_parallel(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
+                            rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray,
+                            every_factor: bool = True) -> bool:
+    """:func:`grow_uniformly` over numba's threads (bitwise the same: each entry is scaled alone)."""
+    size, rate = growth[0], growth_rate[0]
+    differ = 0
+    for f in prange(growth.shape[0]):
+        if growth[f] != size or growth_rate[f] != rate:
+            differ += 1
+    if differ > 0:
+        return False
+    new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-rate * dt))
+    g = new_size / size
+    for f in prange(growth.shape[0]):
+        growth[f] = new_size
+        rest_face_area[f] *= g
+    if every_factor:
+        for f in prange(growth.shape[0]):
+            area_factor[f] = g
+    else:
+        area_factor[0] = g
+    for i in prange(mass.shape[0]):
         mass[i] *= g
     return True
 
@@ -184,7 +216,9 @@ class LogisticGrowth(Force):
         simulation was built and no longer is (a plugin changed some rates during the run) is
         applied to the rest lengths here, before plasticity, whatever the step's update order."""
         growth, rate, capacity = state.growth, state.growth_rate, float(self.params.k)
-        if grow_uniformly(growth, rate, capacity, float(dt), state.rest_face_area, state.mass, self._area_factor):
+        grow = grow_uniformly_parallel if node_kernels_parallel(state.mass.shape[0]) else grow_uniformly
+        if grow(growth, rate, capacity, float(dt), state.rest_face_area, state.mass, self._area_factor,
+                not self._uniform_terms):
             self._length_factor = math.sqrt(self._area_factor[0])
             return
         grow_faces(growth, rate, capacity, float(dt), state.surface.faces, float(state.density),

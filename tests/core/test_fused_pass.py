@@ -89,9 +89,68 @@ def test_one_pass_composes_the_terms_of_every_plugin_on_its_set_in_spec_order():
     from foldframe.core.fusion import Fusion
 
     fusion = Fusion(plugins, state)
-    assert [p.name for p in fusion.passes] == ["edges[elasticity+logistic-growth+damping]",
-                                               "hinges[bending+logistic-growth+damping]"]
+    assert [p.name for p in fusion.passes] == [
+        "edges[elasticity+logistic-growth+damping]+hinges[bending+logistic-growth+damping]"]
     assert all(plugin in fusion for plugin in plugins)
+
+
+@njit(cache=True)
+def pull_to_edge_rest(e, i, j, d, rate, data):
+    rest_edges, = data  # a hinge term reading the edge's rest length
+    return -(d - rest_edges[e])
+
+
+def paper_terms_as_two_passes_and_one(state):
+    plugins = [make_plugin(find_plugin(n).cls, state) for n in ("elasticity", "bending", "logistic-growth", "damping")]
+    from foldframe.core.fusion import Fusion
+
+    joint = Fusion(plugins, state).passes[0]
+    for plugin in plugins:  # this step's plasticity fractions and growth factor
+        plugin.fused_update(state, 0.5)
+    terms, owners = joint.terms, joint.owners
+    apart = [FusedPass(lane, [t for t in terms if t.elements == lane],
+                       [o for t, o in zip(terms, owners) if t.elements == lane]) for lane in ("edges", "hinges")]
+    return joint, apart
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_joint_edge_and_hinge_pass_does_what_the_two_passes_do(threads):
+    state = make_state(subdivisions=3)
+    rng = np.random.default_rng(1)
+    state.velocity[:] = rng.normal(0.0, 0.01, state.velocity.shape)
+    state.position += rng.normal(0.0, 0.05, state.position.shape)  # off rest: plasticity has work
+    joint, apart = paper_terms_as_two_passes_and_one(state)
+    assert joint.elements == "edges+hinges" and "pairs_1[e, 0]" in joint.source
+    joint.min_parallel_elements = 0
+    names = ("force", "rest_edge_length", "rest_hinge_length", "elasticity_last_length", "bending_last_length")
+    start = {name: state.get(name).copy() for name in names}
+    results = []
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        for passes in ([joint], apart):
+            for name in names:
+                state.get(name)[:] = start[name]
+            for forward in (True, False):  # both update orders, with the forces
+                state.force.fill(0.0)
+                for fused in passes:
+                    fused.run(state, do_update=True, forward=forward, do_force=True)
+            results.append({name: state.get(name).copy() for name in names})
+    finally:
+        numba.set_num_threads(1)
+    for name in names:
+        scale = np.abs(results[1][name]).max()
+        assert np.abs(results[0][name] - results[1][name]).max() <= 1e-12 * scale, name
+    assert not np.array_equal(results[0]["rest_edge_length"], start["rest_edge_length"])  # the updates ran
+
+
+def test_a_hinge_term_reading_what_an_edge_update_writes_keeps_its_own_pass():
+    state = make_state(subdivisions=2)
+    edge = ElementTerm("edges", lambda: (state.rest_edge_length,), update=double_rest)
+    hinge = ElementTerm("hinges", lambda: (state.rest_edge_length,), force=pull_to_edge_rest)
+    from foldframe.core.fusion import may_share_a_loop
+
+    assert not may_share_a_loop([edge], [hinge])  # hinge e + 1 would read edge e + 1 before its update
+    assert may_share_a_loop([edge], [ElementTerm("hinges", lambda: (state.rest_hinge_length,), force=pull_to_rest)])
 
 
 def test_two_terms_writing_one_array_see_each_other_in_the_parallel_kernel():

@@ -68,7 +68,7 @@ def assert_same_run(fused, alone, steps: int, rtol: float = 1e-12) -> None:
 
 def test_the_paper_model_fuses_into_one_pass_per_element_set():
     sim = paper_simulation(True)
-    assert [p.elements for p in sim.fusion.passes] == ["edges", "hinges"]
+    assert [p.elements for p in sim.fusion.passes] == ["edges+hinges"]  # edge e and its hinge in one loop
     assert {f.name for f in sim.fusion.members} == {"elasticity", "bending", "logistic-growth", "damping"}
 
 
@@ -98,7 +98,7 @@ def test_absolute_damping_has_no_terms_and_runs_on_its_own():
 def test_timed_steps_name_each_pass():
     sim = paper_simulation(True)
     sim.timed_step()
-    assert "force:pass:edges[elasticity+logistic-growth+damping]" in sim.timings
+    assert "force:pass:edges[elasticity+logistic-growth+damping]+hinges[bending+logistic-growth+damping]" in sim.timings
     assert "update:elasticity" in sim.timings
 
 
@@ -114,7 +114,7 @@ def test_a_third_party_term_joins_the_papers_edge_pass():
     fused, alone = with_tension(True), with_tension(False)
     fused.timed_step()
     alone.step()
-    assert "force:pass:edges[elasticity+tension+logistic-growth+damping]" in fused.timings
+    assert "force:pass:edges[elasticity+tension+logistic-growth+damping]+hinges[bending+logistic-growth+damping]" in fused.timings
     assert_same_run(fused, alone, steps=30)
 
 

@@ -133,7 +133,7 @@ def test_an_observer_hears_every_plugin_call_of_a_step_in_order():
         (stages.REST_UPDATE, "elasticity"), (stages.REST_UPDATE, "damping"),
         (stages.REST_UPDATE, "recording-force"), (stages.REST_UPDATE, "recording-constraint"),
         # the fused passes first (they finish the rest update), then the plugins on their own
-        (stages.FORCES, "pass:edges[elasticity+damping]"), (stages.FORCES, "pass:hinges[damping]"),
+        (stages.FORCES, "pass:edges[elasticity+damping]+hinges[damping]"),
         (stages.FORCES, "recording-force"),
         (stages.INTEGRATOR, "newmark"),
     ]

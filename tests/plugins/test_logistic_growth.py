@@ -103,3 +103,33 @@ def test_no_force_and_no_growth_without_rate(state, mechanics):
 def test_bad_params_are_refused(bad):
     with pytest.raises(pydantic.ValidationError):
         LogisticGrowthParams(**bad)
+
+
+def test_uniform_growth_over_two_threads_is_bitwise_the_serial_growth():
+    import numba
+
+    from foldframe_plugins.logistic_growth import grow_uniformly, grow_uniformly_parallel
+
+    rng = np.random.default_rng(3)
+    n_faces, n_vertices = 2000, 1002
+    arrays = {"growth": np.full(n_faces, 1.3), "rate": np.full(n_faces, 0.002),
+              "area": rng.uniform(0.5, 1.5, n_faces), "mass": rng.uniform(0.1, 0.3, n_vertices)}
+    results = []
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    try:
+        for grow in (grow_uniformly, grow_uniformly_parallel):
+            a = {k: v.copy() for k, v in arrays.items()}
+            factor = np.zeros(n_faces)
+            assert grow(a["growth"], a["rate"], 3.0, 0.05, a["area"], a["mass"], factor, True)
+            results.append((a, factor))
+        a = {k: v.copy() for k, v in arrays.items()}
+        a["rate"][7] = 0.001  # not uniform: nothing is changed
+        assert not grow_uniformly_parallel(a["growth"], a["rate"], 3.0, 0.05, a["area"], a["mass"], factor, True)
+        assert all(np.array_equal(a[k], arrays[k]) for k in ("growth", "area", "mass"))
+    finally:
+        numba.set_num_threads(1)
+    (serial, f_serial), (parallel, f_parallel) = results
+    for key in serial:
+        np.testing.assert_array_equal(serial[key], parallel[key])
+    np.testing.assert_array_equal(f_serial, f_parallel)
+    assert serial["growth"][0] > 1.3 and np.all(f_serial == f_serial[0])

@@ -143,3 +143,32 @@ def test_free_balls_hold_no_blocked_voxel_and_change_no_restriction():
         u = rng.normal(size=(200, 3))
         u *= (radius[v] * rng.random((200, 1)) ** (1 / 3)) / np.linalg.norm(u, axis=1, keepdims=True)
         assert not blocked_at(plugin, state, plugin._free_centre[v] + u).any()
+
+
+@pytest.mark.parametrize("mode", ["static", "dynamic"])
+def test_over_two_threads_the_skull_restricts_bitwise_as_on_one(mode, monkeypatch):
+    import numba
+
+    from foldframe.core import threads
+
+    rng = np.random.default_rng(4)
+    results = []
+    for n_threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        monkeypatch.setattr(threads, "PARALLEL_MIN_VERTICES", 1)
+        numba.set_num_threads(n_threads)
+        try:
+            plugin, state = constraint(sphere_scene(), mode=mode)
+            x = state.position * 0.8
+            moved = []
+            for seed in range(4):  # the free balls of one step serve the next
+                x_old = x.copy()
+                x_new = x_old + np.random.default_rng(seed).normal(scale=1.5, size=x.shape)
+                state.restricted[:] = False
+                moved.append(plugin.restrict(state, x_old, x_new))
+                x = x_new
+            results.append((x, state.restricted.copy(), moved, state.extra["skull_attempts"].copy()))
+        finally:
+            numba.set_num_threads(1)
+    (x1, r1, m1, a1), (x2, r2, m2, a2) = results
+    assert np.array_equal(x1, x2) and np.array_equal(r1, r2) and m1 == m2 and np.array_equal(a1, a2)
+    assert sum(m1) > 0  # some targets were in the skull or the tissue

@@ -43,7 +43,7 @@ def test_the_fused_passes_step_the_continuum_as_its_plugins_do_one_by_one():
     fused = build_continuum_simulation(subdivisions=3, constraints=False)
     alone = build_continuum_simulation(subdivisions=3, constraints=False, fuse=False)
     assert [p.name for p in fused.fusion.passes] == [
-        "edges[viscosity+logistic-growth]", "hinges[logistic-growth]", "dihedrals[shell-bending+viscosity]",
+        "edges[viscosity+logistic-growth]+hinges[logistic-growth]", "dihedrals[shell-bending+viscosity]",
         "faces[membrane]"]
     assert not alone.fusion.passes
     for _ in range(4):  # both rest-update orders, twice
