@@ -25,7 +25,8 @@ group::
 A force acting on each edge or hinge can instead declare :class:`ElementTerm` s
 (``element_terms``): the core then runs it inside the one fused pass over that element set.
 A kernel over the vertices or faces may run over numba's threads on large meshes
-(:func:`node_kernels_parallel` says when, as the core's own node kernels do).
+(:func:`node_kernels_parallel` says when, as the core's own node kernels do;
+:func:`serial_and_parallel` compiles one ``prange`` loop both ways).
 ``docs/write_a_force_plugin.md`` walks through a whole package; :mod:`foldframe.testing`
 has the checks its tests should run.
 """
@@ -38,12 +39,12 @@ from foldframe.core.plugin_api import Constraint, Force, MatrixBlocks, Params, P
 from foldframe.core.scene import Scene
 from foldframe.core.state import State
 from foldframe.core.surface import Surface
-from foldframe.core.threads import node_kernels_parallel
+from foldframe.core.threads import node_kernels_parallel, serial_and_parallel
 from foldframe.core.variables import CORE_VARIABLES, Variable
 from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginError
 
 __all__ = [
     "CORE_VARIABLES", "Constraint", "ConstraintError", "ELEMENT_SETS", "ElementTerm", "ExplicitIntegrator", "FoldframeError", "Force",
     "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
-    "RegionName", "StepContext", "Surface", "Variable", "hookimpl", "node_kernels_parallel", "param", "stages",
+    "RegionName", "StepContext", "Surface", "Variable", "hookimpl", "node_kernels_parallel", "param", "serial_and_parallel", "stages",
 ]

@@ -24,7 +24,8 @@ arithmetic, and oversubscribing only adds switching; numba's own ceiling
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+import types
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 import numba
@@ -38,7 +39,7 @@ SPIN_COUNT = "1000000"
 os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 
 __all__ = ["available_cores", "max_threads", "resolve_threads", "set_threads", "use_threads",
-           "threads_per_worker", "node_kernels_parallel", "PARALLEL_MIN_VERTICES"]
+           "threads_per_worker", "node_kernels_parallel", "serial_and_parallel", "PARALLEL_MIN_VERTICES"]
 
 PARALLEL_MIN_VERTICES = 20_000
 """Smallest mesh on which per-vertex and per-face kernels (the integrator's node updates, uniform
@@ -54,6 +55,26 @@ def node_kernels_parallel(n_vertices: int, minimum: int | None = None) -> bool:
     :data:`PARALLEL_MIN_VERTICES`) vertices.  Such kernels have no reductions over the mesh, so
     both variants give bitwise the same results."""
     return n_vertices >= (PARALLEL_MIN_VERTICES if minimum is None else minimum) and numba.get_num_threads() > 1
+
+
+def serial_and_parallel(loop: Callable) -> tuple[Callable, Callable]:
+    """``(serial, parallel)``: one per-vertex kernel, written once with ``numba.prange``, compiled
+    both ways with numba's on-disk cache: ``serial`` as ``@njit(cache=True)`` (where ``prange`` is
+    ``range``) and ``parallel`` with ``parallel=True``.  For a loop whose iterations touch only
+    their own rows (reductions only ``+=`` or ``max``), the two give bitwise the same results;
+    pick one with :func:`node_kernels_parallel`.
+
+    Written here rather than taken from numba: compiling one function twice would give both
+    variants one entry of numba's cache (it is named by the function's qualified name and line),
+    and a per-vertex call to a shared ``@njit`` body cost 50x the loop (measured on the skull's
+    kernel: numba counts references to each array argument on every call).  So the parallel
+    variant is a copy of the function under the name ``NAME_parallel``."""
+    twin = types.FunctionType(loop.__code__, loop.__globals__, loop.__name__ + "_parallel", loop.__defaults__,
+                              loop.__closure__)
+    twin.__qualname__ = loop.__qualname__ + "_parallel"
+    twin.__doc__ = f"{loop.__name__} over numba's threads (bitwise the same results)."
+    twin.__module__ = loop.__module__
+    return numba.njit(cache=True)(loop), numba.njit(cache=True, parallel=True)(twin)
 
 
 def available_cores() -> int:

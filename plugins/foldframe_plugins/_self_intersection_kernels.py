@@ -8,7 +8,9 @@ squared distances, mm^2.  docs/self_intersection.md says what they guarantee tog
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from foldframe.core.threads import serial_and_parallel
 
 from foldframe.geometry.triangles import point, point_triangle_sq_distance, segment_segment_sq_distance
 
@@ -51,8 +53,7 @@ def affine_image_kernel(x_ref, cr, a, out):
             out[i, k] = a[k, 0] * r0 + a[k, 1] * r1 + a[k, 2] * r2
 
 
-@njit(cache=True)
-def cap_moves_kernel(x_old, x_new, limit, image, cy, restricted, changed, step_id):
+def _cap_moves(x_old, x_new, limit, image, cy, restricted, changed, step_id):
     """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from the
     affine image ``cy + image`` of the reference (:func:`affine_image_kernel`; the reference itself
     right after a rebuild).
@@ -60,12 +61,12 @@ def cap_moves_kernel(x_old, x_new, limit, image, cy, restricted, changed, step_i
     x_old, x_new, image : (n, 3) float64 mm; limit : (n,) float64 mm; cy : (3,) mm;
     restricted : (n,) bool; changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this
     plugin moved).  Returns (number of capped vertices, largest squared distance of x_old or x_new
-    from the image).
+    from the image).  Each vertex alone: :data:`cap_moves_parallel_kernel` gives the same bits.
     """
     n_capped = 0
     drift2 = 0.0
     c0, c1, c2 = cy[0], cy[1], cy[2]
-    for i in range(x_old.shape[0]):
+    for i in prange(x_old.shape[0]):
         d0 = x_new[i, 0] - x_old[i, 0]
         d1 = x_new[i, 1] - x_old[i, 1]
         d2 = x_new[i, 2] - x_old[i, 2]
@@ -85,8 +86,11 @@ def cap_moves_kernel(x_old, x_new, limit, image, cy, restricted, changed, step_i
         f0 = x_new[i, 0] - c0 - image[i, 0]
         f1 = x_new[i, 1] - c1 - image[i, 1]
         f2 = x_new[i, 2] - c2 - image[i, 2]
-        drift2 = max(drift2, e0 * e0 + e1 * e1 + e2 * e2, f0 * f0 + f1 * f1 + f2 * f2)
+        drift2 = max(drift2, max(e0 * e0 + e1 * e1 + e2 * e2, f0 * f0 + f1 * f1 + f2 * f2))  # a reduction numba knows
     return n_capped, drift2
+
+
+cap_moves_kernel, cap_moves_parallel_kernel = serial_and_parallel(_cap_moves)
 
 
 @njit(cache=True)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydantic import model_validator
 
-from foldframe.plugin import Constraint, ConstraintError, Params, hookimpl, param
+from foldframe.plugin import Constraint, ConstraintError, Params, hookimpl, node_kernels_parallel, param
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.geometry.near_pairs import NearPairs, affine_fit, near_pairs, vertex_face_adjacency
 from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes
@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 from foldframe_plugins._self_intersection_kernels import (
     affine_image_kernel,
     cap_moves_kernel,
+    cap_moves_parallel_kernel,
     mean_edge_length_kernel,
     drifted_vertices_kernel,
     rereference_kernel,
@@ -335,8 +336,8 @@ class SelfIntersection(Constraint):
         p: SelfIntersectionParams = self.params
         self._step_id += 1
         step = self._step_id
-        n_changed, drift2 = cap_moves_kernel(x_old, x_new, self._limit, self._image, self._cy, state.restricted,
-                                             self._changed, step)
+        cap = cap_moves_parallel_kernel if node_kernels_parallel(x_new.shape[0]) else cap_moves_kernel
+        n_changed, drift2 = cap(x_old, x_new, self._limit, self._image, self._cy, state.restricted, self._changed, step)
         if not drift2 <= self._allowed ** 2:
             self._refresh(x_old, x_new)
         if self.n_near_pairs == 0:

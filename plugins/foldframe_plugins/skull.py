@@ -25,7 +25,8 @@ from typing import Literal
 import numpy as np
 from numba import njit, prange
 
-from foldframe.plugin import Constraint, Params, PluginError, Variable, hookimpl, node_kernels_parallel, param
+from foldframe.plugin import (Constraint, Params, PluginError, Variable, hookimpl, node_kernels_parallel, param,
+                              serial_and_parallel)
 from foldframe.geometry.voxel_mask import SKULL, lookup_labels
 
 
@@ -99,11 +100,9 @@ def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.n
     x_new[v, 2] = x_old[v, 2]
 
 
-@njit(cache=True)
-def restrict_to_free_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray, affine: np.ndarray,
-                            blocked: np.ndarray, attempts: np.ndarray, record: bool, restricted: np.ndarray,
-                            clearance: np.ndarray, voxel_mm: float, free_centre: np.ndarray,
-                            free_radius2: np.ndarray) -> int:
+def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray, affine: np.ndarray,
+                      blocked: np.ndarray, attempts: np.ndarray, record: bool, restricted: np.ndarray,
+                      clearance: np.ndarray, voxel_mm: float, free_centre: np.ndarray, free_radius2: np.ndarray) -> int:
     """Move every vertex whose target ``x_new[i]`` is in a blocked voxel to a free position.
 
     x_old, x_new : (n_vertices, 3) float64 mm (x_old free); blocked, attempts : (nx, ny, nz) uint8;
@@ -115,44 +114,6 @@ def restrict_to_free_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np
     lower bound of it where voxels opened since), times ``voxel_mm``, the smallest scale of
     the affine (mm per voxel).  Returns the number of vertices moved.
     """
-    n_moved = 0
-    for v in range(x_new.shape[0]):
-        e0 = x_new[v, 0] - free_centre[v, 0]
-        e1 = x_new[v, 1] - free_centre[v, 1]
-        e2 = x_new[v, 2] - free_centre[v, 2]
-        if e0 * e0 + e1 * e1 + e2 * e2 < free_radius2[v]:
-            continue
-        i, j, k, inside = _voxel_index(x_new[v, 0], x_new[v, 1], x_new[v, 2], inv_affine, blocked.shape)
-        if not inside:
-            free_radius2[v] = 0.0
-            continue
-        if blocked[i, j, k] == 0:
-            # the voxel's cube and a blocked voxel's cube are (chessboard distance - 1) voxels apart
-            r = 0.999 * (clearance[i, j, k] - 1.0) * voxel_mm
-            free_radius2[v] = r * r if r > 0.0 else 0.0
-            free_centre[v, 0] = x_new[v, 0]
-            free_centre[v, 1] = x_new[v, 1]
-            free_centre[v, 2] = x_new[v, 2]
-            continue
-        free_radius2[v] = 0.0
-        if record:
-            attempts[i, j, k] = 1
-        _move_to_free(v, i, j, k, x_old, x_new, inv_affine, affine, blocked)
-        restricted[v] = True
-        n_moved += 1
-    return n_moved
-
-
-@njit(cache=True, parallel=True)
-def restrict_to_free_parallel_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray,
-                                     affine: np.ndarray, blocked: np.ndarray, attempts: np.ndarray, record: bool,
-                                     restricted: np.ndarray, clearance: np.ndarray, voxel_mm: float,
-                                     free_centre: np.ndarray, free_radius2: np.ndarray) -> int:
-    """:func:`restrict_to_free_kernel` over numba's threads: each vertex alone (it reads and writes
-    its own rows, and sets ``attempts`` only to 1), so bitwise the same.  The loop body is the serial
-    kernel's, repeated: a call per vertex to a shared function cost 50x the serial kernel (numba
-    counts references to its 12 array arguments on every call), and one function compiled both
-    ways would share one entry of numba's on-disk cache."""
     n_moved = 0
     for v in prange(x_new.shape[0]):
         e0 = x_new[v, 0] - free_centre[v, 0]
@@ -179,6 +140,10 @@ def restrict_to_free_parallel_kernel(x_old: np.ndarray, x_new: np.ndarray, inv_a
         restricted[v] = True
         n_moved += 1
     return n_moved
+
+
+restrict_to_free_kernel, restrict_to_free_parallel_kernel = serial_and_parallel(_restrict_to_free)
+"""The skull's kernel on one thread and over numba's threads (each vertex alone: bitwise the same)."""
 
 
 def clearance_field(blocked: np.ndarray) -> np.ndarray:

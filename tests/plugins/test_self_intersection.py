@@ -448,6 +448,30 @@ def test_a_closing_fold_stays_clean_with_local_updates():
     assert list_keys(plugin) == rebuild_keys(plugin)
 
 
+def test_the_cap_over_two_threads_is_bitwise_the_serial_cap():
+    import numba
+
+    from foldframe_plugins._self_intersection_kernels import cap_moves_kernel, cap_moves_parallel_kernel
+
+    v, f = icosphere(3)
+    state = make_state(v, f)
+    plugin = make_plugin(state)
+    x_old = state.position.copy()
+    x_new = x_old + 2.0 * plugin.edge_length * np.random.default_rng(5).normal(size=x_old.shape)
+    results = []
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    try:
+        for cap in (cap_moves_kernel, cap_moves_parallel_kernel):
+            out, restricted, changed = x_new.copy(), np.zeros(len(v), dtype=bool), np.zeros(len(v), dtype=np.int64)
+            n, drift2 = cap(x_old, out, plugin._limit, plugin._image, plugin._cy, restricted, changed, 7)
+            results.append((n, drift2, out, restricted, changed))
+    finally:
+        numba.set_num_threads(1)
+    (n1, d1, o1, r1, c1), (n2, d2, o2, r2, c2) = results
+    assert n1 == n2 > 0 and d1 == d2
+    assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(c1, c2)
+
+
 def test_the_drift_each_step_measures_is_the_offset_from_the_cached_maps_image():
     """The per-step drift reads the reference's image cached with the map: after affine refits
     and local updates it is still the largest offset of x_old or x_new from ``cy + a (x_ref - cr)``."""

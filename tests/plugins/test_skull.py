@@ -151,7 +151,6 @@ def test_over_two_threads_the_skull_restricts_bitwise_as_on_one(mode, monkeypatc
 
     from foldframe.core import threads
 
-    rng = np.random.default_rng(4)
     results = []
     for n_threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
         monkeypatch.setattr(threads, "PARALLEL_MIN_VERTICES", 1)
