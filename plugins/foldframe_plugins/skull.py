@@ -54,12 +54,10 @@ def _is_blocked(p0: float, p1: float, p2: float, a: np.ndarray, blocked: np.ndar
 
 
 @njit(cache=True)
-def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray,
-                  affine: np.ndarray, blocked: np.ndarray) -> None:
-    """Move vertex ``v``, whose target ``x_new[v]`` is in the blocked voxel ``(i, j, k)``, to a free
-    position: slide along the blocked region, back off along the slid move, or stay at ``x_old[v]``."""
+def _into_blocked(i: int, j: int, k: int, affine: np.ndarray, blocked: np.ndarray) -> tuple:
+    """The direction into the blocked region at voxel ``(i, j, k)``: the summed world offsets of its
+    blocked neighbours (mm, not normalised)."""
     nx, ny, nz = blocked.shape
-    # direction into the blocked region: mean world offset of the blocked neighbours
     g0 = 0.0
     g1 = 0.0
     g2 = 0.0
@@ -71,6 +69,28 @@ def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.n
                     g0 += affine[0, 0] * di + affine[0, 1] * dj + affine[0, 2] * dk
                     g1 += affine[1, 0] * di + affine[1, 1] * dj + affine[1, 2] * dk
                     g2 += affine[2, 0] * di + affine[2, 1] * dj + affine[2, 2] * dk
+    return g0, g1, g2
+
+
+@njit(cache=True)
+def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray,
+                  affine: np.ndarray, blocked: np.ndarray, pressed_voxel: np.ndarray, pressed_g: np.ndarray) -> None:
+    """Move vertex ``v``, whose target ``x_new[v]`` is in the blocked voxel ``(i, j, k)``, to a free
+    position: slide along the blocked region, back off along the slid move, or stay at ``x_old[v]``.
+
+    ``pressed_voxel`` (n_vertices,) int64 and ``pressed_g`` (n_vertices, 3) mm cache each vertex's last
+    voxel and its :func:`_into_blocked` direction: a vertex pressed on the skull meets the same voxel
+    step after step, and the 27 neighbours lie on 9 cache lines of a mask of megabytes (-1: none;
+    the owner clears the cache whenever ``blocked`` changes)."""
+    voxel = (i * blocked.shape[1] + j) * blocked.shape[2] + k
+    if pressed_voxel[v] == voxel:
+        g0, g1, g2 = pressed_g[v, 0], pressed_g[v, 1], pressed_g[v, 2]
+    else:
+        g0, g1, g2 = _into_blocked(i, j, k, affine, blocked)
+        pressed_voxel[v] = voxel
+        pressed_g[v, 0] = g0
+        pressed_g[v, 1] = g1
+        pressed_g[v, 2] = g2
     d0 = x_new[v, 0] - x_old[v, 0]
     d1 = x_new[v, 1] - x_old[v, 1]
     d2 = x_new[v, 2] - x_old[v, 2]
@@ -102,7 +122,8 @@ def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.n
 
 def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray, affine: np.ndarray,
                       blocked: np.ndarray, attempts: np.ndarray, record: bool, restricted: np.ndarray,
-                      clearance: np.ndarray, voxel_mm: float, free_centre: np.ndarray, free_radius2: np.ndarray) -> int:
+                      clearance: np.ndarray, voxel_mm: float, free_centre: np.ndarray, free_radius2: np.ndarray,
+                      pressed_voxel: np.ndarray, pressed_g: np.ndarray) -> int:
     """Move every vertex whose target ``x_new[i]`` is in a blocked voxel to a free position.
 
     x_old, x_new : (n_vertices, 3) float64 mm (x_old free); blocked, attempts : (nx, ny, nz) uint8;
@@ -112,7 +133,8 @@ def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarr
     A target found free becomes its vertex's centre, the radius from ``clearance`` (nx, ny, nz)
     uint8, the chessboard distance in voxels from a voxel to the nearest blocked one (a
     lower bound of it where voxels opened since), times ``voxel_mm``, the smallest scale of
-    the affine (mm per voxel).  Returns the number of vertices moved.
+    the affine (mm per voxel).  ``pressed_voxel``, ``pressed_g``: :func:`_move_to_free`'s cache.
+    Returns the number of vertices moved.
     """
     n_moved = 0
     for v in prange(x_new.shape[0]):
@@ -136,7 +158,7 @@ def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarr
         free_radius2[v] = 0.0
         if record:
             attempts[i, j, k] = 1
-        _move_to_free(v, i, j, k, x_old, x_new, inv_affine, affine, blocked)
+        _move_to_free(v, i, j, k, x_old, x_new, inv_affine, affine, blocked, pressed_voxel, pressed_g)
         restricted[v] = True
         n_moved += 1
     return n_moved
@@ -197,6 +219,8 @@ class SkullConstraint(Constraint):
         n = state.position.shape[0]
         self._free_centre = np.zeros((n, 3))
         self._free_radius2 = np.zeros(n)
+        self._pressed_voxel = np.full(n, -1, dtype=np.int64)
+        self._pressed_g = np.zeros((n, 3))
         self._refresh_blocked(state)
         self._refresh_clearance()
         self._time_since_update = state.extra["skull_time_since_update"]
@@ -217,6 +241,7 @@ class SkullConstraint(Constraint):
         skull_blocks = (self.is_skull & (state.extra["skull_level"] > 0)) if mode == "dynamic" else (
             self.is_skull if mode == "static" else np.zeros_like(self.is_skull))
         np.copyto(self.blocked, (skull_blocks | self.inner).astype(np.uint8))
+        self._pressed_voxel.fill(-1)  # the directions into the blocked region may have changed
 
     def check(self, state, positions: np.ndarray) -> str | None:
         if not self.active:
@@ -238,7 +263,7 @@ class SkullConstraint(Constraint):
         kernel = restrict_to_free_parallel_kernel if node_kernels_parallel(x_new.shape[0]) else restrict_to_free_kernel
         return kernel(x_old, x_new, self.mask.inverse_affine, self.mask.affine, self.blocked,
                       state.extra["skull_attempts"], self.params.mode == "dynamic", state.restricted, self._clearance,
-                      self._voxel_mm, self._free_centre, self._free_radius2)
+                      self._voxel_mm, self._free_centre, self._free_radius2, self._pressed_voxel, self._pressed_g)
 
     def update(self, state, dt: float) -> None:
         if not self.active or self.params.mode != "dynamic":

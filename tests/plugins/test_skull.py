@@ -171,3 +171,24 @@ def test_over_two_threads_the_skull_restricts_bitwise_as_on_one(mode, monkeypatc
     (x1, r1, m1, a1), (x2, r2, m2, a2) = results
     assert np.array_equal(x1, x2) and np.array_equal(r1, r2) and m1 == m2 and np.array_equal(a1, a2)
     assert sum(m1) > 0  # some targets were in the skull or the tissue
+
+
+def test_a_vertex_pressed_on_one_voxel_again_moves_as_a_fresh_plugin_moves_it():
+    """The direction into the skull is cached per vertex and voxel: pressing the same targets twice,
+    and again after a dynamic update opened voxels, restricts exactly as a plugin with no cache."""
+    plugin, state = constraint(sphere_scene(), mode="dynamic", lambda_L=1.0, update_interval=1.0)
+    x_old = state.position.copy()
+    for round_ in range(3):
+        radius = 14.0 if round_ == 2 else 13.0  # into the skull shell (at 13 mm it has opened by round 2)
+        target = x_old / np.linalg.norm(x_old, axis=1, keepdims=True) * radius
+        moved = plugin.restrict(state, x_old, out := target.copy())
+        fresh, fresh_state = constraint(sphere_scene(), mode="dynamic", lambda_L=1.0, update_interval=1.0)
+        fresh_state.extra["skull_level"][...] = state.extra["skull_level"]
+        fresh._refresh_blocked(fresh_state)
+        expected = target.copy()
+        assert fresh.restrict(fresh_state, x_old, expected) == moved > 0
+        assert np.array_equal(out, expected)
+        assert (plugin._pressed_voxel >= 0).sum() == moved  # every pressed vertex cached its voxel
+        if round_ == 1:
+            plugin.update(state, 1.0)  # the pushed skull voxels open: the cache must be cleared
+            assert (plugin._pressed_voxel < 0).all()
