@@ -107,29 +107,20 @@ def accept_forward_euler_kernel(x_old: np.ndarray, restricted: np.ndarray, a: np
                 velocity[i, k] = v_pred[i, k] + w * a[i, k]
 
 
-@njit(cache=True)
-def correct_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: float, gamma: float,
-                   a: np.ndarray, v: np.ndarray) -> None:
+def _correct(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: float, gamma: float,
+             a: np.ndarray, v: np.ndarray) -> None:
     """a = F / m; v = v_pred + dt gamma a. force, v_pred, a, v: (n_vertices, 3); mass: (n_vertices,).
     ``v_pred`` may be ``v`` (the update in place)."""
-    w = dt * gamma
-    for i in range(force.shape[0]):
-        inv_m = 1.0 / mass[i]
-        for k in range(3):
-            a[i, k] = force[i, k] * inv_m
-            v[i, k] = v_pred[i, k] + w * a[i, k]
-
-
-@njit(cache=True, parallel=True)
-def correct_parallel_kernel(force: np.ndarray, mass: np.ndarray, v_pred: np.ndarray, dt: float, gamma: float,
-                            a: np.ndarray, v: np.ndarray) -> None:
-    """:func:`correct_kernel` over numba's threads."""
     w = dt * gamma
     for i in prange(force.shape[0]):
         inv_m = 1.0 / mass[i]
         for k in range(3):
             a[i, k] = force[i, k] * inv_m
             v[i, k] = v_pred[i, k] + w * a[i, k]
+
+
+correct_kernel, correct_parallel_kernel = _threads.serial_and_parallel(_correct)
+"""The correction on one thread and over numba's threads (bitwise the same)."""
 
 
 PARALLEL_MIN_VERTICES = _threads.PARALLEL_MIN_VERTICES
