@@ -171,11 +171,11 @@ class RunWriter:
             root = zarr.open_group(str(self.path), mode="r+", use_consolidated=False)
             self._series = {name: root[name] for name in [*names, "time"]}
         row = self.n_committed
-        for name in [*names, "time"]:
-            array = self._series[name]
-            value = np.asarray(ds[name].values if name != "time" else [t], dtype=array.dtype)[0]
-            array.resize((row + 1, *array.shape[1:]))
-            array[row] = value
+        arrays = [self._series[name] for name in [*names, "time"]]
+        values = [np.asarray(ds[name].values if name != "time" else [t], dtype=array.dtype)[0]
+                  for name, array in zip([*names, "time"], arrays)]
+        _concurrently([array.async_array.resize((row + 1, *array.shape[1:])) for array in arrays])
+        _concurrently([array.async_array.setitem(row, value) for array, value in zip(arrays, values)])
 
     def _check_same_variables(self, ds) -> None:
         """Appending needs the store to hold exactly the snapshot's time series (a store written by
@@ -207,6 +207,7 @@ class RunWriter:
         else:
             group = arrays["__group__"]
         arrays["__group__"] = group
+        writes = []
         for name, value in state.arrays().items():
             value = np.ascontiguousarray(value)
             array = arrays.get(name)
@@ -214,7 +215,8 @@ class RunWriter:
                 arrays[name] = group.create_array(name, data=value, overwrite=True,
                                                   config={"write_empty_chunks": True})
             else:
-                array[...] = value
+                writes.append(array.async_array.setitem(Ellipsis, value))
+        _concurrently(writes)
         group.attrs.put({"t": float(state.t), "step": int(state.step), "n_committed": n})
         return slot
 
@@ -238,6 +240,22 @@ class RunWriter:
         new = {**self.attrs, **{k: _attr_value(v) for k, v in attrs.items()}}
         commit(self.path, new)
         self.attrs = new
+
+
+def _concurrently(writes: list) -> None:
+    """Await zarr's coroutines (array writes, resizes) together on zarr's event loop: one round trip
+    to its I/O thread for all of them, where the synchronous API makes one per call (a snapshot's
+    ~30 writes cost 2 ms each that way, at 10k vertices).  All of them finish before it returns."""
+    if not writes:
+        return
+    import asyncio
+
+    from zarr.core.sync import sync  # what zarr's own synchronous Array methods call
+
+    async def together() -> None:
+        await asyncio.gather(*writes)
+
+    sync(together())
 
 
 def open_committed(path: str | Path):
