@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit, prange
 
-from foldframe.plugin import ElementTerm, Force, Params, hookimpl, node_kernels_parallel, param
+from foldframe.plugin import ElementTerm, Force, Params, hookimpl, node_kernels_parallel, param, serial_and_parallel
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -85,41 +85,18 @@ def is_uniform(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
-def grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
-                   rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray,
-                   every_factor: bool = True) -> bool:
+def _grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
+                    rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray,
+                    every_factor: bool = True) -> bool:
     """If every face has the same size and rate: one growth step of that size, in place, and True.
 
     The new size ``S_new`` is computed once; ``growth`` takes it, the ``rest_face_area`` and
     ``mass`` are scaled by ``g = S_new / S`` (the mass is the sum of rest areas, so scaling it is
     recomputing it), and ``area_factor`` takes ``g`` (only ``area_factor[0]`` unless
     ``every_factor``: the uniform terms read that one number).  Otherwise nothing is changed and
-    it returns False.  Arrays as in :func:`grow_faces`.
+    it returns False.  Arrays as in :func:`grow_faces`.  Each face and vertex alone:
+    :data:`grow_uniformly_parallel` gives the same bits.
     """
-    size, rate = growth[0], growth_rate[0]
-    for f in range(growth.shape[0]):
-        if growth[f] != size or growth_rate[f] != rate:
-            return False
-    new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-rate * dt))
-    g = new_size / size
-    for f in range(growth.shape[0]):
-        growth[f] = new_size
-        rest_face_area[f] *= g
-    if every_factor:
-        area_factor[:] = g
-    else:
-        area_factor[0] = g
-    for i in range(mass.shape[0]):
-        mass[i] *= g
-    return True
-
-
-@njit(cache=True, parallel=True)
-def grow_uniformly_parallel(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
-                            rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray,
-                            every_factor: bool = True) -> bool:
-    """:func:`grow_uniformly` over numba's threads (bitwise the same: each entry is scaled alone)."""
     size, rate = growth[0], growth_rate[0]
     differ = 0
     for f in prange(growth.shape[0]):
@@ -140,6 +117,10 @@ def grow_uniformly_parallel(growth: np.ndarray, growth_rate: np.ndarray, capacit
     for i in prange(mass.shape[0]):
         mass[i] *= g
     return True
+
+
+grow_uniformly, grow_uniformly_parallel = serial_and_parallel(_grow_uniformly)
+"""Uniform growth on one thread and over numba's threads (bitwise the same)."""
 
 
 @njit(cache=True)
