@@ -95,6 +95,8 @@ class RunWriter:
         self.n_committed = 0
         self._checkpoint_arrays: dict[str, dict[str, Any]] = {}  # open arrays of each checkpoint slot
         self._series: dict[str, Any] | None = None  # open time-series arrays, after the first snapshot
+        self._record: dict[str, Any] | None = None  # the last commit record this writer wrote
+        self._changed: list[str] | None = None  # metadata written since it (None: unknown, consolidate all)
 
     @classmethod
     def resume(cls, path: str | Path) -> "RunWriter":
@@ -125,6 +127,7 @@ class RunWriter:
         writer._resumed = True
         writer._checkpoint_arrays = {}
         writer._series = None
+        writer._record = writer._changed = None
         return writer
 
     def write_snapshot(self, state: State, measures, reports: dict[str, float]) -> None:
@@ -146,6 +149,7 @@ class RunWriter:
             ds["faces"].attrs.update(MEASURE_ATTRS["faces"])
             ds = ds.assign_coords(xyz=("xyz", ["x", "y", "z"]))
             ds.to_zarr(self.path, mode="w", consolidated=False, zarr_format=ZARR_FORMAT, write_empty_chunks=True)
+            self._changed = None
         else:
             if self._resumed:
                 self._check_same_variables(ds)
@@ -156,6 +160,7 @@ class RunWriter:
         self._commit(checkpoint=slot, n_committed=n, t_committed=float(state.t), status="running",
                      wall_time_s=time.perf_counter() - self.started)
         self.n_committed = n
+        self._changed = []  # the next snapshot names what it writes
 
     def _append(self, ds, t: float) -> None:
         """Row ``n_committed`` of every time series and of the ``time`` coordinate, written with zarr on
@@ -176,6 +181,8 @@ class RunWriter:
                   for name, array in zip([*names, "time"], arrays)]
         _concurrently([array.async_array.resize((row + 1, *array.shape[1:])) for array in arrays])
         _concurrently([array.async_array.setitem(row, value) for array, value in zip(arrays, values)])
+        if self._changed is not None:
+            self._changed += [f"{name}/.zarray" for name in [*names, "time"]]
 
     def _check_same_variables(self, ds) -> None:
         """Appending needs the store to hold exactly the snapshot's time series (a store written by
@@ -214,10 +221,13 @@ class RunWriter:
             if array is None or array.shape != value.shape or array.dtype != value.dtype:
                 arrays[name] = group.create_array(name, data=value, overwrite=True,
                                                   config={"write_empty_chunks": True})
+                self._changed = None  # a new array's documents: consolidate the whole store
             else:
                 writes.append(array.async_array.setitem(Ellipsis, value))
         _concurrently(writes)
         group.attrs.put({"t": float(state.t), "step": int(state.step), "n_committed": n})
+        if self._changed is not None:
+            self._changed.append(f"{slot}/.zattrs")
         return slot
 
     def close(self, status: str = "complete", **attrs: Any) -> None:
@@ -231,14 +241,19 @@ class RunWriter:
             return
         try:
             rollback(self.path, self.n_committed)
+            self._changed = None  # the rollback may have rewritten any array's metadata
             self._commit(status=status, wall_time_s=time.perf_counter() - self.started, **attrs)
         except OSError:
             if status == "complete":
                 raise
 
     def _commit(self, **attrs: Any) -> None:
+        """Commit with these root attrs: the record updated by what this writer names as written
+        since its last commit (``_changed``), or consolidated from the whole store when that is not
+        known (the first snapshot, a resume, a new array, a rollback)."""
         new = {**self.attrs, **{k: _attr_value(v) for k, v in attrs.items()}}
-        commit(self.path, new)
+        known = self._record is not None and self._changed is not None
+        self._record = commit(self.path, new, self._record if known else None, self._changed or ())
         self.attrs = new
 
 

@@ -68,13 +68,32 @@ def read_commit(path: str | Path) -> dict[str, Any]:
     return attrs
 
 
-def commit(path: str | Path, attrs: dict[str, Any]) -> None:
-    """Make everything written so far visible: root attrs, then ``.zmetadata`` (the record)."""
+def commit(path: str | Path, attrs: dict[str, Any], record: dict[str, Any] | None = None,
+           changed: list[str] = ()) -> dict[str, Any]:
+    """Make everything written so far visible: root attrs, then ``.zmetadata`` (the record).
+
+    With ``record`` (the last commit's, as this function returned it) only the metadata documents
+    named in ``changed`` (``"area/.zarray"``, ``"checkpoint_a/.zattrs"``, ...; the root attrs always)
+    are read again and the record is written, renamed into place, without zarr's
+    ``consolidate_metadata``, which re-reads every document of the store (about 100 in a run
+    store: 40 of a snapshot's 90 ms at 10k vertices).  A document written since the last commit
+    must be named in ``changed``, or the record misses it; without ``record``, zarr consolidates
+    the whole store.  Returns the record written."""
     import zarr
 
+    path = Path(path)
     group = zarr.open_group(str(path), mode="r+", use_consolidated=False)
     group.attrs.put(attrs)
-    zarr.consolidate_metadata(str(path))
+    if record is None:
+        zarr.consolidate_metadata(str(path))
+        return json.loads((path / COMMIT_FILE).read_text())
+    record = {**record, "metadata": dict(record["metadata"])}
+    for key in (".zattrs", *changed):
+        record["metadata"][key] = json.loads((path / key).read_text())
+    tmp = path / f"{COMMIT_FILE}.partial"  # one writer per store; rollback removes a kill's leftover
+    tmp.write_text(json.dumps(record, indent=4, sort_keys=True))
+    os.replace(tmp, path / COMMIT_FILE)
+    return record
 
 
 def _live_time_arrays(path: Path) -> dict[str, dict[str, Any]]:

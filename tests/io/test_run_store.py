@@ -29,3 +29,34 @@ def test_appended_snapshots_read_back_as_xarray_would_have_concatenated_them(tmp
     np.testing.assert_array_equal(stored["time"].values, [0.0, 10.0, 20.0, 30.0])
     assert stored["position"].attrs["units"] == "mm" and stored["time"].attrs["units"] == "model time"
     assert stored.attrs["n_committed"] == 4
+
+
+def test_each_commit_record_is_what_zarr_would_consolidate_from_the_whole_store(tmp_path):
+    """The record is updated from the documents a snapshot wrote (not re-read from the whole store);
+    after every snapshot, and after a resume and a close, it equals zarr's own consolidation."""
+    import json
+    import shutil
+
+    import zarr
+
+    from foldframe.io.store_commit import COMMIT_FILE
+
+    def consolidated_copy(path):
+        copy = tmp_path / f"copy{len(list(tmp_path.iterdir()))}.zarr"
+        shutil.copytree(path, copy)
+        (copy / COMMIT_FILE).unlink()
+        zarr.consolidate_metadata(str(copy))
+        return json.loads((copy / COMMIT_FILE).read_text())
+
+    state = make_state(subdivisions=2)
+    path = tmp_path / "run.zarr"
+    writer = RunWriter(path, {"spec": "test"})
+    for k in range(6):
+        if k == 4:  # a resume starts from the store on disk
+            writer = RunWriter.resume(path)
+        state.t, state.step = 10.0 * k, 200 * k
+        writer.write_snapshot(state, measure_snapshot(state.position, state.surface.faces), {"enclosed_volume": 1.0})
+        assert json.loads((path / COMMIT_FILE).read_text()) == consolidated_copy(path), k
+    writer.close()
+    assert json.loads((path / COMMIT_FILE).read_text()) == consolidated_copy(path)
+    assert xr.open_zarr(path).sizes["time"] == 6 and not list(path.glob("*.partial"))
