@@ -7,7 +7,8 @@ A store is zarr format 2.  Every snapshot is written in this order:
 2. the full state, into the checkpoint group that the last commit does not name;
 3. the commit: the root attrs ``n_committed`` (snapshots committed) and ``checkpoint``
    (the group holding the state at the last of them), then the consolidated metadata
-   ``.zmetadata``, one file renamed into place.
+   ``.zmetadata``, one file renamed into place (built by zarr from the whole store, or
+   updated from the documents the snapshot wrote: :func:`commit`).
 
 ``.zmetadata`` is the commit record.  Readers open the store through it only, so they
 see the shapes, attrs and checkpoint of the last commit, whatever a kill, a full disk or
