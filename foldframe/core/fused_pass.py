@@ -64,8 +64,6 @@ if d > 0.0:
     f[j, 2] -= s * dz
 """
 
-_PAIR_ARGS = "x, v, pairs, f"
-
 # The dihedral kind: the angle and its gradient from foldframe.geometry.hinge_kernels (inlined)
 _DIHEDRAL_ROWS = """\
 q0 = quads[e, 0]

@@ -29,8 +29,9 @@ def _arrays(term: ElementTerm) -> list[np.ndarray]:
 def may_share_a_loop(first: Sequence[ElementTerm], second: Sequence[ElementTerm]) -> bool:
     """Whether the terms on two pair sets of one length (edges and hinges) may run in one loop,
     element ``e`` of the first set, then element ``e`` of the second, instead of one pass after the
-    other: when no array that one set's updates may write is in the other set's data.  The values
-    every term sees are then those of the two passes; only the order of the force sums differs."""
+    other: when no array that one set's updates may write is in the other set's data (the arrays of
+    each term's data tuple, compared with ``np.may_share_memory``).  The values every term sees are
+    then those of the two passes; only the order of the force sums differs."""
     def written(terms):
         return [a for t in terms if t.update is not None for a in _arrays(t)]
 
