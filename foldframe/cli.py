@@ -121,6 +121,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--stream-mb", type=int, default=256, metavar="MB",
                        help="size of each array of the bandwidth measurement behind the floor (MiB)")
     bench.add_argument("--no-continuum", action="store_true", help="leave the continuum model's row out")
+    bench.add_argument("--vertex-order", choices=("as-built", "rcm"), default="as-built",
+                       help="the default scene's vertex order for every row (rcm: a locality order)")
     bench.add_argument("--scaling", action="store_true",
                        help="also time 2.5k / 10k / 40k / 160k vertices (a few minutes)")
     bench.add_argument("--precision", action="store_true",
@@ -385,7 +387,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(json.dumps(study) if args.json else format_precision(study))
         return 0
     result = run_bench(n_steps=args.steps, subdivisions=subdivisions, stream_bytes=args.stream_mb * 2**20,
-                       continuum=not args.no_continuum)
+                       continuum=not args.no_continuum, vertex_order=args.vertex_order)
     if args.scaling:
         from foldframe.studies.bench import run_scaling
 

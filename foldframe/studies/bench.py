@@ -251,12 +251,17 @@ def stable_dt(subdivisions: int) -> float:
     return 0.05 * 2.0 ** min(0, 5 - subdivisions)
 
 
+VERTEX_ORDER = {"vertex_order": "as-built"}
+"""The default scene's vertex order for every row (``foldframe bench --vertex-order``; the
+yardsticks run on the same mesh as the model)."""
+
+
 def _build(subdivisions: int, forces: dict, constraints: dict, dt: float, extra: dict | None = None):
     from foldframe.experiments.experiment import build_simulation
     from foldframe.core.registry import discover
     from foldframe.experiments.spec_loader import spec_from_dict
 
-    data = {"scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions}},
+    data = {"scene": {"builtin": "fetal22", "params": {"subdivisions": subdivisions, **VERTEX_ORDER}},
             "time": {"dt": dt, "snapshot_every": 200 * dt}, "forces": forces, "constraints": constraints}
     data.update(extra or {})
     return build_simulation(spec_from_dict(data, "bench"), discover())
@@ -311,7 +316,7 @@ ROW_FLOOR = {"minimal_yardstick": "minimal", "own_fused_loop": "paper", "paper_f
 
 
 def run_bench(n_steps: int = 400, subdivisions: int = 5, stream_bytes: int = bench_floor.STREAM_BYTES,
-              continuum: bool = True) -> dict:
+              continuum: bool = True, vertex_order: str = "as-built") -> dict:
     """Time every row on one numba thread and on all, interleaved, against the minimal yardstick and the floor.
 
     Returns one dict.  ``rows``: per row (:data:`ROWS`) ``name``, ``label``, ``ms_1_thread``,
@@ -323,8 +328,20 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5, stream_bytes: int = ben
     streaming bandwidths (the best passes on ``stream_bytes`` arrays, measured before and after
     the timing loop, so that a burst of load during one leaves the other) and the bytes counted.
     The keys of the earlier bench keep their meaning: ``yardstick_*`` is the own fused loop,
-    ``ms_per_step`` the whole model, all on one thread.
+    ``ms_per_step`` the whole model, all on one thread.  ``vertex_order``: the scene's
+    (:mod:`foldframe.geometry.vertex_order`), for every row.
     """
+    previous = dict(VERTEX_ORDER)
+    VERTEX_ORDER["vertex_order"] = vertex_order
+    try:
+        result = _run_bench(n_steps, subdivisions, stream_bytes, continuum)
+    finally:
+        VERTEX_ORDER.update(previous)
+    result["vertex_order"] = vertex_order
+    return result
+
+
+def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bool) -> dict:
     forces_only = build_bench_simulation(subdivisions, {})
     whole = build_bench_simulation(subdivisions, paper_constraints())
     steps = {"minimal_yardstick": minimal_yardstick_for(forces_only), "own_fused_loop": yardstick_for(forces_only),
@@ -466,8 +483,10 @@ def _component_lines(components: dict[str, float]) -> list[str]:
 def format_bench(result: dict) -> str:
     """A readable table of :func:`run_bench`'s result (the JSON dict it returns)."""
     threads = result.get("threads", {"one": 1, "all": 1})
-    lines = [f"default scene, {result['n_vertices']} vertices, median of {result['n_steps']} steps per row "
-             f"and thread count, all interleaved",
+    order = result.get("vertex_order", "as-built")
+    lines = [f"default scene, {result['n_vertices']} vertices"
+             + (f" in the {order} vertex order" if order != "as-built" else "")
+             + f", median of {result['n_steps']} steps per row and thread count, all interleaved",
              f"  {'':20s} {'1 thread':>10s} {'all (' + str(threads['all']) + ')':>10s} "
              f"{'x minimal':>10s} {'x floor':>8s}",
              f"  {'':20s} {'ms/step':>10s} {'ms/step':>10s} {'yardstick':>10s} {'':>8s}"]

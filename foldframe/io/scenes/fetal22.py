@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foldframe.errors import FoldframeError
+from foldframe.geometry.vertex_order import VERTEX_ORDERS, locality_order, renumbered
 from foldframe.geometry.voxel_mask import BASAL_GANGLIA_THALAMI, SKULL, STANDARD_LABEL_NAMES, VENTRICLES, VoxelMask
 from foldframe.core.scene import Scene
 from foldframe.core.surface import Surface
@@ -111,7 +112,8 @@ LEFT_THALAMUS = _Ellipsoid((-5.5, -6.0, -1.0), (4.5, 7.0, 5.5))
 LEFT_BASAL_GANGLIA = _Ellipsoid((-12.0, 4.0, -2.0), (3.5, 8.0, 6.0))
 
 
-def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: float = 2.0) -> Scene:
+def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: float = 2.0,
+                  vertex_order: str = "as-built") -> Scene:
     """Build the synthetic 22-week fetal brain scene.
 
     subdivisions : icosphere subdivisions of the surface (5 -> 10,242 vertices and 20,480
@@ -119,12 +121,18 @@ def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: fl
         shape at every level.  Below 5 the 5 mm groove is barely resolved.
     voxel_size : mm, isotropic voxel edge of the mask
     skull_gap : mm, radial gap between the groove-free surface and the skull
+    vertex_order : ``"as-built"`` (the icosphere's) or ``"rcm"``, a locality order that makes
+        steps on 40k vertices and more faster (:mod:`foldframe.geometry.vertex_order`); the same
+        surface and regions, its vertices numbered otherwise (so per-vertex seed noise differs)
 
     Deterministic (no random numbers).  Raises :class:`FoldframeError` for parameters
     out of range or that would put initial vertices inside constraint voxels.
     """
     _check_params(subdivisions, voxel_size, skull_gap)
-    surface = build_surface(subdivisions)
+    if vertex_order not in VERTEX_ORDERS:
+        raise FoldframeError(f"{NAME}: vertex_order must be one of {', '.join(map(repr, VERTEX_ORDERS))}, "
+                             f"got {vertex_order!r}")
+    surface = build_surface(subdivisions, vertex_order)
     mask = build_mask(voxel_size, skull_gap)
     touching = np.flatnonzero(mask.lookup(surface.vertices))
     if touching.size:
@@ -133,7 +141,8 @@ def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: fl
                              f"diagonal ({voxel_size * np.sqrt(3) / 2:.2f} mm) or a smaller voxel_size")
     return Scene(surface=surface, mask=mask, regions=build_regions(surface.vertices), name=NAME,
                  description=(f"Synthetic fetal brain at about 22 gestational weeks (foldframe built-in, "
-                              f"subdivisions={subdivisions}, voxel_size={voxel_size} mm, skull_gap={skull_gap} mm): "
+                              f"subdivisions={subdivisions}, voxel_size={voxel_size} mm, skull_gap={skull_gap} mm"
+                              + (f", vertex_order={vertex_order}" if vertex_order != "as-built" else "") + "): "
                               "a nearly smooth 65 x 55 x 47 mm surface with a shallow interhemispheric groove, "
                               "a skull mask, lateral ventricles and basal ganglia / thalami; a stand-in for the "
                               "paper's non-public fetal MRI."))
@@ -187,8 +196,9 @@ def radius(u: np.ndarray) -> np.ndarray:
     return r_smooth - groove_depth(u, r_smooth)
 
 
-def build_surface(subdivisions: int) -> Surface:
-    """The brain surface: icosphere directions mapped radially, (4^s * 10 + 2) vertices."""
+def build_surface(subdivisions: int, vertex_order: str = "as-built") -> Surface:
+    """The brain surface: icosphere directions mapped radially, (4^s * 10 + 2) vertices, in the
+    icosphere's vertex order or (``"rcm"``) a locality order (:mod:`foldframe.geometry.vertex_order`)."""
     import trimesh
 
     sphere = trimesh.creation.icosphere(subdivisions=int(subdivisions))
@@ -197,8 +207,12 @@ def build_surface(subdivisions: int) -> Surface:
     # A radial map (r > 0) of an outward-oriented icosphere is a closed, outward-oriented
     # 2-manifold without self-intersections by construction, so the load-time checks
     # (75% of the build time at subdivisions=7) are skipped; the tests run them.
-    return Surface.from_arrays(u * radius(u)[:, None], np.asarray(sphere.faces, dtype=np.int64), source=NAME,
-                               check=False)
+    surface = Surface.from_arrays(u * radius(u)[:, None], np.asarray(sphere.faces, dtype=np.int64), source=NAME,
+                                  check=False)
+    if vertex_order == "as-built":
+        return surface
+    vertices, faces = renumbered(surface.vertices, surface.faces, locality_order(surface.edges, surface.n_vertices))
+    return Surface.from_arrays(vertices, faces, source=NAME, check=False)
 
 
 # --- mask ------------------------------------------------------------------------------------------
