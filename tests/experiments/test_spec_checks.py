@@ -80,12 +80,15 @@ BAD_SPECS = {
     "scene parameter: unknown": (
         "", "params = {", "scene.params.subdivision: scene 'fetal22' takes no parameter 'subdivision'; it takes "
         "subdivisions, voxel_size, skull_gap"),
+    "scene parameter: a vertex order it does not know": (
+        "", "params = {", "scene.params.vertex_order: Input should be 'as-built' or 'rcm' (got 'hilbert')"),
 }
 # the cases above written in the spec's own tables rather than appended
 IN_PLACE = {
     "integrator parameter: a string for a float": ("gamma = 0.5", 'gamma = "0.5"'),
     "scene parameter: a string for an integer": ("subdivisions = 3", 'subdivisions = "3"'),
     "scene parameter: unknown": ("subdivisions = 3", "subdivision = 3"),
+    "scene parameter: a vertex order it does not know": ("subdivisions = 3", 'subdivisions = 3, vertex_order = "hilbert"'),
 }
 
 

@@ -47,6 +47,7 @@ large), chosen to keep the inner tissue within about 60% of the brain's size.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -113,7 +114,7 @@ LEFT_BASAL_GANGLIA = _Ellipsoid((-12.0, 4.0, -2.0), (3.5, 8.0, 6.0))
 
 
 def build_fetal22(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: float = 2.0,
-                  vertex_order: str = "as-built") -> Scene:
+                  vertex_order: Literal["as-built", "rcm"] = "as-built") -> Scene:
     """Build the synthetic 22-week fetal brain scene.
 
     subdivisions : icosphere subdivisions of the surface (5 -> 10,242 vertices and 20,480
