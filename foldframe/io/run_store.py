@@ -171,18 +171,18 @@ class RunWriter:
         resume cuts (:func:`foldframe.io.store_commit.rollback`)."""
         import zarr
 
-        names = [name for name, var in ds.data_vars.items() if "time" in var.dims]
+        names = [name for name, var in ds.data_vars.items() if "time" in var.dims] + ["time"]
         if self._series is None:
             root = zarr.open_group(str(self.path), mode="r+", use_consolidated=False)
-            self._series = {name: root[name] for name in [*names, "time"]}
+            self._series = {name: root[name] for name in names}
         row = self.n_committed
-        arrays = [self._series[name] for name in [*names, "time"]]
+        arrays = [self._series[name] for name in names]
         values = [np.asarray(ds[name].values if name != "time" else [t], dtype=array.dtype)[0]
-                  for name, array in zip([*names, "time"], arrays)]
+                  for name, array in zip(names, arrays)]
         _concurrently([array.async_array.resize((row + 1, *array.shape[1:])) for array in arrays])
         _concurrently([array.async_array.setitem(row, value) for array, value in zip(arrays, values)])
         if self._changed is not None:
-            self._changed += [f"{name}/.zarray" for name in [*names, "time"]]
+            self._changed += [f"{name}/.zarray" for name in names]
 
     def _check_same_variables(self, ds) -> None:
         """Appending needs the store to hold exactly the snapshot's time series (a store written by

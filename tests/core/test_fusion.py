@@ -102,14 +102,18 @@ def test_timed_steps_name_each_pass():
     assert "update:elasticity" in sim.timings
 
 
+def with_force(sim, force, fuse: bool, at: int | None = None):
+    """``sim``'s model with ``force`` inserted among its forces at ``at`` (default: last)."""
+    from foldframe.core.simulation import Simulation
+
+    at = len(sim.forces) if at is None else at
+    return Simulation(sim.scene, [*sim.forces[:at], force, *sim.forces[at:]], sim.constraints, sim.integrator,
+                      sim.time, positions=sim.state.position, fuse=fuse)
+
+
 def test_a_third_party_term_joins_the_papers_edge_pass():
     def with_tension(fuse):
-        sim = paper_simulation(fuse)
-        tension = SurfaceTension(SurfaceTension.Params(k=0.002))
-        from foldframe.core.simulation import Simulation
-
-        return Simulation(sim.scene, [*sim.forces[:2], tension, *sim.forces[2:]], sim.constraints, sim.integrator,
-                          sim.time, positions=sim.state.position, fuse=fuse)
+        return with_force(paper_simulation(fuse), SurfaceTension(SurfaceTension.Params(k=0.002)), fuse, at=2)
 
     fused, alone = with_tension(True), with_tension(False)
     fused.timed_step()
@@ -136,11 +140,7 @@ class OwnPlasticity(Force):
 
 def test_a_plugin_on_its_own_writing_what_fused_updates_write_keeps_those_plugins_out_of_the_passes():
     def with_own_plasticity(fuse):
-        sim = paper_simulation(fuse)
-        from foldframe.core.simulation import Simulation
-
-        return Simulation(sim.scene, [*sim.forces, OwnPlasticity(OwnPlasticity.Params())], sim.constraints,
-                          sim.integrator, sim.time, positions=sim.state.position, fuse=fuse)
+        return with_force(paper_simulation(fuse), OwnPlasticity(OwnPlasticity.Params()), fuse)
 
     fused, alone = with_own_plasticity(True), with_own_plasticity(False)
     # elasticity and growth write the edges' rest lengths too: their updates must keep the spec's order;
@@ -165,10 +165,7 @@ class RestLengthReader(Force):
 def test_a_plugin_on_its_own_reads_the_rest_lengths_the_passes_grew_this_step():
     def with_reader(fuse):
         sim = paper_simulation(fuse, **{"logistic-growth": {"m": 0.02, "k": 3.0}})
-        from foldframe.core.simulation import Simulation
-
-        return Simulation(sim.scene, [*sim.forces, RestLengthReader(RestLengthReader.Params())], sim.constraints,
-                          sim.integrator, sim.time, positions=sim.state.position, fuse=fuse)
+        return with_force(sim, RestLengthReader(RestLengthReader.Params()), fuse)
 
     fused, alone = with_reader(True), with_reader(False)
     assert "rest-reader" not in {f.name for f in fused.fusion.members}
