@@ -84,7 +84,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+@njit(inline="always")
 def point(x: np.ndarray, i: int) -> tuple[float, float, float]:
     """Row ``i`` of an (n, 3) float64 array as a 3-tuple (mm)."""
     return (x[i, 0], x[i, 1], x[i, 2])

@@ -14,7 +14,10 @@ from foldframe.core.threads import serial_and_parallel
 
 from foldframe.geometry.triangles import point, point_triangle_sq_distance, segment_segment_sq_distance
 
-@njit(cache=True)
+# Helpers called per pair with array arguments are inline="always" (a compiled call costs numba a
+# reference count per array argument: 13% of the local-pairs kernel, measured).
+
+@njit(inline="always")
 def _affine_offset2(x, i, x_ref, cy, cr, a) -> float:
     """Squared distance (mm^2) of ``x[i]`` from its reference's affine image ``cy + a (x_ref[i] - cr)``."""
     r0 = x_ref[i, 0] - cr[0]
@@ -150,7 +153,7 @@ def faces_at_vertices_kernel(vf_ptr, vf_idx, vertices, face_stamp, stamp_id, out
     return n
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _elements_gap_sq(x, elems_a, a, elems_b, b) -> float:
     """Squared gap (mm^2) between the bounding boxes of element ``a`` and element ``b`` at ``x``."""
     gap2 = 0.0
@@ -169,7 +172,7 @@ def _elements_gap_sq(x, elems_a, a, elems_b, b) -> float:
     return gap2
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _point_box_gap_sq(x, v, faces, t) -> float:
     """Squared gap (mm^2) between vertex ``v`` and the bounding box of face ``t`` at ``x``."""
     gap2 = 0.0
@@ -180,6 +183,40 @@ def _point_box_gap_sq(x, v, faces, t) -> float:
         if g > 0.0:
             gap2 += g * g
     return gap2
+
+
+@njit(inline="always")
+def _centroid_axis_gap(x, faces, s, t) -> float:
+    """A lower bound (mm) of the distance between faces ``s`` and ``t`` at ``x``: the gap between
+    their corners' projections on the line through their centroids (negative: they overlap there).
+    Two vertex-disjoint neighbours on a smooth surface are about an edge apart along that line,
+    while their bounding boxes (:func:`_elements_gap_sq`) often overlap."""
+    u0 = (x[faces[t, 0], 0] + x[faces[t, 1], 0] + x[faces[t, 2], 0]
+          - x[faces[s, 0], 0] - x[faces[s, 1], 0] - x[faces[s, 2], 0])
+    u1 = (x[faces[t, 0], 1] + x[faces[t, 1], 1] + x[faces[t, 2], 1]
+          - x[faces[s, 0], 1] - x[faces[s, 1], 1] - x[faces[s, 2], 1])
+    u2 = (x[faces[t, 0], 2] + x[faces[t, 1], 2] + x[faces[t, 2], 2]
+          - x[faces[s, 0], 2] - x[faces[s, 1], 2] - x[faces[s, 2], 2])
+    norm = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if norm == 0.0:
+        return -1.0
+    u0 /= norm
+    u1 /= norm
+    u2 /= norm
+    hi_s = -np.inf
+    lo_t = np.inf
+    for c in range(3):
+        p = faces[s, c]
+        hi_s = max(hi_s, x[p, 0] * u0 + x[p, 1] * u1 + x[p, 2] * u2)
+        q = faces[t, c]
+        lo_t = min(lo_t, x[q, 0] * u0 + x[q, 1] * u1 + x[q, 2] * u2)
+    return lo_t - hi_s
+
+
+AXIS_GAP_SLACK = 1e-9
+"""Relative slack on :func:`_centroid_axis_gap`'s bound: a pair is skipped only when the bound clears
+the list distance by this much, far above the rounding of a projection (about 1e-14 of the
+coordinates), so the pairs skipped are exactly ones the distance tests would have refused."""
 
 
 @njit(cache=True)
@@ -196,6 +233,9 @@ def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, v
     for k in range(tri_pairs.shape[0]):
         if _elements_gap_sq(x, faces, tri_pairs[k, 0], faces, tri_pairs[k, 1]) >= limit2:
             continue  # the grid's boxes are loose (slack); the triangles' own boxes at x are apart
+        gap = _centroid_axis_gap(x, faces, tri_pairs[k, 0], tri_pairs[k, 1])
+        if gap > 0.0 and gap * gap >= limit2 * (1.0 + AXIS_GAP_SLACK):
+            continue  # apart along the centroids' line: 98% of the pairs with overlapping boxes (measured)
         for side in range(2):
             s = tri_pairs[k, side]
             t = tri_pairs[k, 1 - side]
@@ -234,7 +274,7 @@ def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, v
     return n_vt, n_ee
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _pair_sq_distance(x, quads, n_vt, k) -> float:
     """Squared distance (mm^2) of near pair ``k``: vertex-triangle for ``k < n_vt``, else edge-edge."""
     a, b, c, d = quads[k, 0], quads[k, 1], quads[k, 2], quads[k, 3]
@@ -243,7 +283,7 @@ def _pair_sq_distance(x, quads, n_vt, k) -> float:
     return segment_segment_sq_distance(point(x, a), point(x, b), point(x, c), point(x, d))
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _box_gap_sq(x, quads, n_vt, k) -> float:
     """Squared gap (mm^2) between the bounding boxes of pair ``k``'s two parts: a cheap lower bound."""
     a, b, c, d = quads[k, 0], quads[k, 1], quads[k, 2], quads[k, 3]
@@ -262,7 +302,7 @@ def _box_gap_sq(x, quads, n_vt, k) -> float:
     return gap2
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _violation_sq_distance(x, quads, n_vt, min2, k) -> float:
     """Squared distance of pair ``k`` if it is below its threshold, else ``min2[k]`` (cheap box test first)."""
     if _box_gap_sq(x, quads, n_vt, k) >= min2[k]:
@@ -285,7 +325,7 @@ def _secant_factor(d_now2: float, d_old2: float, min2: float) -> float:
     return 0.95 * gap / (d_old - np.sqrt(d_now2))
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _mark_pair(x, x_old, quads, n_vt, min2, k, d2, factor, stamp, stamp_id, marked, n) -> int:
     """Mark the four vertices of violating pair ``k`` (once per round) and lower their back-off factors."""
     lam = _secant_factor(d2, _pair_sq_distance(x_old, quads, n_vt, k), min2[k])

@@ -37,7 +37,9 @@ class SkullParams(Params):
     skull_labels: tuple[int, ...] = param((SKULL,), "", "mask labels that form the skull; other nonzero labels are inner tissue")
 
 
-@njit(cache=True)
+# The helpers below are inline="always": called per vertex with array arguments, a compiled call
+# costs numba a reference count per array, which was a quarter of the kernel in contact (measured).
+@njit(inline="always")
 def _voxel_index(p0: float, p1: float, p2: float, a: np.ndarray, shape: tuple) -> tuple:
     fi = a[0, 0] * p0 + a[0, 1] * p1 + a[0, 2] * p2 + a[0, 3]
     fj = a[1, 0] * p0 + a[1, 1] * p1 + a[1, 2] * p2 + a[1, 3]
@@ -47,13 +49,13 @@ def _voxel_index(p0: float, p1: float, p2: float, a: np.ndarray, shape: tuple) -
     return 0, 0, 0, False
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _is_blocked(p0: float, p1: float, p2: float, a: np.ndarray, blocked: np.ndarray) -> bool:
     i, j, k, inside = _voxel_index(p0, p1, p2, a, blocked.shape)
     return inside and blocked[i, j, k] != 0
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _into_blocked(i: int, j: int, k: int, affine: np.ndarray, blocked: np.ndarray) -> tuple:
     """The direction into the blocked region at voxel ``(i, j, k)``: the summed world offsets of its
     blocked neighbours (mm, not normalised)."""
@@ -72,7 +74,7 @@ def _into_blocked(i: int, j: int, k: int, affine: np.ndarray, blocked: np.ndarra
     return g0, g1, g2
 
 
-@njit(cache=True)
+@njit(inline="always")
 def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray,
                   affine: np.ndarray, blocked: np.ndarray, pressed_voxel: np.ndarray, pressed_g: np.ndarray) -> None:
     """Move vertex ``v``, whose target ``x_new[v]`` is in the blocked voxel ``(i, j, k)``, to a free
