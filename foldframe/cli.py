@@ -128,6 +128,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--precision", action="store_true",
                        help="the work-precision study instead: wall time against error per integrator and dt")
     bench.add_argument("--plot", type=Path, help="with --precision: write the work-precision plot here (PNG)")
+    bench.add_argument("--run", action="store_true",
+                       help="also one whole paper run (4,000 steps, about 10 s at 10k vertices): its mean "
+                            "ms/step and where it goes, refreshes and skull contact included")
     bench.add_argument("--scope", action="store_true",
                        help="what an idle or unnamed component costs, and self-intersection work against the "
                        "part of the surface near itself (about a minute)")
@@ -392,12 +395,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from foldframe.studies.bench import run_scaling
 
         result["scaling"] = run_scaling()
+    if args.run:
+        from foldframe.studies.bench_run import run_whole_run
+
+        result["whole_run"] = run_whole_run(subdivisions)
     if args.json:
         print(json.dumps(result))
     else:
         from foldframe.studies.bench import format_bench
 
         print(format_bench(result))
+        if args.run:
+            from foldframe.studies.bench_run import format_whole_run
+
+            print(format_whole_run(result["whole_run"]))
     return 0
 
 

@@ -13,7 +13,8 @@ from foldframe.geometry.intersections import (IntersectionReport, check_surface_
                                      has_self_intersections, intersecting_pairs_among, vertices_in_mask)
 from foldframe.geometry.voxel_mask import SKULL, VoxelMask
 from foldframe.geometry.near_pairs import near_pairs, vertex_face_adjacency
-from foldframe.geometry.spatial_grid import box_pairs, build_grid, candidate_triangle_pairs, element_boxes, point_box_pairs
+from foldframe.geometry.spatial_grid import (box_pairs, build_grid, candidate_triangle_pairs, element_boxes,
+                                             grid_cell_size, point_box_pairs)
 from foldframe.core.surface import Surface
 from foldframe.geometry.triangles import (point_triangle_closest, point_triangle_sq_distance,
                                          segment_segment_closest, segment_segment_sq_distance, triangles_intersect)
@@ -235,6 +236,25 @@ def test_box_pairs_match_brute_force_in_dense_and_hashed_grids(spread):
     overlap = ((lo[:, None, :] <= hi[None]) & (lo[None] <= hi[:, None, :])).all(axis=2)
     a, b = np.nonzero(np.triu(overlap, k=1))
     assert found == sorted(zip(a.tolist(), b.tolist()))
+
+
+def test_a_grid_spans_its_boxes_and_refuses_a_box_that_is_not_finite():
+    rng = np.random.default_rng(7)
+    lo = rng.uniform(-5, 5, size=(50, 3))
+    hi = lo + rng.uniform(0.1, 1.0, size=(50, 3))
+    grid = build_grid(lo, hi, 1.0)
+    assert np.array_equal(grid.origin, lo.min(axis=0))
+    assert (grid.origin + grid.dims * grid.cell_size >= hi.max(axis=0)).all()
+    lo[17, 1] = np.nan
+    with pytest.raises(ValueError, match="boxes must be finite"):
+        build_grid(lo, hi, 1.0)
+
+
+def test_the_cell_size_is_the_mean_edge_plus_twice_the_margin(sphere):
+    v, f = sphere
+    edges = Surface.from_arrays(v, f).edges
+    h = np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean()
+    assert grid_cell_size(v, edges, 0.2, cell_factor=2.0) == pytest.approx(2.0 * (h + 0.4), rel=1e-12)
 
 
 def test_point_queries_find_points_in_boxes_once():

@@ -128,6 +128,36 @@ def _count_entries_kernel(lo, hi, origin, inv_cell) -> np.int64:
 
 
 @njit(cache=True)
+def _bounds_kernel(lo, hi):
+    """``(origin, top, finite)``: the low corner of every box, the high corner, and whether all are finite.
+    (One pass; numpy's ``min(axis=0)`` over an (n, 3) array took a quarter of a grid's build.)"""
+    origin = np.full(3, np.inf)
+    top = np.full(3, -np.inf)
+    finite = True
+    for b in range(lo.shape[0]):
+        for k in range(3):
+            a = lo[b, k]
+            c = hi[b, k]
+            if not (np.isfinite(a) and np.isfinite(c)):
+                finite = False
+            origin[k] = min(origin[k], a)
+            top[k] = max(top[k], c)
+    return origin, top, finite
+
+
+@njit(cache=True)
+def _mean_edge_length_kernel(vertices, edges) -> float:
+    total = 0.0
+    for e in range(edges.shape[0]):
+        i, j = edges[e, 0], edges[e, 1]
+        d0 = vertices[i, 0] - vertices[j, 0]
+        d1 = vertices[i, 1] - vertices[j, 1]
+        d2 = vertices[i, 2] - vertices[j, 2]
+        total += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return total / edges.shape[0]
+
+
+@njit(cache=True)
 def _fill_grid_kernel(lo, hi, origin, inv_cell, dims, dense, shift, n_buckets, n_entries):
     """Counting sort of the (box, cell) entries by bucket: count, prefix-sum, place."""
     nx, ny = dims[0], dims[1]
@@ -343,7 +373,11 @@ def grid_cell_size(vertices: np.ndarray, edges: np.ndarray, margin: float, cell_
 
     ``h`` is the mean edge length at ``vertices``; edges : (n_edges, 2) int64.
     """
-    h = float(np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1).mean()) if len(edges) else 1.0
+    if len(edges):
+        h = float(_mean_edge_length_kernel(np.ascontiguousarray(vertices, dtype=np.float64),
+                                           np.ascontiguousarray(edges, dtype=np.int64)))
+    else:
+        h = 1.0
     return cell_factor * (h + 2.0 * margin)
 
 
@@ -360,10 +394,10 @@ def build_grid(lo: np.ndarray, hi: np.ndarray, cell_size: float) -> SpatialGrid:
     if n_boxes == 0:
         return SpatialGrid(np.zeros(3), float(cell_size), np.ones(3, dtype=np.int64), True, 0,
                            np.zeros(2, dtype=np.int64), empty, empty, np.zeros((0, 3), dtype=np.int64), lo, hi)
-    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+    origin, top, finite = _bounds_kernel(lo, hi)
+    if not finite:
         raise ValueError("build_grid: boxes must be finite")
-    origin = lo.min(axis=0)
-    extent = hi.max(axis=0) - origin
+    extent = top - origin
     cell = float(cell_size) if cell_size > 0 else float(extent.max() or 1.0)
     while True:
         # the same float operations as _cell_coord, so the largest coordinate is dims - 1

@@ -1,0 +1,109 @@
+"""`foldframe bench --run`: what one whole paper run costs per step, and where that time goes.
+
+The bench's table (:mod:`foldframe.studies.bench`) times medians of a few hundred steps from
+the start, the right measure to compare kernels on a shared machine, but not what a run
+costs: early on nothing touches the skull, and the self-intersection constraint's near-list
+refreshes (one step in about fifteen, each some milliseconds) are outliers a median drops.
+Here the paper model (hypotheses/base.toml's forces and constraints) runs its whole time
+span, 4,000 steps at the default size, without snapshots, and the cost is the mean.
+
+The run alternates blocks of :data:`BLOCK` untimed steps, whose wall time gives the mean
+ms/step, and timed ones (:meth:`~foldframe.core.simulation.Simulation.timed_step`), whose
+per-component sums give the shares; both sample every phase of the run alike.  Each quarter
+of the run is reported on its own: the skull's share grows as the surface reaches it.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from foldframe.experiments.paper_model import paper_constraints, paper_model
+from foldframe.studies.bench import build_bench_simulation, stable_dt
+
+BLOCK = 25
+"""Steps per block; untimed and timed blocks alternate."""
+
+QUARTERS = 4
+
+
+def paper_steps(subdivisions: int) -> int:
+    """Steps of a paper run (hypotheses/base.toml's ``t_end``) at the bench's dt for ``subdivisions``."""
+    return int(round(float(paper_model()["time"]["t_end"]) / stable_dt(subdivisions)))
+
+
+def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
+    """One paper run of ``n_steps`` (default :func:`paper_steps`) on the default scene, one thread.
+
+    Returns ``n_vertices``, ``n_steps``, ``wall_s`` (the whole loop, timed blocks included),
+    ``ms_per_step`` (mean over the untimed blocks), ``quarters`` (the same mean for each quarter
+    of the run), ``components`` (mean ms/step per component over the timed blocks, slowest first),
+    ``self_intersection`` (its near-list refreshes: ``local_updates``, ``full_rebuilds``, and
+    ``near_pairs`` at the end) and ``skull_restricted`` (mean vertices the constraints moved per
+    step over the timed blocks' last quarter).
+    """
+    import numba
+
+    sim = build_bench_simulation(subdivisions, paper_constraints())
+    n_steps = paper_steps(subdivisions) if n_steps is None else int(n_steps)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    untimed: list[list[float]] = [[] for _ in range(QUARTERS)]
+    sim.timings = {}
+    restricted_late: list[int] = []
+    clock = time.perf_counter
+    started = clock()
+    try:
+        step = 0
+        while step < n_steps:
+            quarter = min(QUARTERS - 1, QUARTERS * step // n_steps)
+            block = min(BLOCK, n_steps - step)
+            if (step // BLOCK) % 2 == 0:
+                t0 = clock()
+                for _ in range(block):
+                    sim.step()
+                untimed[quarter].append((clock() - t0) / block)
+            else:
+                for _ in range(block):
+                    sim.timed_step()
+                    if quarter == QUARTERS - 1:
+                        restricted_late.append(int(np.count_nonzero(sim.state.restricted)))
+            step += block
+    finally:
+        numba.set_num_threads(previous)
+    wall = clock() - started
+    timed_steps = max(1, len(next(iter(sim.timings.values()), [])))
+    components = {k: 1e3 * sum(v) / timed_steps for k, v in sim.timings.items()}
+    components = {k: round(v, 4) for k, v in sorted(components.items(), key=lambda kv: -kv[1]) if v >= 5e-4}
+    every = [s for q in untimed for s in q]
+    si = next((c for c in sim.constraints if c.name == "self-intersection"), None)
+    return {
+        "n_vertices": sim.state.surface.n_vertices,
+        "n_steps": n_steps,
+        "wall_s": round(wall, 2),
+        "ms_per_step": round(1e3 * float(np.mean(every)), 4),
+        "quarters": [round(1e3 * float(np.mean(q)), 4) if q else None for q in untimed],
+        "components": components,
+        "self_intersection": None if si is None else {
+            "local_updates": int(si.n_local_updates), "full_rebuilds": int(si.n_rebuilds),
+            "near_pairs": int(si.n_near_pairs)},
+        "restricted_late": round(float(np.mean(restricted_late)), 1) if restricted_late else None,
+    }
+
+
+def format_whole_run(result: dict) -> str:
+    """A readable summary of :func:`run_whole_run`'s result."""
+    q = ", ".join("-" if v is None else f"{v:.3f}" for v in result["quarters"])
+    lines = [f"a whole paper run: {result['n_vertices']} vertices, {result['n_steps']} steps, 1 thread, "
+             f"{result['wall_s']:.1f} s",
+             f"  mean {result['ms_per_step']:.3f} ms/step; by quarter of the run: {q}",
+             "  components (mean ms/step over the timed blocks):"]
+    width = max(32, *(len(k) for k in result["components"]))
+    lines += [f"    {k:{width}s} {v:8.4f}" for k, v in result["components"].items()]
+    si = result.get("self_intersection")
+    if si:
+        lines.append(f"  self-intersection: {si['local_updates']} local near-list updates, {si['full_rebuilds']} "
+                     f"whole rebuilds, {si['near_pairs']} near pairs at the end")
+    if result.get("restricted_late") is not None:
+        lines.append(f"  vertices restricted per step in the last quarter: {result['restricted_late']:.0f}")
+    return "\n".join(lines)
