@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 
 from foldframe.experiments.paper_model import paper_constraints, paper_model
@@ -25,6 +26,9 @@ BLOCK = 25
 """Steps per block; untimed and timed blocks alternate."""
 
 QUARTERS = 4
+
+WARM_UP = 5
+"""The run's first steps, which load (or compile) its kernels, are stepped but not timed."""
 
 
 def paper_steps(subdivisions: int) -> int:
@@ -36,14 +40,13 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
     """One paper run of ``n_steps`` (default :func:`paper_steps`) on the default scene, one thread.
 
     Returns ``n_vertices``, ``n_steps``, ``wall_s`` (the whole loop, timed blocks included),
-    ``ms_per_step`` (mean over the untimed blocks), ``quarters`` (the same mean for each quarter
-    of the run), ``components`` (mean ms/step per component over the timed blocks, slowest first),
-    ``self_intersection`` (its near-list refreshes: ``local_updates``, ``full_rebuilds``, and
-    ``near_pairs`` at the end) and ``skull_restricted`` (mean vertices the constraints moved per
-    step over the timed blocks' last quarter).
+    ``ms_per_step`` (mean over the untimed blocks; the first :data:`WARM_UP` steps are in no
+    block), ``quarters`` (the same mean for each quarter of the run), ``components`` (mean
+    ms/step per component over the timed blocks, slowest first), ``self_intersection`` (its
+    near-list refreshes: ``local_updates``, ``full_rebuilds``, and ``near_pairs`` at the end)
+    and ``restricted_late`` (mean vertices the constraints restricted per step in the timed
+    blocks of the last quarter).
     """
-    import numba
-
     sim = build_bench_simulation(subdivisions, paper_constraints())
     n_steps = paper_steps(subdivisions) if n_steps is None else int(n_steps)
     previous = numba.get_num_threads()
@@ -54,7 +57,9 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
     clock = time.perf_counter
     started = clock()
     try:
-        step = 0
+        step = min(WARM_UP, n_steps)
+        for _ in range(step):
+            sim.step()
         while step < n_steps:
             quarter = min(QUARTERS - 1, QUARTERS * step // n_steps)
             block = min(BLOCK, n_steps - step)

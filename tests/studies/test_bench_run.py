@@ -1,0 +1,38 @@
+"""`foldframe bench --run`: one whole paper run, its mean cost per step and where it goes."""
+from __future__ import annotations
+
+import json
+
+from foldframe.studies.bench_run import BLOCK, format_whole_run, paper_steps, run_whole_run
+
+
+def test_a_paper_run_is_t_end_over_dt_steps():
+    assert paper_steps(5) == 4000  # t_end = 200, dt = 0.05 (hypotheses/base.toml)
+    assert paper_steps(6) == 8000  # the bench halves dt per finer level
+
+
+def test_a_whole_run_reports_its_mean_its_quarters_and_its_components():
+    result = run_whole_run(subdivisions=3, n_steps=8 * BLOCK)
+    assert result["n_vertices"] == 642 and result["n_steps"] == 8 * BLOCK
+    assert len(result["quarters"]) == 4 and all(q > 0 for q in result["quarters"])
+    assert min(result["quarters"]) <= result["ms_per_step"] <= max(result["quarters"])
+    components = result["components"]
+    assert list(components.values()) == sorted(components.values(), reverse=True)
+    assert {"integrator", "constraint:skull", "constraint:self-intersection"} <= set(components)
+    # the timed blocks' components and the untimed blocks' wall time measure the same steps
+    assert 0.3 < sum(components.values()) / result["ms_per_step"] < 3.0
+    assert result["self_intersection"]["full_rebuilds"] >= 1  # the one at setup
+    assert result["restricted_late"] >= 0
+    text = format_whole_run(json.loads(json.dumps(result)))
+    assert text.startswith("a whole paper run: 642 vertices, 200 steps, 1 thread")
+    assert "constraint:skull" in text and "local near-list updates" in text
+
+
+def test_foldframe_bench_run_prints_the_table_then_the_whole_run(capsys):
+    from foldframe.cli import main
+
+    assert main(["bench", "--steps", "5", "--subdivisions", "3", "--no-continuum", "--run"]) == 0
+    out = capsys.readouterr().out
+    table, run = out.split("a whole paper run: ")
+    assert table.startswith("default scene, 642 vertices")
+    assert run.startswith("642 vertices, 4000 steps, 1 thread")
