@@ -129,8 +129,9 @@ def _parser() -> argparse.ArgumentParser:
                        help="the work-precision study instead: wall time against error per integrator and dt")
     bench.add_argument("--plot", type=Path, help="with --precision: write the work-precision plot here (PNG)")
     bench.add_argument("--run", action="store_true",
-                       help="also one whole paper run (4,000 steps, about 10 s at 10k vertices): its mean "
-                            "ms/step and where it goes, refreshes and skull contact included")
+                       help="also one whole paper run and one continuum run (4,000 steps each, about 10 and "
+                            "15 s at 10k vertices): mean ms/step and where it goes, refreshes and skull "
+                            "contact included")
     bench.add_argument("--scope", action="store_true",
                        help="what an idle or unnamed component costs, and self-intersection work against the "
                        "part of the surface near itself (about a minute)")
@@ -399,6 +400,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from foldframe.studies.bench_run import run_whole_run
 
         result["whole_run"] = run_whole_run(subdivisions)
+        if not args.no_continuum:
+            result["whole_continuum_run"] = run_whole_run(subdivisions, model="continuum")
     if args.json:
         print(json.dumps(result))
     else:
@@ -408,7 +411,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.run:
             from foldframe.studies.bench_run import format_whole_run
 
-            print(format_whole_run(result["whole_run"]))
+            for key in ("whole_run", "whole_continuum_run"):
+                if key in result:
+                    print(format_whole_run(result[key]))
     return 0
 
 

@@ -1,11 +1,12 @@
-"""`foldframe bench --run`: what one whole paper run costs per step, and where that time goes.
+"""`foldframe bench --run`: what one whole run costs per step, and where that time goes.
 
 The bench's table (:mod:`foldframe.studies.bench`) times medians of a few hundred steps from
 the start, the right measure to compare kernels on a shared machine, but not what a run
 costs: early on nothing touches the skull, and the self-intersection constraint's near-list
 refreshes (one step in about fifteen, each some milliseconds) are outliers a median drops.
-Here the paper model (hypotheses/base.toml's forces and constraints) runs its whole time
-span, 4,000 steps at the default size, without snapshots, and the cost is the mean.
+Here the paper model (hypotheses/base.toml's forces and constraints), or the continuum
+preset, runs its whole time span, 4,000 steps at the default size, without snapshots, and
+the cost is the mean.
 
 The run alternates blocks of :data:`BLOCK` untimed steps, whose wall time gives the mean
 ms/step, and timed ones (:meth:`~foldframe.core.simulation.Simulation.timed_step`), whose
@@ -20,7 +21,7 @@ import numba
 import numpy as np
 
 from foldframe.experiments.paper_model import paper_constraints, paper_model
-from foldframe.studies.bench import build_bench_simulation, stable_dt
+from foldframe.studies.bench import build_bench_simulation, continuum_row, stable_dt
 
 BLOCK = 25
 """Steps per block; untimed and timed blocks alternate."""
@@ -31,13 +32,27 @@ WARM_UP = 5
 """The run's first steps, which load (or compile) its kernels, are stepped but not timed."""
 
 
+MODELS = ("paper", "continuum")
+"""What :func:`run_whole_run` can run: the paper model (hypotheses/base.toml) or the continuum
+preset (hypotheses/continuum/base.toml), both over t = 0..200."""
+
+
 def paper_steps(subdivisions: int) -> int:
     """Steps of a paper run (hypotheses/base.toml's ``t_end``) at the bench's dt for ``subdivisions``."""
     return int(round(float(paper_model()["time"]["t_end"]) / stable_dt(subdivisions)))
 
 
-def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
-    """One paper run of ``n_steps`` (default :func:`paper_steps`) on the default scene, one thread.
+def _simulation(model: str, subdivisions: int):
+    if model == "paper":
+        return build_bench_simulation(subdivisions, paper_constraints())
+    if model == "continuum":
+        return continuum_row(subdivisions)["simulation"]
+    raise ValueError(f"run_whole_run: model must be one of {MODELS}, got {model!r}")
+
+
+def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str = "paper") -> dict:
+    """One run of ``model`` (:data:`MODELS`) over ``n_steps`` (default :func:`paper_steps`; the
+    continuum's dt is the paper's) on the default scene, one thread.
 
     Returns ``n_vertices``, ``n_steps``, ``wall_s`` (the whole loop, timed blocks included),
     ``ms_per_step`` (mean over the untimed blocks; the first :data:`WARM_UP` steps are in no
@@ -47,7 +62,7 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
     and ``restricted_late`` (mean vertices the constraints restricted per step in the timed
     blocks of the last quarter).
     """
-    sim = build_bench_simulation(subdivisions, paper_constraints())
+    sim = _simulation(model, subdivisions)
     n_steps = paper_steps(subdivisions) if n_steps is None else int(n_steps)
     previous = numba.get_num_threads()
     numba.set_num_threads(1)
@@ -83,6 +98,7 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
     every = [s for q in untimed for s in q]
     si = next((c for c in sim.constraints if c.name == "self-intersection"), None)
     return {
+        "model": model,
         "n_vertices": sim.state.surface.n_vertices,
         "n_steps": n_steps,
         "wall_s": round(wall, 2),
@@ -99,7 +115,7 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None) -> dict:
 def format_whole_run(result: dict) -> str:
     """A readable summary of :func:`run_whole_run`'s result."""
     q = ", ".join("-" if v is None else f"{v:.3f}" for v in result["quarters"])
-    lines = [f"a whole paper run: {result['n_vertices']} vertices, {result['n_steps']} steps, 1 thread, "
+    lines = [f"a whole {result.get('model', 'paper')} run: {result['n_vertices']} vertices, {result['n_steps']} steps, 1 thread, "
              f"{result['wall_s']:.1f} s",
              f"  mean {result['ms_per_step']:.3f} ms/step; by quarter of the run: {q}",
              "  components (mean ms/step over the timed blocks):"]

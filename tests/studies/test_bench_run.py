@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from foldframe.studies.bench_run import BLOCK, format_whole_run, paper_steps, run_whole_run
 
 
@@ -36,3 +38,12 @@ def test_foldframe_bench_run_prints_the_table_then_the_whole_run(capsys):
     table, run = out.split("a whole paper run: ")
     assert table.startswith("default scene, 642 vertices")
     assert run.startswith("642 vertices, 4000 steps, 1 thread")
+
+
+def test_the_continuum_preset_runs_the_same_way_and_an_unknown_model_is_refused():
+    result = run_whole_run(subdivisions=3, n_steps=2 * BLOCK, model="continuum")
+    assert result["model"] == "continuum" and result["n_vertices"] == 642
+    assert {"force:pass:faces[membrane]", "force:foundation"} <= set(result["components"])
+    assert format_whole_run(result).startswith("a whole continuum run: 642 vertices, 50 steps")
+    with pytest.raises(ValueError, match="model must be one of"):
+        run_whole_run(subdivisions=3, n_steps=BLOCK, model="hinge")
