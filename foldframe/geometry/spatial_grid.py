@@ -51,6 +51,7 @@ __all__ = [
     "element_boxes",
     "grid_cell_size",
     "candidate_triangle_pairs",
+    "mean_edge_length_kernel",
 ]
 
 _MAX_ENTRIES_PER_BOX = 27  # average cells per box above which the cell size is doubled
@@ -146,7 +147,8 @@ def _bounds_kernel(lo, hi):
 
 
 @njit(cache=True)
-def _mean_edge_length_kernel(vertices, edges) -> float:
+def mean_edge_length_kernel(vertices, edges) -> float:
+    """Mean length (mm) of ``edges`` (m, 2) int64 at ``vertices`` (n, 3), m > 0, without temporaries."""
     total = 0.0
     for e in range(edges.shape[0]):
         i, j = edges[e, 0], edges[e, 1]
@@ -374,7 +376,7 @@ def grid_cell_size(vertices: np.ndarray, edges: np.ndarray, margin: float, cell_
     ``h`` is the mean edge length at ``vertices``; edges : (n_edges, 2) int64.
     """
     if len(edges):
-        h = float(_mean_edge_length_kernel(np.ascontiguousarray(vertices, dtype=np.float64),
+        h = float(mean_edge_length_kernel(np.ascontiguousarray(vertices, dtype=np.float64),
                                            np.ascontiguousarray(edges, dtype=np.int64)))
     else:
         h = 1.0

@@ -31,20 +31,6 @@ def _affine_offset2(x, i, x_ref, cy, cr, a) -> float:
 
 
 @njit(cache=True)
-def mean_edge_length_kernel(x, edges) -> float:
-    """Mean length (mm) of ``edges`` (m, 2) int64 at ``x`` (n, 3): what
-    :func:`foldframe.geometry.spatial_grid.grid_cell_size` measures, without its (m, 3) temporaries."""
-    total = 0.0
-    for e in range(edges.shape[0]):
-        i, j = edges[e, 0], edges[e, 1]
-        d0 = x[i, 0] - x[j, 0]
-        d1 = x[i, 1] - x[j, 1]
-        d2 = x[i, 2] - x[j, 2]
-        total += np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-    return total / max(edges.shape[0], 1)
-
-
-@njit(cache=True)
 def affine_image_kernel(x_ref, cr, a, out):
     """``out[i] = a (x_ref[i] - cr)`` (n, 3) mm: the reference's affine image without its shift ``cy``,
     with the arithmetic of :func:`_affine_offset2`, so that ``x - cy - out`` is its offset bit for bit."""

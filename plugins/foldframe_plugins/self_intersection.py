@@ -19,7 +19,7 @@ from pydantic import model_validator
 from foldframe.plugin import Constraint, ConstraintError, Params, hookimpl, node_kernels_parallel, param
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.geometry.near_pairs import NearPairs, affine_fit, near_pairs, vertex_face_adjacency
-from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes
+from foldframe.geometry.spatial_grid import box_query_pairs, build_grid, element_boxes, mean_edge_length_kernel
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -28,7 +28,6 @@ from foldframe_plugins._self_intersection_kernels import (
     affine_image_kernel,
     cap_moves_kernel,
     cap_moves_parallel_kernel,
-    mean_edge_length_kernel,
     drifted_vertices_kernel,
     rereference_kernel,
     faces_at_vertices_kernel,
