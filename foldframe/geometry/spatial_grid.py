@@ -131,7 +131,7 @@ def _count_entries_kernel(lo, hi, origin, inv_cell) -> np.int64:
 @njit(cache=True)
 def _bounds_kernel(lo, hi):
     """``(origin, top, finite)``: the low corner of every box, the high corner, and whether all are finite.
-    (One pass; numpy's ``min(axis=0)`` over an (n, 3) array took a quarter of a grid's build.)"""
+    (One pass; numpy's ``min(axis=0)`` over an (n, 3) array took a third of a grid's build.)"""
     origin = np.full(3, np.inf)
     top = np.full(3, -np.inf)
     finite = True
