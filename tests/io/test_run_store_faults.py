@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -135,15 +136,21 @@ def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_b
     spec = load_spec(spec_path)
     reference = run_experiment(spec, tmp_path / "reference.zarr", progress=False).path
     ref_position = open_run(reference).position.values
-    rng = np.random.default_rng(12)
     trials, torn, lost = 20, 0, []
-    for trial in range(trials):
+    delays = np.random.default_rng(12).uniform(0.0, 1.0, trials)  # 11 snapshots take about 1.5 s
+
+    def start_and_kill(trial: int) -> None:
         store = tmp_path / f"killed{trial}.zarr"
         proc = cli("run", spec_path, "--out", store, "--no-progress")
         wait_for_commits(store, proc, 1)
-        time.sleep(rng.uniform(0.0, 1.0))  # 11 snapshots take about 1.5 s: most moments are mid-write
+        time.sleep(delays[trial])  # a moment within the run; about 6 in 10 fall mid-write
         proc.kill()
         proc.wait()
+
+    with ThreadPoolExecutor(2) as pool:  # two runs at a time, one per core; then each store is checked
+        list(pool.map(start_and_kill, range(trials)))
+    for trial in range(trials):
+        store = tmp_path / f"killed{trial}.zarr"
         try:
             n = read_commit(store)["n_committed"]
             torn += uncommitted_snapshots(store, n) > 0
@@ -158,7 +165,9 @@ def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_b
             lost.append(f"trial {trial}: {type(exc).__name__}: {exc}")
     print(f"kill -9 trials: {trials}, killed mid-write (torn tail): {torn}, stores lost: {len(lost)}")
     assert not lost, lost
-    assert torn >= trials // 2, "the kills should mostly land while a snapshot is being written"
+    # a coverage guard, not the property: 11-12 of 20 kills landed mid-write here (serial or two at a
+    # time), so asking for half (10) would fail on an unlucky draw (binomial spread about 2)
+    assert torn >= trials // 4, "too few kills landed while a snapshot was being written"
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
