@@ -207,6 +207,24 @@ def test_gi_bars_group_by_a_coordinate_with_a_colour_per_other_coordinate(tmp_pa
     assert has_colour(image, "C0") and has_colour(image, "C1") and not has_colour(image, "C2")
 
 
+def test_gi_bars_keep_their_legend_off_the_bars(tmp_path, monkeypatch):
+    """Seven long labels (Table 1's columns) under the axes: the legend covers no bar and no value."""
+    import pandas as pd
+
+    rows = [{"skull": s, "variant": v, "m": 0.002, "Kc": 1.0, "gyrification_index": gi}
+            for s in ("static", "dynamic") for v, gi in zip("abcdefg", (1.12, 1.40, 1.10, 1.11, 1.12, 1.13, 1.28))]
+    figs = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: figs.append(fig) or path)
+    figures.plot_gi_bars(pd.DataFrame(rows), tmp_path / "gi.png", by="skull")
+    fig = figs[0]
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    assert len(ax.get_legend().get_texts()) == 7
+    assert legend.y1 < ax.get_window_extent().y0  # wholly below the plotting area
+    assert legend.y0 >= 0  # and inside the figure
+
+
 def test_gi_bars_accept_a_mapping_and_a_single_coordinate(tmp_path):
     table = {"a": {"skull": "static", "gyrification_index": 1.2}, "b": {"skull": "none", "gyrification_index": 1.1}}
     image = read_png(figures.plot_gi_bars(table, tmp_path / "gi.png", by="skull"))

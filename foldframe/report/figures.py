@@ -290,7 +290,10 @@ def plot_gi_bars(table: pd.DataFrame | Mapping[str, Mapping[str, Any]], path: st
     groups = list(dict.fromkeys(df[by].tolist()))
     hues = _hue_labels(df, by, value)
     hue_names = list(dict.fromkeys(hues))
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.5 + 0.5 * len(groups) * len(hue_names)), 4.2), dpi=110)
+    entries = len([h for h in hue_names if h]) + int(bool(_failed(df).any()))
+    # the legend goes below the axes (a line per entry), so that it never covers a bar or its value
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.5 + 0.5 * len(groups) * len(hue_names)), 4.2 + 0.18 * entries),
+                           dpi=110)
     width = 0.8 / max(1, len(hue_names))
     for k, hue in enumerate(hue_names):
         rows = df[[h == hue for h in hues]]
@@ -328,7 +331,7 @@ def _gi_legend(ax, any_failed: bool) -> None:
         handles.append(Patch(facecolor="white", edgecolor="0.2", hatch="//"))
         labels.append("run not complete")
     if handles:
-        ax.legend(handles, labels, fontsize=8)
+        ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
 
 
 def _failed(rows: pd.DataFrame) -> np.ndarray:
