@@ -8,7 +8,8 @@ call them within a step.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -202,6 +203,16 @@ class Simulation:
         reported to it.  Without observers a step calls no hook and reads no clock."""
         self._observers.register(observer)
         self._observed = True
+
+    @contextmanager
+    def observers_paused(self) -> Iterator[None]:
+        """Steps taken inside call no observer hook and read no clock, as with no observers (they
+        stay registered and are called again after); what a timing of whole steps needs."""
+        observed, self._observed = self._observed, False
+        try:
+            yield
+        finally:
+            self._observed = observed
 
     def _observed_stage(self, stage: str, plugins: Sequence, call: Callable, prefix: str = "") -> int:
         clock, hook = time.perf_counter, self._observers.hook.foldframe_stage_done

@@ -8,8 +8,8 @@ Here the paper model (hypotheses/base.toml's forces and constraints), or the con
 preset, runs its whole time span, 4,000 steps at the default size, without snapshots, and
 the cost is the mean.
 
-The run alternates blocks of :data:`BLOCK` untimed steps, whose wall time gives the mean
-ms/step, and timed ones (:meth:`~foldframe.core.simulation.Simulation.timed_step`), whose
+The run alternates blocks of :data:`BLOCK` untimed steps (observers paused), whose wall time
+gives the mean ms/step, and timed ones (:meth:`~foldframe.core.simulation.Simulation.timed_step`), whose
 per-component sums give the shares; both sample every phase of the run alike.  Each quarter
 of the run is reported on its own: the skull's share grows as the surface reaches it.
 """
@@ -79,10 +79,11 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
             quarter = min(QUARTERS - 1, QUARTERS * step // n_steps)
             block = min(BLOCK, n_steps - step)
             if (step // BLOCK) % 2 == 0:
-                t0 = clock()
-                for _ in range(block):
-                    sim.step()
-                untimed[quarter].append((clock() - t0) / block)
+                with sim.observers_paused():  # the stage timers cost 5-10% of a step at 10k
+                    t0 = clock()
+                    for _ in range(block):
+                        sim.step()
+                    untimed[quarter].append((clock() - t0) / block)
             else:
                 for _ in range(block):
                     sim.timed_step()

@@ -139,3 +139,14 @@ def test_an_observer_hears_every_plugin_call_of_a_step_in_order():
     ]
     unobserved.step()
     np.testing.assert_array_equal(sim.state.position, unobserved.state.position)  # observing changes nothing
+
+
+def test_paused_observers_hear_nothing_and_hear_again_after():
+    sim = build("newmark", {})
+    timer = Timer()
+    sim.observe(timer)
+    with sim.observers_paused():
+        sim.step()
+    assert timer.heard == []
+    sim.step()
+    assert (stages.INTEGRATOR, "newmark") in timer.heard
