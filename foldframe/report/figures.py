@@ -290,7 +290,8 @@ def plot_gi_bars(table: pd.DataFrame | Mapping[str, Mapping[str, Any]], path: st
     groups = list(dict.fromkeys(df[by].tolist()))
     hues = _hue_labels(df, by, value)
     hue_names = list(dict.fromkeys(hues))
-    entries = len([h for h in hue_names if h]) + int(bool(_failed(df).any()))
+    any_failed = bool(_failed(df).any())
+    entries = len([h for h in hue_names if h]) + int(any_failed)
     # the legend goes below the axes (a line per entry), so that it never covers a bar or its value
     fig, ax = plt.subplots(figsize=(max(5.0, 1.5 + 0.5 * len(groups) * len(hue_names)), 4.2 + 0.18 * entries),
                            dpi=110)
@@ -305,7 +306,7 @@ def plot_gi_bars(table: pd.DataFrame | Mapping[str, Mapping[str, Any]], path: st
     ax.set_ylim(*_gi_limits(df[value].to_numpy(dtype=float)))
     ax.axhline(1.0, color="0.3", lw=0.8)
     ax.set_title(f"final gyrification index by {by}")
-    _gi_legend(ax, bool(_failed(df).any()))
+    _gi_legend(ax, any_failed)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return _save(fig, path)
