@@ -48,10 +48,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _one_line_warning(show, message, category, filename, lineno, file=None, line=None) -> None:
-    """A StoreWarning as one line, ``foldframe: warning: ...``; any other warning as Python shows it."""
-    from foldframe.errors import StoreWarning
+    """A StoreWarning or a PluginDeprecationWarning as one line, ``foldframe: warning: ...``; any
+    other warning as Python shows it."""
+    from foldframe.errors import PluginDeprecationWarning, StoreWarning
 
-    if issubclass(category, StoreWarning):
+    if issubclass(category, (StoreWarning, PluginDeprecationWarning)):
         print(f"foldframe: warning: {message}", file=sys.stderr)
     else:
         show(message, category, filename, lineno, file, line)
@@ -68,11 +69,19 @@ def _print_broken_plugin_tracebacks(message: str) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
+    """The ``foldframe`` parser: the global flags, then each command's arguments (one function each)."""
     p = argparse.ArgumentParser(prog="foldframe", description="Cortical folding experiments (Nie et al. 2010).")
     p.add_argument("--traceback", action="store_true",
                    help="on an error, show its full traceback (and a broken plugin's) instead of one line")
     sub = p.add_subparsers(title="commands")
+    for add_arguments in (_run_arguments, _plugins_arguments, _new_plugin_arguments, _scene_arguments,
+                          _bench_arguments, _check_arguments, _compare_arguments, _export_arguments,
+                          _view_arguments, _animate_arguments, _schema_arguments):
+        add_arguments(sub)
+    return p
 
+
+def _run_arguments(sub: argparse._SubParsersAction) -> None:
     run = sub.add_parser("run", help="run an experiment spec (TOML)")
     run.add_argument("spec", type=Path)
     run.add_argument("--out", type=Path, help="result store (default: results/<spec file stem>.zarr); "
@@ -96,23 +105,31 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-view", action="store_true", help="do not write the results page (view.html)")
     run.set_defaults(func=_cmd_run)
 
+
+def _plugins_arguments(sub: argparse._SubParsersAction) -> None:
     plugins = sub.add_parser("plugins", help="list the plugins found, with their parameters")
     plugins.add_argument("--traceback", dest="plugin_tracebacks", action="store_true",
                          help="show the full traceback of each plugin that failed to load")
     plugins.set_defaults(func=_cmd_plugins)
 
+
+def _new_plugin_arguments(sub: argparse._SubParsersAction) -> None:
     new_plugin = sub.add_parser("new-plugin", help="write a working force-plugin package (with tests) to start from")
     new_plugin.add_argument("name", help="the plugin's name in specs, e.g. 'pressure' or 'radial-glia'")
     new_plugin.add_argument("--out", type=Path, default=None,
                             help="folder to write the package to (default: ./foldframe-NAME); must be new or empty")
     new_plugin.set_defaults(func=_cmd_new_plugin)
 
+
+def _scene_arguments(sub: argparse._SubParsersAction) -> None:
     scene = sub.add_parser("scene", help="write a built-in scene as GIFTI + NIfTI")
     scene.add_argument("name")
     scene.add_argument("--out", type=Path, required=True)
     scene.add_argument("--subdivisions", type=int, default=None, help="icosphere subdivisions (5: 10,242 vertices)")
     scene.set_defaults(func=_cmd_scene)
 
+
+def _bench_arguments(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="time a step of the paper's model on the default scene")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--steps", type=int, default=400)
@@ -145,16 +162,22 @@ def _parser() -> argparse.ArgumentParser:
                        "200 for --mesh)")
     bench.set_defaults(func=_cmd_bench)
 
+
+def _check_arguments(sub: argparse._SubParsersAction) -> None:
     check = sub.add_parser("check", help="report self-intersections and vertices inside the mask")
     check.add_argument("path", type=Path, help="a surface file or a result store")
     check.add_argument("--mask", type=Path, help="NIfTI mask to test vertices against")
     check.set_defaults(func=_cmd_check)
 
+
+def _compare_arguments(sub: argparse._SubParsersAction) -> None:
     compare = sub.add_parser("compare", help="table of final measures and the paper's figures for several runs")
     compare.add_argument("results", type=Path, nargs="+", help="result stores (*.zarr) or sweep folders")
     compare.add_argument("--out", type=Path, default=Path("comparison"), help="folder for the figures and CSV")
     compare.set_defaults(func=_cmd_compare)
 
+
+def _export_arguments(sub: argparse._SubParsersAction) -> None:
     export = sub.add_parser("export", help="write snapshots of a result as GIFTI (with shape files) and a "
                             "ParaView time series")
     export.add_argument("result", type=Path)
@@ -165,6 +188,8 @@ def _parser() -> argparse.ArgumentParser:
                         "paraview: .vtu per snapshot and a .pvd (default: all)")
     export.set_defaults(func=_cmd_export)
 
+
+def _view_arguments(sub: argparse._SubParsersAction) -> None:
     view = sub.add_parser("view", help="write the results page: surfaces in time in the browser (one HTML file)")
     view.add_argument("results", type=Path, nargs="+", help="a sweep folder, or result stores (*.zarr)")
     view.add_argument("--out", type=Path, help="the page (default: <sweep>/view.html or <store>.html)")
@@ -173,6 +198,8 @@ def _parser() -> argparse.ArgumentParser:
                       help="decimate meshes above N vertices for viewing (default 40000)")
     view.set_defaults(func=_cmd_view)
 
+
+def _animate_arguments(sub: argparse._SubParsersAction) -> None:
     animate = sub.add_parser("animate", help="write an animation (GIF or MP4) of runs side by side")
     animate.add_argument("results", type=Path, nargs="+", help="a sweep folder, or result stores (*.zarr)")
     animate.add_argument("--out", type=Path, required=True, help="FILE.gif or FILE.mp4")
@@ -181,10 +208,11 @@ def _parser() -> argparse.ArgumentParser:
     animate.add_argument("--no-progress", action="store_true", help="no progress bar")
     animate.set_defaults(func=_cmd_animate)
 
+
+def _schema_arguments(sub: argparse._SubParsersAction) -> None:
     schema = sub.add_parser("schema", help="print the JSON Schema of experiment specs, with every installed "
                             "plugin's parameters (units, descriptions, defaults)")
     schema.set_defaults(func=_cmd_schema)
-    return p
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -288,10 +316,17 @@ def _print_run_summary(path: Path) -> None:
 
 
 def _cmd_plugins(args: argparse.Namespace) -> int:
+    from foldframe.core.hookspecs import API_CHANGES, API_VERSION
     from foldframe.core.plugin_api import param_units
     from foldframe.core.registry import discover
+    from foldframe.errors import PluginDeprecationWarning
 
-    registry = discover()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PluginDeprecationWarning)  # listed below, with the plugins
+        registry = discover()
+    print(f"plugin API {API_VERSION}; changed from API {API_VERSION - 1}:")
+    for change in API_CHANGES:
+        print(f"    {change}")
     for info in registry.all():
         cls = info.cls
         print(f"{info.kind} {cls.name}  ({info.distribution} {info.version})")
@@ -305,6 +340,8 @@ def _cmd_plugins(args: argparse.Namespace) -> int:
                   + (f"  {field.description}" if field.description else ""))
         for line in _declaration_lines(cls):
             print(f"    {line}")
+    for message in registry.deprecations:
+        print(f"deprecated: {message}")
     for name, reason in registry.broken.items():
         print(f"broken {name}: {reason}")
         if args.plugin_tracebacks or args.traceback:

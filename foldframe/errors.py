@@ -47,3 +47,10 @@ class StoreBusyError(StoreError):
 
 class StoreWarning(UserWarning):
     """A result store was read up to its last committed snapshot; later data was left out."""
+
+
+class PluginDeprecationWarning(FutureWarning):
+    """An installed plugin uses a name of an older plugin API that still works for one release
+    (the message names its distribution and the new name).  A FutureWarning, not a
+    DeprecationWarning, because Python shows it by default: the person who sees it is whoever runs
+    foldframe with that plugin installed, who must know the plugin will stop working."""

@@ -29,10 +29,15 @@ A kernel over the vertices or faces may run over numba's threads on large meshes
 :func:`serial_and_parallel` compiles one ``prange`` loop both ways).
 ``docs/write_a_force_plugin.md`` walks through a whole package; :mod:`foldframe.testing`
 has the checks its tests should run.
+
+:data:`API_VERSION` is the version of this contract (``foldframe plugins`` prints it, with what
+changed from the one before); a package written for API 1 (the first release: the hook
+``foldframe_register_forces``, ``from foldframe import Force``) still loads for one release,
+with a :class:`PluginDeprecationWarning` saying what to rename.
 """
 from foldframe.core import stages
 from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
-from foldframe.core.hookspecs import hookimpl
+from foldframe.core.hookspecs import API_VERSION, hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
 from foldframe.core.param_types import RegionName
 from foldframe.core.plugin_api import Constraint, Force, MatrixBlocks, Params, Plugin, param
@@ -41,10 +46,10 @@ from foldframe.core.state import State
 from foldframe.core.surface import Surface
 from foldframe.core.threads import node_kernels_parallel, serial_and_parallel
 from foldframe.core.variables import CORE_VARIABLES, Variable
-from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginError
+from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginDeprecationWarning, PluginError
 
 __all__ = [
-    "CORE_VARIABLES", "Constraint", "ConstraintError", "ELEMENT_SETS", "ElementTerm", "ExplicitIntegrator", "FoldframeError", "Force",
-    "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
+    "API_VERSION", "CORE_VARIABLES", "Constraint", "ConstraintError", "ELEMENT_SETS", "ElementTerm", "ExplicitIntegrator", "FoldframeError", "Force",
+    "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginDeprecationWarning", "PluginError", "Scene", "State",
     "RegionName", "StepContext", "Surface", "Variable", "hookimpl", "node_kernels_parallel", "param", "serial_and_parallel", "stages",
 ]
