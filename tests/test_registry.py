@@ -84,3 +84,160 @@ def test_a_plugin_with_a_syntax_error_is_reported_at_its_own_file_and_line(monke
     assert "SyntaxError" in registry.tracebacks["typo"]
     sys.modules.pop("foldframe_typo_plugin", None)
     discover(refresh=True)
+
+
+# --- the contract across plugin API versions -------------------------------------------------
+FIRST_RELEASE_MODULE = '''"""A force plugin as the first release (plugin API 1) documented it."""
+from foldframe import Force, Params, hookimpl, param
+
+
+class OldPull(Force):
+    """Pulls every vertex up."""
+
+    name = "old-pull"
+
+    class Params(Params):
+        strength: float = param(1.0, "force", "pull per vertex")
+
+    def add_force(self, state):
+        state.force[:, 2] += self.params.strength
+
+
+@hookimpl
+def foldframe_register_forces():
+    return [OldPull]
+'''
+
+MISSPELT_HOOK_MODULE = '''"""A force plugin whose hook name lacks its last letter."""
+from foldframe.plugin import Force, hookimpl
+
+
+class TypoPull(Force):
+    name = "typo-pull"
+
+    def add_force(self, state):
+        state.force[:, 2] += 1.0
+
+
+@hookimpl
+def foldframe_register_plugin():
+    return [TypoPull]
+'''
+
+
+@pytest.fixture
+def installed(tmp_path, monkeypatch):
+    """``installed(name, module, source)``: a distribution NAME 1.0 whose entry point NAME is the
+    module ``module`` with ``source``; the registry is discovered again without it afterwards."""
+    from installed_dists import install_distribution
+
+    def install(name: str, module: str, source: str) -> None:
+        install_distribution(monkeypatch, tmp_path / name, name, "1.0", {module: source}, {name: module})
+
+    yield install
+    monkeypatch.undo()
+    discover(refresh=True)
+
+
+def test_a_first_release_package_is_listed_with_a_warning_naming_it_and_the_new_hook(installed, capsys):
+    from foldframe.cli import main
+    from foldframe.errors import PluginDeprecationWarning
+
+    installed("foldframe-old-pull", "foldframe_old_pull", FIRST_RELEASE_MODULE)
+    with pytest.warns(PluginDeprecationWarning) as caught:
+        registry = discover(refresh=True)
+    messages = [str(w.message) for w in caught]
+    assert ("plugin foldframe-old-pull (module 'foldframe_old_pull') implements foldframe_register_forces, the "
+            "hook of plugin API 1; rename it foldframe_register_plugins (API 2): foldframe_register_forces "
+            "stops working in the next release") in messages
+    assert any(m.startswith("foldframe.Force is plugin API 1; import it from foldframe.plugin") for m in messages)
+    info = registry.force("old-pull")
+    assert (info.distribution, info.version, info.kind) == ("foldframe-old-pull", "1.0", "force")
+
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    assert "force old-pull  (foldframe-old-pull 1.0)" in out and "strength = 1.0 [force]  pull per vertex" in out
+    deprecated = [line for line in out.splitlines() if line.startswith("deprecated: ")]
+    assert len(deprecated) == 1 and "foldframe-old-pull" in deprecated[0]
+    assert "foldframe_register_plugins" in deprecated[0]
+
+
+def test_a_first_release_package_warns_under_pythons_default_warning_filters(installed, tmp_path):
+    """A FutureWarning is shown by default; a DeprecationWarning raised in foldframe would not be."""
+    import os
+    import subprocess
+    import sys
+
+    installed("foldframe-old-pull", "foldframe_old_pull", FIRST_RELEASE_MODULE)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "foldframe-old-pull"),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    env.pop("PYTHONWARNINGS", None)
+    done = subprocess.run([sys.executable, "-c", "from foldframe.core.registry import discover; "
+                           "print(sorted(discover().forces))"], capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "'old-pull'" in done.stdout
+    assert "PluginDeprecationWarning: plugin foldframe-old-pull (module 'foldframe_old_pull') implements " \
+           "foldframe_register_forces" in done.stderr
+
+
+def test_a_misspelt_hook_is_refused_in_one_line_naming_the_distribution_and_the_hook(installed, capsys):
+    from foldframe.cli import main
+
+    installed("foldframe-typo-pull", "foldframe_typo_pull", MISSPELT_HOOK_MODULE)
+    registry = discover(refresh=True)
+    assert registry.broken["foldframe-typo-pull"] == (
+        "plugin foldframe-typo-pull (module 'foldframe_typo_pull') implements unknown hook "
+        "'foldframe_register_plugin' (did you mean 'foldframe_register_plugins'?); foldframe's hooks: "
+        "foldframe_register_plugins, foldframe_stage_done")
+    assert "typo-pull" not in registry.forces and STANDARD_FORCES <= set(registry.forces)
+    with pytest.raises(PluginError, match="unknown force plugin 'typo-pull'; .*failed to load: foldframe-typo-pull"):
+        registry.force("typo-pull")
+
+    assert main(["plugins"]) == 0
+    out = capsys.readouterr().out
+    [line] = [line for line in out.splitlines() if "typo" in line]
+    assert line == f"broken foldframe-typo-pull: {registry.broken['foldframe-typo-pull']}"
+
+
+def test_a_refused_module_leaves_no_hook_on_the_manager():
+    module = types.ModuleType("foldframe_stage_typo")
+    module.foldframe_stage_dnoe = hookimpl(lambda simulation, stage, name, seconds: None)
+    registry = PluginRegistry()
+    with pytest.raises(PluginError, match=r"foldframe-stage-typo .*unknown hook 'foldframe_stage_dnoe' "
+                                          r"\(did you mean 'foldframe_stage_done'\?\)"):
+        registry.add_module(module, "foldframe-stage-typo")
+    assert not registry.plugin_manager.is_registered(module)
+    registry.plugin_manager.check_pending()  # nothing of the refused module is pending
+
+
+def test_a_hook_with_arguments_foldframe_does_not_pass_is_refused_in_one_line():
+    module = types.ModuleType("foldframe_args")
+    module.foldframe_register_plugins = hookimpl(lambda registry: [])
+    with pytest.raises(PluginError) as caught:
+        PluginRegistry().add_module(module, "foldframe-args")
+    message = str(caught.value)
+    assert message.startswith("plugin foldframe-args (module 'foldframe_args'): ") and "'registry'" in message
+    assert "\n" not in message
+
+
+def test_an_api_1_hook_returning_another_kind_is_refused():
+    from foldframe.errors import PluginDeprecationWarning
+    from foldframe.plugin import Constraint
+
+    class Wall(Constraint):
+        name = "wall"
+
+    module = types.ModuleType("foldframe_wall")
+    module.foldframe_register_forces = hookimpl(lambda: [Wall])
+    with pytest.warns(PluginDeprecationWarning), pytest.raises(PluginError, match="Wall is a constraint"):
+        PluginRegistry().add_module(module, "foldframe-wall")
+
+
+def test_plugins_prints_the_plugin_api_version_and_what_changed(capsys):
+    from foldframe.cli import main
+    from foldframe.plugin import API_VERSION
+
+    assert main(["plugins"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"plugin API {API_VERSION}; changed from API {API_VERSION - 1}:" and API_VERSION == 2
+    assert "foldframe_register_plugins, replaces foldframe_register_forces" in lines[1]
