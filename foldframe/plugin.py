@@ -46,10 +46,12 @@ from foldframe.core.state import State
 from foldframe.core.surface import Surface
 from foldframe.core.threads import node_kernels_parallel, serial_and_parallel
 from foldframe.core.variables import CORE_VARIABLES, Variable
-from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginDeprecationWarning, PluginError
+from foldframe.errors import ConstraintError, FoldframeError, InstabilityError, PluginError
+from foldframe.errors import PluginDeprecationWarning
 
 __all__ = [
-    "API_VERSION", "CORE_VARIABLES", "Constraint", "ConstraintError", "ELEMENT_SETS", "ElementTerm", "ExplicitIntegrator", "FoldframeError", "Force",
-    "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginDeprecationWarning", "PluginError", "Scene", "State",
+    "CORE_VARIABLES", "Constraint", "ConstraintError", "ELEMENT_SETS", "ElementTerm", "ExplicitIntegrator", "FoldframeError", "Force",
+    "InstabilityError", "Integrator", "MatrixBlocks", "Params", "Plugin", "PluginError", "Scene", "State",
     "RegionName", "StepContext", "Surface", "Variable", "hookimpl", "node_kernels_parallel", "param", "serial_and_parallel", "stages",
+    "API_VERSION", "PluginDeprecationWarning",
 ]

@@ -162,22 +162,45 @@ def test_a_first_release_package_is_listed_with_a_warning_naming_it_and_the_new_
     assert "foldframe_register_plugins" in deprecated[0]
 
 
-def test_a_first_release_package_warns_under_pythons_default_warning_filters(installed, tmp_path):
-    """A FutureWarning is shown by default; a DeprecationWarning raised in foldframe would not be."""
+def _run_with(folder, *argv: str):
+    """Run a fresh interpreter with ``folder`` on its path and Python's default warning filters."""
     import os
     import subprocess
     import sys
 
-    installed("foldframe-old-pull", "foldframe_old_pull", FIRST_RELEASE_MODULE)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "foldframe-old-pull"),
-                                                        os.environ.get("PYTHONPATH", "")])}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(folder), os.environ.get("PYTHONPATH", "")])}
     env.pop("PYTHONWARNINGS", None)
-    done = subprocess.run([sys.executable, "-c", "from foldframe.core.registry import discover; "
-                           "print(sorted(discover().forces))"], capture_output=True, text=True, env=env, timeout=300)
+    done = subprocess.run([sys.executable, *argv], capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
+    return done
+
+
+def test_a_first_release_package_warns_under_pythons_default_warning_filters(installed, tmp_path):
+    """A FutureWarning is shown by default; a DeprecationWarning raised in foldframe would not be."""
+    installed("foldframe-old-pull", "foldframe_old_pull", FIRST_RELEASE_MODULE)
+    done = _run_with(tmp_path / "foldframe-old-pull", "-c",
+                     "from foldframe.core.registry import discover; print(sorted(discover().forces))")
     assert "'old-pull'" in done.stdout
     assert "PluginDeprecationWarning: plugin foldframe-old-pull (module 'foldframe_old_pull') implements " \
            "foldframe_register_forces" in done.stderr
+
+
+def test_the_command_line_says_it_in_one_line(installed, tmp_path):
+    installed("foldframe-old-pull", "foldframe_old_pull", FIRST_RELEASE_MODULE)
+    done = _run_with(tmp_path / "foldframe-old-pull", "-m", "foldframe.cli", "schema")
+    assert '"old-pull": {' in done.stdout  # its parameters are in the spec's schema
+    assert done.stderr.splitlines() == [
+        "foldframe: warning: foldframe.Force is plugin API 1; import it from foldframe.plugin (from foldframe.plugin "
+        "import Force): foldframe.Force goes in the next release",
+        "foldframe: warning: foldframe.Params is plugin API 1; import it from foldframe.plugin (from foldframe.plugin "
+        "import Params): foldframe.Params goes in the next release",
+        "foldframe: warning: foldframe.hookimpl is plugin API 1; import it from foldframe.plugin (from "
+        "foldframe.plugin import hookimpl): foldframe.hookimpl goes in the next release",
+        "foldframe: warning: foldframe.param is plugin API 1; import it from foldframe.plugin (from foldframe.plugin "
+        "import param): foldframe.param goes in the next release",
+        "foldframe: warning: plugin foldframe-old-pull (module 'foldframe_old_pull') implements "
+        "foldframe_register_forces, the hook of plugin API 1; rename it foldframe_register_plugins (API 2): "
+        "foldframe_register_forces stops working in the next release"]
 
 
 def test_a_misspelt_hook_is_refused_in_one_line_naming_the_distribution_and_the_hook(installed, capsys):

@@ -90,7 +90,8 @@ class PluginRegistry:
             return table[name]
         if name in self.broken:
             raise PluginError(f"{kind} plugin '{name}' failed to load: {self.broken[name]}")
-        broken = f"; failed to load: {', '.join(sorted(self.broken))} (foldframe plugins says why)" if self.broken else ""
+        broken = (f"; failed to load: {', '.join(sorted(self.broken))} (foldframe plugins says why)"
+                  if self.broken else "")
         raise PluginError(f"unknown {kind} plugin '{name}'; known: {', '.join(sorted(table)) or 'none'}{broken}")
 
     def add_module(self, module: object, distribution: str = "(registered)", version: str = "") -> None:
