@@ -19,7 +19,7 @@ Two kinds of hooks:
 
 A module implementing a hook foldframe does not have is refused (a misspelt hook would
 otherwise never be called); the three registration hooks of plugin API 1
-(:data:`RENAMED_HOOKS`) are still called for one release, with a warning.
+(:data:`API_1_HOOKS`) are still called for one release, with a warning.
 """
 from __future__ import annotations
 
@@ -59,15 +59,16 @@ def foldframe_stage_done(simulation: object, stage: str, name: str, seconds: flo
     """
 
 
-#: The registration hooks of plugin API 1, each with the kind of class it returned.  A module
-#: implementing one is still registered for one release (API 2), with a
-#: :class:`~foldframe.errors.PluginDeprecationWarning` naming its distribution and the new hook.
-RENAMED_HOOKS = {"foldframe_register_forces": "force", "foldframe_register_constraints": "constraint",
-                 "foldframe_register_integrators": "integrator"}
+#: The registration hooks of plugin API 1 (one hook, ``foldframe_register_plugins``, in API 2),
+#: each with the kind of class it returned.  A module implementing one is still registered for
+#: one release, with a :class:`~foldframe.errors.PluginDeprecationWarning` naming its
+#: distribution and the new hook.
+API_1_HOOKS = {"foldframe_register_forces": "force", "foldframe_register_constraints": "constraint",
+               "foldframe_register_integrators": "integrator"}
 
 
-class RenamedHookspecs:
-    """The hooks of :data:`RENAMED_HOOKS`, declared so that pluggy knows them (and checks their
+class API1Hookspecs:
+    """The hooks of :data:`API_1_HOOKS`, declared so that pluggy knows them (and checks their
     signature); the registry, not pluggy, calls them."""
 
     @hookspec

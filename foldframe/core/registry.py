@@ -5,14 +5,16 @@ like any third-party one.  A plugin module that fails to import is recorded in
 :attr:`PluginRegistry.broken` (name and one-line reason) and the others still work.
 
 One hook registers every kind (``foldframe_register_plugins``); each class says its own
-``kind``: forces, constraints and integrators.  A module implementing a hook foldframe does not
-have is refused with a :class:`~foldframe.errors.PluginError` naming its distribution and the
-hook (it is then one of the broken plugins); a module of plugin API 1 (``foldframe_register_forces``
-& co., :data:`~foldframe.core.hookspecs.RENAMED_HOOKS`) is registered with a
-:class:`~foldframe.errors.PluginDeprecationWarning` (kept in :attr:`PluginRegistry.deprecations`).
-The core's
-explicit :class:`~foldframe.core.newmark.NewmarkIntegrator` (``"newmark"``) is in every
-registry, discovered or built by hand, so the default spec always runs.
+``kind``: forces, constraints and integrators.  The core's explicit
+:class:`~foldframe.core.newmark.NewmarkIntegrator` (``"newmark"``) is in every registry,
+discovered or built by hand, so the default spec always runs.
+
+A module implementing a hook foldframe does not have is refused with a
+:class:`~foldframe.errors.PluginError` naming its distribution and the hook (it is then one of
+the broken plugins: ``foldframe plugins`` lists it).  A module of plugin API 1
+(``foldframe_register_forces`` & co., :data:`~foldframe.core.hookspecs.API_1_HOOKS`) is
+registered, with a :class:`~foldframe.errors.PluginDeprecationWarning` naming its distribution
+and the new hook (kept in :attr:`PluginRegistry.deprecations`).
 """
 from __future__ import annotations
 
@@ -111,7 +113,7 @@ class PluginRegistry:
         if impl is not None:
             for cls in impl():
                 self._add(cls, distribution, version)
-        for old, kind in hookspecs.RENAMED_HOOKS.items():
+        for old, kind in hookspecs.API_1_HOOKS.items():
             impl = getattr(module, old, None)
             if impl is None:
                 continue
@@ -134,7 +136,7 @@ class PluginRegistry:
             if not unknown:
                 raise PluginError(f"plugin {where}: {exc}") from None
             known = sorted(n for n, caller in vars(self.plugin_manager.hook).items()
-                           if not n.startswith("_") and caller.has_spec() and n not in hookspecs.RENAMED_HOOKS)
+                           if not n.startswith("_") and caller.has_spec() and n not in hookspecs.API_1_HOOKS)
             close = difflib.get_close_matches(unknown[0], known, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise PluginError(f"plugin {where} implements unknown hook {', '.join(map(repr, unknown))}{hint}; "
@@ -165,7 +167,7 @@ def plugin_manager() -> pluggy.PluginManager:
     """A pluggy manager with foldframe's hook specifications."""
     pm = pluggy.PluginManager(hookspecs.PROJECT)
     pm.add_hookspecs(hookspecs)
-    pm.add_hookspecs(hookspecs.RenamedHookspecs)
+    pm.add_hookspecs(hookspecs.API1Hookspecs)
     return pm
 
 
