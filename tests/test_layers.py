@@ -75,9 +75,11 @@ def test_the_core_never_imports_a_plugin_by_name():
         assert "foldframe_plugins" not in path.read_text() or module.split(".")[1] in {"studies", "testing"}, module
 
 
-def test_no_import_cycle_between_modules():
-    """At run time (imports for type checking only are not executed)."""
-    graph = {m: {i for i in imports_of(p, m, runtime_only=True) if i in modules() and i != "foldframe"}
+@pytest.mark.parametrize("runtime_only", [True, False], ids=["at-run-time", "type-checking-imports-too"])
+def test_no_import_cycle_between_modules(runtime_only):
+    """Neither at run time nor through imports for type checking only: those are not executed,
+    but a type-only circle still ties two modules' designs together."""
+    graph = {m: {i for i in imports_of(p, m, runtime_only=runtime_only) if i in modules() and i != "foldframe"}
              for m, p in modules().items()}
     visiting, done = set(), set()
 

@@ -26,7 +26,8 @@ from pydantic import field_validator
 
 from foldframe.core import threads as _threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
 from foldframe.errors import InstabilityError
-from foldframe.core.integrator_api import ExplicitIntegrator, StepContext
+from foldframe.core.integrator_api import ExplicitIntegrator
+from foldframe.core.step_context import StepContext
 from foldframe.core.plugin_api import Params, param
 
 if TYPE_CHECKING:

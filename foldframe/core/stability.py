@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 if TYPE_CHECKING:
-    from foldframe.core.integrator_api import StepContext
+    from foldframe.core.step_context import StepContext
     from foldframe.core.plugin_api import Force
     from foldframe.core.state import State
 
