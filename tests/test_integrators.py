@@ -8,7 +8,7 @@ from foldframe.errors import InstabilityError, SpecError
 from foldframe.experiments.experiment import build_simulation
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator
-from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_kernel, take_restricted_kernel
+from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_in_place_kernel, take_restricted_kernel
 from foldframe.core.plugin_api import Params, param
 from foldframe.core.registry import PluginRegistry, discover
 from foldframe.io.scenes import builtin_scene
@@ -105,25 +105,22 @@ def test_the_explicit_newmark_plugin_step_is_bitwise_the_stage_order_replayed_by
     sim.state.velocity[:] = kick
     ref.state.velocity[:] = kick
     s, dt = ref.state, ref.time.dt
-    x_new, x_old, v_pred = np.zeros_like(s.position), np.zeros_like(s.position), np.zeros_like(s.position)
+    x_old = np.zeros_like(s.position)
     for _ in range(60):
         sim.step()
-        np.copyto(x_old, s.position)
-        predict_kernel(s.position, s.velocity, s.acceleration, dt, 0.5, x_new, v_pred)
+        predict_in_place_kernel(s.position, s.velocity, s.acceleration, dt, 0.5, x_old)  # x_new, v_pred in place
         s.restricted.fill(False)
         for constraint in ref.constraints:
-            constraint.restrict(s, x_old, x_new)
+            constraint.restrict(s, x_old, s.position)
         if s.restricted.any():
-            take_restricted_kernel(x_old, x_new, s.restricted, dt, v_pred)
-        np.copyto(s.position, x_new)
-        np.copyto(s.velocity, v_pred)
+            take_restricted_kernel(x_old, s.position, s.restricted, dt, s.velocity)
         plugins = [*ref.forces, *ref.constraints]
         for plugin in plugins if s.step % 2 == 0 else plugins[::-1]:
             plugin.update(s, dt)
         s.force.fill(0.0)
         for force in ref.forces:
             force.add_force(s)
-        correct_kernel(s.force, s.mass, v_pred, dt, 0.5, s.acceleration, s.velocity)
+        correct_kernel(s.force, s.mass, s.velocity, dt, 0.5, s.acceleration, s.velocity)
         s.step += 1
     for name in ("position", "velocity", "acceleration", "rest_edge_length", "rest_hinge_length"):
         assert np.array_equal(sim.state.get(name), s.get(name)), name

@@ -5,7 +5,7 @@ import pytest
 
 from foldframe.errors import InstabilityError
 from foldframe.core import newmark
-from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_kernel
+from foldframe.core.newmark import NewmarkIntegrator, correct_kernel, predict_in_place_kernel
 from foldframe.core.stability import amplification
 
 
@@ -15,13 +15,12 @@ def oscillate(w2, c, dt, gamma, n_steps):
     v = np.zeros((1, 3))
     a = -w2 * x
     mass = np.ones(1)
-    x_new, v_pred, force = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
+    x_old, force = np.zeros((1, 3)), np.zeros((1, 3))
     energies = []
     for _ in range(n_steps):
-        predict_kernel(x, v, a, dt, gamma, x_new, v_pred)
-        x[:] = x_new
-        force[:] = -w2 * x - c * v_pred
-        correct_kernel(force, mass, v_pred, dt, gamma, a, v)
+        predict_in_place_kernel(x, v, a, dt, gamma, x_old)  # x <- x_new, v <- v_pred
+        force[:] = -w2 * x - c * v
+        correct_kernel(force, mass, v, dt, gamma, a, v)
         energies.append(0.5 * (v[0, 0] ** 2 + w2 * x[0, 0] ** 2))
     return np.array(energies)
 

@@ -36,23 +36,11 @@ if TYPE_CHECKING:
 
 
 @njit(cache=True)
-def predict_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
-                   x_new: np.ndarray, v_pred: np.ndarray) -> None:
-    """x_new = x + dt v + dt^2/2 a; v_pred = v + dt (1 - gamma) a. All (n_vertices, 3) C-contiguous,
-    ``v_pred`` a separate buffer (for the update in place: :func:`predict_in_place_kernel`)."""
-    half_dt2 = 0.5 * dt * dt
-    w = dt * (1.0 - gamma)
-    xf, vf, af, xn, vp = x.reshape(-1), v.reshape(-1), a.reshape(-1), x_new.reshape(-1), v_pred.reshape(-1)
-    for j in range(xf.shape[0]):  # flat: the compiler vectorises it (a 2-d loop over k < 3 it does not)
-        xn[j] = xf[j] + dt * vf[j] + half_dt2 * af[j]
-        vp[j] = vf[j] + w * af[j]
-
-
-@njit(cache=True)
 def predict_in_place_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
                             x_old: np.ndarray) -> None:
     """In one pass: x_old = x; x <- x + dt v + dt^2/2 a; v <- v + dt (1 - gamma) a.
-    All (n_vertices, 3) float64, C-contiguous; ``x`` and ``v`` are updated in place."""
+    All (n_vertices, 3) float64, C-contiguous; ``x`` and ``v`` are updated in place (a flat loop:
+    the compiler vectorises it, a 2-d loop over k < 3 it does not)."""
     half_dt2 = 0.5 * dt * dt
     w = dt * (1.0 - gamma)
     xf, vf, af, xo = x.reshape(-1), v.reshape(-1), a.reshape(-1), x_old.reshape(-1)
