@@ -355,7 +355,7 @@ def _cmd_scene(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from foldframe.studies.bench import run_bench
+    from foldframe.studies.speed_table import run_bench
 
     if args.stability:
         from foldframe.studies import stability_map
@@ -370,7 +370,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(json.dumps(rows) if args.json else stability_map.format_stability_map(rows))
         return 0
     if args.scope:
-        from foldframe.studies.bench_scope import format_scope_bench, run_scope_bench
+        from foldframe.studies.scope import format_scope_bench, run_scope_bench
 
         result = run_scope_bench()
         print(json.dumps(result) if args.json else format_scope_bench(result))
@@ -393,11 +393,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     result = run_bench(n_steps=args.steps, subdivisions=subdivisions, stream_bytes=args.stream_mb * 2**20,
                        continuum=not args.no_continuum, vertex_order=args.vertex_order)
     if args.scaling:
-        from foldframe.studies.bench import run_scaling
+        from foldframe.studies.speed_table import run_scaling
 
         result["scaling"] = run_scaling()
     if args.run:
-        from foldframe.studies.bench_run import run_whole_run
+        from foldframe.studies.whole_run import run_whole_run
 
         result["whole_run"] = run_whole_run(subdivisions)
         if not args.no_continuum:
@@ -405,11 +405,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        from foldframe.studies.bench import format_bench
+        from foldframe.studies.speed_table import format_bench
 
         print(format_bench(result))
         if args.run:
-            from foldframe.studies.bench_run import format_whole_run
+            from foldframe.studies.whole_run import format_whole_run
 
             for key in ("whole_run", "whole_continuum_run"):
                 if key in result:

@@ -1,4 +1,4 @@
-"""`foldframe.studies.bench_scope`: behaviour, not timings.
+"""`foldframe bench --scope` (foldframe.studies.scope and its three studies): behaviour, not timings.
 
 A component a scene does not need does no work (the skull without a mask looks nothing
 up), and the self-intersection constraint's pair work is its near list: empty on the
@@ -10,10 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foldframe.studies import bench_scope
-from foldframe.studies.bench_scope import (SI, SI_KEY, build_scope_simulation, format_scope_bench, near_contact_positions,
-                                   patch_gap_edges, plugin_named, run_component_costs,
-                                   run_self_intersection_scaling, run_whole_run_cost, scene_without_mask)
+from foldframe.studies import self_intersection_scaling as patch
+from foldframe.studies.idle_components import COMPONENT_CASES, run_component_costs
+from foldframe.studies.near_list_run import run_whole_run_cost
+from foldframe.studies.scope import format_scope_bench
+from foldframe.studies.self_intersection_scaling import (near_contact_positions, patch_gap_edges,
+                                                         run_self_intersection_scaling)
+from foldframe.studies.simulations import SI, SI_KEY, build_scope_simulation, plugin_named, scene_without_mask
 from foldframe.geometry.intersections import find_self_intersections
 from foldframe.io.scenes import builtin_scene
 from foldframe.core.state import State
@@ -79,7 +82,7 @@ def test_scene_without_mask_keeps_surface_and_regions(scenes):
 
 def test_component_costs_on_a_small_mesh_have_one_row_per_case():
     result = run_component_costs(n_steps=4, subdivisions=3, direct_calls=5)
-    assert [row["name"] for row in result["rows"]] == list(bench_scope.COMPONENT_CASES)
+    assert [row["name"] for row in result["rows"]] == list(COMPONENT_CASES)
     base = result["base_ms_per_step"]
     for row in result["rows"]:
         assert row["extra_ms"] == pytest.approx(row["ms_per_step"] - base, abs=2e-4)
@@ -106,11 +109,11 @@ def _plugin_on(scene, positions):
 def test_the_pinch_changes_only_z_inside_the_disc_and_its_blend(scenes):
     x = scenes[4].surface.vertices
     y = near_contact_positions(x, gap_mm=0.5, radius_mm=3.0)
-    r = np.hypot(x[:, 0] - bench_scope.PATCH_CENTRE_MM[0], x[:, 1] - bench_scope.PATCH_CENTRE_MM[1])
+    r = np.hypot(x[:, 0] - patch.PATCH_CENTRE_MM[0], x[:, 1] - patch.PATCH_CENTRE_MM[1])
     assert np.array_equal(y[:, :2], x[:, :2])
     assert np.array_equal(np.sign(y[:, 2]), np.sign(x[:, 2]))
     assert np.allclose(np.abs(y[r <= 3.0, 2]), 0.25)
-    far = r >= 3.0 + bench_scope.PATCH_BLEND_MM
+    far = r >= 3.0 + patch.PATCH_BLEND_MM
     assert np.array_equal(y[far], x[far])
     assert len(find_self_intersections(y, scenes[4].surface.faces)) == 0
 
@@ -135,9 +138,9 @@ def test_near_pairs_are_none_on_the_smooth_start_and_follow_the_patch(scenes):
             plugin = _plugin_on(scene, near_contact_positions(x, gap * h, radius))
             assert plugin.n_near_pairs > 0 and plugin.n_close_start_pairs == 0
             listed = np.unique(plugin._quads)
-            r = np.hypot(x[listed, 0] - bench_scope.PATCH_CENTRE_MM[0], x[listed, 1] - bench_scope.PATCH_CENTRE_MM[1])
+            r = np.hypot(x[listed, 0] - patch.PATCH_CENTRE_MM[0], x[listed, 1] - patch.PATCH_CENTRE_MM[1])
             # every listed pair lies on the patch: a corner of a listed element at most an edge beyond it
-            assert r.max() < radius + bench_scope.PATCH_BLEND_MM + h
+            assert r.max() < radius + patch.PATCH_BLEND_MM + h
             counts[kind, sub] = plugin.n_near_pairs
     assert 0.5 <= counts["edges", 4] / counts["edges", 3] <= 2.0
     assert 2.0 <= counts["mm", 4] / counts["mm", 3] <= 8.0

@@ -155,12 +155,12 @@ def test_bench_json_has_the_documented_fields(capsys):
 
 
 def test_bench_runs_every_row_on_the_scene_in_the_vertex_order_asked_for(capsys):
-    from foldframe.studies import bench
+    from foldframe.studies import simulations
 
     code, out, _ = run_cli(capsys, "bench", "--steps", "10", "--subdivisions", "3", "--no-continuum",
                            "--vertex-order", "rcm")
     assert code == 0 and out.startswith("default scene, 642 vertices in the rcm vertex order,")
-    assert bench.VERTEX_ORDER == {"vertex_order": "as-built"}  # restored for whatever runs next
+    assert simulations.VERTEX_ORDER == {"vertex_order": "as-built"}  # restored for whatever runs next
 
 
 def test_plugins_lists_declarations_and_each_integrators_step(capsys):

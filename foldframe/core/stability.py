@@ -12,8 +12,8 @@ whose stiffness is a fraction ``s`` of the highest also gets about that fraction
 of its damping.  So the check scans ``(s w_i^2, s c_rel_i + c_abs)`` for ``s`` in
 (0, 1], not only the highest mode.
 
-Gershgorin overestimates ``w_max`` (11.1 against a true 7.39 on the default scene), so
-the check can refuse a stable step.  When it fails, the core also measures the mesh's
+Gershgorin overestimates ``w_max`` (by half on the default scene: docs/stability_map.md,
+"The measured bound's numbers"), so the check can refuse a stable step.  When it fails, the core also measures the mesh's
 top rates by Lanczos (:func:`measured_rates`: ``M^-1 K`` and ``M^-1 C`` through finite
 differences of the force sum, so every plugin counts) and names the largest dt they
 allow; the spec's ``integrator.stability`` decides what runs:
@@ -251,8 +251,9 @@ def gershgorin_w_max(forces: Sequence["Force"], state: "State") -> float:
 
 
 LANCZOS_STEPS = 24
-"""Lanczos steps of :func:`measured_rates`: on the default scene the top Ritz value after 10 / 20
-steps is 0.25% / 0.13% below the converged 7.392 (100 steps), so 24 steps and a 2% margin."""
+"""Lanczos steps of :func:`measured_rates`: a few more than the top Ritz value needs to settle
+within a fraction of a percent on the default scene, with a 2% margin added to the result
+(docs/stability_map.md, "The measured bound's numbers")."""
 
 
 @njit(cache=True)
@@ -280,7 +281,8 @@ def lanczos_top_eigenvalue(matvec: Callable[[np.ndarray], np.ndarray], size: int
 
     Written here rather than calling ``scipy.sparse.linalg.eigsh``: ARPACK's stopping test is
     on the Ritz *vector*, which converges slowly when the top eigenvalues cluster (a mesh's
-    highest modes do), so it took 300-600 products where 20 fix the value to 0.2%.
+    highest modes do), so it took an order of magnitude more products than the value needs
+    (docs/stability_map.md, "The measured bound's numbers").
     """
     from scipy.linalg import eigh_tridiagonal
 
@@ -339,8 +341,8 @@ def measured_rates(ctx: "StepContext") -> tuple[float, float]:
 
     The matrices are never formed, so any plugin counts (the user's too): Lanczos on the
     symmetric ``M^-1/2 K M^-1/2``, each product one finite difference of the force sum;
-    about 50 force sums, against Gershgorin's one pass, but tight: w_max 7.39 against
-    Gershgorin's 11.08 on the default scene at t = 0.  It holds for the state it is measured
+    about 50 force sums (two of :data:`LANCZOS_STEPS` products each), against Gershgorin's
+    one pass, but tight.  It holds for the state it is measured
     at; stiffening under compression can raise it later.
     """
     mean_edge = ctx.state.surface.mean_edge_length(ctx.state.position)

@@ -11,10 +11,9 @@ have no reductions), so the count changes the speed of a run, never its numbers.
 
 numba's OpenMP workers sleep soon after a parallel region ends unless told to keep polling
 (``GOMP_SPINCOUNT``); a region that starts after they slept waits for them to wake.  So before its
-first parallel kernel foldframe sets ``GOMP_SPINCOUNT`` to :data:`SPIN_COUNT` unless the user set it:
-measured here, two parallel regions after 4 ms of serial work took 30 us with it and 68 us without
-(``set_num_threads`` switching 1 <-> 2 between them, as a run's stages do).  The price is a worker
-polling for about a millisecond after each region.  On a machine whose other cores are busy no
+first parallel kernel foldframe sets ``GOMP_SPINCOUNT`` to :data:`SPIN_COUNT` unless the user set it,
+which halves the wait of a region that follows serial work (docs/speed.md, "Numbers behind design
+choices").  The price is a worker polling for about a millisecond after each region.  On a machine whose other cores are busy no
 setting helps: the region waits for the scheduler (docs/architecture.md, "Fused passes").
 
 More threads than cores are refused: the kernels are bound by memory and a core's
@@ -66,8 +65,8 @@ def serial_and_parallel(loop: Callable) -> tuple[Callable, Callable]:
 
     Written here rather than taken from numba: compiling one function twice would give both
     variants one entry of numba's cache (it is named by the function's qualified name and line),
-    and a per-vertex call to a shared ``@njit`` body cost 50x the loop (measured on the skull's
-    kernel: numba counts references to each array argument on every call).  So the parallel
+    and a per-vertex call to a shared ``@njit`` body costs many times the loop (numba counts
+    references to each array argument on every call; docs/speed.md, "Numbers behind design choices").  So the parallel
     variant is a copy of the function under the name ``NAME_parallel``."""
     twin = types.FunctionType(loop.__code__, loop.__globals__, loop.__name__ + "_parallel", loop.__defaults__,
                               loop.__closure__)

@@ -44,14 +44,12 @@ the smoothing (natural, no-flux boundary).
 Solver: the system is symmetric positive definite and well conditioned
 (``cond ~ 1 + 8 t / h^2``); a Jacobi-preconditioned conjugate gradient written
 as a numba kernel around the measures' cotangent-Laplacian kernel solves it to
-a relative residual of 1e-7 in 18 / 36 / 69 iterations at 10k / 41k / 164k
-vertices of the fetal22 scene (the measures then agree with a 1e-12 solve to
-2e-8).  scipy ships no sparse Cholesky; its SuperLU
-``splu`` (COLAMD, symmetric mode) took 90 ms to factorise at 10k vertices and
-1.0-1.5 s at 41k, where the other per-snapshot measures take about 0.1 and
-0.4 s (mostly the convex hull), and ``scipy.sparse.linalg.cg`` spent most of its
-time in threaded BLAS dot products on a busy machine.  SuperLU stays as the
-fallback should the iteration not converge.
+a relative residual of 1e-7 in a few dozen iterations.  scipy ships no sparse
+Cholesky; its SuperLU ``splu`` factorisation cost more than all the other
+per-snapshot measures together, and ``scipy.sparse.linalg.cg`` spent most of
+its time in threaded BLAS dot products on a busy machine (docs/speed.md,
+"Numbers behind design choices").  SuperLU stays as the fallback should the
+iteration not converge.
 """
 from __future__ import annotations
 
@@ -73,7 +71,7 @@ __all__ = [
     "DEFAULT_SIGMA_MM",
     "VARIABLE_ATTRS",
     "FoldSizeMeasures",
-    "smooth_field",
+    "smooth_at_scale",
     "zero_line_length",
     "fold_wavelength",
     "measure_fold_size",
@@ -264,7 +262,7 @@ def _checked_sigma(sigma_mm: float) -> float:
     return sigma_mm
 
 
-def smooth_field(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
+def smooth_at_scale(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
                  sigma_mm: float = DEFAULT_SIGMA_MM) -> np.ndarray:
     """A per-vertex field smoothed at the physical scale ``sigma_mm`` (one implicit heat step).
 

@@ -7,8 +7,9 @@ and no Python loop.  Buckets are the cells themselves (a dense grid) when the
 grid has at most ``_DENSE_CELLS_PER_ENTRY`` cells per entry, which is the usual
 case for one surface; a sparse scene (far-apart pieces, a crumpled test mesh)
 hashes its cells into a power-of-two table of buckets instead, and entries keep
-their cell key so that colliding cells are told apart.  The dense grid was 8x
-faster to build here: its counting sort touches memory in cell order.
+their cell key so that colliding cells are told apart.  The dense grid is
+the faster to build (docs/speed.md, "Numbers behind design choices"): its counting sort
+touches memory in cell order.
 
 Queries:
 

@@ -4,7 +4,7 @@ Every point argument is a 3-tuple of floats or a ``(3,)`` float64 array (mm).  A
 functions are ``@njit`` and meant to be called from other numba kernels; they
 allocate nothing.  Kernels should pass tuples, ``point(x, i)`` for row ``i`` of a
 ``(n_vertices, 3)`` position array: tuples stay in registers, while array views
-``x[i]`` cost reference counting on every call (measured 2-6x slower here).
+``x[i]`` cost reference counting on every call (docs/speed.md, "Numbers behind design choices").
 
 Intersection test
 -----------------

@@ -178,33 +178,12 @@ def build_view_data(ds: xr.Dataset, claims: Sequence[Mapping[str, Any]] = (), ti
     box_lo = np.nanmin(positions[shown].reshape(-1, 3), axis=0)  # every shown run has a finite snapshot
     box_hi = np.nanmax(positions[shown].reshape(-1, 3), axis=0)
     status = ds["status"].values if "status" in ds.coords else [""] * n_runs
-    runs = []
-    for r in shown:
-        runs.append({
-            "name": str(ds["run"].values[r]),
-            "label": _label(ds, r, coord_names),
-            "coords": {c: _text(ds[c].values[r]) for c in coord_names},
-            "status": str(status[r]),
-            "n_valid": n_valid[r],
-            "positions": b64(np.stack([quantise(positions[r, ..., k], box_lo[k], box_hi[k]) for k in range(3)],
-                                      axis=-1)),
-        })
-    variables = {}
-    for name in per_vertex_variables(ds):
-        values = np.asarray(ds[name].values, dtype=np.float64)[:, :, keep]
-        data = _finite(values[shown])
-        lo, hi = (float(data.min()), float(data.max())) if data.size else (0.0, 1.0)
-        units, label = _units(ds, name)
-        signed = lo < 0 < hi
-        if not data.size:
-            colour = [0.0, 1.0]
-        elif signed:
-            limit = float(np.percentile(np.abs(data), 99))
-            colour = [-limit, limit]
-        else:
-            colour = [float(np.percentile(data, 1)), float(np.percentile(data, 99))]
-        variables[name] = {"units": units, "label": label, "lo": lo, "hi": hi, "bits": bits, "signed": signed,
-                           "range": colour, "data": [b64(quantise(values[r], lo, hi, bits)) for r in shown]}
+    runs = [{"name": str(ds["run"].values[r]), "label": _label(ds, r, coord_names),
+             "coords": {c: _text(ds[c].values[r]) for c in coord_names}, "status": str(status[r]),
+             "n_valid": n_valid[r],
+             "positions": b64(np.stack([quantise(positions[r, ..., k], box_lo[k], box_hi[k]) for k in range(3)],
+                                       axis=-1))} for r in shown]
+    variables = {name: _vertex_variable(ds, name, keep, shown, bits) for name in per_vertex_variables(ds)}
     scalars = {}
     for name in scalar_measures(ds):
         values = np.asarray(ds[name].values, dtype=np.float64)
@@ -228,6 +207,25 @@ def build_view_data(ds: xr.Dataset, claims: Sequence[Mapping[str, Any]] = (), ti
         "colormaps": _colormaps(),
     }
     return ViewData(payload, len(shown), n_vertices, int(n_original))
+
+
+def _vertex_variable(ds: xr.Dataset, name: str, keep: np.ndarray, shown: list[int], bits: int) -> dict[str, Any]:
+    """One per-vertex variable of the shown runs at the kept vertices, quantised to ``bits``, with its
+    value range, its colour range (symmetric when it changes sign; 1st-99th percentile) and units."""
+    values = np.asarray(ds[name].values, dtype=np.float64)[:, :, keep]
+    data = _finite(values[shown])
+    lo, hi = (float(data.min()), float(data.max())) if data.size else (0.0, 1.0)
+    units, label = _units(ds, name)
+    signed = lo < 0 < hi
+    if not data.size:
+        colour = [0.0, 1.0]
+    elif signed:
+        limit = float(np.percentile(np.abs(data), 99))
+        colour = [-limit, limit]
+    else:
+        colour = [float(np.percentile(data, 1)), float(np.percentile(data, 99))]
+    return {"units": units, "label": label, "lo": lo, "hi": hi, "bits": bits, "signed": signed,
+            "range": colour, "data": [b64(quantise(values[r], lo, hi, bits)) for r in shown]}
 
 
 def _colormaps() -> dict[str, list[int]]:

@@ -2,7 +2,7 @@
 
 Vertex counts differ between levels, so runs are compared through their measures
 (3D GI, mean |Gaussian curvature|, area at the end), not vertex by vertex.  Each level
-runs the explicit scheme at its stable step (:func:`foldframe.studies.bench.stable_dt`) and the
+runs the explicit scheme at its stable step (:func:`foldframe.studies.simulations.stable_dt`) and the
 faster integrators; the *mesh error* of a level is the difference of its explicit
 measures from the next finer level's, the *time-step error* of a configuration the
 difference from the explicit run on the same mesh.  A configuration whose time-step
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from foldframe.studies.bench import stable_dt
+from foldframe.studies.simulations import stable_dt
 from foldframe.studies.precision import run_config
 
 # (label, integrator table, dt; None = the level's stable explicit step)

@@ -308,81 +308,116 @@ def run_case(case: HardCase, subdivisions: int | None = None, t_end: float | Non
     by :func:`run_stability_map`.
     """
     from foldframe.errors import FoldframeError
-    from foldframe.experiments.experiment import build_scene, build_simulation
-    from foldframe.core.health import motion_health_kernel
-    from foldframe.geometry.intersections import check_surface_positions
-    from foldframe.geometry.snapshot_measures import measure_snapshot
 
     sub = case.subdivisions if subdivisions is None else subdivisions
     t_end = case.t_end if t_end is None else t_end
-    row: dict[str, Any] = {
+    row = _empty_row(case, sub, t_end)
+    snaps = SnapshotRecord()
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="foldframe-stability-") as tmp:
+        try:
+            spec, sim = _build_case(case, sub, t_end, Path(tmp), registry, row)
+        except FoldframeError as exc:
+            row.update(outcome=REFUSED, message=str(exc), wall_s=round(time.perf_counter() - t0, 2))
+            return _judged(row)
+        except Exception as exc:  # a bug: record it and go on with the map
+            row.update(outcome=CRASHED, message=_one_line(exc), wall_s=round(time.perf_counter() - t0, 2))
+            return _judged(row)
+        row["start_check"] = _start_check(sim)
+        try:
+            sim.run(on_snapshot=snaps.record, progress=False)
+            row["outcome"] = COMPLETED
+        except FoldframeError as exc:
+            row.update(outcome=STOPPED, message=str(exc))
+        except Exception as exc:  # a bug: record it and go on with the map
+            row.update(outcome=CRASHED, message=_one_line(exc))
+    row["wall_s"] = round(time.perf_counter() - t0, 2)
+    _fill_from_run(row, sim, spec, snaps)
+    return _judged(row)
+
+
+def _empty_row(case: HardCase, subdivisions: int, t_end: float) -> dict[str, Any]:
+    """A row of :func:`run_case` before the case is built: what the case says, nothing measured."""
+    return {
         "case": case.name, "tests": case.tests,
         "integrator": _integrator_label(case.integrator or PAPER_INTEGRATOR),
-        "dt": float(case.spec.get("time", {}).get("dt", 0.05)), "subdivisions": sub, "n_vertices": None,
+        "dt": float(case.spec.get("time", {}).get("dt", 0.05)), "subdivisions": subdivisions, "n_vertices": None,
         "t_end": t_end, "outcome": None, "message": "", "start_check": "-", "wall_s": 0.0, "steps": 0,
         "t_reached": 0.0, "snapshots": 0, "gi_start": None, "gi": None, "area_ratio": None, "finite": None,
         "checked_t": None, "min_stretch": None, "max_stretch": None, "intersecting_pairs": None,
         "mask_vertices": None, "backoffs": None,
         "expect": case.expect, "as_expected": None, "gi_delta": None, "suspect": False,
     }
-    snaps: dict[str, Any] = {"finite": True, "last": None, "t": None, "gi": [], "area": [], "stretch": []}
 
-    def on_snapshot(state) -> None:
+
+def _one_line(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {exc}".splitlines()[0]
+
+
+def _build_case(case: HardCase, subdivisions: int, t_end: float, workdir: Path,
+                registry: "PluginRegistry | None", row: dict[str, Any]) -> tuple["Spec", "Simulation"]:
+    """The case's spec and simulation (its own mesh written to ``workdir``, its own start applied);
+    ``row`` gets the spec's dt and the mesh's vertex count as soon as they are known."""
+    from foldframe.experiments.experiment import build_scene, build_simulation
+
+    spec = case_spec(case, subdivisions, t_end, workdir)
+    row["dt"] = spec.time.dt
+    scene = build_scene(spec)
+    if case.start is not None:
+        scene = replace(scene, surface=scene.surface.with_vertices(case.start(scene.surface.vertices.copy(), scene)))
+    row["n_vertices"] = scene.surface.n_vertices
+    return spec, build_simulation(spec, registry, scene=scene)
+
+
+class SnapshotRecord:
+    """What :func:`run_case` keeps of each snapshot: whether it was finite, its GI, area and the
+    range of edge length over rest length, and the last positions (n_vertices, 3) mm and time."""
+
+    def __init__(self) -> None:
+        self.finite = True
+        self.last: np.ndarray | None = None
+        self.t: float | None = None
+        self.gi: list[float] = []
+        self.area: list[float] = []
+        self.stretch: list[tuple[float, float]] = []
+
+    def record(self, state) -> None:
+        """The ``on_snapshot`` callback of :meth:`Simulation.run`."""
+        from foldframe.core.health import motion_health_kernel
+        from foldframe.geometry.snapshot_measures import measure_snapshot
+
         x, v = state.position, state.velocity
         ok = bool(np.isfinite(x).all() and np.isfinite(v).all())
         if ok:
             m = measure_snapshot(x, state.surface.faces)
             values = (m.gyrification_index, m.area, m.mean_abs_gaussian_curvature)
             ok = all(math.isfinite(float(value)) for value in values) and bool(np.isfinite(m.mean_curvature).all())
-            snaps["gi"].append(float(m.gyrification_index))
-            snaps["area"].append(float(m.area))
+            self.gi.append(float(m.gyrification_index))
+            self.area.append(float(m.area))
             _, _, _, max_ratio, _, min_ratio, _ = motion_health_kernel(x, v, state.surface.edges,
                                                                       state.rest_edge_length)
-            snaps["stretch"].append((float(min_ratio), float(max_ratio)))
-        snaps["finite"] = snaps["finite"] and ok
-        snaps["last"], snaps["t"] = x.copy(), float(state.t)
+            self.stretch.append((float(min_ratio), float(max_ratio)))
+        self.finite = self.finite and ok
+        self.last, self.t = x.copy(), float(state.t)
 
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="foldframe-stability-") as tmp:
-        try:
-            spec = case_spec(case, sub, t_end, Path(tmp))
-            row["dt"] = spec.time.dt
-            scene = build_scene(spec)
-            if case.start is not None:
-                scene = replace(scene, surface=scene.surface.with_vertices(
-                    case.start(scene.surface.vertices.copy(), scene)))
-            row["n_vertices"] = scene.surface.n_vertices
-            sim = build_simulation(spec, registry, scene=scene)
-        except FoldframeError as exc:
-            row.update(outcome=REFUSED, message=str(exc), wall_s=round(time.perf_counter() - t0, 2))
-            return _judged(row)
-        except Exception as exc:  # a bug: record it and go on with the map
-            row.update(outcome=CRASHED, message=f"{type(exc).__name__}: {exc}".splitlines()[0],
-                       wall_s=round(time.perf_counter() - t0, 2))
-            return _judged(row)
-        row["start_check"] = _start_check(sim)
-        try:
-            sim.run(on_snapshot=on_snapshot, progress=False)
-            row["outcome"] = COMPLETED
-        except FoldframeError as exc:
-            row.update(outcome=STOPPED, message=str(exc))
-        except Exception as exc:  # a bug: record it and go on with the map
-            row.update(outcome=CRASHED, message=f"{type(exc).__name__}: {exc}".splitlines()[0])
-    row["wall_s"] = round(time.perf_counter() - t0, 2)
-    row.update(steps=int(sim.state.step), t_reached=round(float(sim.state.t), 6), snapshots=len(snaps["gi"]),
-               finite=snaps["finite"], checked_t=snaps["t"])
-    if snaps["gi"]:
-        row.update(gi_start=snaps["gi"][0], gi=snaps["gi"][-1], area_ratio=snaps["area"][-1] / snaps["area"][0],
-                   min_stretch=min(lo for lo, _ in snaps["stretch"]),
-                   max_stretch=max(hi for _, hi in snaps["stretch"]))
-    if snaps["last"] is not None and snaps["finite"]:
-        report = check_surface_positions(snaps["last"], sim.state.surface.faces, _blocking_mask(sim, spec),
+
+def _fill_from_run(row: dict[str, Any], sim: "Simulation", spec: "Spec", snaps: SnapshotRecord) -> None:
+    """The row's measured columns: steps, the snapshots' measures, the exact checker on the last
+    snapshot (when finite), the self-intersection constraint's back-off rounds."""
+    from foldframe.geometry.intersections import check_surface_positions
+
+    row.update(steps=int(sim.state.step), t_reached=round(float(sim.state.t), 6), snapshots=len(snaps.gi),
+               finite=snaps.finite, checked_t=snaps.t)
+    if snaps.gi:
+        row.update(gi_start=snaps.gi[0], gi=snaps.gi[-1], area_ratio=snaps.area[-1] / snaps.area[0],
+                   min_stretch=min(lo for lo, _ in snaps.stretch), max_stretch=max(hi for _, hi in snaps.stretch))
+    if snaps.last is not None and snaps.finite:
+        report = check_surface_positions(snaps.last, sim.state.surface.faces, _blocking_mask(sim, spec),
                                          sim.state.surface.edges)
         row.update(intersecting_pairs=report.n_pairs, mask_vertices=report.n_mask_vertices)
     for constraint in sim.constraints:
         if constraint.name == "self-intersection" and hasattr(constraint, "n_rounds"):
             row["backoffs"] = int(constraint.n_rounds)
-    return _judged(row)
 
 
 def _judged(row: dict[str, Any]) -> dict[str, Any]:

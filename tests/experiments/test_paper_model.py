@@ -3,7 +3,7 @@ import tomllib
 from pathlib import Path
 
 from foldframe.experiments.paper_model import hypotheses_dir, paper_constraints, paper_forces
-from foldframe.studies.bench import build_bench_simulation
+from foldframe.studies.simulations import build_paper_simulation
 
 BASE = Path(__file__).parents[2] / "hypotheses" / "base.toml"
 
@@ -15,7 +15,7 @@ def test_the_studies_model_is_base_toml():
 
 
 def test_the_bench_builds_base_toml_forces_with_their_parameters():
-    sim = build_bench_simulation(3, paper_constraints())
+    sim = build_paper_simulation(3, paper_constraints())
     base = tomllib.loads(BASE.read_text())
     assert [f.name for f in sim.forces] == list(base["forces"])
     assert [c.name for c in sim.constraints] == list(base["constraints"])

@@ -28,7 +28,7 @@ from foldframe.geometry.fold_size import (
     FoldSizeMeasures,
     fold_wavelength,
     measure_fold_size,
-    smooth_field,
+    smooth_at_scale,
     zero_line_length,
 )
 from foldframe.geometry.measures import _face_geometry, _mean_curvature_and_areas
@@ -191,7 +191,7 @@ def mixed_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def test_smoothing_keeps_the_area_weighted_mean_of_a_field():
     vertices, faces = harmonic_sphere(4, 6, 3)
     values = np.random.default_rng(0).normal(size=(len(vertices), 2)) + [3.0, -1.0]
-    smoothed = smooth_field(vertices, faces, values)
+    smoothed = smooth_at_scale(vertices, faces, values)
     mass = mixed_areas(vertices, faces)
     np.testing.assert_allclose(mass @ smoothed, mass @ values, rtol=1e-9)
     assert not np.allclose(smoothed, values, rtol=0.1)  # while the field itself changes
@@ -204,7 +204,7 @@ def test_smoothing_damps_a_mode_by_one_over_one_plus_t_k2(degree):
     radius = 2.0
     vertices, faces = icosphere(5, radius)
     mode = real_harmonic(vertices / radius, degree, 0)
-    smoothed = smooth_field(vertices, faces, mode)
+    smoothed = smooth_at_scale(vertices, faces, mode)
     mass = mixed_areas(vertices, faces)
     measured = (mass @ (smoothed * mode)) / (mass @ (mode * mode))
     expected = 1.0 / (1.0 + 0.5 * DEFAULT_SIGMA_MM ** 2 * degree * (degree + 1) / radius ** 2)
@@ -216,9 +216,9 @@ def test_smoothing_damps_a_mode_by_one_over_one_plus_t_k2(degree):
 def test_solver_agrees_with_the_sparse_factorisation(monkeypatch):
     vertices, faces = harmonic_sphere(3, 6, 3)
     values = np.random.default_rng(2).normal(size=len(vertices))
-    iterative = smooth_field(vertices, faces, values)
+    iterative = smooth_at_scale(vertices, faces, values)
     monkeypatch.setattr(fold_size, "SOLVER_MAX_ITERATIONS", 1)  # force the SuperLU fallback
-    direct = smooth_field(vertices, faces, values)
+    direct = smooth_at_scale(vertices, faces, values)
     # the iteration stops at a relative residual of SOLVER_RTOL = 1e-7 (measured difference 1e-7 of the field)
     np.testing.assert_allclose(iterative, direct, rtol=0, atol=10 * fold_size.SOLVER_RTOL * np.abs(values).max())
 
@@ -226,7 +226,7 @@ def test_solver_agrees_with_the_sparse_factorisation(monkeypatch):
 def test_zero_scale_leaves_a_field_unchanged():
     vertices, faces = icosphere(3)
     values = np.random.default_rng(3).normal(size=len(vertices))
-    np.testing.assert_allclose(smooth_field(vertices, faces, values, sigma_mm=0.0), values, rtol=1e-9)
+    np.testing.assert_allclose(smooth_at_scale(vertices, faces, values, sigma_mm=0.0), values, rtol=1e-9)
 
 
 @pytest.mark.parametrize("sigma", [-1.0, float("nan"), float("inf")])
@@ -238,7 +238,7 @@ def test_bad_scale_is_rejected(sigma):
 def test_field_of_the_wrong_shape_is_rejected():
     vertices, faces = icosphere(2)
     with pytest.raises(ValueError, match="n_vertices"):
-        smooth_field(vertices, faces, np.zeros(len(vertices) + 1))
+        smooth_at_scale(vertices, faces, np.zeros(len(vertices) + 1))
 
 
 # --------------------------------------------------------------------------

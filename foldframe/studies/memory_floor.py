@@ -109,7 +109,7 @@ def step_bytes(n_vertices: int, n_edges: int, n_faces: int, model: str = "paper"
     ``n_faces``; ``float_bytes`` of a real (8: float64), ``index_bytes`` of a vertex or face
     index (8: int64).
 
-    * ``model = "minimal"``: the minimal yardstick (:func:`foldframe.studies.bench.minimal_fused_step`):
+    * ``model = "minimal"``: the minimal yardstick (:func:`foldframe.studies.yardstick.minimal_fused_step`):
       positions, velocities and accelerations (the forces are summed into the
       acceleration array) read and written, masses read; edge and hinge index pairs read;
       the edge and hinge rest lengths and plasticity's last lengths read and written.

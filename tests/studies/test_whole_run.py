@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from foldframe.studies.bench_run import BLOCK, format_whole_run, paper_steps, run_whole_run
+from foldframe.studies.whole_run import BLOCK, format_whole_run, paper_steps, run_whole_run
 
 
 def test_a_paper_run_is_t_end_over_dt_steps():

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from foldframe.studies.bench_floor import (floor_ms, stream_bandwidth, stream_copy, stream_triad, step_bytes,
+from foldframe.studies.memory_floor import (floor_ms, stream_bandwidth, stream_copy, stream_triad, step_bytes,
                                            surface_step_bytes, working_set_bytes)
 
 

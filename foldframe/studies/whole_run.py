@@ -1,6 +1,6 @@
 """`foldframe bench --run`: what one whole run costs per step, and where that time goes.
 
-The bench's table (:mod:`foldframe.studies.bench`) times medians of a few hundred steps from
+The bench's table (:mod:`foldframe.studies.speed_table`) times medians of a few hundred steps from
 the start, the right measure to compare kernels on a shared machine, but not what a run
 costs: early on nothing touches the skull, and the self-intersection constraint's near-list
 refreshes (one step in about fifteen, each some milliseconds) are outliers a median drops.
@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from foldframe.experiments.paper_model import paper_constraints, paper_model
-from foldframe.studies.bench import build_bench_simulation, continuum_row, stable_dt
+from foldframe.studies.simulations import build_paper_simulation, build_continuum_row_simulation, stable_dt
 
 BLOCK = 25
 """Steps per block; untimed and timed blocks alternate."""
@@ -44,9 +44,9 @@ def paper_steps(subdivisions: int) -> int:
 
 def _simulation(model: str, subdivisions: int):
     if model == "paper":
-        return build_bench_simulation(subdivisions, paper_constraints())
+        return build_paper_simulation(subdivisions, paper_constraints())
     if model == "continuum":
-        return continuum_row(subdivisions)["simulation"]
+        return build_continuum_row_simulation(subdivisions)
     raise ValueError(f"run_whole_run: model must be one of {MODELS}, got {model!r}")
 
 
@@ -66,33 +66,12 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
     n_steps = paper_steps(subdivisions) if n_steps is None else int(n_steps)
     previous = numba.get_num_threads()
     numba.set_num_threads(1)
-    untimed: list[list[float]] = [[] for _ in range(QUARTERS)]
-    sim.timings = {}
-    restricted_late: list[int] = []
-    clock = time.perf_counter
-    started = clock()
+    started = time.perf_counter()
     try:
-        step = min(WARM_UP, n_steps)
-        for _ in range(step):
-            sim.step()
-        while step < n_steps:
-            quarter = min(QUARTERS - 1, QUARTERS * step // n_steps)
-            block = min(BLOCK, n_steps - step)
-            if (step // BLOCK) % 2 == 0:
-                with sim.observers_paused():  # the stage timers cost 5-10% of a step at 10k
-                    t0 = clock()
-                    for _ in range(block):
-                        sim.step()
-                    untimed[quarter].append((clock() - t0) / block)
-            else:
-                for _ in range(block):
-                    sim.timed_step()
-                    if quarter == QUARTERS - 1:
-                        restricted_late.append(int(np.count_nonzero(sim.state.restricted)))
-            step += block
+        untimed, restricted_late = _step_in_blocks(sim, n_steps)
     finally:
         numba.set_num_threads(previous)
-    wall = clock() - started
+    wall = time.perf_counter() - started
     timed_steps = max(1, len(next(iter(sim.timings.values()), [])))
     components = {k: 1e3 * sum(v) / timed_steps for k, v in sim.timings.items()}
     components = {k: round(v, 4) for k, v in sorted(components.items(), key=lambda kv: -kv[1]) if v >= 5e-4}
@@ -111,6 +90,36 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
             "near_pairs": int(si.n_near_pairs)},
         "restricted_late": round(float(np.mean(restricted_late)), 1) if restricted_late else None,
     }
+
+
+def _step_in_blocks(sim, n_steps: int) -> tuple[list[list[float]], list[int]]:
+    """Step ``sim`` ``n_steps`` times: :data:`WARM_UP` steps, then untimed and timed blocks of
+    :data:`BLOCK` in turn.  Returns the untimed blocks' seconds per step by quarter of the run, and
+    the vertices the constraints restricted in each timed step of the last quarter; the timed
+    blocks' components are in ``sim.timings``."""
+    untimed: list[list[float]] = [[] for _ in range(QUARTERS)]
+    restricted_late: list[int] = []
+    sim.timings = {}
+    clock = time.perf_counter
+    step = min(WARM_UP, n_steps)
+    for _ in range(step):
+        sim.step()
+    while step < n_steps:
+        quarter = min(QUARTERS - 1, QUARTERS * step // n_steps)
+        block = min(BLOCK, n_steps - step)
+        if (step // BLOCK) % 2 == 0:
+            with sim.observers_paused():  # the stage timers would be part of the mean
+                t0 = clock()
+                for _ in range(block):
+                    sim.step()
+                untimed[quarter].append((clock() - t0) / block)
+        else:
+            for _ in range(block):
+                sim.timed_step()
+                if quarter == QUARTERS - 1:
+                    restricted_late.append(int(np.count_nonzero(sim.state.restricted)))
+        step += block
+    return untimed, restricted_late
 
 
 def format_whole_run(result: dict) -> str:
