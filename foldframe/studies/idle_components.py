@@ -17,7 +17,7 @@ from __future__ import annotations
 from typing import Any
 
 from foldframe.studies.simulations import SI, SI_KEY, build_scope_simulation, plugin_named
-from foldframe.studies.timing import mean, median, time_calls_interleaved, time_steps_interleaved
+from foldframe.studies.timing import cell, mean, median, time_calls_interleaved, time_steps_interleaved
 
 COMPONENT_CASES: dict[str, dict[str, Any]] = {
     "skull none, no mask": {"constraints": {"skull": {"mode": "none"}}, "mask": False, "component": "constraint:skull"},
@@ -84,18 +84,13 @@ def run_component_costs(n_steps: int = 300, subdivisions: int = 5,
 
 def format_component_costs(c: dict[str, Any]) -> list[str]:
     """The lines of :func:`run_component_costs`'s table."""
-    lines = []
-    lines.append(f"(a) idle components: default scene, {c['n_vertices']} vertices, medians of {c['n_steps']} "
-                 f"steps in turn; paper forces {c['base_ms_per_step']:.3f} ms/step")
-    lines.append(f"  {'added to the paper forces':34s} {'ms/step':>8s} {'extra ms':>9s} {'of step':>8s} "
-                 f"{'own us med':>10s} {'own us mean':>11s} {'direct us':>9s} {'rebuilds':>8s}")
+    lines = [f"(a) idle components: default scene, {c['n_vertices']} vertices, medians of {c['n_steps']} "
+             f"steps in turn; paper forces {c['base_ms_per_step']:.3f} ms/step",
+             f"  {'added to the paper forces':34s} {'ms/step':>8s} {'extra ms':>9s} {'of step':>8s} "
+             f"{'own us med':>10s} {'own us mean':>11s} {'direct us':>9s} {'rebuilds':>8s}"]
     for row in c["rows"]:
         lines.append(f"  {row['name']:34s} {row['ms_per_step']:8.3f} {row['extra_ms']:+9.3f} "
                      f"{100 * row['extra_fraction']:+7.1f}% {row['component_us_median']:10.1f} "
-                     f"{row['component_us_mean']:11.1f} {_fmt(row.get('direct_us_median'), '9.2f'):>9s} "
-                     f"{_fmt(row['rebuilds'], 'd'):>8s}")
+                     f"{row['component_us_mean']:11.1f} {cell(row.get('direct_us_median'), '9.2f'):>9s} "
+                     f"{cell(row['rebuilds'], 'd'):>8s}")
     return lines
-
-
-def _fmt(value: Any, spec: str, missing: str = "-") -> str:
-    return missing if value is None else format(value, spec)

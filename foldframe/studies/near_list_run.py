@@ -13,7 +13,7 @@ import numpy as np
 
 from foldframe.experiments.paper_model import paper_constraints
 from foldframe.studies.simulations import SI, SI_KEY, build_paper_simulation, plugin_named
-from foldframe.studies.timing import mean, median
+from foldframe.studies.timing import cell, mean, median
 
 
 def run_whole_run_cost(subdivisions: int = 5, n_steps: int = 4000) -> dict[str, Any]:
@@ -62,15 +62,11 @@ def format_whole_run_cost(w: dict[str, Any]) -> list[str]:
     lines.append(f"  self-intersection: {si.get('total_s', 0):.2f} s in all, {100 * w['self_intersection_share']:.0f}% "
                  f"of the components' time; mean {si.get('mean_ms', 0):.3f} ms/step against a median of "
                  f"{si.get('median_ms', 0):.3f}")
-    lines.append(f"  near-list rebuilds: {w['rebuilds']} (median {_fmt(w['median_steps_between_rebuilds'], 'g')} "
-                 f"steps apart, {_fmt(w['us_per_rebuild'], '.0f')} us each); near pairs at the end "
+    lines.append(f"  near-list rebuilds: {w['rebuilds']} (median {cell(w['median_steps_between_rebuilds'], 'g')} "
+                 f"steps apart, {cell(w['us_per_rebuild'], '.0f')} us each); near pairs at the end "
                  f"{w['near_pairs_end']}, pair measurements in the run {w['pair_tests']}")
     lines.append("  components (total s, mean / median ms per step):")
     for key, value in sorted(w["components"].items(), key=lambda kv: -kv[1]["total_s"]):
         if value["total_s"] >= 0.01:
             lines.append(f"    {key:32s} {value['total_s']:7.2f} {value['mean_ms']:8.3f} {value['median_ms']:8.3f}")
     return lines
-
-
-def _fmt(value: Any, spec: str, missing: str = "-") -> str:
-    return missing if value is None else format(value, spec)

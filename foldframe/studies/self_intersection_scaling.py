@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from foldframe.studies.simulations import SI, SI_KEY, build_scope_simulation, plugin_named
-from foldframe.studies.timing import mean, median, time_steps_interleaved
+from foldframe.studies.timing import cell, mean, median, time_steps_interleaved
 
 if TYPE_CHECKING:
     from foldframe.core.registry import PluginRegistry
@@ -171,25 +171,20 @@ def _step_classes(timed: dict[str, Any], n_vertices: int) -> dict[str, Any]:
 
 def format_self_intersection_scaling(s: dict[str, Any]) -> list[str]:
     """The lines of :func:`run_self_intersection_scaling`'s table."""
-    lines = []
-    lines.append(f"(b) self-intersection restrict, microseconds per step, paper forces, {s['n_steps']} steps "
-                 f"in turn; patch gap {s['gap_edges']:g} h")
-    lines.append(f"  {'':8s} {'':17s} {'':5s} {'idle: one pass':-^38s} {'affine':-^12s} "
-                 f"{'pressing':-^20s} {'rebuilds':-^13s} {'all':>7s}")
-    lines.append(f"  {'vertices':>8s} {'situation':17s} {'pairs':>5s} {'n':>3s} {'us':>6s} {'ns/vert':>7s} "
-                 f"{'tests':>5s} {'near us':>7s} {'ns/pair':>7s} {'n':>3s} {'us':>8s} {'n':>3s} {'us':>7s} "
-                 f"{'rounds':>8s} {'n':>2s} {'us/vert':>10s} {'us mean':>7s}")
+    lines = [f"(b) self-intersection restrict, microseconds per step, paper forces, {s['n_steps']} steps "
+             f"in turn; patch gap {s['gap_edges']:g} h",
+             f"  {'':8s} {'':17s} {'':5s} {'idle: one pass':-^38s} {'affine':-^12s} "
+             f"{'pressing':-^20s} {'rebuilds':-^13s} {'all':>7s}",
+             f"  {'vertices':>8s} {'situation':17s} {'pairs':>5s} {'n':>3s} {'us':>6s} {'ns/vert':>7s} "
+             f"{'tests':>5s} {'near us':>7s} {'ns/pair':>7s} {'n':>3s} {'us':>8s} {'n':>3s} {'us':>7s} "
+             f"{'rounds':>8s} {'n':>2s} {'us/vert':>10s} {'us mean':>7s}"]
     for row in s["rows"]:
         lines.append(f"  {row['n_vertices']:8d} {row['situation']:17s} {row['near_pairs']:5d} "
                      f"{row['idle_steps']:3d} {row['us_idle']:6.1f} {row['ns_per_vertex']:7.2f} "
-                     f"{row['idle_tests_per_step']:5.0f} {_fmt(row.get('near_us'), '7.1f'):>7s} "
-                     f"{_fmt(row.get('ns_per_near_pair'), '7.1f'):>7s} {row.get('affine_steps', 0):3d} "
-                     f"{_fmt(row.get('us_affine'), '8.1f'):>8s} {row['pressing_steps']:3d} "
-                     f"{_fmt(row['us_pressing'], '7.1f'):>7s} {_fmt(row['rounds_per_pressing_step'], '8.2f'):>8s} "
-                     f"{row['rebuilds']:2d} {_fmt(row['us_per_vertex_rebuild'], '10.2f'):>10s} "
+                     f"{row['idle_tests_per_step']:5.0f} {cell(row.get('near_us'), '7.1f'):>7s} "
+                     f"{cell(row.get('ns_per_near_pair'), '7.1f'):>7s} {row.get('affine_steps', 0):3d} "
+                     f"{cell(row.get('us_affine'), '8.1f'):>8s} {row['pressing_steps']:3d} "
+                     f"{cell(row['us_pressing'], '7.1f'):>7s} {cell(row['rounds_per_pressing_step'], '8.2f'):>8s} "
+                     f"{row['rebuilds']:2d} {cell(row['us_per_vertex_rebuild'], '10.2f'):>10s} "
                      f"{row['us_mean']:7.1f}")
     return lines
-
-
-def _fmt(value: Any, spec: str, missing: str = "-") -> str:
-    return missing if value is None else format(value, spec)

@@ -37,6 +37,11 @@ def mean(values: list[float]) -> float:
     return statistics.fmean(values) if values else float("nan")
 
 
+def cell(value: Any, spec: str, missing: str = "-") -> str:
+    """A timing for a table: ``value`` formatted with ``spec``, or ``missing`` when there is none."""
+    return missing if value is None else format(value, spec)
+
+
 def machine() -> dict[str, Any]:
     """Cores, Python, processor and the load average now: what a timing's numbers depend on."""
     return {"cpu_count": os.cpu_count(), "python": platform.python_version(),
