@@ -19,7 +19,6 @@ and the floor binds.  docs/speed.md, "How to read the floor", has the numbers.
 from __future__ import annotations
 
 import math
-import statistics
 import time
 
 import numba
