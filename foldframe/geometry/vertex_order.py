@@ -4,8 +4,8 @@ A step's loops gather and scatter the rows of the vertex arrays (positions, velo
 forces) along the mesh's edges.  An icosphere numbers its vertices level by level, so an
 edge's two ends can lie megabytes apart; on two threads the vertex slabs of the fused passes
 (:mod:`foldframe.core.partition`) then share cache lines of the force array.  A bandwidth-
-reducing order puts each vertex's neighbours near it (docs/speed.md, "A vertex order with
-locality", has what it gains at 41k and 164k vertices).
+reducing order puts each vertex's neighbours near it (measured on the default scene at 41k and
+164k vertices: docs/speed.md, "A vertex order with locality", has what it gains).
 The order comes from scipy's reverse Cuthill-McKee (``scipy.sparse.csgraph``), not written here.
 Plain arrays in and out; the scenes build their :class:`~foldframe.core.surface.Surface` from them.
 """
