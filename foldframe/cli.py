@@ -188,46 +188,44 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from foldframe.core.threads import resolve_threads, use_threads
-    from foldframe.experiments.spec_loader import load_runs
+    from foldframe.core.threads import resolve_threads
+    from foldframe.experiments.plan import run_plan
+    from foldframe.experiments.spec_loader import load_plan
 
     resolve_threads(args.threads)
-    spec, plans = load_runs(args.spec)
+    plan = load_plan(args.spec)
     if args.check:
-        print(f"{args.spec}: ok ({len(plans)} run{'s' if len(plans) != 1 else ''})")
+        n = len(plan.runs)
+        print(f"{args.spec}: ok ({n} run{'s' if n != 1 else ''})")
         return 0
-    from foldframe.experiments.experiment import run_experiment
-
-    if spec.sweep is not None:
-        from foldframe.experiments.sweep_runner import run_sweep
-
-        result = run_sweep(spec, args.out or Path("results") / args.spec.stem, workers=args.workers,
-                           scheduler=args.scheduler, progress=not args.no_progress, base_dir=args.spec.parent,
-                           overwrite=args.overwrite, threads=args.threads)
-        n_done = sum(r.status == "complete" for r in result.runs)
-        elsewhere = f", {len(result.elsewhere)} running elsewhere" if result.elsewhere else ""
-        print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} in "
-              f"{result.wall_time_s:.1f} s; open them with foldframe.experiments.results.open_runs('{result.out_dir}')")
-        from foldframe.experiments.hypothesis import report
-
-        text, claims = report(spec, result.out_dir, base_dir=args.spec.parent)
-        print(text)
-        if not args.no_view and len(result.failures) < len(result.runs):
-            from foldframe.experiments.hypothesis import verdicts
-
-            _write_page([result.out_dir], result.out_dir / "view.html", verdicts(claims))
-        return 1 if result.failures else 0
-    out = args.out or Path("results") / f"{args.spec.stem}.zarr"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with use_threads(args.threads):
-        result = run_experiment(spec, out, progress=not args.no_progress, resume=args.resume,
-                                overwrite=args.overwrite, base_dir=args.spec.parent)
+    out = args.out or plan.default_out()
+    if plan.is_sweep:
+        result = run_plan(plan, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress,
+                          overwrite=args.overwrite, threads=args.threads)
+        return _report_sweep(plan, result, view=not args.no_view)
+    result = run_plan(plan, out, progress=not args.no_progress, resume=args.resume, overwrite=args.overwrite,
+                      threads=args.threads)
     if result.note == "already complete":
         print(f"{out}: already complete with this spec; nothing to do (rerun it with --overwrite to start again)")
     _print_run_summary(result.path)
     if not args.no_view:
         _write_page([result.path], result.path.with_suffix(".html"))
     return 0
+
+
+def _report_sweep(plan, result, view: bool) -> int:
+    """Print what a sweep did and its claims' verdicts; write its results page (``view``)."""
+    from foldframe.experiments.hypothesis import report, verdicts
+
+    n_done = sum(r.status == "complete" for r in result.runs)
+    elsewhere = f", {len(result.elsewhere)} running elsewhere" if result.elsewhere else ""
+    print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} in "
+          f"{result.wall_time_s:.1f} s; open them with foldframe.experiments.open_runs('{result.out_dir}')")
+    text, claims = report(plan, result.out_dir)
+    print(text)
+    if view and len(result.failures) < len(result.runs):
+        _write_page([result.out_dir], result.out_dir / "view.html", verdicts(claims))
+    return 1 if result.failures else 0
 
 
 def _write_page(results: list[Path], out: Path, claims: list[dict] | None = None,

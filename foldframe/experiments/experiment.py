@@ -15,16 +15,17 @@ import foldframe
 from foldframe.errors import FoldframeError, SpecError, StoreError
 from foldframe.core.health import HealthLimits
 from foldframe.io.run_store import RunWriter, load_checkpoint
-from foldframe.io.store_commit import is_store, read_commit
 from foldframe.io.store_lock import StoreLock
-from foldframe.core.registry import PluginRegistry, discover
+from foldframe.io.store_policy import run_decision, store_status
+from foldframe.core.registry import PluginRegistry
 from foldframe.core.scene import Scene
 from foldframe.core.simulation import Simulation, TimeSettings
 from foldframe.experiments.spec import Spec
 
 
 def build_scene(spec: Spec, base_dir: Path | None = None) -> Scene:
-    """The spec's scene: a built-in one (with its params) or the user's files."""
+    """The spec's scene, built anew: a built-in one (with its params) or the user's files
+    (relative to ``base_dir``, default the working directory).  :func:`scene_for` keeps one per process."""
     from foldframe.io.scenes import builtin_scene
 
     s = spec.scene
@@ -32,13 +33,44 @@ def build_scene(spec: Spec, base_dir: Path | None = None) -> Scene:
         return builtin_scene(s.builtin, **s.params)
     from foldframe.io.scene_files import load_scene
 
-    def resolve(p: str | None) -> Path | None:
-        if p is None:
-            return None
-        path = Path(p)
-        return path if path.is_absolute() or base_dir is None else base_dir / path
+    return load_scene(*(_resolve(p, base_dir) for p in (s.surface, s.mask, s.regions)))
 
-    return load_scene(resolve(s.surface), resolve(s.mask), resolve(s.regions))
+
+def _resolve(path: str | None, base_dir: Path | str | None) -> Path | None:
+    if path is None:
+        return None
+    p = Path(path)
+    return p if p.is_absolute() or base_dir is None else Path(base_dir) / p
+
+
+#: scenes built in this process, by :func:`scene_key`; a few at most (a sweep over the scene's params)
+_SCENES: dict[str, Scene] = {}
+_MAX_SCENES = 4
+
+
+def scene_key(spec: Spec, base_dir: Path | str | None = None) -> str:
+    """What makes a spec's scene: a built-in scene's name and params, or its files' resolved paths and
+    modification times (the noise and the push are applied to the start, not to the scene)."""
+    s = spec.scene
+    if s.builtin is not None:
+        return json.dumps(["builtin", s.builtin, s.params], sort_keys=True, default=str)
+    files = []
+    for p in (s.surface, s.mask, s.regions):
+        path = _resolve(p, base_dir)
+        files.append(None if path is None else [str(path.resolve()), path.stat().st_mtime_ns if path.exists() else 0])
+    return json.dumps(["files", files])
+
+
+def scene_for(spec: Spec, base_dir: Path | str | None = None) -> Scene:
+    """The spec's scene, built once per process for each :func:`scene_key` (runs only read it)."""
+    key = scene_key(spec, base_dir)
+    scene = _SCENES.get(key)
+    if scene is None:
+        scene = build_scene(spec, None if base_dir is None else Path(base_dir))
+        if len(_SCENES) >= _MAX_SCENES:
+            _SCENES.pop(next(iter(_SCENES)))
+        _SCENES[key] = scene
+    return scene
 
 
 def initial_positions(spec: Spec, scene: Scene) -> np.ndarray:
@@ -84,11 +116,14 @@ def build_simulation(spec: Spec, registry: PluginRegistry | None = None, base_di
     The integrator is the registry's ``spec.integrator.name`` built from its validated
     parameters (``spec.integrator.params``); the default is the explicit ``newmark``.
     ``scene`` replaces the spec's scene, ``positions`` (n_vertices, 3) mm the start the spec
-    would make (its noise and push); the rest state follows the start.  ``fuse = False`` runs
+    would make (its noise and push); the rest state follows the start; without ``scene``, the
+    spec's (:func:`scene_for`: built once per process).  ``fuse = False`` runs
     every force plugin on its own (no fused passes: :mod:`foldframe.core.fusion`).
     """
+    from foldframe.core.registry import discover
+
     registry = registry or discover()
-    scene = scene or build_scene(spec, base_dir)
+    scene = scene or scene_for(spec, base_dir)
     forces = [registry.force(name).cls(registry.force(name).cls.Params(**params))
               for name, params in spec.forces.items()]
     constraints = [registry.constraint(name).cls(registry.constraint(name).cls.Params(**params))
@@ -113,8 +148,26 @@ class RunResult:
     note: str = ""
 
 
-def provenance(spec: Spec, registry: PluginRegistry) -> dict:
-    """What the Dataset's attrs record: spec, versions of foldframe and every plugin used, seed."""
+def resolved_params(sim: Simulation, spec: Spec) -> dict[str, dict]:
+    """Every plugin's full parameters as the run uses them (defaults filled in), JSON-ready:
+    ``{"forces": {name: params}, "constraints": {...}, "integrator": {"name": ..., **params}}``.
+
+    Stored with the run (attr ``plugin_params``), so that opening it later never fills in the
+    defaults of the plugins installed then (:mod:`foldframe.experiments.results`)."""
+    from pydantic_core import to_jsonable_python
+
+    def dump(plugin) -> dict:
+        return to_jsonable_python(plugin.params, inf_nan_mode="constants")
+
+    return {"forces": {name: dump(f) for name, f in zip(spec.forces, sim.forces)},
+            "constraints": {name: dump(c) for name, c in zip(spec.constraints, sim.constraints)},
+            "integrator": {"name": spec.integrator.name,
+                           **to_jsonable_python(spec.integrator.params, inf_nan_mode="constants")}}
+
+
+def provenance(spec: Spec, registry: PluginRegistry, sim: Simulation | None = None) -> dict:
+    """What the Dataset's attrs record: spec, versions of foldframe and every plugin used, seed,
+    and (given the run's ``sim``) the plugins' resolved parameters (:func:`resolved_params`)."""
     used = {}
     for name in spec.forces:
         info = registry.force(name)
@@ -135,6 +188,7 @@ def provenance(spec: Spec, registry: PluginRegistry) -> dict:
         "numba_version": numba.__version__,
         "numba_threads": numba.get_num_threads(),  # the run's threads (foldframe.core.threads)
         "python_version": platform.python_version(),
+        **({} if sim is None else {"plugin_params": resolved_params(sim, spec)}),
     }
 
 
@@ -145,7 +199,7 @@ def run_experiment(spec: Spec, out: str | Path, *, progress: bool = True, resume
 
     ``out`` is locked for the whole run: another process writing it makes this raise
     :class:`~foldframe.errors.StoreBusyError` at once.  What is already in ``out`` decides
-    the rest (:func:`store_action`): a complete result of this spec is kept and reported
+    the rest (:func:`foldframe.io.store_policy.run_decision`): a complete result of this spec is kept and reported
     (``note = "already complete"``); with ``resume`` an unfinished run of this spec
     continues from its last committed checkpoint, to the final state an uninterrupted run
     reaches; with ``overwrite`` any result there is replaced; anything else raises
@@ -155,13 +209,15 @@ def run_experiment(spec: Spec, out: str | Path, *, progress: bool = True, resume
     the middle of one: :class:`RunStopped` says what was kept.  A write error (full disk)
     raises :class:`~foldframe.errors.StoreError`; the last commit is kept in both cases.
     """
+    from foldframe.core.registry import discover
+
     registry = registry or discover()
     out = Path(out)
     with StoreLock(out):
-        action = store_action(out, spec.model_dump_json(), resume=resume, overwrite=overwrite)
-        if action == "done":
-            attrs = read_commit(out)
-            return RunResult(out, "complete", float(attrs.get("wall_time_s", 0.0)), "already complete")
+        status = store_status(out, spec.model_dump_json())
+        action = run_decision(status, resume=resume, overwrite=overwrite)
+        if action == "keep":
+            return RunResult(out, "complete", float(status.attrs.get("wall_time_s", 0.0)), "already complete")
         sim = build_simulation(spec, registry, base_dir)
         if action == "resume":
             writer = RunWriter.resume(out)
@@ -169,7 +225,7 @@ def run_experiment(spec: Spec, out: str | Path, *, progress: bool = True, resume
         else:
             declared = {name: {"units": var.units, "description": var.description}
                         for plugin in [*sim.forces, *sim.constraints] for name, var in plugin.reports.items()}
-            writer = RunWriter(out, provenance(spec, registry), variable_attrs=declared)
+            writer = RunWriter(out, provenance(spec, registry, sim), variable_attrs=declared)
         _run_to_store(sim, writer, progress, skip_first=action == "resume")
     return RunResult(out, "complete", float(writer.attrs.get("wall_time_s", 0.0)),
                      "resumed" if action == "resume" else "")
@@ -207,54 +263,6 @@ def _run_to_store(sim: Simulation, writer: RunWriter, progress: bool, skip_first
         raise RunStopped(signum, f"{writer.path}: stopped by {signal.Signals(signum).name}; "
                                  f"{_kept(writer)}; continue with --resume") from None
     writer.close(status="complete")
-
-
-def store_action(store: Path, spec_json: str, *, resume: bool, overwrite: bool) -> str:
-    """What a run of ``spec_json`` does with what is in ``store``: "fresh", "resume" or "done".
-
-    Raises :class:`~foldframe.errors.StoreError` (one line: what is there, what to type) when
-    the store must be kept: a result of another spec, or an unfinished or damaged one, unless
-    ``overwrite``; ``resume`` continues an unfinished one of the same spec.  A store with no
-    committed snapshot holds nothing and is started again; a folder or zarr store that
-    foldframe did not write is never replaced.
-    """
-    if not store.exists() or (store.is_dir() and not any(store.iterdir())):
-        return "fresh"
-    if not store.is_dir() or not is_store(store) or not _written_by_foldframe(store):
-        raise StoreError(f"{store}: exists and is not a foldframe result store; choose another --out")
-    try:
-        attrs = read_commit(store)
-    except StoreError as exc:
-        if overwrite or "no committed snapshot" in str(exc):
-            return "fresh"  # nothing committed: nothing to keep
-        raise StoreError(f"{exc}; start it again with --overwrite") from None
-    if overwrite:
-        return "fresh"
-    status, n = attrs.get("status"), attrs["n_committed"]
-    if json.loads(attrs.get("spec") or "null") != json.loads(spec_json):
-        name = json.loads(attrs.get("spec") or "{}").get("name")
-        raise StoreError(f"{store}: holds a result of a different spec ({name!r}, {status}, {_count(n, 'snapshot')}); "
-                         "keep it and choose another --out, or replace it with --overwrite")
-    if status == "complete":
-        return "done"
-    if resume:
-        return "resume"
-    raise StoreError(f"{store}: holds an unfinished run of this spec ({_count(n, 'snapshot')} committed, "
-                     f"status {status!r}); "
-                     "continue it with --resume, or start it again with --overwrite")
-
-
-def _written_by_foldframe(store: Path) -> bool:
-    """Whether a zarr store's root attrs (committed or as on disk) say foldframe made it."""
-    for name in (".zmetadata", ".zattrs"):
-        try:
-            data = json.loads((store / name).read_text())
-        except (OSError, ValueError):
-            continue
-        attrs = data.get("metadata", {}).get(".zattrs", {}) if name == ".zmetadata" else data
-        if isinstance(attrs, dict) and "foldframe_version" in attrs:
-            return True
-    return False
 
 
 class RunStopped(KeyboardInterrupt):

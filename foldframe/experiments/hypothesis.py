@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 from foldframe.experiments.claims import ClaimResult, RunRecord, evaluate_claim, pivot_table
+from foldframe.experiments.plan import Plan
 from foldframe.experiments.spec import Spec
 
 
@@ -34,19 +35,23 @@ def summary_table(records: list[RunRecord]) -> str:
     return format_table(with_coordinates(df, {r.name: r.coords for r in records}))
 
 
-def report(spec: Spec, sweep_dir: str | Path, base_dir: Path | None = None,
-           figures: bool = True) -> tuple[str, list[ClaimResult]]:
-    """Evaluate every claim of ``spec`` on its finished sweep; write the comparison figures.
+def report(plan: Plan, sweep_dir: str | Path, figures: bool = True) -> tuple[str, list[ClaimResult]]:
+    """Evaluate every claim of ``plan``'s spec on its finished sweep; write the comparison figures.
 
     Returns the printable report and the claim results.
     """
-    from foldframe.experiments.experiment import build_scene
+    return _report(plan.spec, plan.base_dir, sweep_dir, figures)
+
+
+def _report(spec: Spec, base_dir: Path | None, sweep_dir: str | Path,
+            figures: bool) -> tuple[str, list[ClaimResult]]:
+    from foldframe.experiments.experiment import scene_for
 
     records = load_records(sweep_dir)
     lines: list[str] = []
     results: list[ClaimResult] = []
     if spec.claims:
-        regions = build_scene(spec, base_dir).regions if any(c.region for c in spec.claims) else {}
+        regions = scene_for(spec, base_dir).regions if any(c.region for c in spec.claims) else {}
         results = [evaluate_claim(claim, records, regions) for claim in spec.claims]
         n_ok = sum(r.supported for r in results)
         lines.append(f"claims of {spec.name}: {n_ok} of {len(results)} supported")
@@ -83,7 +88,7 @@ def sweep_verdicts(sweep_dir: str | Path) -> list[dict]:
         spec = Spec.model_validate(json.loads(index.read_text())["spec"])
     except (ValueError, KeyError, ValidationError) as exc:
         raise SpecError(f"{index}: its 'spec' is not a valid spec ({type(exc).__name__})") from None
-    return verdicts(report(spec, sweep_dir, figures=False)[1]) if spec.claims else []
+    return verdicts(_report(spec, None, sweep_dir, figures=False)[1]) if spec.claims else []
 
 
 def _follows(records: list[RunRecord], key: str, by: str) -> bool:

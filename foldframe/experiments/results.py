@@ -32,6 +32,7 @@ Every variable keeps its attrs (units, description) as the stores have them.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,12 +42,12 @@ import numpy as np
 import xarray as xr
 
 import foldframe.report  # noqa: F401  (registers the ds.foldframe accessor)
-from foldframe.errors import FoldframeError
+from foldframe.errors import FoldframeError, StoreWarning
 from foldframe.experiments.sweep_grid import SWEEP_INDEX, coordinate_names
 
 #: attrs that belong to one run; they become ``run`` coordinates, not attrs of the combination
-PER_RUN_ATTRS = ("spec", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots", "n_committed",
-                 "t_committed", "title")
+PER_RUN_ATTRS = ("spec", "plugin_params", "seed", "status", "wall_time_s", "checkpoint", "n_snapshots",
+                 "n_committed", "t_committed", "title")
 #: top-level spec keys that never make runs differ
 _IGNORED_SPEC_KEYS = ("name", "description", "extends", "sweep", "claims")
 
@@ -83,7 +84,7 @@ def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) 
         like a variant's, become coordinates along the dimension they follow)
     """
     entries, title = _entries(source)
-    datasets = [open_run(e.store) if _has_commit(e.store) else None for e in entries]
+    datasets = [_open_committed_run(e.store) for e in entries]
     coord_names = list(dict.fromkeys(name for e in entries for name in e.coords))
     ds = _combine(entries, datasets, coord_names)
     if title:
@@ -107,12 +108,17 @@ def _entries(source: str | Path | Sequence[str | Path]) -> tuple[list[_Entry], s
     return _entries_from_stores([Path(p) for p in source]), None
 
 
-def _has_commit(store: Path) -> bool:
-    """False for a run with no store, or none committed yet (it stopped, or is starting, before its first
-    snapshot): such a run is all NaN in the combination, with its status."""
-    from foldframe.io.store_commit import COMMIT_FILE
+def _open_committed_run(store: Path) -> xr.Dataset | None:
+    """The run's Dataset; None for a run with no store, or none committed yet (it stopped, or is
+    starting, before its first snapshot): such a run is all NaN in the combination, with its status."""
+    from foldframe.io.store_policy import store_status
 
-    return (store / COMMIT_FILE).exists()
+    status = store_status(store)
+    if status.kind == "absent":
+        return None
+    if status.kind == "not_foldframe":
+        raise FoldframeError(f"{store}: not a foldframe result store")
+    return open_run(store)  # a damaged store: its one-line StoreError
 
 
 def _is_store(path: Path) -> bool:
@@ -135,7 +141,7 @@ def _entries_from_index(index: Path) -> tuple[list[_Entry], str | None]:
 
 def _entries_from_stores(paths: list[Path]) -> list[_Entry]:
     """Runs named after their stores; coordinates = the spec values that differ between them."""
-    specs = [_flat_spec(open_run(p).attrs.get("spec"), p) for p in paths]
+    specs = [_flat_spec(open_run(p).attrs, p) for p in paths]
     differing = [key for key in dict.fromkeys(k for s in specs for k in s)
                  if len({json.dumps(s.get(key), sort_keys=True) for s in specs}) > 1]
     names = coordinate_names(differing)
@@ -145,29 +151,29 @@ def _entries_from_stores(paths: list[Path]) -> list[_Entry]:
     return [_Entry(label, {names[k]: s.get(k) for k in differing}, p) for label, s, p in zip(labels, specs, paths)]
 
 
-def _flat_spec(spec_json: str | None, path: Path) -> dict[str, Any]:
-    """A store's spec as dotted path -> value, plugin parameters completed with their defaults."""
-    if not spec_json:
+def _flat_spec(attrs: dict[str, Any], path: Path) -> dict[str, Any]:
+    """A store's spec as dotted path -> value, every plugin's parameters as the run recorded them
+    (attr ``plugin_params``: defaults filled in when it was written, never today's).
+
+    A store written before runs recorded them has only what its spec wrote: its parameters are
+    compared as written, and a :class:`~foldframe.errors.StoreWarning` says so."""
+    if not attrs.get("spec"):
         raise FoldframeError(f"{path}: has no 'spec' attr; is it a foldframe result?")
-    spec = json.loads(spec_json)
+    try:
+        spec = json.loads(attrs["spec"])
+        recorded = attrs.get("plugin_params")
+        recorded = json.loads(recorded) if isinstance(recorded, str) else recorded
+    except ValueError as exc:
+        raise FoldframeError(f"{path}: its 'spec' or 'plugin_params' attr is not JSON ({exc})") from None
     for key in _IGNORED_SPEC_KEYS:
         spec.pop(key, None)
-    for section in ("forces", "constraints"):
-        spec[section] = {name: _with_defaults(section, name, params)
-                         for name, params in spec.get(section, {}).items()}
+    if isinstance(recorded, dict):
+        for section in ("forces", "constraints"):
+            spec[section] = recorded.get(section, {})
+    else:
+        warnings.warn(f"{path}: written before runs recorded their plugins' parameters; its coordinates "
+                      "compare the parameters its spec wrote, defaults not filled in", StoreWarning, stacklevel=3)
     return _flatten(spec)
-
-
-def _with_defaults(section: str, name: str, params: dict) -> dict:
-    """``params`` of plugin ``name`` with every default filled in (as given when unknown)."""
-    from foldframe.core.registry import discover
-
-    registry = discover()
-    lookup = registry.force if section == "forces" else registry.constraint
-    try:
-        return lookup(name).cls.Params(**params).model_dump(mode="json")
-    except Exception:  # a plugin not installed here, or params it no longer takes: compare as written
-        return params
 
 
 def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:

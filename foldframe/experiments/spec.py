@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from foldframe.core.param_types import RegionName
 from foldframe.errors import SpecError
@@ -159,12 +159,6 @@ class Spec(_Strict):
     constraints: dict[str, dict[str, Any]] = Field(default_factory=dict)
     sweep: SweepSpec | None = None
     claims: list[Claim] = Field(default_factory=list)
-    #: the file (or label) the spec was loaded from, named by the errors of its sweep's runs
-    _source: str | None = PrivateAttr(None)
-    #: the files ``_source`` extends, nearest first, where the errors look for a key it inherits
-    _bases: tuple[str, ...] = PrivateAttr(())
-    #: the folder relative scene files are relative to (None: the working directory)
-    _base_dir: str | None = PrivateAttr(None)
 
     @field_validator("forces", "constraints", mode="before")
     @classmethod

@@ -13,7 +13,7 @@ spec and on every run of its sweep, before anything runs):
 * every region name (``scene.push.region``, ``claims.N.region``, and every plugin
   parameter declared as :data:`foldframe.core.param_types.RegionName`) is a region of
   the scene.  A built-in scene's region names are known without building it; a scene
-  from files has its surface and region files read (not its mask), once per checker.
+  from files is built, once per process (its runs use the same).
 
 Every mistake is one :class:`SpecError` line made by the spec's :class:`Origin`.
 """
@@ -41,7 +41,6 @@ class SpecChecker:
     def __init__(self, registry, base_dir: str | Path | None = None) -> None:
         self.registry = registry
         self.base_dir = None if base_dir is None else Path(base_dir)
-        self._regions: dict[tuple, list[str]] = {}
 
     def check(self, spec: Spec, origin: Origin) -> None:
         """Everything above, on ``spec`` (its integrator's parameters filled in, in place)."""
@@ -142,7 +141,8 @@ class SpecChecker:
                                              f"known: {', '.join(known) or 'none'}"))
 
     def region_names(self, spec: Spec, origin: Origin) -> list[str]:
-        """The names of the regions of ``spec``'s scene."""
+        """The names of the regions of ``spec``'s scene (a scene from files is built for it, once
+        per process: :func:`foldframe.experiments.experiment.scene_for`, which its runs use)."""
         scene = spec.scene
         if scene.builtin is not None:
             from foldframe.io.scenes import builtin_region_names
@@ -150,16 +150,12 @@ class SpecChecker:
             return builtin_region_names(scene.builtin)
         if scene.regions is None:
             return []
-        key = (str(self._resolve(scene.surface)), str(self._resolve(scene.regions)))
-        if key not in self._regions:
-            from foldframe.io.scene_files import load_scene
+        from foldframe.experiments.experiment import scene_for
 
-            try:
-                loaded = load_scene(self._resolve(scene.surface), None, self._resolve(scene.regions))
-            except FoldframeError as exc:
-                raise SpecError(origin.error(["scene", "regions"], str(exc))) from None
-            self._regions[key] = list(loaded.regions)
-        return self._regions[key]
+        try:
+            return list(scene_for(spec, self.base_dir).regions)
+        except FoldframeError as exc:
+            raise SpecError(origin.error(["scene", "regions"], str(exc))) from None
 
     def _resolve(self, path: str) -> Path:
         p = Path(path)

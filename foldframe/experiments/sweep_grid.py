@@ -22,7 +22,7 @@ run's integrator: ``integrator.gamma``, ``integrator.tol`` of ``quasi-static``),
 ``seed`` or ``density``.
 
 Every run is validated, when the spec loads, exactly as the spec that extends
-this one and sets the run's values would be (:func:`foldframe.experiments.spec_loader.load_spec`):
+this one and sets the run's values would be (:func:`foldframe.experiments.spec_loader.load_plan`):
 plugin and integrator parameters against their own models, and a mistake is one
 line naming the file, the line of the sweep entry, the run, the key and the
 value.  As with ``extends``, a run naming another integrator (``integrator.name``
@@ -88,26 +88,22 @@ class RunPlan:
 
 # ---------------------------------------------------------------------------------------------
 # expansion
-def expand_sweep(spec: Spec, registry=None, checker: SpecChecker | None = None) -> list[RunPlan]:
-    """The runs of ``spec``'s sweep (variants x grid x seeds, in that nesting order).
+def expand_sweep(spec: Spec, registry, checker: SpecChecker, origin: Origin) -> tuple[list[RunPlan], dict[str, str]]:
+    """The runs of ``spec``'s sweep (variants x grid x seeds, in that nesting order) and its
+    coordinates (:func:`sweep_coordinates`).
 
     A spec without a sweep gives one run named after the spec.  Every dotted path is
-    checked against the spec and the plugins' parameter models, and every run's spec
-    is validated as the spec extending ``spec`` with the run's values would be, before
-    anything runs (by ``checker``, default: one on ``registry`` and the spec's folder): a mistake
-    is one :class:`SpecError` line naming the spec's file (``spec`` loaded by
-    :func:`foldframe.experiments.spec_loader.load_spec`) and the sweep entry's line.
+    checked against the spec and ``registry``'s parameter models, and every run's spec is
+    validated by ``checker`` as the spec extending ``spec`` with the run's values would be,
+    before anything runs: a mistake is one :class:`SpecError` line naming ``origin`` (the
+    spec's file) and the sweep entry's line.  :func:`foldframe.experiments.spec_loader.load_plan`
+    calls this once per spec.
     """
-    from foldframe.core.registry import discover
-
-    registry = registry or discover()
-    checker = checker or SpecChecker(registry, spec._base_dir)
-    origin = spec_origin(spec)
-    base = spec.model_dump(mode="json", exclude={"sweep"})
     sweep = spec.sweep
-    if sweep is None or not (sweep.grid or sweep.variants or sweep.seeds):
-        return [RunPlan(spec.name, {}, _run_spec(spec, base, {}, spec.name, origin, checker))]
-    names = sweep_coordinates(spec, registry)
+    if sweep is None or not (sweep.grid or sweep.variants or sweep.seeds):  # the spec, checked already
+        return [RunPlan(spec.name, {}, spec if sweep is None else spec.model_copy(update={"sweep": None}))], {}
+    base = spec.model_dump(mode="json", exclude={"sweep"})
+    names = sweep_coordinates(spec, registry, origin)
     path_of = {path: name for name, path in names.items()}
     plans = []
     for variant, overrides in (sweep.variants or {None: {}}).items():
@@ -120,7 +116,7 @@ def expand_sweep(spec: Spec, registry=None, checker: SpecChecker | None = None) 
                 entries.update({path: ("sweep", "grid", path) for path in point})
                 if seed is not None:
                     entries["seed"] = ("sweep", "seeds")
-                run_spec = _run_spec(spec, base, values, label, origin.for_run(label, entries), checker)
+                run_spec = _run_spec(base, values, label, origin.for_run(label, entries), checker)
                 coords: dict[str, Any] = {} if variant is None else {"variant": variant}
                 # a parameter the run does not set: its value in the run (a default of the run's integrator)
                 run_data = run_spec.model_dump(mode="json")
@@ -128,26 +124,18 @@ def expand_sweep(spec: Spec, registry=None, checker: SpecChecker | None = None) 
                                for name, path in names.items() if name != "variant"})
                 plans.append(RunPlan(label, coords, run_spec))
     _check_unique_stores(plans, origin)
-    return plans
+    return plans, names
 
 
-def spec_origin(spec: Spec) -> Origin:
-    """Where ``spec``'s keys were written (its file and the files it extends), for its errors."""
-    return Origin(spec._source, bases=spec._bases)
-
-
-def sweep_coordinates(spec: Spec, registry=None) -> dict[str, str]:
+def sweep_coordinates(spec: Spec, registry, origin: Origin) -> dict[str, str]:
     """Coordinate name -> dotted path of every swept parameter, in the order runs list them:
     ``variant`` (-> "sweep.variants") and the parameters that differ between variants,
-    then the grid's, then ``seed``.  Checks every path (one-line SpecError)."""
-    from foldframe.core.registry import discover
-
-    registry = registry or discover()
+    then the grid's, then ``seed``.  Checks every path (one-line SpecError naming ``origin``)."""
     sweep = spec.sweep
     if sweep is None:
         return {}
     base = spec.model_dump(mode="json", exclude={"sweep"})
-    _check_sweep(base, sweep, registry, spec_origin(spec))
+    _check_sweep(base, sweep, registry, origin)
     variant_paths = list(dict.fromkeys(p for overrides in sweep.variants.values() for p in overrides))
     differing = _differing_paths(base, sweep.variants, variant_paths, registry)
     paths = [*differing, *sweep.grid, *(["seed"] if sweep.seeds else [])]
@@ -156,11 +144,11 @@ def sweep_coordinates(spec: Spec, registry=None) -> dict[str, str]:
     return names
 
 
-def _run_spec(spec: Spec, base: dict, values: dict[str, Any], name: str, origin: Origin,
-              checker: SpecChecker) -> Spec:
-    """The checked spec of one run of ``spec``: ``values`` (dotted path -> value) set on a copy of
-    ``base`` as a spec extending ``base`` would set them (a run naming another integrator drops
-    ``base``'s integrator parameters), then checked as that spec would be; errors name ``origin``."""
+def _run_spec(base: dict, values: dict[str, Any], name: str, origin: Origin, checker: SpecChecker) -> Spec:
+    """The checked spec of one run: ``values`` (dotted path -> value) set on a copy of ``base``
+    (the spec without its sweep) as a spec extending it would set them (a run naming another
+    integrator drops ``base``'s integrator parameters), then checked as that spec would be;
+    errors name ``origin``."""
     data = deep_merge(base, {})
     point: dict[str, Any] = {}
     for path, value in values.items():
@@ -172,7 +160,6 @@ def _run_spec(spec: Spec, base: dict, values: dict[str, Any], name: str, origin:
         data["name"] = f"{base.get('name', 'experiment')}/{name}"
     run_spec = parse_spec(data, origin)
     checker.check(run_spec, origin)
-    run_spec._source, run_spec._bases, run_spec._base_dir = spec._source, spec._bases, spec._base_dir
     return run_spec
 
 

@@ -1,8 +1,8 @@
 """Sweep execution: every run of an expanded sweep into its own store, in parallel.
 
-:func:`run_sweep` runs each run of :func:`foldframe.experiments.sweep_grid.expand_sweep` into
-its own store ``<out_dir>/<run>.zarr`` on a local process pool (one run per core) or on a
-Dask distributed cluster, and keeps ``<out_dir>/sweep.json`` (runs, coordinates, stores,
+:func:`run_sweep` runs each run of a :class:`~foldframe.experiments.plan.Plan` into its own
+store ``<out_dir>/<run>.zarr`` on a local process pool (one run per core), in this process,
+or on a Dask distributed cluster, and keeps ``<out_dir>/sweep.json`` (runs, coordinates, stores,
 status) up to date.  Workers claim a run by taking its store's lock
 (:class:`foldframe.io.store_lock.StoreLock`), so several ``foldframe run`` of one sweep (or
 several clusters) share the runs: a run another process is writing is reported as
@@ -11,7 +11,6 @@ several clusters) share the runs: a run another process is writing is reported a
 from __future__ import annotations
 
 import json
-import math
 import multiprocessing
 import os
 import sys
@@ -24,8 +23,10 @@ from typing import Any
 
 from foldframe.errors import FoldframeError
 from foldframe.core.threads import available_cores, resolve_threads, set_threads, threads_per_worker
+from foldframe.experiments.plan import Plan
 from foldframe.experiments.spec import Spec
-from foldframe.experiments.sweep_grid import SWEEP_INDEX, expand_sweep, sweep_coordinates
+from foldframe.experiments.sweep_grid import SWEEP_INDEX
+from foldframe.io.store_policy import final_gi, store_status
 
 @dataclass
 class RunOutcome:
@@ -95,12 +96,25 @@ class SweepResult:
         return self.out_dir / SWEEP_INDEX
 
 
-def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
-              progress: bool = True, *, base_dir: Path | None = None, resume: bool = True,
-              overwrite: bool = False, registry=None, threads: int | None = None) -> SweepResult:
-    """Run every run of ``spec``'s sweep into ``out_dir/<run>.zarr``; return what happened.
+@dataclass(frozen=True)
+class RunTask:
+    """One run for a worker, picklable: the run's validated spec, its store, what to do with what
+    is there, and the folder relative scene files are relative to."""
 
-    workers : local processes (default: one per available core, never more than the runs to do)
+    spec: Spec
+    store: str
+    resume: bool
+    overwrite: bool
+    base_dir: str | None
+
+
+def run_sweep(plan: Plan, out_dir: str | Path, workers: int | None = None, scheduler: str | None = None,
+              progress: bool = True, *, resume: bool = True, overwrite: bool = False,
+              threads: int | None = None) -> SweepResult:
+    """Run every run of ``plan`` into ``out_dir/<run>.zarr``; return what happened.
+
+    workers : local processes (default: one per available core, never more than the runs to do);
+        1 runs them one after the other in this process, with the plan's plugins and scene
     threads : numba threads of each local worker (default: the cores shared out, ``cores // workers``,
         at least 1: one per worker when every core has one); a Dask cluster's workers keep their own
     scheduler : a Dask scheduler address (``"tcp://host:8786"``) to run on instead of the pool;
@@ -111,99 +125,78 @@ def run_sweep(spec: Spec, out_dir: str | Path, workers: int | None = None, sched
         complete are skipped either way, and a store made from a different spec is kept and
         its run reported as failed, with what to type
     overwrite : rerun every run from the start, replacing its store
-    base_dir : folder that relative scene files are relative to
     """
     started = time.perf_counter()
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
-    plans = expand_sweep(spec, registry)
-    result = SweepResult(out_dir, [RunOutcome(p.name, p.coords, out_dir / p.store_name) for p in plans],
-                         sweep_coordinates(spec, registry))
+    result = SweepResult(out_dir, [RunOutcome(r.name, r.coords, out_dir / r.store_name) for r in plan.runs],
+                         dict(plan.coords))
+    base = None if plan.base_dir is None else str(Path(plan.base_dir).resolve())
     tasks = []
-    for plan, outcome in zip(plans, result.runs):
-        spec_json = plan.spec.model_dump_json()
-        if not overwrite and store_action(outcome.store, spec_json) == "skip":
-            outcome.status, outcome.note, outcome.final_gi = "complete", "already complete", final_gi(outcome.store)
-        else:  # the worker decides under the store's lock
-            base = None if base_dir is None else str(Path(base_dir).resolve())
-            tasks.append((outcome, (spec_json, str(outcome.store), resume, overwrite, base)))
-    write_index(result, spec)
-    done = len(plans) - len(tasks)
+    for run, outcome in zip(plan.runs, result.runs):
+        status = store_status(outcome.store, run.spec.model_dump_json())  # a hint: the worker decides under the lock
+        if not overwrite and status.kind == "complete":
+            outcome.status, outcome.note, outcome.final_gi = "complete", "already complete", final_gi(status)
+        else:
+            tasks.append((outcome, RunTask(run.spec, str(outcome.store), resume, overwrite, base)))
+    write_index(result, plan.spec)
+    done = len(plan.runs) - len(tasks)
     if progress and done:
-        print(f"sweep {spec.name}: {done} of {len(plans)} runs already complete in {out_dir}")
+        print(f"sweep {plan.spec.name}: {done} of {len(plan.runs)} runs already complete in {out_dir}")
     if threads is not None:
         resolve_threads(threads)  # before any run starts: a bad count is one line, not n failed runs
-    runs = _execute_dask(tasks, scheduler) if scheduler else _execute_local(tasks, workers, threads)
+    if scheduler:
+        runs = _execute_dask(tasks, scheduler)
+    elif workers == 1:
+        runs = _execute_here(tasks, plan.registry, threads)
+    else:
+        runs = _execute_local(tasks, workers, threads)
     for outcome, report in runs:
         _apply(outcome, report)
         done += 1
-        write_index(result, spec)
+        write_index(result, plan.spec)
         if progress:
-            print(f"[{done}/{len(plans)}] {outcome.line()}", flush=True)
+            print(f"[{done}/{len(plan.runs)}] {outcome.line()}", flush=True)
         elif outcome.status == "failed":
             print(f"foldframe: run {outcome.line()}", file=sys.stderr, flush=True)
     result.wall_time_s = time.perf_counter() - started
     return result
 
 
-def store_action(store: Path, spec_json: str) -> str:
-    """What a run's store looks like from outside its lock: "skip" (complete, same spec), "resume"
-    (unfinished, same spec, with a committed checkpoint) or "fresh" (missing, damaged, empty, or
-    made from another spec).  Only a hint: the worker decides under the lock."""
-    from foldframe.io.store_commit import read_commit
+def run_one(task: RunTask) -> dict[str, Any]:
+    """Worker task: claim the store (its lock) and run one run into it; never raises for a failed run.
 
-    try:
-        attrs = read_commit(store)
-    except FoldframeError:
-        return "fresh"
-    if json.loads(attrs.get("spec", "null") or "null") != json.loads(spec_json):
-        return "fresh"
-    if attrs.get("status") == "complete":
-        return "skip"
-    return "resume" if attrs.get("checkpoint") else "fresh"
-
-
-def final_gi(store: str | Path) -> float | None:
-    """The gyrification index at a store's last committed snapshot (None without a readable one)."""
-    import zarr
-
-    from foldframe.io.store_commit import read_commit
-
-    try:
-        n = read_commit(store)["n_committed"]
-        gi = zarr.open_group(str(store), mode="r", use_consolidated=True)["gyrification_index"]
-        value = float(gi[n - 1]) if n else None
-    except Exception:
-        return None
-    return None if value is None or math.isnan(value) else value
-
-
-def run_one(spec_json: str, store: str, resume: bool, overwrite: bool, base_dir: str | None) -> dict[str, Any]:
-    """Worker task: claim ``store`` (its lock) and run one spec (JSON text) into it; never raises for a failed run.
-
-    Returns ``{"status", "note", "error", "traceback", "wall_time_s", "final_gi"}`` (plain,
-    picklable); status "elsewhere" when another process holds the store.
+    Plugins are discovered and the scene built once per worker process (both are kept by the
+    process).  Returns ``{"status", "note", "error", "traceback", "wall_time_s", "final_gi"}``
+    (plain, picklable); status "elsewhere" when another process holds the store; a signal
+    stopping the worker fails its run.
     """
+    return _run_task(task, None, stop_is_failure=True)
+
+
+def _run_task(task: RunTask, registry, stop_is_failure: bool) -> dict[str, Any]:
+    """:func:`run_one` with ``registry`` (None: this process's); a stop signal raises unless ``stop_is_failure``."""
     started = time.perf_counter()
     from foldframe.errors import StoreBusyError
     from foldframe.experiments.experiment import run_experiment
 
     status, note, error, tb = "complete", "", None, None
     try:
-        spec = Spec.model_validate_json(spec_json)
-        note = run_experiment(spec, store, progress=False, resume=resume, overwrite=overwrite,
-                              base_dir=None if base_dir is None else Path(base_dir)).note
+        note = run_experiment(task.spec, task.store, progress=False, resume=task.resume, overwrite=task.overwrite,
+                              registry=registry, base_dir=None if task.base_dir is None else Path(task.base_dir)).note
     except StoreBusyError as exc:
         status, note, error = "elsewhere", "running elsewhere", str(exc).split("; ")[0].split(": ", 1)[-1]
     except FoldframeError as exc:
         status, error = "failed", one_line(exc)
-    except KeyboardInterrupt as exc:  # SIGTERM / SIGINT to this worker: the run stopped, the store is kept
+    except KeyboardInterrupt as exc:  # SIGTERM / SIGINT: the run stopped, the store is kept
+        if not stop_is_failure:
+            raise
         status, error = "failed", one_line(exc)
     except Exception as exc:  # a bug: keep the traceback for the report, let the other runs finish
         status, error, tb = "failed", one_line(exc), traceback.format_exc()
-    own = status == "complete" or store_action(Path(store), spec_json) != "fresh"  # not another spec's store
+    store = store_status(task.store, task.spec.model_dump_json())  # another spec's store: no GI of ours
     return {"status": status, "note": note, "error": error, "traceback": tb,
-            "wall_time_s": time.perf_counter() - started, "final_gi": final_gi(store) if own else None}
+            "wall_time_s": time.perf_counter() - started, "final_gi": final_gi(store)}
 
 
 def one_line(exc: BaseException) -> str:
@@ -215,7 +208,8 @@ def one_line(exc: BaseException) -> str:
 def _apply(outcome: RunOutcome, report: dict[str, Any] | BaseException) -> None:
     """Record a worker's report (or the exception its task died of) on ``outcome``."""
     if isinstance(report, BaseException):  # the worker process itself died (or the cluster lost it)
-        outcome.status, outcome.error, outcome.final_gi = "failed", one_line(report), final_gi(outcome.store)
+        outcome.status, outcome.error = "failed", one_line(report)
+        outcome.final_gi = final_gi(store_status(outcome.store))
         return
     outcome.status, outcome.error, outcome.note = report["status"], report["error"], report.get("note", "")
     outcome.traceback, outcome.wall_time_s, outcome.final_gi = (report["traceback"], report["wall_time_s"],
@@ -256,7 +250,17 @@ def _recorded_runs(index: Path, name: str) -> dict[str, dict[str, Any]]:
     return {r["name"]: r for r in data.get("runs", []) if isinstance(r, dict) and "name" in r}
 
 
-Task = tuple[RunOutcome, tuple[str, str, bool, bool, str | None]]
+Task = tuple[RunOutcome, RunTask]
+
+
+def _execute_here(tasks: list[Task], registry, threads: int | None) -> Iterator[tuple[RunOutcome, Any]]:
+    """Run ``tasks`` one after the other in this process, with ``registry`` and this process's scenes;
+    a signal stops the sweep (the stopped run keeps its committed snapshots)."""
+    from foldframe.core.threads import use_threads
+
+    with use_threads(threads_per_worker(1, threads)):
+        for outcome, task in tasks:
+            yield outcome, _run_task(task, registry, stop_is_failure=False)
 
 
 def _execute_local(tasks: list[Task], workers: int | None,
@@ -273,7 +277,7 @@ def _execute_local(tasks: list[Task], workers: int | None,
     pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context(), initializer=set_threads,
                                initargs=(threads_per_worker(n, threads),))
     try:
-        futures = {pool.submit(run_one, *args): outcome for outcome, args in tasks}
+        futures = {pool.submit(run_one, task): outcome for outcome, task in tasks}
         for future in as_completed(futures):
             error = future.exception()
             if isinstance(error, BrokenProcessPool):
@@ -321,9 +325,9 @@ def _execute_dask(tasks: list[Task], scheduler: str) -> Iterator[tuple[RunOutcom
     except (OSError, TimeoutError) as exc:
         raise FoldframeError(f"scheduler {scheduler}: cannot connect ({one_line(exc)})") from None
     with client:
-        futures = {client.submit(run_one, *args, key=f"foldframe-run-{os.getpid()}-{time.time_ns()}-{i}",
+        futures = {client.submit(run_one, task, key=f"foldframe-run-{os.getpid()}-{time.time_ns()}-{i}",
                                  pure=False): outcome
-                   for i, (outcome, args) in enumerate(tasks)}
+                   for i, (outcome, task) in enumerate(tasks)}
         for future in as_completed(futures):
             if future.status == "error":
                 yield futures[future], future.exception()

@@ -11,7 +11,7 @@ from foldframe.core.integrator_api import Integrator
 from foldframe.core.plugin_api import Params, param
 from foldframe.core.registry import PluginRegistry
 from foldframe.errors import SpecError
-from foldframe.experiments.spec_loader import load_runs, load_spec, spec_from_dict
+from foldframe.experiments.spec_loader import load_plan, load_spec, spec_from_dict
 
 SWEEP_K = '[sweep.grid]\n"forces.logistic-growth.k" = [3.0, 4.0]\n'
 
@@ -183,17 +183,20 @@ def test_the_integrator_is_checked_against_the_registry_given():
 
 
 def test_every_run_of_a_good_sweep_is_returned_with_its_coordinates(write_spec):
-    spec, plans = load_runs(write_spec(t_end=4.0, extra=SWEEP_K + claim("{ logistic_growth_k = 4.0 }",
-                                                                        "{ logistic_growth_k = 3 }")))
-    assert [p.coords for p in plans] == [{"logistic_growth_k": 3.0}, {"logistic_growth_k": 4.0}]
-    assert spec.claims[0].right == {"logistic_growth_k": 3}  # an integer matches the runs' 3.0
+    plan = load_plan(write_spec(t_end=4.0, extra=SWEEP_K + claim("{ logistic_growth_k = 4.0 }",
+                                                                 "{ logistic_growth_k = 3 }")))
+    assert [r.coords for r in plan.runs] == [{"logistic_growth_k": 3.0}, {"logistic_growth_k": 4.0}]
+    assert plan.coords == {"logistic_growth_k": "forces.logistic-growth.k"}
+    assert plan.spec.claims[0].right == {"logistic_growth_k": 3}  # an integer matches the runs' 3.0
 
 
-def test_an_infinite_parameter_survives_the_sweep_and_the_workers_json(write_spec):
+def test_an_infinite_parameter_survives_the_sweep_the_stores_json_and_the_workers_pickle(write_spec):
+    import pickle
+
     from foldframe.experiments.spec import Spec
 
     text = write_spec().read_text().replace("Kc = 1.0", "Kc = 1.0\ntau_ce = inf")  # inf: no plasticity
-    _, plans = load_runs(write_spec(text, extra=SWEEP_K))
-    for plan in plans:
-        assert plan.spec.forces["elasticity"]["tau_ce"] == float("inf")
-        assert Spec.model_validate_json(plan.spec.model_dump_json()).forces["elasticity"]["tau_ce"] == float("inf")
+    for run in load_plan(write_spec(text, extra=SWEEP_K)).runs:
+        assert run.spec.forces["elasticity"]["tau_ce"] == float("inf")
+        assert Spec.model_validate_json(run.spec.model_dump_json()).forces["elasticity"]["tau_ce"] == float("inf")
+        assert pickle.loads(pickle.dumps(run.spec)) == run.spec  # what a worker gets (sweep_runner.RunTask)
