@@ -8,8 +8,8 @@ import pytest
 from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run, open_runs
-from foldframe.experiments.spec_loader import load_spec
-from foldframe.experiments.sweep_grid import expand_sweep
+from foldframe.experiments import load_spec
+from foldframe.experiments.spec_loader import load_spec as load_checked_spec
 from foldframe.experiments.sweep_runner import run_sweep
 
 GRID = """
@@ -21,9 +21,9 @@ MEASURES = ("area", "gyrification_index", "mean_abs_gaussian_curvature", "mean_c
 
 
 def test_a_2x2_sweep_opens_lazily_along_run_with_the_numbers_of_each_store(write_spec, tmp_path):
-    spec = load_spec(write_spec(t_end=2.0, extra=GRID))
+    plan = load_spec(write_spec(t_end=2.0, extra=GRID))
     out = tmp_path / "sweep"
-    result = run_sweep(spec, out, workers=2, progress=False)
+    result = run_sweep(plan, out, workers=2, progress=False)
     assert result.ok and sorted(p.name for p in out.glob("*.zarr")) == sorted(
         f"skull_mode={s},logistic_growth_m={m}.zarr" for s in ("static", "none") for m in (0.002, 0.004))
 
@@ -52,8 +52,7 @@ def test_a_2x2_sweep_opens_lazily_along_run_with_the_numbers_of_each_store(write
     np.testing.assert_array_equal(cell.position.values, chosen.position.values)
 
     # the same spec run here, in this process, gives the numbers the pool wrote
-    plan = expand_sweep(spec)[1]
-    here = open_run(run_experiment(plan.spec, tmp_path / "here.zarr", progress=False).path)
+    here = open_run(run_experiment(plan.runs[1].spec, tmp_path / "here.zarr", progress=False).path)
     np.testing.assert_array_equal(here.position.values, chosen.position.values)
 
     # a list of stores: coordinates from the specs that differ, named by the same rule
@@ -63,8 +62,8 @@ def test_a_2x2_sweep_opens_lazily_along_run_with_the_numbers_of_each_store(write
 
 
 def test_a_shorter_run_is_padded_with_nan_and_named_in_the_attrs(write_spec, tmp_path):
-    long = run_experiment(load_spec(write_spec(t_end=2.0)), tmp_path / "long.zarr", progress=False).path
-    short = run_experiment(load_spec(write_spec(t_end=1.0)), tmp_path / "short.zarr", progress=False).path
+    long = run_experiment(load_checked_spec(write_spec(t_end=2.0)), tmp_path / "long.zarr", progress=False).path
+    short = run_experiment(load_checked_spec(write_spec(t_end=1.0)), tmp_path / "short.zarr", progress=False).path
     ds = open_runs([long, short])
     assert list(ds.run.values) == ["long", "short"] and list(ds.time_t_end.values) == [2.0, 1.0]
     assert ds.sizes["time"] == 3 and list(ds.n_snapshots.values) == [3, 2]
@@ -79,7 +78,7 @@ def test_runs_that_do_not_fit_together_are_refused_in_one_line(write_spec, tmp_p
         text = write_spec(t_end=0.0, name=f"{name}.toml").read_text()
         for old, new in replace.items():
             text = re.sub(rf"\b{old} = [^\s}}]+", f"{old} = {new}", text)
-        return run_experiment(load_spec(write_spec(text, name=f"{name}.toml")), tmp_path / f"{name}.zarr",
+        return run_experiment(load_checked_spec(write_spec(text, name=f"{name}.toml")), tmp_path / f"{name}.zarr",
                               progress=False).path
 
     a = run("a")

@@ -7,8 +7,8 @@ import zarr
 
 from foldframe.errors import SpecError
 from foldframe.experiments.results import open_runs
-from foldframe.experiments.spec_loader import load_spec
-from foldframe.experiments.sweep_grid import coordinate_names, expand_sweep
+from foldframe.experiments import load_spec
+from foldframe.experiments.sweep_grid import coordinate_names
 from foldframe.experiments.sweep_runner import run_sweep
 
 GRID = """
@@ -30,11 +30,12 @@ unstable = { "time.dt" = 5.0, "time.snapshot_every" = 5.0 }
 
 
 def sweep_spec(write_spec, extra, t_end=2.0):
+    """The plan of the small spec with ``extra`` (a sweep)."""
     return load_spec(write_spec(t_end=t_end, extra=extra))
 
 
 def test_a_grid_expands_to_its_cartesian_product(write_spec):
-    plans = expand_sweep(sweep_spec(write_spec, GRID))
+    plans = sweep_spec(write_spec, GRID).runs
     assert [p.name for p in plans] == [
         "skull_mode=static,logistic_growth_m=0.002", "skull_mode=static,logistic_growth_m=0.004",
         "skull_mode=none,logistic_growth_m=0.002", "skull_mode=none,logistic_growth_m=0.004"]
@@ -47,7 +48,7 @@ def test_a_grid_expands_to_its_cartesian_product(write_spec):
 
 
 def test_variants_add_a_variant_coordinate_and_the_parameters_that_differ(write_spec):
-    slow, fast = expand_sweep(sweep_spec(write_spec, VARIANTS))
+    slow, fast = sweep_spec(write_spec, VARIANTS).runs
     assert (slow.name, fast.name) == ("slow", "fast")
     # Kb is 5.0 in both: not a coordinate; dt is only set in 'fast': the base value for 'slow'
     assert slow.coords == {"variant": "slow", "logistic_growth_m": 0.001, "time_dt": 0.05}
@@ -57,7 +58,7 @@ def test_variants_add_a_variant_coordinate_and_the_parameters_that_differ(write_
 
 def test_grid_times_variants_times_seeds(write_spec):
     extra = "[sweep]\nseeds = [0, 7]\n" + VARIANTS + '[sweep.grid]\n"constraints.skull.mode" = ["static", "none"]\n'
-    plans = expand_sweep(sweep_spec(write_spec, extra))
+    plans = sweep_spec(write_spec, extra).runs
     assert len(plans) == 2 * 2 * 2
     assert [p.name for p in plans[:3]] == ["slow,skull_mode=static,seed=0", "slow,skull_mode=static,seed=7",
                                           "slow,skull_mode=none,seed=0"]
@@ -111,12 +112,11 @@ def test_bad_sweep_keys_are_one_line_errors(write_spec, extra, expected):
 
 
 def test_a_sweep_of_a_spec_given_in_python_names_the_run(write_spec):
-    from foldframe.experiments.spec import Spec
+    from foldframe.experiments.spec_loader import plan_from_dict
 
-    spec = load_spec(write_spec(t_end=2.0))
-    spec = Spec.model_validate({**spec.model_dump(), "sweep": {"grid": {"time.dt": [0.05, -1.0]}}})
+    data = load_spec(write_spec(t_end=2.0)).spec.model_dump(mode="json")
     with pytest.raises(SpecError) as info:
-        expand_sweep(spec)
+        plan_from_dict({**data, "sweep": {"grid": {"time.dt": [0.05, -1.0]}}}, None)
     assert str(info.value) == "sweep run 'time_dt=-1.0': time.dt: Input should be greater than 0 (got -1.0)"
 
 
@@ -138,11 +138,11 @@ def _line_of(path, text):
 
 
 def test_a_sweep_over_an_integrator_parameter_expands_and_every_run_carries_its_value(write_spec):
-    from foldframe.experiments.spec import Spec
+    import pickle
 
     path = quasi_static_spec(write_spec, '[sweep.grid]\n"integrator.tol" = [1e-3, 1e-5]\n'
                                          '"integrator.unconverged" = ["error"]\n')
-    plans = expand_sweep(load_spec(path))
+    plans = load_spec(path).runs
     assert [p.name for p in plans] == ["integrator_tol=0.001,integrator_unconverged=error",
                                        "integrator_tol=1e-05,integrator_unconverged=error"]
     assert plans[1].coords == {"integrator_tol": 1e-5, "integrator_unconverged": "error"}
@@ -150,8 +150,8 @@ def test_a_sweep_over_an_integrator_parameter_expands_and_every_run_carries_its_
         assert plan.spec.integrator.name == "quasi-static"
         assert plan.spec.integrator.params["tol"] == tol and plan.spec.integrator.params["unconverged"] == "error"
         assert plan.spec.integrator.params["max_iterations"] == 5000  # the integrator's default
-        worker = Spec.model_validate_json(plan.spec.model_dump_json())  # what run_one gets
-        assert worker.integrator.params["tol"] == tol
+        worker = pickle.loads(pickle.dumps(plan.spec))  # what run_one gets (sweep_runner.RunTask)
+        assert worker.integrator.params["tol"] == tol and worker == plan.spec
 
 
 @pytest.mark.parametrize("extra, where, expected", [
@@ -184,7 +184,7 @@ def test_a_sweep_over_the_integrator_name_gives_each_run_its_own_integrators_par
     # from the explicit Newmark (beta = 0 filled in): the implicit run gets its own beta = 0.25
     path = write_spec(t_end=2.0, extra='[sweep.grid]\n"integrator.name" = '
                                        '["newmark", "implicit-newmark", "quasi-static"]\n')
-    newmark, implicit, quasi_static = expand_sweep(load_spec(path))
+    newmark, implicit, quasi_static = load_spec(path).runs
     assert newmark.spec.integrator.params == {"beta": 0.0, "gamma": 0.5, "rest_update": "before-forces",
                                               "damping_velocity": "predictor"}
     assert implicit.spec.integrator.name == "implicit-newmark" and implicit.spec.integrator.params["beta"] == 0.25
@@ -192,7 +192,7 @@ def test_a_sweep_over_the_integrator_name_gives_each_run_its_own_integrators_par
     # from quasi-static (tol filled in): the Newmark run does not inherit tol; a swept gamma is the run's own
     path = quasi_static_spec(write_spec, '[sweep.variants]\nqs = {}\n'
                                          'nm = { "integrator.name" = "newmark", "integrator.gamma" = 0.6 }\n')
-    qs, nm = expand_sweep(load_spec(path))
+    qs, nm = load_spec(path).runs
     assert qs.spec.integrator.params["tol"] == 1e-4
     assert nm.spec.integrator.params == {"beta": 0.0, "gamma": 0.6, "rest_update": "before-forces",
                                          "damping_velocity": "predictor"}
@@ -266,7 +266,7 @@ def test_a_store_of_another_spec_is_kept_and_its_run_reported_while_the_others_f
 
     spec = sweep_spec(write_spec, '[sweep.grid]\n"constraints.skull.mode" = ["static", "none"]\n', t_end=1.0)
     out = tmp_path / "sweep"
-    foreign = run_experiment(load_spec(write_spec(t_end=0.0, name="other.toml")), out / "skull_mode=none.zarr",
+    foreign = run_experiment(load_spec(write_spec(t_end=0.0, name="other.toml")).spec, out / "skull_mode=none.zarr",
                              progress=False).path
     result = run_sweep(spec, out, workers=1, progress=False)
     assert list(result.failures) == ["skull_mode=none"]

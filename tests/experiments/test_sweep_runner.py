@@ -2,7 +2,7 @@
 import zarr
 
 from foldframe.core.threads import max_threads
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments import load_spec
 from foldframe.experiments.sweep_runner import run_sweep
 
 
@@ -13,9 +13,9 @@ def _threads(store) -> int:
 def test_as_many_workers_as_cores_run_with_one_thread_each(write_spec, tmp_path):
     n = max(2, max_threads())
     values = ", ".join(str(0.002 * (k + 1)) for k in range(n))
-    spec = load_spec(write_spec(t_end=0.5, snapshot_every=0.5,
+    plan = load_spec(write_spec(t_end=0.5, snapshot_every=0.5,
                                 extra=f'[sweep.grid]\n"forces.logistic-growth.m" = [{values}]\n'))
-    result = run_sweep(spec, tmp_path / "sweep", workers=n, progress=False)
+    result = run_sweep(plan, tmp_path / "sweep", workers=n, progress=False)
     assert result.ok, result.failures
     assert [_threads(r.store) for r in result.runs] == [1] * n
 
