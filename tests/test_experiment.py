@@ -1,4 +1,5 @@
 """Running a spec: results as an xarray Dataset, determinism, and surviving a kill."""
+import json
 import os
 import signal
 import subprocess
@@ -26,6 +27,11 @@ def test_a_run_writes_a_dataset_with_units_and_provenance(write_spec, tmp_path):
     assert ds.position.attrs["units"] == "mm" and ds.area.attrs["units"] == "mm^2"
     assert ds.attrs["status"] == "complete" and ds.attrs["seed"] == 0
     assert "elasticity" in ds.attrs["plugin_versions"] and ds.attrs["foldframe_version"]
+    # every plugin's parameters as the run used them, the defaults its spec left out filled in
+    used = json.loads(ds.attrs["plugin_params"])
+    assert spec.forces["elasticity"] == {"Kc": 1.0} and used["forces"]["elasticity"]["tau_ce"] == 1000.0
+    assert list(used["forces"]) == list(spec.forces) and used["constraints"]["skull"]["mode"] == "static"
+    assert used["integrator"] == {"name": "newmark", **spec.integrator.params}
     assert float(ds.area[-1]) > float(ds.area[0])  # it grew
     assert np.isfinite(ds.position.values).all()
 

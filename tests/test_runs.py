@@ -91,3 +91,46 @@ def test_runs_that_do_not_fit_together_are_refused_in_one_line(write_spec, tmp_p
         open_runs([a, run("d", subdivisions=4)])
     with pytest.raises(FoldframeError, match="no sweep.json here"):
         open_runs(tmp_path)
+
+
+def _rewrite_attrs(store, **attrs) -> None:
+    """Change a store's root attrs and commit them (None deletes one), as another writer would have."""
+    import zarr
+
+    group = zarr.open_group(str(store), mode="r+", use_consolidated=False)
+    for key, value in attrs.items():
+        if value is None:
+            del group.attrs[key]
+        else:
+            group.attrs[key] = value
+    zarr.consolidate_metadata(str(store))
+
+
+def test_stores_compare_the_parameters_each_run_recorded_not_todays_defaults(write_spec, tmp_path):
+    import json
+
+    a = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="a.toml")), tmp_path / "a.zarr",
+                       progress=False).path
+    b = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="b.toml")), tmp_path / "b.zarr",
+                       progress=False).path
+    # b was run when elasticity's default tau_ce was 500: its record says so, its spec does not name tau_ce
+    used = json.loads(open_run(b).attrs["plugin_params"])
+    used["forces"]["elasticity"]["tau_ce"] = 500.0
+    _rewrite_attrs(b, plugin_params=json.dumps(used))
+    ds = open_runs([a, b])
+    assert list(ds.elasticity_tau_ce.values) == [1000.0, 500.0] and list(ds.run.values) == ["a", "b"]
+
+
+def test_a_store_from_before_the_record_compares_what_its_spec_wrote_and_says_so(write_spec, tmp_path):
+    from foldframe.errors import StoreWarning
+
+    new = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="new.toml")), tmp_path / "new.zarr",
+                         progress=False).path
+    old = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="old.toml")), tmp_path / "old.zarr",
+                         progress=False).path
+    _rewrite_attrs(old, plugin_params=None)
+    with pytest.warns(StoreWarning, match=r"old.zarr: written before runs recorded their plugins' parameters; "
+                                          "its coordinates compare the parameters its spec wrote"):
+        ds = open_runs([new, old])
+    # the old run's spec never named tau_ce: it stays unknown, not filled with today's default
+    assert ds.elasticity_tau_ce.values[0] == 1000.0 and np.isnan(ds.elasticity_tau_ce.values[1])

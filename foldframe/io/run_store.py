@@ -33,9 +33,10 @@ import numpy as np
 from foldframe.core.state import State
 from foldframe.geometry.fold_size import VARIABLE_ATTRS as FOLD_SIZE_ATTRS
 from foldframe.errors import StoreError, StoreWarning
-from foldframe.io.store_commit import (commit, is_store, read_commit, read_metadata, rollback,
+from foldframe.io.store_commit import (commit, read_commit, read_metadata, rollback,
                                        uncommitted_snapshots, verify)
 from foldframe.io.store_lock import writer_alive
+from foldframe.io.store_policy import store_status
 
 CHECKPOINT_GROUPS = ("checkpoint_a", "checkpoint_b")
 ZARR_FORMAT = 2
@@ -74,7 +75,8 @@ class RunWriter:
     """Writes snapshots of one run to ``path`` (a zarr store folder).
 
     The caller holds the store's lock (:class:`foldframe.io.store_lock.StoreLock`) and has
-    decided that ``path`` may be written: :meth:`create` replaces whatever store is there.
+    decided that ``path`` may be written (:func:`foldframe.io.store_policy.run_decision`): a new
+    writer replaces whatever store of foldframe's is there.
     """
 
     def __init__(self, path: str | Path, attrs: dict[str, Any],
@@ -82,13 +84,10 @@ class RunWriter:
         self.path = Path(path)
         self.variable_attrs = {**MEASURE_ATTRS, **(variable_attrs or {})}
         self._resumed = False  # a resumed writer checks its first append against the store
+        if store_status(self.path).kind == "not_foldframe":  # the run decided; this never deletes another's
+            raise StoreError(f"{self.path}: exists and is not a foldframe result store; refusing to overwrite it")
         if self.path.exists():
-            if self.path.is_dir() and any(self.path.iterdir()) and not is_store(self.path):
-                raise StoreError(f"{self.path}: exists and is not a foldframe result; refusing to overwrite it")
-            if self.path.is_dir():
-                shutil.rmtree(self.path)
-            else:
-                raise StoreError(f"{self.path}: exists and is a file, not a result store; choose another --out")
+            shutil.rmtree(self.path)
         #: root attrs of the last commit (or, before the first, the ones it will have)
         self.attrs = {k: _attr_value(v) for k, v in attrs.items()}
         self.started = time.perf_counter()
@@ -165,8 +164,8 @@ class RunWriter:
     def _append(self, ds, t: float) -> None:
         """Row ``n_committed`` of every time series and of the ``time`` coordinate, written with zarr on
         arrays kept open between snapshots: the store xarray's ``to_zarr(append_dim="time")`` makes
-        (tests/io/test_run_store.py), 23% faster per snapshot at 10k (127 against 164 ms, interleaved),
-        as xarray re-reads every variable's metadata at each append.  Like xarray's append it resizes
+        (tests/io/test_run_store.py), without xarray re-reading every variable's metadata at each
+        append (docs/results.md, "Where a snapshot write's time goes").  Like xarray's append it resizes
         an array before writing its row: a kill between leaves a row past the commit, which the next
         resume cuts (:func:`foldframe.io.store_commit.rollback`)."""
         import zarr
@@ -202,8 +201,8 @@ class RunWriter:
         """The state into the group the last commit does not name; returns that group.
 
         The slot's arrays are kept open between snapshots and written in place (a new array only
-        when a shape or dtype changed): creating ~16 arrays per snapshot was most of its cost
-        (75 of 110 ms at 10k vertices, measured)."""
+        when a shape or dtype changed): creating its ~16 arrays at every snapshot was most of a
+        snapshot's cost (docs/results.md)."""
         import zarr
 
         slot = CHECKPOINT_GROUPS[n % 2]
@@ -259,8 +258,8 @@ class RunWriter:
 
 def _concurrently(writes: list) -> None:
     """Await zarr's coroutines (array writes, resizes) together on zarr's event loop: one round trip
-    to its I/O thread for all of them, where the synchronous API makes one per call (a snapshot's
-    ~30 writes cost 2 ms each that way, at 10k vertices).  All of them finish before it returns."""
+    to its I/O thread for all of them, where the synchronous API makes one per call (docs/results.md).
+    All of them finish before it returns."""
     if not writes:
         return
     import asyncio

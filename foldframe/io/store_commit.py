@@ -77,7 +77,7 @@ def commit(path: str | Path, attrs: dict[str, Any], record: dict[str, Any] | Non
     named in ``changed`` (``"area/.zarray"``, ``"checkpoint_a/.zattrs"``, ...; the root attrs always)
     are read again and the record is written, renamed into place, without zarr's
     ``consolidate_metadata``, which re-reads every document of the store (about 100 in a run
-    store: 40 of a snapshot's 90 ms at 10k vertices).  A document written since the last commit
+    store; what that costs: docs/results.md).  A document written since the last commit
     must be named in ``changed``, or the record misses it; without ``record``, zarr consolidates
     the whole store.  Returns the record written."""
     import zarr
