@@ -189,7 +189,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from foldframe.core.threads import resolve_threads
-    from foldframe.experiments.plan import run_plan
+    from foldframe.experiments.launch import run_plan
     from foldframe.experiments.spec_loader import load_plan
 
     resolve_threads(args.threads)

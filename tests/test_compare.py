@@ -9,7 +9,7 @@ import xarray as xr
 
 from foldframe.report.compare import final_measures, format_table, with_coordinates, write_comparison
 from foldframe.experiments.experiment import run_experiment
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file as load_spec
 
 
 def measures_run(areas, gis, ks, times=None, status="complete") -> xr.Dataset:

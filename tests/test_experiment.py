@@ -14,11 +14,11 @@ from foldframe.errors import StoreWarning
 
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file
 
 
 def test_a_run_writes_a_dataset_with_units_and_provenance(write_spec, tmp_path):
-    spec = load_spec(write_spec(t_end=4.0, snapshot_every=1.0))
+    spec = spec_from_file(write_spec(t_end=4.0, snapshot_every=1.0))
     result = run_experiment(spec, tmp_path / "run.zarr", progress=False)
     ds = xr.open_zarr(result.path)
     assert ds.sizes["time"] == 5 and list(ds.time.values) == [0.0, 1.0, 2.0, 3.0, 4.0]
@@ -37,7 +37,7 @@ def test_a_run_writes_a_dataset_with_units_and_provenance(write_spec, tmp_path):
 
 
 def test_same_spec_and_seed_give_the_same_numbers(write_spec, tmp_path):
-    spec = load_spec(write_spec(t_end=3.0, snapshot_every=3.0))
+    spec = spec_from_file(write_spec(t_end=3.0, snapshot_every=3.0))
     a = xr.open_zarr(run_experiment(spec, tmp_path / "a.zarr", progress=False).path).position.values
     b = xr.open_zarr(run_experiment(spec, tmp_path / "b.zarr", progress=False).path).position.values
     assert np.array_equal(a, b)
@@ -59,7 +59,7 @@ def _n_snapshots(path):
 def test_sigkill_keeps_snapshots_and_resume_reaches_the_uninterrupted_state(write_spec, tmp_path):
     spec_path = write_spec(t_end=120.0, snapshot_every=10.0)
     whole = tmp_path / "whole.zarr"
-    run_experiment(load_spec(spec_path), whole, progress=False)
+    run_experiment(spec_from_file(spec_path), whole, progress=False)
 
     killed = tmp_path / "killed.zarr"
     proc = subprocess.Popen([sys.executable, "-m", "foldframe.cli", "run", str(spec_path), "--out", str(killed),
@@ -75,7 +75,7 @@ def test_sigkill_keeps_snapshots_and_resume_reaches_the_uninterrupted_state(writ
     assert 3 <= n_kept < 13, "the kill should land mid-run"
     assert np.array_equal(partial.position.values, xr.open_zarr(whole).position.values[:n_kept])
 
-    run_experiment(load_spec(spec_path), killed, progress=False, resume=True)
+    run_experiment(spec_from_file(spec_path), killed, progress=False, resume=True)
     resumed, reference = xr.open_zarr(killed), xr.open_zarr(whole)
     assert resumed.sizes["time"] == reference.sizes["time"] == 13
     assert resumed.attrs["status"] == "complete"

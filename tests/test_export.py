@@ -9,7 +9,7 @@ import xarray as xr
 from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import run_experiment
 from foldframe.report.export import export_gifti, file_part, time_label
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file as load_spec
 from foldframe.io.surface_files import load_surface
 
 

@@ -13,7 +13,7 @@ from foldframe.core.plugin_api import Params, param
 from foldframe.core.registry import PluginRegistry, discover
 from foldframe.io.scenes import builtin_scene
 from foldframe.core.simulation import Simulation, TimeSettings
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file as load_spec
 from foldframe_plugins.bending import Bending, BendingParams
 from foldframe_plugins.damping import Damping, DampingParams
 from foldframe_plugins.elasticity import Elasticity, ElasticityParams

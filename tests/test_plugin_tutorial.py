@@ -30,7 +30,7 @@ from foldframe.experiments.experiment import run_experiment
 from foldframe.core.registry import discover
 from foldframe.io.scenes import builtin_scene
 from foldframe.experiments.spec import read_spec_dict
-from foldframe.experiments.spec_loader import load_spec, spec_from_dict
+from foldframe.experiments.spec_loader import spec_from_dict, spec_from_file as load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "docs" / "examples" / "foldframe-pressure"

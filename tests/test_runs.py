@@ -9,7 +9,7 @@ from foldframe.errors import FoldframeError
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run, open_runs
 from foldframe.experiments import load_spec
-from foldframe.experiments.spec_loader import load_spec as load_checked_spec
+from foldframe.experiments.spec_loader import spec_from_file
 from foldframe.experiments.sweep_runner import run_sweep
 
 GRID = """
@@ -62,8 +62,8 @@ def test_a_2x2_sweep_opens_lazily_along_run_with_the_numbers_of_each_store(write
 
 
 def test_a_shorter_run_is_padded_with_nan_and_named_in_the_attrs(write_spec, tmp_path):
-    long = run_experiment(load_checked_spec(write_spec(t_end=2.0)), tmp_path / "long.zarr", progress=False).path
-    short = run_experiment(load_checked_spec(write_spec(t_end=1.0)), tmp_path / "short.zarr", progress=False).path
+    long = run_experiment(spec_from_file(write_spec(t_end=2.0)), tmp_path / "long.zarr", progress=False).path
+    short = run_experiment(spec_from_file(write_spec(t_end=1.0)), tmp_path / "short.zarr", progress=False).path
     ds = open_runs([long, short])
     assert list(ds.run.values) == ["long", "short"] and list(ds.time_t_end.values) == [2.0, 1.0]
     assert ds.sizes["time"] == 3 and list(ds.n_snapshots.values) == [3, 2]
@@ -78,7 +78,7 @@ def test_runs_that_do_not_fit_together_are_refused_in_one_line(write_spec, tmp_p
         text = write_spec(t_end=0.0, name=f"{name}.toml").read_text()
         for old, new in replace.items():
             text = re.sub(rf"\b{old} = [^\s}}]+", f"{old} = {new}", text)
-        return run_experiment(load_checked_spec(write_spec(text, name=f"{name}.toml")), tmp_path / f"{name}.zarr",
+        return run_experiment(spec_from_file(write_spec(text, name=f"{name}.toml")), tmp_path / f"{name}.zarr",
                               progress=False).path
 
     a = run("a")
@@ -109,9 +109,9 @@ def _rewrite_attrs(store, **attrs) -> None:
 def test_stores_compare_the_parameters_each_run_recorded_not_todays_defaults(write_spec, tmp_path):
     import json
 
-    a = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="a.toml")), tmp_path / "a.zarr",
+    a = run_experiment(spec_from_file(write_spec(t_end=0.0, name="a.toml")), tmp_path / "a.zarr",
                        progress=False).path
-    b = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="b.toml")), tmp_path / "b.zarr",
+    b = run_experiment(spec_from_file(write_spec(t_end=0.0, name="b.toml")), tmp_path / "b.zarr",
                        progress=False).path
     # b was run when elasticity's default tau_ce was 500: its record says so, its spec does not name tau_ce
     used = json.loads(open_run(b).attrs["plugin_params"])
@@ -124,9 +124,9 @@ def test_stores_compare_the_parameters_each_run_recorded_not_todays_defaults(wri
 def test_a_store_from_before_the_record_compares_what_its_spec_wrote_and_says_so(write_spec, tmp_path):
     from foldframe.errors import StoreWarning
 
-    new = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="new.toml")), tmp_path / "new.zarr",
+    new = run_experiment(spec_from_file(write_spec(t_end=0.0, name="new.toml")), tmp_path / "new.zarr",
                          progress=False).path
-    old = run_experiment(load_checked_spec(write_spec(t_end=0.0, name="old.toml")), tmp_path / "old.zarr",
+    old = run_experiment(spec_from_file(write_spec(t_end=0.0, name="old.toml")), tmp_path / "old.zarr",
                          progress=False).path
     _rewrite_attrs(old, plugin_params=None)
     with pytest.warns(StoreWarning, match=r"old.zarr: written before runs recorded their plugins' parameters; "

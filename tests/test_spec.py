@@ -2,11 +2,11 @@
 import pytest
 
 from foldframe.errors import SpecError
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file
 
 
 def test_a_valid_spec_loads_with_plugin_defaults_untouched(write_spec):
-    spec = load_spec(write_spec())
+    spec = spec_from_file(write_spec())
     assert list(spec.forces) == ["elasticity", "bending", "logistic-growth", "damping"]
     assert spec.forces["elasticity"] == {"Kc": 1.0}
     assert spec.time.dt == 0.05 and spec.integrator.gamma == 0.5
@@ -22,7 +22,7 @@ def test_extends_merges_only_what_differs(write_spec):
         [constraints.skull]
         mode = "none"
         """, name="child.toml")
-    spec = load_spec(child)
+    spec = spec_from_file(child)
     assert spec.name == "child"
     assert spec.forces["logistic-growth"] == {"m": 0.004}
     assert spec.forces["elasticity"] == {"Kc": 1.0}          # inherited
@@ -43,7 +43,7 @@ def test_bad_specs_give_one_line_with_location(write_spec, extra, expected):
     # later tables override: put the bad part where TOML allows it (replace the section)
     path = write_spec(_override(base, extra))
     with pytest.raises(SpecError, match=expected) as info:
-        load_spec(path)
+        spec_from_file(path)
     message = str(info.value)
     assert "\n" not in message
     assert message.startswith(f"{path}:")
@@ -67,17 +67,17 @@ def _override(base: str, extra: str) -> str:
 
 def test_missing_and_broken_files(tmp_path, write_spec):
     with pytest.raises(SpecError, match="spec file not found"):
-        load_spec(tmp_path / "nope.toml")
+        spec_from_file(tmp_path / "nope.toml")
     with pytest.raises(SpecError, match="not valid TOML"):
-        load_spec(write_spec("name = \n"))
+        spec_from_file(write_spec("name = \n"))
     with pytest.raises(SpecError, match="extends = 'missing.toml': file not found"):
-        load_spec(write_spec('extends = "missing.toml"\n'))
+        spec_from_file(write_spec('extends = "missing.toml"\n'))
 
 
 def test_snapshot_interval_must_be_whole_steps(write_spec):
     path = write_spec(_override(write_spec().read_text(), "[time]\ndt = 0.05\nsnapshot_every = 0.125\n"))
     with pytest.raises(SpecError, match="whole number of steps"):
-        load_spec(path)
+        spec_from_file(path)
 
 
 def test_a_child_switching_integrator_does_not_inherit_the_base_integrators_parameters(write_spec):
@@ -87,7 +87,7 @@ def test_a_child_switching_integrator_does_not_inherit_the_base_integrators_para
         [integrator]
         name = "implicit-newmark"
         """, name="child.toml")
-    spec = load_spec(child)
+    spec = spec_from_file(child)
     assert spec.integrator.name == "implicit-newmark"
     assert spec.integrator.params["beta"] == 0.25  # the implicit scheme's own default, not base's 0
 
@@ -96,7 +96,7 @@ def test_a_sweep_is_validated_run_by_run_when_the_spec_loads(write_spec):
     """A run's mistake names the file and the line of its sweep entry (a quoted dotted key)."""
     path = write_spec(t_end=2.0, extra='[sweep.grid]\n"constraints.skull.mode" = ["static", "rubber"]\n')
     with pytest.raises(SpecError) as info:
-        load_spec(path)
+        spec_from_file(path)
     message = str(info.value)
     line = next(i for i, text in enumerate(path.read_text().splitlines(), 1) if '"constraints.skull.mode"' in text)
     assert "\n" not in message

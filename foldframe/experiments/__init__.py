@@ -10,10 +10,11 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from foldframe.experiments.plan import Plan, load_spec, run
+    from foldframe.experiments.launch import load_spec, run
+    from foldframe.experiments.plan import Plan
     from foldframe.experiments.results import open_run, open_runs
 
-_PUBLIC = {"Plan": "plan", "load_spec": "plan", "run": "plan", "open_run": "results", "open_runs": "results"}
+_PUBLIC = {"Plan": "plan", "load_spec": "launch", "run": "launch", "open_run": "results", "open_runs": "results"}
 __all__ = sorted(_PUBLIC)
 
 

@@ -15,8 +15,9 @@ for the first mistake:
    (:func:`foldframe.experiments.claims.check_claim_runs`).
 
 and return the :class:`~foldframe.experiments.plan.Plan` that checking (``foldframe run SPEC
---check`` stops here), running and reporting take as it is.  :func:`load_spec` and
-:func:`spec_from_dict` are the same loads for code that wants the validated spec alone.
+--check`` stops here), running and reporting take as it is.  :func:`spec_from_file` and
+:func:`spec_from_dict` are the same loads for code that wants the validated spec alone
+(``foldframe.experiments.load_spec`` is :func:`load_plan` on the installed plugins).
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ def plan_from_dict(data: dict, source: str | Origin = "<dict>", registry=None,
     return _checked(data, origin, registry, base_dir)
 
 
-def load_spec(path: str | Path, registry=None) -> Spec:
+def spec_from_file(path: str | Path, registry=None) -> Spec:
     """The validated spec of :func:`load_plan` (its sweep unexpanded in it)."""
     return load_plan(path, registry).spec
 

@@ -11,7 +11,7 @@ from foldframe.core.integrator_api import Integrator
 from foldframe.core.plugin_api import Params, param
 from foldframe.core.registry import PluginRegistry
 from foldframe.errors import SpecError
-from foldframe.experiments.spec_loader import load_plan, load_spec, spec_from_dict
+from foldframe.experiments.spec_loader import load_plan, spec_from_file, spec_from_dict
 
 SWEEP_K = '[sweep.grid]\n"forces.logistic-growth.k" = [3.0, 4.0]\n'
 
@@ -106,7 +106,7 @@ def bad_spec(write_spec, case: str):
 def test_a_mistake_is_refused_at_load_in_one_line_naming_file_line_and_key(write_spec, case):
     path, where, expected = bad_spec(write_spec, case)
     with pytest.raises(SpecError) as info:
-        load_spec(path)
+        spec_from_file(path)
     message = str(info.value)
     assert "\n" not in message and message.startswith(where), message
     assert expected in message, message
@@ -142,7 +142,7 @@ def test_a_key_inherited_from_a_base_spec_is_named_in_the_base_file(write_spec):
     line = base_text.splitlines().index('region = "centre"') + 1
     expected = rf"^{re.escape(str(base))}:{line}: forces\.regional-growth\.region: no region 'centre'"
     with pytest.raises(SpecError, match=expected):
-        load_spec(child)
+        spec_from_file(child)
 
 
 def test_regions_of_a_scene_from_files_are_read_from_its_region_file(write_spec, tmp_path):
@@ -153,13 +153,13 @@ def test_regions_of_a_scene_from_files_are_read_from_its_region_file(write_spec,
     text = write_spec().read_text().replace('builtin = "fetal22"\nparams = { subdivisions = 3 }',
                                             'surface = "scene/surface.gii"\nregions = "scene/regions.label.gii"')
     good = write_spec(text + '[forces.regional-growth]\nregion = "central"\nfactor = 0.5\n', name="good.toml")
-    assert load_spec(good).scene.regions == "scene/regions.label.gii"  # relative to the spec's folder
+    assert spec_from_file(good).scene.regions == "scene/regions.label.gii"  # relative to the spec's folder
     bad = write_spec(text + '[forces.regional-growth]\nregion = "centre"\nfactor = 0.5\n', name="bad.toml")
     with pytest.raises(SpecError, match="no region 'centre' in scene 'scene/surface.gii'; known: central, left, right"):
-        load_spec(bad)
+        spec_from_file(bad)
     missing = write_spec(text.replace("scene/regions.label.gii", "scene/nope.label.gii"), name="missing.toml")
     with pytest.raises(SpecError, match=r"missing\.toml:\d+: scene\.regions: file not found: .*nope\.label\.gii"):
-        load_spec(missing)
+        spec_from_file(missing)
 
 
 class Still(Integrator):

@@ -19,7 +19,7 @@ from foldframe.cli import main
 from foldframe.errors import StoreWarning
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file
 from foldframe.io.store_commit import read_commit, uncommitted_snapshots
 
 #: the CLI with a file-size limit (RLIMIT_FSIZE) set once N snapshots are committed: a disk that fills mid-run
@@ -133,7 +133,7 @@ def test_two_invocations_of_one_sweep_share_the_runs_and_finish_each_exactly_onc
 @pytest.mark.slow
 def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_bitwise(tiny, tmp_path):
     spec_path = tiny(t_end=0.5)
-    spec = load_spec(spec_path)
+    spec = spec_from_file(spec_path)
     reference = run_experiment(spec, tmp_path / "reference.zarr", progress=False).path
     ref_position = open_run(reference).position.values
     trials, torn, lost = 20, 0, []
@@ -173,7 +173,7 @@ def test_kill_9_at_random_moments_always_leaves_a_store_that_opens_and_resumes_b
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_sigterm_or_ctrl_c_stops_between_snapshots_in_one_line_and_resume_is_bitwise(tiny, tmp_path, signum):
     spec_path = tiny(t_end=0.5)
-    reference = run_experiment(load_spec(spec_path), tmp_path / "reference.zarr", progress=False).path
+    reference = run_experiment(spec_from_file(spec_path), tmp_path / "reference.zarr", progress=False).path
     store = tmp_path / "stopped.zarr"
     proc = cli("run", spec_path, "--out", store, "--no-progress")
     wait_for_commits(store, proc, 3)
@@ -195,7 +195,7 @@ def test_sigterm_or_ctrl_c_stops_between_snapshots_in_one_line_and_resume_is_bit
 
 def test_a_disk_that_fills_mid_run_ends_in_one_line_and_the_store_resumes_bitwise(tiny, tmp_path):
     spec_path = tiny(t_end=0.5)
-    reference = run_experiment(load_spec(spec_path), tmp_path / "reference.zarr", progress=False).path
+    reference = run_experiment(spec_from_file(spec_path), tmp_path / "reference.zarr", progress=False).path
     store = tmp_path / "full.zarr"
     harness = tmp_path / "full_disk.py"
     harness.write_text(FULL_DISK)

@@ -12,7 +12,7 @@ import zarr
 from foldframe.errors import StoreBusyError, StoreError, StoreWarning
 from foldframe.experiments.experiment import run_experiment
 from foldframe.experiments.results import open_run
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file
 from foldframe.io.store_commit import read_commit, uncommitted_snapshots
 from foldframe.io.store_lock import StoreLock, lock_path
 
@@ -20,7 +20,7 @@ from foldframe.io.store_lock import StoreLock, lock_path
 @pytest.fixture
 def store(write_spec, tmp_path):
     """A complete 3-snapshot result (t = 0, 1, 2) and its spec."""
-    spec = load_spec(write_spec(t_end=2.0))
+    spec = spec_from_file(write_spec(t_end=2.0))
     return run_experiment(spec, tmp_path / "run.zarr", progress=False).path, spec
 
 
@@ -94,7 +94,7 @@ def test_open_runs_keeps_the_units_of_every_variable(store, write_spec, tmp_path
     from foldframe.experiments.results import open_runs
 
     path, _ = store
-    other = run_experiment(load_spec(write_spec(t_end=1.0, name="short.toml")), tmp_path / "short.zarr",
+    other = run_experiment(spec_from_file(write_spec(t_end=1.0, name="short.toml")), tmp_path / "short.zarr",
                            progress=False).path
     one, many = open_run(path), open_runs([path, other])
     assert one.intracranial_volume.attrs["units"] == "mm^3"

@@ -6,14 +6,14 @@ import zarr
 
 from foldframe.errors import StoreError
 from foldframe.experiments.experiment import run_experiment
-from foldframe.experiments.spec_loader import load_spec
+from foldframe.experiments.spec_loader import spec_from_file
 from foldframe.io.store_policy import final_gi, run_decision, store_status
 
 
 @pytest.fixture
 def complete(write_spec, tmp_path):
     """A complete 2-snapshot run and its spec's JSON."""
-    spec = load_spec(write_spec(t_end=1.0))
+    spec = spec_from_file(write_spec(t_end=1.0))
     return run_experiment(spec, tmp_path / "run.zarr", progress=False).path, spec.model_dump_json()
 
 

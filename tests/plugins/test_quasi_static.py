@@ -95,7 +95,7 @@ def test_every_fire_move_goes_through_the_constraints_and_held_vertices_do_not_b
 
 def test_the_growth_model_runs_by_macro_steps_with_the_skull(write_spec):
     from foldframe.experiments.experiment import build_simulation
-    from foldframe.experiments.spec_loader import load_spec
+    from foldframe.experiments.spec_loader import spec_from_file as load_spec
 
     text = write_spec(t_end=6.0, snapshot_every=3.0).read_text()
     text = text.replace("dt = 0.05", "dt = 3.0").replace("[integrator]\ngamma = 0.5",
