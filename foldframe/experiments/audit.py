@@ -79,17 +79,19 @@ def _snapshot_positions(ds, k: int, path: Path) -> np.ndarray:
 
 def _run_mask(ds) -> tuple[VoxelMask | None, str, list[str]]:
     """The mask a run was held by, rebuilt from its spec, restricted to what its skull mode blocked."""
-    from foldframe.experiments.experiment import build_scene
+    from pydantic import ValidationError
+
+    from foldframe.experiments.experiment import scene_for
     from foldframe.experiments.spec import Spec
 
     try:
         spec = Spec.model_validate(json.loads(ds.attrs["spec"]))
-        scene = build_scene(spec)
-    except Exception:
+        scene = scene_for(spec)
+    except (KeyError, ValueError, ValidationError, FoldframeError, OSError):
         return None, "no mask (the run's scene could not be rebuilt)", []
     if scene.mask is None or "skull" not in spec.constraints:
         return None, "no mask in the run", []
-    mode = spec.constraints["skull"].get("mode", "static")
+    mode = _skull_mode(ds.attrs, spec)
     labels = scene.mask.labels.copy()
     notes = []
     if mode != "static":
@@ -98,3 +100,14 @@ def _run_mask(ds) -> tuple[VoxelMask | None, str, list[str]]:
     mask = VoxelMask(labels=labels, affine=scene.mask.affine, label_names=scene.mask.label_names,
                      source=scene.mask.source)
     return mask, f"the run's mask, skull mode '{mode}'", notes
+
+
+def _skull_mode(attrs: dict, spec) -> str:
+    """The skull's mode as the run recorded it (``plugin_params``); for a run from before the
+    record, as its spec wrote it, else the mode the skull had as its default then ("static")."""
+    recorded = attrs.get("plugin_params")
+    if isinstance(recorded, str):
+        skull = json.loads(recorded).get("constraints", {}).get("skull", {})
+        if "mode" in skull:
+            return skull["mode"]
+    return spec.constraints["skull"].get("mode", "static")

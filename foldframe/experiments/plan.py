@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from foldframe.experiments.spec import Origin, Spec
-from foldframe.experiments.sweep_grid import RunPlan
+from foldframe.experiments.sweep_grid import RunPlan, safe_filename
 
 if TYPE_CHECKING:
     from foldframe.core.registry import PluginRegistry
@@ -53,6 +53,8 @@ class Plan:
         return scene_for((run.spec if run is not None else self.spec), self.base_dir)
 
     def default_out(self) -> Path:
-        """``results/<spec file stem>.zarr``, or ``results/<stem>/`` for a sweep."""
-        stem = Path(str(self.origin.file)).stem if self.origin.file is not None else self.spec.name
+        """``results/<spec file stem>.zarr``, or ``results/<stem>/`` for a sweep (a spec given as a
+        dict: its name instead of the stem)."""
+        file = self.origin.file
+        stem = Path(file).stem if file is not None and str(file).endswith(".toml") else safe_filename(self.spec.name)
         return Path("results") / (stem if self.is_sweep else f"{stem}.zarr")
