@@ -234,14 +234,14 @@ def coordinate_names(paths: list[str]) -> dict[str, str]:
 def _check_sweep(base: dict, sweep, registry, origin: Origin) -> None:
     """Every sweep key is a known path; grid lists are not empty; no path is swept twice."""
     for key, values in sweep.grid.items():
-        check_path(base, key, registry, origin=origin)
+        check_sweep_key(base, key, registry, origin=origin)
         if not values:
             raise SpecError(origin.error(["sweep", "grid", key], "the list of values is empty",
                                          key=f"sweep.grid.{key}"))
     for variant, overrides in sweep.variants.items():
         for key in overrides:
             where = f"sweep.variants.{variant}"
-            check_path(base, key, registry, where=where, origin=origin)
+            check_sweep_key(base, key, registry, where=where, origin=origin)
             if key in sweep.grid:
                 raise SpecError(origin.error(["sweep", "variants", variant, key],
                                              f"'{key}' is also in sweep.grid; sweep it in one place", key=where))
@@ -250,7 +250,7 @@ def _check_sweep(base: dict, sweep, registry, origin: Origin) -> None:
                                      "sweep it in one place"))
 
 
-def check_path(base: dict, key: str, registry, where: str = "sweep.grid", origin: Origin | None = None) -> None:
+def check_sweep_key(base: dict, key: str, registry, where: str = "sweep.grid", origin: Origin | None = None) -> None:
     """Raise a one-line SpecError naming ``key`` and what is known when ``key`` addresses nothing
     (``origin``: the spec's file, whose line of the sweep entry the error names).
 
