@@ -47,3 +47,9 @@ class StoreBusyError(StoreError):
 
 class StoreWarning(UserWarning):
     """A result store was read up to its last committed snapshot; later data was left out."""
+
+
+class FusionWarning(UserWarning):
+    """A force that declares element terms runs on its own instead of in the fused passes (it
+    shares a rest-state variable with a plugin outside them): the same model, at the cost of its
+    own loop over the elements."""

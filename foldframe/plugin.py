@@ -31,7 +31,7 @@ A kernel over the vertices or faces may run over numba's threads on large meshes
 has the checks its tests should run.
 """
 from foldframe.core import stages
-from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
 from foldframe.core.param_types import RegionName

@@ -1,7 +1,9 @@
 """What a plugin is: a name, a pydantic parameter model, declared state, and a few methods.
 
-A force plugin is a thin Python class whose :meth:`Force.add_force` calls one
-numba kernel that *adds* into ``state.force`` (the core zeroes it first).  A
+A force plugin is a thin Python class whose force is either a set of element terms
+(:meth:`Force.element_terms`, run by the core in its fused passes, and by itself through a pass of
+its own) or an :meth:`Force.add_force` calling one numba kernel that *adds* into ``state.force``
+(the core zeroes it first).  A
 constraint plugin restricts the move the integrator proposes, in place.  Both
 are registered through the pluggy hooks in :mod:`foldframe.core.hookspecs` and found
 through the ``foldframe`` entry-point group.
@@ -34,12 +36,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from foldframe.core.fusion.standalone import add_own_force, update_own
 from foldframe.core.variables import Variable
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from foldframe.core.element_terms import ElementTerm
+    from foldframe.core.fusion.terms import ElementTerm
 
 
 class Params(BaseModel):
@@ -153,23 +156,32 @@ class Force(Plugin):
     kind: ClassVar[str] = "force"
 
     def add_force(self, state: "State") -> None:  # noqa: F821
-        raise NotImplementedError
+        """Add this force into ``state.force`` (n_vertices, 3), force units.  Default: the force's
+        element terms run in a pass of their own (:mod:`foldframe.core.fusion.standalone`); a force
+        without terms overrides this with its own kernel."""
+        add_own_force(self, state)
+
+    def update(self, state: "State", dt: float) -> None:  # noqa: F821
+        """Rest-state update by ``dt`` (see :meth:`Plugin.update`).  Default: :meth:`fused_update`,
+        then the element terms' updates in a pass of their own (nothing for a force without terms)."""
+        update_own(self, state, dt)
 
     def element_terms(self, state: "State") -> "Sequence[ElementTerm]":  # noqa: F821
-        """Optional: this force as per-element terms (:mod:`foldframe.core.element_terms`), called
-        once after setup.  When it returns terms, the core runs them in the fused pass of their
-        element set and calls neither :meth:`add_force` (the terms must carry the whole force)
-        nor :meth:`update` (it calls :meth:`fused_update` instead); ``add_force`` and ``update``
-        must still do the same on their own, for code that calls a plugin by itself (tests, the
-        stability bound's finite differences, a simulation built with ``fuse = False``).
-        Default: none."""
+        """Optional: this force as per-element terms (:mod:`foldframe.core.fusion.terms`), asked once
+        per state after setup.  The terms are the force: the core runs them in the fused pass of
+        their element set with every other force's terms on it, and the inherited
+        :meth:`add_force` and :meth:`update` run them in a pass of their own (for code that calls
+        the plugin by itself: tests, the stability bound's finite differences, a simulation built
+        with ``fuse = False``).  A force with terms writes no kernel of its own for the same
+        physics.  Default: none."""
         return ()
 
     def fused_update(self, state: "State", dt: float) -> None:  # noqa: F821
-        """In place of :meth:`update` when this plugin's terms are fused: the part of the
-        rest-state update they do not do (per-face or per-vertex arrays, constants of the step
-        that the terms' data carry, such as a plasticity fraction of ``dt``).  The terms'
-        ``update`` functions then run at the start of the next pass.  Default: nothing."""
+        """The part of the rest-state update this force's terms do not do (per-face or per-vertex
+        arrays, constants of the step that the terms' data carry, such as a plasticity fraction of
+        ``dt``); the terms' ``update`` functions then run at the start of the next pass.  Called in
+        place of :meth:`update` when the force is in the fused passes, and by the inherited
+        :meth:`update` before its own pass.  Default: nothing."""
 
     def add_stiffness(self, state: "State", out: np.ndarray) -> None:  # noqa: F821
         """Add per-vertex stiffness row sums, (n_vertices,) float64, force/mm. Default: none."""

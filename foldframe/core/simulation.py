@@ -16,7 +16,7 @@ import numpy as np
 
 from foldframe.core import stages
 from foldframe.core.declarations import setup_plugins
-from foldframe.core.fusion import Fusion
+from foldframe.core.fusion.passes import Fusion
 from foldframe.core.health import Diagnosis, HealthLimits, diagnose
 from foldframe.core.hookspecs import hookimpl
 from foldframe.core.registry import plugin_manager
@@ -98,7 +98,7 @@ class Simulation:
         self.variables = setup_plugins(self.state, [*self.forces, *self.constraints], self.integrator)
         """Every variable of the run, core and provided, by name (checked declarations)."""
         self.fusion = Fusion(self.forces, self.state, enabled=fuse, others=self.constraints)
-        """The fused passes over element sets (:mod:`foldframe.core.fusion`); ``fuse = False``: none."""
+        """The fused passes over element sets (:mod:`foldframe.core.fusion.passes`); ``fuse = False``: none."""
         self._own_forces = [force for force in self.forces if force not in self.fusion]
         self._plugins = [*self.forces, *self.constraints]
         self._plugins_reversed = self._plugins[::-1]
@@ -126,7 +126,7 @@ class Simulation:
     # -- the step context the integrator works in (the stages of foldframe.core.stages) ---------
     def sum_forces(self) -> None:
         """Stage ``forces``: zero ``state.force``; every force plugin adds its force: the fused passes
-        first (:mod:`foldframe.core.fusion`), then the plugins on their own, in spec order."""
+        first (:mod:`foldframe.core.fusion.passes`), then the plugins on their own, in spec order."""
         self._sum_forces(False, True)
 
     def _sum_forces(self, do_update: bool, forward: bool) -> None:

@@ -44,7 +44,7 @@ __all__ = ["available_cores", "max_threads", "resolve_threads", "set_threads", "
 PARALLEL_MIN_VERTICES = 20_000
 """Smallest mesh on which per-vertex and per-face kernels (the integrator's node updates, uniform
 growth of the areas and masses) run over numba's threads.  On smaller meshes the force passes run
-serially (:data:`foldframe.core.fused_pass.PARALLEL_MIN_ELEMENTS`), so these kernels would be the
+serially (:data:`foldframe.core.fusion.fused_pass.PARALLEL_MIN_ELEMENTS`), so these kernels would be the
 only parallel regions of a step and each would wait for numba's sleeping workers to wake, which on
 a 2-core machine cost more than the whole serial kernel."""
 

@@ -3,7 +3,7 @@
 A step's loops gather and scatter the rows of the vertex arrays (positions, velocities,
 forces) along the mesh's edges.  An icosphere numbers its vertices level by level, so an
 edge's two ends can lie megabytes apart; on two threads the vertex slabs of the fused passes
-(:mod:`foldframe.core.partition`) then share cache lines of the force array.  A bandwidth-
+(:mod:`foldframe.core.fusion.vertex_blocks`) then share cache lines of the force array.  A bandwidth-
 reducing order puts each vertex's neighbours near it (measured on the default scene at 41k and
 164k vertices, docs/speed.md: the whole paper step 18% faster on one thread, 13-19% on two).
 The order comes from scipy's reverse Cuthill-McKee (``scipy.sparse.csgraph``), not written here.

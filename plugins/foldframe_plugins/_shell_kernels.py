@@ -19,8 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
-from foldframe.geometry.hinge_kernels import (add_hinge_force, edge_gradients, hinge_angle,  # noqa: F401
-                                             hinge_angle_and_tip_gradients, hinge_rate, oriented_hinges)
+from foldframe.geometry.hinge_kernels import (edge_gradients, hinge_angle,  # noqa: F401  (oriented_hinges: for the plugins)
+                                             hinge_angle_and_tip_gradients, oriented_hinges)
 
 
 @njit(cache=True)
@@ -50,19 +50,6 @@ def hinge_angles(x: np.ndarray, quads: np.ndarray, out: np.ndarray) -> None:
     """The signed dihedral angle of every hinge into ``out`` (n_hinges,) rad (``nan`` if degenerate)."""
     for e in range(quads.shape[0]):
         out[e] = hinge_angle(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3])
-
-
-@njit(cache=True)
-def add_bending_forces(x: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray, rest_length: np.ndarray,
-                       rest_area: np.ndarray, theta0: np.ndarray, D: float, f: np.ndarray) -> None:
-    """Add ``-dE/dx = -D w_e (theta_e - theta0_e) grad theta_e`` of every hinge into ``f`` (n_vertices, 3)."""
-    for e in range(quads.shape[0]):
-        q0, q1, q2, q3 = quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3]
-        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
-        if math.isnan(theta):
-            continue
-        scale = -D * hinge_weight(e, edge_faces, rest_length, rest_area) * (theta - theta0[e])
-        add_hinge_force(f, q0, q1, q2, q3, scale, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
 @njit(cache=True)
@@ -125,17 +112,6 @@ def bending_gauss_newton_blocks(x: np.ndarray, quads: np.ndarray, edge_faces: np
                         out[e, a, b, r, c] = k * g[a, r] * g[b, c]
 
 
-@njit(cache=True)
-def relax_rest_angles(x: np.ndarray, quads: np.ndarray, alpha: float, theta0: np.ndarray) -> None:
-    """Plasticity: ``theta0 += alpha (theta - theta0)`` for every hinge, in place (rad).  The
-    difference is wrapped into (-pi, pi] so a hinge never relaxes the long way round."""
-    for e in range(quads.shape[0]):
-        theta = hinge_angle(x, quads[e, 0], quads[e, 1], quads[e, 2], quads[e, 3])
-        if math.isnan(theta):
-            continue
-        theta0[e] += alpha * wrapped(theta - theta0[e])
-
-
 @njit(cache=True, inline="always")
 def wrapped(d: float) -> float:
     """``d`` (rad) moved into (-pi, pi] by a multiple of ``2 pi``: a branch, not ``atan2(sin d, cos d)``
@@ -150,7 +126,7 @@ def wrapped(d: float) -> float:
 
 @njit(cache=True, inline="always")
 def bending_term_force(e: int, q0: int, q1: int, q2: int, q3: int, theta: float, rate: float, data: tuple) -> float:
-    """Element term (dihedral kind, :mod:`foldframe.core.element_terms`): ``-D w_e (theta - theta0_e)``.
+    """Element term (dihedral kind, :class:`foldframe.plugin.ElementTerm`): ``-D w_e (theta - theta0_e)``.
     ``data = (edge_faces, rest_length, rest_area, theta0, D, alpha)``."""
     edge_faces, rest_length, rest_area, theta0, D, alpha = data
     return -D * hinge_weight(e, edge_faces, rest_length, rest_area) * (theta - theta0[e])
@@ -158,7 +134,8 @@ def bending_term_force(e: int, q0: int, q1: int, q2: int, q3: int, theta: float,
 
 @njit(cache=True, inline="always")
 def bending_term_update(e: int, q0: int, q1: int, q2: int, q3: int, theta: float, data: tuple) -> None:
-    """Element term: plasticity of one rest angle, as :func:`relax_rest_angles` does for all."""
+    """Element term: plasticity of one rest angle, ``theta0 += alpha (theta - theta0)`` (rad), the
+    difference wrapped into (-pi, pi] so a hinge never relaxes the long way round."""
     edge_faces, rest_length, rest_area, theta0, D, alpha = data
     theta0[e] += alpha * wrapped(theta - theta0[e])
 

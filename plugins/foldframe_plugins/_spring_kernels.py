@@ -1,4 +1,10 @@
-"""Springs between vertex pairs: the numba kernels that elasticity and bending share.
+"""Springs between vertex pairs with plastic rest lengths: elasticity and bending, defined once.
+
+:class:`SpringForce` is the whole plugin; ``elasticity`` (edges, ``Kc``, ``tau_ce``) and
+``bending`` (hinges, ``Kb``, ``tau_cb``) are its two parameterisations (:func:`spring_params`).
+Its force and plasticity are one element term of the pass over its pairs
+(:func:`spring_term_force`, :func:`spring_term_update`); the kernels here compute what a term does
+not: the energy, the stiffness rows and the Hessian blocks.
 
 A spring ``s`` joins vertices ``pairs[s, 0] = i`` and ``pairs[s, 1] = j`` with rest
 length ``rest[s] = r`` (mm).  With ``d = |x_i - x_j|`` and ``u = (x_i - x_j) / d``:
@@ -22,7 +28,7 @@ gets no force (the pair's momentum stays conserved) and its stiffness is evaluat
 ``d = LENGTH_GUARD * r``, which is huge and makes the stability bound refuse the step.
 
 All kernels take plain contiguous arrays: ``x`` (n_vertices, 3) float64 mm, ``pairs``
-(n_springs, 2) int64, ``rest`` (n_springs,) float64 mm, and add into their output.
+(n_springs, 2) int64, ``rest`` (n_springs,) float64 mm, and add into (or write) their output.
 """
 from __future__ import annotations
 
@@ -32,8 +38,9 @@ from typing import TYPE_CHECKING, ClassVar, Literal
 import numpy as np
 from numba import njit
 
-from foldframe.plugin import ElementTerm, Force, InstabilityError, MatrixBlocks, PluginError
+from foldframe.plugin import ElementTerm, Force, InstabilityError, MatrixBlocks, Params, PluginError, Variable, param
 from foldframe.geometry.pair_offsets import pair_offset
+from pydantic import create_model
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -44,55 +51,6 @@ LENGTH_GUARD = 1e-12
 SpringForm = Literal["length", "strain"]
 PlasticityUpdate = Literal["exponential", "euler"]
 PlasticityLength = Literal["step-average", "end"]
-
-
-@njit(cache=True)
-def add_spring_forces(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, strain_form: bool,
-                      f: np.ndarray) -> None:
-    """Add the forces of every spring to ``f`` (n_vertices, 3), in force units.
-
-    ``k`` (float): force/mm in the length form, force in the strain form;
-    ``strain_form`` (bool): divide the stretch by the rest length.
-    """
-    for s in range(pairs.shape[0]):
-        i = pairs[s, 0]
-        j = pairs[s, 1]
-        r = rest[s]
-        dx, dy, dz, d = pair_offset(x, i, j)
-        if d <= LENGTH_GUARD * r:
-            continue
-        tension = k * (d - r)
-        if strain_form:
-            tension /= r
-        scale = tension / d
-        fx = scale * dx
-        fy = scale * dy
-        fz = scale * dz
-        f[i, 0] -= fx
-        f[i, 1] -= fy
-        f[i, 2] -= fz
-        f[j, 0] += fx
-        f[j, 1] += fy
-        f[j, 2] += fz
-
-
-@njit(cache=True)
-def relax_rest_lengths(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, alpha: float,
-                       last_length: np.ndarray, average: bool) -> None:
-    """Plasticity: ``rest += alpha (d - rest)`` for every spring, in place (mm).
-
-    ``alpha`` (dimensionless, 0..1) is the fraction of the gap closed in one step.  With
-    ``average``, ``d`` is the mean of the length at the start of the step (``last_length``)
-    and now (trapezoidal: second order in dt), else the length now (first order); either way
-    ``last_length`` (n_springs,) mm then holds the length now.
-    """
-    for s in range(pairs.shape[0]):
-        i = pairs[s, 0]
-        j = pairs[s, 1]
-        dx, dy, dz, d = pair_offset(x, i, j)
-        target = 0.5 * (d + last_length[s]) if average else d
-        rest[s] += alpha * (target - rest[s])
-        last_length[s] = d
 
 
 @njit(cache=True)
@@ -175,7 +133,7 @@ def spring_energy(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, 
 
 @njit(cache=True)
 def spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
-    """Element term (pair kind, :mod:`foldframe.core.element_terms`): the spring's ``-k (d - r)``,
+    """Element term (pair kind, :class:`foldframe.plugin.ElementTerm`): the spring's ``-k (d - r)``,
     0 for a degenerate spring.  ``data``: :meth:`SpringForce.term_data`."""
     rest, k, strain_form, alpha, last_length, average = data
     r = rest[e]
@@ -197,7 +155,9 @@ def strain_spring_term_force(e: int, i: int, j: int, d: float, rate: float, data
 
 @njit(cache=True)
 def spring_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
-    """Element term: plasticity of one spring, as :func:`relax_rest_lengths` does for all."""
+    """Element term: plasticity of one spring, ``rest += alpha (target - rest)`` (mm), ``target`` the
+    mean of its length at the last update (``last_length``) and now when ``average`` (trapezoidal:
+    second order in dt), else its length now; ``last_length`` then holds the length now."""
     rest, k, strain_form, alpha, last_length, average = data
     target = 0.5 * (d + last_length[e]) if average else d
     rest[e] += alpha * (target - rest[e])
@@ -219,20 +179,48 @@ def plasticity_fraction(dt: float, tau: float, update: PlasticityUpdate, who: st
     return dt / tau
 
 
+def spring_params(model: str, module: str, constant: str, default: float, tau: str, springs: str,
+                  rest: str) -> type[Params]:
+    """The parameter model ``module.model`` of a :class:`SpringForce`: its spring constant
+    ``constant`` (``default``), its relaxation time ``tau`` and the three choices every spring force
+    shares; ``springs`` and ``rest`` name its springs and their rest lengths in the descriptions."""
+    return create_model(
+        model, __base__=Params, __module__=module,
+        **{constant: (float, param(default, "force/mm", f"{springs} spring constant (force in the strain form)", ge=0)),
+           tau: (float, param(1000.0, "time", f"relaxation time of the {springs} {rest} (inf: no plasticity)",
+                              gt=0)),
+           "form": (SpringForm, param("length", "", f"'length': force {constant} (d - r); 'strain': force "
+                                      f"{constant} (d - r) / r")),
+           "plasticity_update": (PlasticityUpdate, param(
+               "exponential", "", "'exponential': exact r += (1 - exp(-dt/tau)) (d - r); "
+               "'euler': r += dt/tau (d - r), refused for dt > tau")),
+           "plasticity_lengths": (PlasticityLength, param(
+               "step-average", "", "length the rest length relaxes towards over a step: 'step-average' of its "
+               "start and end (second order in dt) or 'end' (the paper's, first order)"))})
+
+
 class SpringForce(Force):
     """A force made of linear springs with plastic rest lengths, one spring per row of a pair array.
 
-    Subclasses name the :class:`~foldframe.core.surface.Surface` array of vertex pairs
-    (``pairs_name``), the :class:`~foldframe.core.state.State` array of rest lengths
-    (``rest_name``), and their parameters holding the spring constant (``constant_name``)
-    and the plasticity's relaxation time (``tau_name``); their params must also have
-    ``form`` and ``plasticity_update``.  Each method is one kernel call.
+    Subclasses name the element set of their pairs (``pairs_name``: ``"edges"``, ``"hinges"``), the
+    :class:`~foldframe.core.state.State` array of rest lengths (``rest_name``), and their
+    parameters (:func:`spring_params`) holding the spring constant (``constant_name``) and the
+    plasticity's relaxation time (``tau_name``); ``reads``, ``writes`` and ``provides`` follow.
+    The force and the plasticity are one element term; the rest are single kernel calls.
     """
 
     pairs_name: ClassVar[str]
     rest_name: ClassVar[str]
     constant_name: ClassVar[str]
     tau_name: ClassVar[str]
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.reads = ("position", cls.rest_name)
+        cls.writes = ("force", cls.rest_name)
+        what = "edge lengths" if cls.pairs_name == "edges" else "hinge distances"
+        cls.provides = {f"{cls.name}_last_length": Variable(
+            ("edge",), "mm", f"{what} at the last plasticity update: the start of the next step's average")}
 
     @property
     def spring_constant(self) -> float:
@@ -280,19 +268,9 @@ class SpringForce(Force):
                 self.params.plasticity_lengths == "step-average")
 
     def fused_update(self, state: State, dt: float) -> None:
+        """This step's plasticity fraction, for the term's update in the coming pass."""
         self._alpha = plasticity_fraction(dt, self.relaxation_time, self.params.plasticity_update,
                                           f"{self.name}.{self.tau_name}")
-
-    def add_force(self, state: State) -> None:
-        pairs, rest = self._arrays(state)
-        add_spring_forces(state.position, pairs, rest, self.spring_constant, self.strain_form, state.force)
-
-    def update(self, state: State, dt: float) -> None:
-        alpha = plasticity_fraction(dt, self.relaxation_time, self.params.plasticity_update,
-                                    f"{self.name}.{self.tau_name}")
-        pairs, rest = self._arrays(state)
-        relax_rest_lengths(state.position, pairs, rest, alpha, self._last_length,
-                           self.params.plasticity_lengths == "step-average")
 
     def add_stiffness(self, state: State, out: np.ndarray) -> None:
         pairs, rest = self._arrays(state)

@@ -57,34 +57,6 @@ def add_absolute_damping(velocity: np.ndarray, mass: np.ndarray, c: float, f: np
 
 
 @njit(cache=True)
-def add_pair_damping(x: np.ndarray, velocity: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: float,
-                     f: np.ndarray) -> None:
-    """Dashpots along vertex pairs: ``f_i += -c m_ij ((v_i - v_j) . u_ij) u_ij``, ``f_j -= the same``.
-
-    x (mm), velocity (mm/time), f : (n_vertices, 3); mass (n_vertices,); pairs (n_pairs, 2) int64.
-    A pair of coincident vertices (no direction) gets no force.
-    """
-    for s in range(pairs.shape[0]):
-        i = pairs[s, 0]
-        j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        if d2 == 0.0:
-            continue
-        closing = ((velocity[i, 0] - velocity[j, 0]) * dx + (velocity[i, 1] - velocity[j, 1]) * dy
-                   + (velocity[i, 2] - velocity[j, 2]) * dz)
-        scale = c * 0.5 * (mass[i] + mass[j]) * closing / d2
-        f[i, 0] -= scale * dx
-        f[i, 1] -= scale * dy
-        f[i, 2] -= scale * dz
-        f[j, 0] += scale * dx
-        f[j, 1] += scale * dy
-        f[j, 2] += scale * dz
-
-
-@njit(cache=True)
 def add_pair_damping_rates(mass: np.ndarray, pairs: np.ndarray, c: float, out: np.ndarray) -> None:
     """Add ``2 c m_ij`` to both ends of every pair: each vertex's alternating-mode damping, mass/time."""
     for s in range(pairs.shape[0]):
@@ -120,7 +92,8 @@ def pair_damping_blocks(x: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: f
 
 @njit(cache=True)
 def dashpot_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
-    """Element term (pair kind): the dashpot's ``-c m_ij rate``; ``data = (mass, c)``."""
+    """Element term (pair kind): the dashpot's ``-c m_ij rate``, ``m_ij = (m_i + m_j) / 2``;
+    ``data = (mass, c)``.  The pass adds it along ``u_ij`` (coincident vertices: no force)."""
     mass, c = data
     return -c * 0.5 * (mass[i] + mass[j]) * rate
 
@@ -160,11 +133,11 @@ class Damping(Force):
         return [ElementTerm(name, lambda: data, dashpot_term_force) for name in sets]
 
     def add_force(self, state: State) -> None:
-        c = float(self.params.c)
+        """Absolute mode: the drag kernel; relative mode: the dashpot terms in a pass of their own."""
         if self.params.mode == "absolute":
-            add_absolute_damping(state.velocity, state.mass, c, state.force)
+            add_absolute_damping(state.velocity, state.mass, float(self.params.c), state.force)
         else:
-            add_pair_damping(state.position, state.velocity, state.mass, self.dashpots, c, state.force)
+            super().add_force(state)
 
     def add_damping(self, state: State, out: np.ndarray) -> None:
         """Relative mode: per-vertex dashpot coefficients (mass/time) of the highest mode."""

@@ -60,23 +60,6 @@ def grow_faces(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt:
 
 
 @njit(cache=True)
-def logistic_growth_step(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
-                         faces: np.ndarray, edge_faces: np.ndarray, density: float,
-                         rest_face_area: np.ndarray, rest_edge_length: np.ndarray,
-                         rest_hinge_length: np.ndarray, mass: np.ndarray, area_factor: np.ndarray) -> None:
-    """Advance every face's growth by ``dt`` and scale the rest state with it, in place.
-
-    growth, growth_rate (1/time), rest_face_area (mm^2) : (n_faces,) float64;
-    faces (n_faces, 3), edge_faces (n_edges, 2) : int64;
-    rest_edge_length, rest_hinge_length (mm) : (n_edges,) float64;
-    mass (n_vertices,) float64, recomputed as ``density * sum of incident rest areas / 3``;
-    area_factor : (n_faces,) float64 scratch buffer (allocated once by the plugin).
-    """
-    grow_faces(growth, growth_rate, capacity, dt, faces, density, rest_face_area, mass, area_factor)
-    scale_rest_lengths(edge_faces, area_factor, rest_edge_length, rest_hinge_length)
-
-
-@njit(cache=True)
 def is_uniform(a: np.ndarray, b: np.ndarray) -> bool:
     """True when every entry of ``a`` equals ``a[0]`` and every entry of ``b`` equals ``b[0]``."""
     for k in range(a.shape[0]):
@@ -166,9 +149,6 @@ class LogisticGrowth(Force):
     def setup(self, state: State) -> None:
         state.growth_rate[:] = self.params.m
 
-    def add_force(self, state: State) -> None:
-        """Growth acts through the rest state only: nothing to add."""
-
     _area_factor: np.ndarray | None = None  # scratch, (n_faces,): allocated once, not per step
 
     def element_terms(self, state: State) -> list[ElementTerm]:
@@ -208,15 +188,6 @@ class LogisticGrowth(Force):
             self._length_factor = 1.0
             scale_rest_lengths(state.surface.edge_faces, self._area_factor, state.rest_edge_length,
                                state.rest_hinge_length)
-
-    def update(self, state: State, dt: float) -> None:
-        surface = state.surface
-        if self._area_factor is None or len(self._area_factor) != surface.n_faces:
-            self._area_factor = np.empty(surface.n_faces)
-        logistic_growth_step(state.growth, state.growth_rate, float(self.params.k), float(dt),
-                             surface.faces, surface.edge_faces, float(state.density),
-                             state.rest_face_area, state.rest_edge_length, state.rest_hinge_length,
-                             state.mass, self._area_factor)
 
 
 @hookimpl

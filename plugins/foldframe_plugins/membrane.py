@@ -30,8 +30,8 @@ A face whose rest lengths break the triangle inequality or whose rest area is ze
 (it cannot happen under growth and plasticity from a valid start; setup refuses it).
 
 In a simulation the faces' forces run as a term of the core's fused pass over the faces
-(:mod:`foldframe.core.element_terms`), after the edge pass has grown the rest lengths;
-``add_force`` computes the same numbers on its own.
+(:class:`foldframe.plugin.ElementTerm`), after the edge pass has grown the rest lengths; called
+by itself, it runs that term in a pass of its own.
 """
 from __future__ import annotations
 
@@ -137,33 +137,10 @@ def _row_forces(w, Fr0, Fr1, S00, S01, S11, m00, m01, m11):
     return -w * (p0 * m00 + p1 * m01), -w * (p1 * m11)
 
 
-@njit(cache=True)
-def add_membrane_forces(x: np.ndarray, faces: np.ndarray, face_edges: np.ndarray, rest: np.ndarray, lam: float,
-                        mu: float, thickness: float, f: np.ndarray) -> None:
-    """Add every face's St. Venant-Kirchhoff forces into ``f`` (n_vertices, 3).  x mm; faces,
-    face_edges (n_faces, 3) int64; rest (n_edges,) mm; lam, mu force/mm^2; thickness mm."""
-    for face in range(faces.shape[0]):
-        c0 = faces[face, 0]
-        c1 = faces[face, 1]
-        c2 = faces[face, 2]
-        f1x, f1y, f1z, f2x, f2y, f2z = face_forces(
-            face_edges, rest, lam, mu, thickness, face, x[c1, 0] - x[c0, 0], x[c1, 1] - x[c0, 1],
-            x[c1, 2] - x[c0, 2], x[c2, 0] - x[c0, 0], x[c2, 1] - x[c0, 1], x[c2, 2] - x[c0, 2])
-        f[c1, 0] += f1x
-        f[c1, 1] += f1y
-        f[c1, 2] += f1z
-        f[c2, 0] += f2x
-        f[c2, 1] += f2y
-        f[c2, 2] += f2z
-        f[c0, 0] -= f1x + f2x
-        f[c0, 1] -= f1y + f2y
-        f[c0, 2] -= f1z + f2z
-
-
 @njit(cache=True, inline="always")
 def membrane_term_force(e: int, c0: int, c1: int, c2: int, u0: float, u1: float, u2: float, w0: float, w1: float,
                         w2: float, data: tuple) -> tuple:
-    """Element term (face kind, :mod:`foldframe.core.element_terms`): face ``e``'s forces on its edge
+    """Element term (face kind, :class:`foldframe.plugin.ElementTerm`): face ``e``'s forces on its edge
     vectors, :func:`face_forces`; ``data = (face_edges, rest_edge_length, lam, mu, thickness)``."""
     face_edges, rest, lam, mu, thickness = data
     return face_forces(face_edges, rest, lam, mu, thickness, e, u0, u1, u2, w0, w1, w2)
@@ -312,9 +289,6 @@ class Membrane(Force):
         lam, mu = lame_constants(self.params.E_c, self.params.nu)
         return (state.position, self._faces, self._face_edges, state.rest_edge_length, lam, mu,
                 float(self.params.thickness))
-
-    def add_force(self, state: State) -> None:
-        add_membrane_forces(*self._args(state), state.force)
 
     def element_terms(self, state: State) -> list[ElementTerm]:
         """The faces' forces as one term of the pass over the faces (reading the rest lengths the

@@ -41,9 +41,9 @@ adds ``D w_e (theta - theta0) d2theta``, which vanishes at the rest angles.  It 
 4-vertex :class:`~foldframe.plugin.MatrixBlocks` elements.
 
 In a simulation the bending force and the rest angles' plasticity run as one term of the core's
-fused pass over the dihedrals (:mod:`foldframe.core.element_terms`), where each hinge's angle
-and gradient are computed once for every term on them (``viscosity``'s hinge dashpots);
-``add_force`` and ``update`` compute the same numbers on their own.
+fused pass over the dihedrals (:class:`foldframe.plugin.ElementTerm`), where each hinge's angle
+and gradient are computed once for every term on them (``viscosity``'s hinge dashpots); called by
+itself, it runs that term in a pass of its own.
 """
 from __future__ import annotations
 
@@ -53,9 +53,8 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, PluginError, Variable, hookimpl, param
-from foldframe_plugins._shell_kernels import (add_bending_forces, add_bending_stiffness, bending_energy,
-                                             bending_gauss_newton_blocks, bending_term_force, bending_term_update,
-                                             hinge_angles, oriented_hinges, relax_rest_angles)
+from foldframe_plugins._shell_kernels import (add_bending_stiffness, bending_energy, bending_gauss_newton_blocks,
+                                             bending_term_force, bending_term_update, hinge_angles, oriented_hinges)
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -115,9 +114,6 @@ class ShellBending(Force):
         return (state.position, self.quads, state.surface.edge_faces, state.rest_edge_length, state.rest_face_area,
                 self.theta0, self.D)
 
-    def add_force(self, state: State) -> None:
-        add_bending_forces(*self._args(state), state.force)
-
     def energy(self, state: State) -> float:
         return float(bending_energy(*self._args(state), self._energies))
 
@@ -133,11 +129,6 @@ class ShellBending(Force):
             return None
         return float(-math.expm1(-dt / tau))
 
-    def update(self, state: State, dt: float) -> None:
-        alpha = self._relaxation(dt)
-        if alpha is not None:
-            relax_rest_angles(state.position, self.quads, alpha, self.theta0)
-
     _alpha = 0.0  # the fused update's relaxation fraction for the coming pass
 
     def element_terms(self, state: State) -> list[ElementTerm]:
@@ -150,6 +141,7 @@ class ShellBending(Force):
                             bending_term_force, update)]
 
     def fused_update(self, state: State, dt: float) -> None:
+        """This step's relaxation fraction of the rest angles, for the term's update in the coming pass."""
         alpha = self._relaxation(dt)
         self._alpha = 0.0 if alpha is None else alpha
 

@@ -25,8 +25,8 @@ energy; its power is never positive.  Units: as ``shell-bending``'s (force = ``m
 
 In a simulation the edge dashpots run as a term of the core's fused pass over the edges and the
 hinge dashpots as one of the pass over the dihedrals, sharing each hinge's angle and gradient
-with ``shell-bending`` (:mod:`foldframe.core.element_terms`); ``add_force`` computes the same
-numbers on its own (both families in one loop over the hinges).
+with ``shell-bending`` (:class:`foldframe.plugin.ElementTerm`); called by itself, it runs those
+terms in passes of its own.
 """
 from __future__ import annotations
 
@@ -37,8 +37,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, hookimpl, param
-from foldframe_plugins._shell_kernels import (add_hinge_force, hinge_angle_and_tip_gradients, hinge_angle_gradient,
-                                             hinge_rate, hinge_weight, oriented_hinges)
+from foldframe_plugins._shell_kernels import hinge_angle_gradient, hinge_weight, oriented_hinges
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -50,46 +49,6 @@ def edge_dashpot_coefficients(edge_faces: np.ndarray, rest_length: np.ndarray, r
     """``c_e = 2 eta_m r_e^2 / (S_A + S_B)`` per edge (mass/time) into ``out`` (n_edges,)."""
     for e in range(edge_faces.shape[0]):
         out[e] = 2.0 * eta_m * hinge_weight(e, edge_faces, rest_length, rest_area)
-
-
-@njit(cache=True, inline="always")
-def add_edge_dashpot(x: np.ndarray, v: np.ndarray, i: int, j: int, c: float, f: np.ndarray) -> None:
-    """``f_i += -c ((v_i - v_j) . u) u``, ``f_j -= the same`` for one edge (the same numbers with
-    ``i`` and ``j`` swapped)."""
-    d0 = x[i, 0] - x[j, 0]
-    d1 = x[i, 1] - x[j, 1]
-    d2 = x[i, 2] - x[j, 2]
-    dd = d0 * d0 + d1 * d1 + d2 * d2
-    if dd == 0.0:
-        return
-    rate = (v[i, 0] - v[j, 0]) * d0 + (v[i, 1] - v[j, 1]) * d1 + (v[i, 2] - v[j, 2]) * d2
-    s = c * rate / dd
-    f[i, 0] -= s * d0
-    f[i, 1] -= s * d1
-    f[i, 2] -= s * d2
-    f[j, 0] += s * d0
-    f[j, 1] += s * d1
-    f[j, 2] += s * d2
-
-
-@njit(cache=True)
-def add_dashpots(x: np.ndarray, v: np.ndarray, quads: np.ndarray, edge_faces: np.ndarray, rest_length: np.ndarray,
-                 rest_area: np.ndarray, eta_m: float, eta_b: float, f: np.ndarray) -> None:
-    """Both families in one pass over the hinges (one per edge, ``quads[e, :2]`` its edge): the edge
-    dashpot ``c_e = 2 eta_m w_e`` and, for ``eta_b > 0``, the hinge dashpot, sharing ``w_e``."""
-    for e in range(quads.shape[0]):
-        q0, q1 = quads[e, 0], quads[e, 1]
-        w = hinge_weight(e, edge_faces, rest_length, rest_area)
-        if eta_m != 0.0:
-            add_edge_dashpot(x, v, q0, q1, 2.0 * eta_m * w, f)
-        if eta_b == 0.0:
-            continue
-        q2, q3 = quads[e, 2], quads[e, 3]
-        theta, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb = hinge_angle_and_tip_gradients(x, q0, q1, q2, q3)
-        if math.isnan(theta):
-            continue
-        rate = hinge_rate(v, q0, q1, q2, q3, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
-        add_hinge_force(f, q0, q1, q2, q3, -eta_b * w * rate, g2x, g2y, g2z, g3x, g3y, g3z, sa, sb)
 
 
 @njit(cache=True, inline="always")
@@ -176,12 +135,6 @@ class Viscosity(Force):
         edge_dashpot_coefficients(state.surface.edge_faces, state.rest_edge_length, state.rest_face_area,
                                   float(self.params.eta_m), self._c)
         return self._c
-
-    def add_force(self, state: State) -> None:
-        p = self.params
-        if p.eta_m > 0 or p.eta_b > 0:
-            add_dashpots(state.position, state.velocity, self.quads, state.surface.edge_faces,
-                         state.rest_edge_length, state.rest_face_area, float(p.eta_m), float(p.eta_b), state.force)
 
     def element_terms(self, state: State) -> list[ElementTerm]:
         """The edge dashpots as a term of the pass over the edges, the hinge dashpots as one of the

@@ -1,21 +1,24 @@
-"""Element terms: a force's per-element contribution to one fused pass over an element set.
+"""Element terms: a force as its per-element contribution to the fused pass over an element set.
 
-A force plugin may, instead of (or beside) its own ``add_force``, declare *element terms*
-(:meth:`foldframe.core.plugin_api.Force.element_terms`).  When the simulation is built, the core
-composes every term acting on the same element set into one numba pass
-(:mod:`foldframe.core.fused_pass`): each element's geometry is computed once, every term reads
-it, the generalized forces are summed and scattered once, and the rest-state updates of the
-step (plasticity, growth) run in the same pass, just before the forces read them.
+A force plugin declares its physics once, as *element terms*
+(:meth:`foldframe.core.plugin_api.Force.element_terms`).  The core composes every term acting on
+the same element set into one numba pass (:mod:`foldframe.core.fusion.fused_pass`): each
+element's geometry is computed once, every term reads it, the generalized forces are summed and
+scattered once, and the rest-state updates of the step (plasticity, growth) run in the same pass,
+just before the forces read them.  The same terms make the force's own ``add_force`` and
+``update`` (a pass with that one force: :mod:`foldframe.core.fusion.standalone`), so a force is
+never written twice.
 
-Element sets (:data:`ELEMENT_SETS`) are of one *kind*, which fixes the generalized coordinate the
-terms see.  The first kind is ``"pair"``: two vertices ``i, j``, the coordinate is
-their distance ``d = |x_i - x_j|`` (mm) and its rate ``rate = (v_i - v_j) . u`` (mm/time), with
-``u = (x_i - x_j) / d``.  A pair term's functions are module-level ``@njit`` functions::
+Element sets (:data:`ELEMENT_SETS`) are of one *kind* (:mod:`foldframe.core.fusion.kinds`), which
+fixes the generalized coordinate the terms see.  The ``"pair"`` kind: two vertices ``i, j``, the
+coordinate is their distance ``d = |x_i - x_j|`` (mm) and its rate ``rate = (v_i - v_j) . u``
+(mm/time), with ``u = (x_i - x_j) / d``.  A pair term's functions are module-level ``@njit``
+functions::
 
     force(e, i, j, d, rate, data) -> float
         the generalized force Q = -dE/dd (for a dissipative term -dR/d(rate)), force units:
         the pass adds Q u to vertex i and -Q u to vertex j.  A spring: -k (d - r[e]);
-        a dashpot: -c rate.
+        a dashpot: -c rate.  A pair of coincident vertices (d = 0) gets no force.
     update(e, i, j, d, data) -> None
         the element's rest-state update at this pass's positions (plasticity: move r[e]
         towards d), called before any force of the pass reads it, in the step's update order.
@@ -45,15 +48,15 @@ term makes its strain against its own rest shape (it has no rate: elastic terms 
         Q_u = -dE/du, Q_w = -dE/dw (force); the pass adds Q_u to c1, Q_w to c2, -(Q_u + Q_w) to c0.
     update(e, c0, c1, c2, u0, u1, u2, w0, w1, w2, data) -> None
 
-Declare a term ``@njit(cache=True, inline="always")`` when it is more than a line or two (a face
-term's tuple went through memory when called: the membrane's pass took 0.645 ms at 10k vertices
-as a call, 0.532 ms inlined, its own loop 0.508 ms).
+Declare a term ``@njit(cache=True, inline="always")`` when it is more than a line or two: a face
+term's tuple went through memory when the pass called it rather than inlining it (measured:
+docs/speed.md, "The fused passes").
 
 Passes run in the order of :data:`ELEMENT_SETS` (edges, hinges, dihedrals, faces), each with its
 updates before its forces: a term of a later set reads rest lengths that an earlier set's
 update (growth on the edges) has already brought to the step's time.  The edge and hinge sets
 share one loop (edge ``e``, then its hinge) when neither's updates write what the other reads
-(:func:`foldframe.core.fusion.may_share_a_loop`), which gives every term the same values.
+(:func:`foldframe.core.fusion.passes.may_share_a_loop`), which gives every term the same values.
 """
 from __future__ import annotations
 
@@ -70,33 +73,36 @@ if TYPE_CHECKING:
     from foldframe.core.surface import Surface
 
 
+def _dihedral_rows(surface: "Surface") -> np.ndarray:
+    return oriented_hinges(surface.faces, surface.edge_faces, surface.hinges)
+
+
 @dataclass(frozen=True)
 class ElementSet:
     """A family of elements the core can run a fused pass over.
 
     name : the name terms use (``"edges"``)
-    kind : the generalized coordinate's kind (``"pair"``, ``"dihedral"``, ``"face"``)
-    connectivity : the :class:`~foldframe.core.surface.Surface` attribute holding the
-        (n_elements, k) int64 vertex indices (``"dihedrals"``: made from the faces and hinges)
+    kind : the generalized coordinate's kind, a key of
+        :data:`foldframe.core.fusion.kinds.ELEMENT_KINDS` (``"pair"``, ``"dihedral"``, ``"face"``)
+    rows : the (n_elements, k) int64 vertex indices of the elements of a surface (k the kind's
+        number of vertices), made once per surface
     """
 
     name: str
     kind: str
-    connectivity: str
+    rows: Callable[["Surface"], np.ndarray]
 
     def elements(self, surface: "Surface") -> np.ndarray:
-        if self.connectivity == "dihedrals":
-            return oriented_hinges(surface.faces, surface.edge_faces, surface.hinges)
-        return getattr(surface, self.connectivity)
+        return self.rows(surface)
 
 
 ELEMENT_SETS: dict[str, ElementSet] = {
-    "edges": ElementSet("edges", "pair", "edges"),
-    "hinges": ElementSet("hinges", "pair", "hinges"),
-    "dihedrals": ElementSet("dihedrals", "dihedral", "dihedrals"),
-    "faces": ElementSet("faces", "face", "faces"),
+    "edges": ElementSet("edges", "pair", lambda surface: surface.edges),
+    "hinges": ElementSet("hinges", "pair", lambda surface: surface.hinges),
+    "dihedrals": ElementSet("dihedrals", "dihedral", _dihedral_rows),
+    "faces": ElementSet("faces", "face", lambda surface: surface.faces),
 }
-"""The element sets a term may name."""
+"""The element sets a term may name, in the order their passes run."""
 
 
 @dataclass(frozen=True)

@@ -2,24 +2,40 @@
 
 Built once from the force plugins (after their setup): every plugin whose
 :meth:`~foldframe.core.plugin_api.Force.element_terms` returns terms joins; its terms are grouped
-by element set, in spec order, one :class:`~foldframe.core.fused_pass.FusedPass` per set (the
-edges and hinges in one joint pass when :func:`may_share_a_loop` allows it).  For
-a joined plugin the core no longer calls ``add_force`` (its terms carry its whole force) and
-calls ``fused_update`` instead of ``update`` (its terms carry the per-element part of the update).
+by element set, in spec order, one :class:`~foldframe.core.fusion.fused_pass.FusedPass` per set
+(the edges and hinges in one joint pass when :func:`may_share_a_loop` allows it).  For a joined
+plugin the core no longer calls ``add_force`` (its terms carry its whole force) and calls
+``fused_update`` instead of ``update`` (its terms carry the per-element part of the update).
+A plugin that must stay out (:class:`Fusion`) says so in a :class:`~foldframe.errors.FusionWarning`.
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
-from foldframe.core.fused_pass import FusedPass
+from foldframe.core.fusion.fused_pass import FusedPass
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm
+from foldframe.errors import FusionWarning
 
 if TYPE_CHECKING:
     from foldframe.core.plugin_api import Force
     from foldframe.core.state import State
+
+
+def force_terms(force: "Force", state: "State") -> list[ElementTerm]:
+    """``force.element_terms(state)``, checked, asked once per state (kept on the force): the fused
+    passes of a simulation and the force's own pass (:mod:`foldframe.core.fusion.standalone`) run
+    the same terms, whose data may hold arrays the plugin made when it returned them."""
+    cached = force.__dict__.get("_foldframe_terms")
+    if cached is None or cached[0] is not state:
+        terms = list(force.element_terms(state) or ())
+        for term in terms:
+            term.check(force.name)
+        cached = force._foldframe_terms = (state, terms)
+    return cached[1]
 
 
 def _arrays(term: ElementTerm) -> list[np.ndarray]:
@@ -42,36 +58,46 @@ def may_share_a_loop(first: Sequence[ElementTerm], second: Sequence[ElementTerm]
         not any(np.may_share_memory(a, b) for a in written(second) for b in read(first))
 
 
+def _leave_conflicts(forces: Sequence["Force"], plugins: Sequence[object], terms_of: dict[int, list]) -> None:
+    """Drop from ``terms_of`` every force that writes a rest-state variable (besides the force) a
+    plugin outside the passes also writes, with a :class:`FusionWarning` naming both and the
+    variable; repeated, since a force that leaves may put another in conflict."""
+    changed = True
+    while changed:
+        changed = False
+        for force in forces:
+            if id(force) not in terms_of:
+                continue
+            written = set(force.writes) - {"force"}
+            for other in plugins:
+                shared = sorted(written & set(getattr(other, "writes", ())))
+                if other is not force and id(other) not in terms_of and shared:
+                    del terms_of[id(force)]
+                    changed = True
+                    warnings.warn(f"{force.name} runs on its own, not in the fused passes: {other.name}, which "
+                                  f"runs on its own, also writes {shared[0]} (their updates must keep the "
+                                  "spec's order)", FusionWarning, stacklevel=4)
+                    break
+
+
 class Fusion:
     """The fused passes over ``forces``' element terms (none when ``enabled`` is False).
 
     ``others`` are the run's other plugins (constraints).  A force with terms stays out of the
-    passes when a plugin outside them writes a rest-state variable it writes (besides the force):
-    its updates run inside the next pass, after every plugin's own update, and so would no longer
-    alternate their order with that plugin's (docs/architecture.md, "Fused passes").
+    passes, with a :class:`~foldframe.errors.FusionWarning`, when a plugin outside them writes a
+    rest-state variable it writes (besides the force): its updates run inside the next pass,
+    after every plugin's own update, and so would no longer alternate their order with that
+    plugin's (docs/architecture.md, "Fused passes").  It then runs its own pass.
     """
 
     def __init__(self, forces: Sequence["Force"], state: "State", enabled: bool = True,
                  others: Sequence[object] = ()) -> None:
         terms_of = {}
         for force in forces if enabled else ():
-            terms = list(force.element_terms(state) or ())
-            for term in terms:
-                term.check(force.name)
+            terms = force_terms(force, state)
             if terms:
                 terms_of[id(force)] = terms
-        plugins = [*forces, *others]
-        changed = True
-        while changed:  # leaving the passes may put another plugin in conflict: repeat until none
-            changed = False
-            for force in forces:
-                if id(force) not in terms_of:
-                    continue
-                written = set(force.writes) - {"force"}
-                if any(id(other) not in terms_of and written & set(getattr(other, "writes", ()))
-                       for other in plugins if other is not force):
-                    del terms_of[id(force)]
-                    changed = True
+        _leave_conflicts(forces, [*forces, *others], terms_of)
         grouped: dict[str, tuple[list[ElementTerm], list[str]]] = {}
         self.members: list["Force"] = [force for force in forces if id(force) in terms_of]
         for force in self.members:
