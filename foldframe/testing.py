@@ -347,17 +347,18 @@ def _state_arrays(state: State) -> dict[str, np.ndarray]:
 
 def check_element_terms(plugin: Any, state: State, dt: float = 0.05, rtol: float = 1e-12,
                         threads: int = 2) -> dict[str, float]:
-    """Check that ``plugin``'s element terms do what its ``add_force`` and ``update`` do.
+    """Check that ``plugin``'s element terms compose as the core runs them.
 
-    On copies of ``state``'s arrays, compares (relative to each array's largest entry):
-    ``force``: the fused pass's force against ``add_force``; ``update``: ``fused_update`` plus the
-    pass's updates against ``update(state, dt)``, on every state array; ``threads``: the parallel
-    kernel (``threads`` threads, if numba has them) against the serial one, forces and updates.
-    Raises AssertionError naming the first mismatch; returns the largest difference of each check.
+    On copies of ``state``'s arrays, compares (relative to each array's largest entry, on every
+    state array): ``one pass``: the step's update and force in one pass (as a simulation runs
+    them) against ``update(state, dt)`` then ``add_force`` (each a pass of its own);
+    ``threads``: the parallel kernel (``threads`` threads, if numba has them) against the serial
+    one.  Whether the force is ``-dE/dx`` is :func:`check_force_is_gradient`'s.  Raises
+    AssertionError naming the first mismatch; returns the largest difference of each check.
     """
     import numba
 
-    from foldframe.core.fusion import Fusion
+    from foldframe.core.fusion.passes import Fusion
 
     who = _who(plugin)
     fusion = Fusion([plugin], state)
@@ -365,34 +366,28 @@ def check_element_terms(plugin: Any, state: State, dt: float = 0.05, rtol: float
         raise AssertionError(f"{who}: element_terms returned no terms")
     start = {name: value.copy() for name, value in _state_arrays(state).items()}
 
-    def reset() -> None:
+    def run(kind: str, n_threads: int = 1) -> dict[str, np.ndarray]:
         for name, value in _state_arrays(state).items():
             value[...] = start[name]
-
-    def run(kind: str, n_threads: int = 1) -> dict[str, np.ndarray]:
-        reset()
         state.force.fill(0.0)
         for fused in fusion.passes:
             fused.min_parallel_elements = 0
         previous = numba.get_num_threads()
         numba.set_num_threads(n_threads)
         try:
-            if kind == "own force":
-                plugin.add_force(state)
-            elif kind == "own update":
+            if kind == "apart":
                 plugin.update(state, dt)
-            elif kind == "fused force":
-                fusion.run(state, False, True, True)
+                plugin.add_force(state)
             else:
                 plugin.fused_update(state, dt)
-                fusion.run(state, True, True, kind == "fused update+force")
+                fusion.run(state, True, True, True)
         finally:
             numba.set_num_threads(previous)
         return {name: value.copy() for name, value in _state_arrays(state).items()}
 
-    def worst(a: dict, b: dict, names: list[str], what: str) -> float:
+    def worst(a: dict, b: dict, what: str) -> float:
         largest = 0.0
-        for name in names:
+        for name in a:
             scale = max(float(np.abs(a[name]).max(initial=0.0)), 1e-300)
             diff = float(np.abs(a[name] - b[name]).max(initial=0.0)) / scale
             if not diff <= rtol:
@@ -400,11 +395,10 @@ def check_element_terms(plugin: Any, state: State, dt: float = 0.05, rtol: float
             largest = max(largest, diff)
         return largest
 
-    everything = list(start)
-    result = {"force": worst(run("own force"), run("fused force"), ["force"], "fused force != add_force")}
-    result["update"] = worst(run("own update"), run("fused update"), everything, "fused update != update")
+    serial = run("one pass")
+    result = {"one pass": worst(run("apart"), serial, "update and force in one pass != update, then add_force")}
     if numba.config.NUMBA_NUM_THREADS >= 2 and threads >= 2:
-        serial, parallel = run("fused update+force"), run("fused update+force", threads)
-        result["threads"] = worst(serial, parallel, everything, f"{threads} threads != 1 thread")
-    reset()
+        result["threads"] = worst(serial, run("one pass", threads), f"{threads} threads != 1 thread")
+    for name, value in _state_arrays(state).items():
+        value[...] = start[name]
     return result

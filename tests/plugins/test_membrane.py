@@ -27,11 +27,11 @@ def test_registered_under_its_name():
     assert registry.force("membrane").cls is Membrane
 
 
-def test_the_face_term_is_the_own_kernel(make_state):
-    """As a term of the fused pass over the faces the membrane computes what add_force does."""
+def test_the_face_term_composes_into_a_pass(make_state):
+    """The face term in the pass the core runs: the same force as add_force on one thread and two."""
     state = make_state(subdivisions=2)
     result = check_element_terms(make_membrane(state, E_c=2.0, nu=0.3), state)
-    assert result["force"] <= 1e-14
+    assert max(result.values()) <= 1e-14  # one pass, and 1 against 2 threads
 
 
 @pytest.mark.parametrize("stretch", [0.9, 1.02, 1.3])

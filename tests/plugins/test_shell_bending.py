@@ -31,14 +31,14 @@ def test_registered_under_its_name():
 
 
 @pytest.mark.parametrize("tau", [10.0, math.inf])
-def test_the_dihedral_term_is_the_own_kernels(make_state, tau):
-    """As a term of the fused pass over the dihedrals: the force of add_force and, with plasticity,
-    the rest angles of update."""
+def test_the_dihedral_term_relaxes_then_pulls_in_one_pass_as_update_then_add_force_do(make_state, tau):
+    """The fused pass relaxes each rest angle and then reads it, element by element: the same numbers
+    as the whole update, then the whole force, and the same on one thread as on two."""
     state = make_state(subdivisions=2)
     plugin = make_shell(state, tau=tau)
     state.position *= 1.0 + 0.05 * np.sin(np.arange(state.surface.n_vertices))[:, None]  # off the rest angles
     result = check_element_terms(plugin, state, dt=0.5)
-    assert result["force"] <= 1e-14 and result["update"] <= 1e-14
+    assert max(result.values()) <= 1e-14  # one pass, and 1 against 2 threads
 
 
 def test_rigidity_is_the_plate_formula():

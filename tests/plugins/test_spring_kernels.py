@@ -1,4 +1,4 @@
-"""The shared spring kernels, checked against plain numpy on a small perturbed mesh."""
+"""The spring force elasticity and bending share, checked against plain numpy on a small perturbed mesh."""
 from __future__ import annotations
 
 import math
@@ -7,8 +7,18 @@ import numpy as np
 import pytest
 
 from foldframe.errors import InstabilityError
-from foldframe_plugins._spring_kernels import (LENGTH_GUARD, add_spring_forces, add_spring_stiffness,
-                                              plasticity_fraction, relax_rest_lengths, spring_energy)
+from foldframe.testing import forces_of, make_plugin
+from foldframe_plugins._spring_kernels import LENGTH_GUARD, add_spring_stiffness, plasticity_fraction, spring_energy
+from foldframe_plugins.bending import Bending
+from foldframe_plugins.elasticity import Elasticity
+
+SPRINGS = {"edges": (Elasticity, "Kc", "tau_ce"), "hinges": (Bending, "Kb", "tau_cb")}
+
+
+def springs(state, pairs_name="edges", k=1.0, tau=1000.0, **params):
+    """The spring force on ``pairs_name`` (elasticity on the edges, bending on the hinges), set up."""
+    cls, constant, relaxation = SPRINGS[pairs_name]
+    return make_plugin(cls, state, **{constant: k, relaxation: tau}, **params)
 
 
 def reference_spring_forces(x, pairs, rest, k, strain_form):
@@ -23,24 +33,26 @@ def reference_spring_forces(x, pairs, rest, k, strain_form):
     return f
 
 
+def lengths(state, pairs):
+    return np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
+
+
 @pytest.mark.parametrize("strain_form", [False, True])
 @pytest.mark.parametrize("pairs_name", ["edges", "hinges"])
 def test_forces_match_numpy_reference(state, pairs_name, strain_form):
-    pairs = getattr(state.surface, pairs_name)
-    rest = state.rest_edge_length
-    f = np.zeros_like(state.position)
-    add_spring_forces(state.position, pairs, rest, 1.7, strain_form, f)
+    plugin = springs(state, pairs_name, k=1.7, form="strain" if strain_form else "length")
+    pairs, rest = getattr(state.surface, pairs_name), getattr(state, plugin.rest_name)
+    f = forces_of(plugin, state)
     expected = reference_spring_forces(state.position, pairs, rest, 1.7, strain_form)
     assert np.abs(f).max() > 1e-3
     np.testing.assert_allclose(f, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
 def test_forces_add_into_the_output(state):
-    pairs, rest = state.surface.edges, state.rest_edge_length
-    f = np.ones_like(state.position)
-    add_spring_forces(state.position, pairs, rest, 1.0, False, f)
-    np.testing.assert_allclose(f - 1.0, reference_spring_forces(state.position, pairs, rest, 1.0, False),
-                               atol=1e-12)
+    state.force[:] = 1.0
+    springs(state).add_force(state)
+    expected = reference_spring_forces(state.position, state.surface.edges, state.rest_edge_length, 1.0, False)
+    np.testing.assert_allclose(state.force - 1.0, expected, atol=1e-12)
 
 
 def test_energy_matches_numpy_reference(state):
@@ -65,52 +77,50 @@ def test_stiffness_rows_match_numpy_reference(state, strain_form):
     np.testing.assert_allclose(rows, expected, rtol=1e-12)
 
 
-def test_zero_length_spring_is_guarded():
+def test_zero_length_spring_is_guarded(state):
+    edges = state.surface.edges
+    i, j = edges[0]
+    state.position[j] = state.position[i]  # spring 0 has no length, hence no direction
+    f = forces_of(springs(state), state)
+    others = reference_spring_forces(state.position, edges[1:], state.rest_edge_length[1:], 1.0, False)
+    np.testing.assert_allclose(f, others, rtol=0, atol=1e-12 * np.abs(others).max())  # it adds nothing
     x = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    pairs = np.array([[0, 1], [1, 2]], dtype=np.int64)
-    rest = np.array([1.0, 0.5])
-    f = np.zeros_like(x)
-    add_spring_forces(x, pairs, rest, 1.0, False, f)
-    # the coincident pair adds nothing; the other spring still pulls (stretched by 0.5)
-    np.testing.assert_allclose(f, [[0, 0, 0], [0.5, 0, 0], [-0.5, 0, 0]], atol=1e-15)
     rows = np.zeros(3)
-    add_spring_stiffness(x, pairs, rest, 1.0, False, rows)
+    add_spring_stiffness(x, np.array([[0, 1], [1, 2]], dtype=np.int64), np.array([1.0, 0.5]), 1.0, False, rows)
     assert np.all(np.isfinite(rows)) and rows[0] == pytest.approx(1.0 / LENGTH_GUARD - 1.0)
 
 
-def test_relaxation_closes_the_given_fraction_of_the_gap(state):
-    pairs, rest = state.surface.hinges, state.rest_hinge_length.copy()
-    d = np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
-    last = d.copy()
-    relax_rest_lengths(state.position, pairs, rest, 0.25, last, False)
-    np.testing.assert_allclose(rest, state.rest_hinge_length + 0.25 * (d - state.rest_hinge_length), rtol=1e-14)
-    np.testing.assert_array_equal(last, d)
+def test_relaxation_closes_the_fraction_of_the_gap_its_step_gives(state):
+    plugin = springs(state, "hinges", tau=2.0, plasticity_lengths="end")
+    d, rest = lengths(state, state.surface.hinges), state.rest_hinge_length.copy()
+    plugin.update(state, 0.5)
+    alpha = 1.0 - math.exp(-0.25)
+    np.testing.assert_allclose(state.rest_hinge_length, rest + alpha * (d - rest), rtol=1e-14)
+    np.testing.assert_array_equal(state.extra["bending_last_length"], d)
 
 
 def test_the_step_average_relaxes_towards_the_mean_of_the_start_and_end_lengths(state):
-    pairs, rest = state.surface.edges, state.rest_edge_length.copy()
-    d = np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
+    plugin = springs(state, tau=2.0)
+    d, rest = lengths(state, state.surface.edges), state.rest_edge_length.copy()
     start = 0.9 * d  # the lengths at the start of the step
-    last = start.copy()
-    relax_rest_lengths(state.position, pairs, rest, 0.25, last, True)
-    expected = state.rest_edge_length + 0.25 * (0.5 * (start + d) - state.rest_edge_length)
-    np.testing.assert_allclose(rest, expected, rtol=1e-14)
-    np.testing.assert_allclose(last, d, rtol=1e-15)  # ready for the next step
+    state.extra["elasticity_last_length"][:] = start
+    plugin.update(state, 0.5)
+    expected = rest + (1.0 - math.exp(-0.25)) * (0.5 * (start + d) - rest)
+    np.testing.assert_allclose(state.rest_edge_length, expected, rtol=1e-14)
+    np.testing.assert_allclose(state.extra["elasticity_last_length"], d, rtol=1e-15)  # ready for the next step
 
 
 def test_exponential_plasticity_is_the_exact_step_and_never_overshoots(state):
-    pairs, rest = state.surface.edges, state.rest_edge_length
-    d = np.linalg.norm(state.position[pairs[:, 0]] - state.position[pairs[:, 1]], axis=1)
-    gap0 = d - rest
+    plugin = springs(state, tau=2.0)
+    d = lengths(state, state.surface.edges)
+    gap0 = d - state.rest_edge_length
     # 100 steps of dt = 0.05 at tau = 2 are the exact solution at t = 5: gap * e^(-5/2)
-    last = d.copy()
     for _ in range(100):
-        relax_rest_lengths(state.position, pairs, rest, plasticity_fraction(0.05, 2.0, "exponential", "test"),
-                           last, True)
-    np.testing.assert_allclose(d - rest, gap0 * math.exp(-2.5), atol=1e-14)
+        plugin.update(state, 0.05)
+    np.testing.assert_allclose(d - state.rest_edge_length, gap0 * math.exp(-2.5), atol=1e-14)
     # a step far longer than tau lands on d, never beyond it
-    relax_rest_lengths(state.position, pairs, rest, plasticity_fraction(1e4, 2.0, "exponential", "test"), d.copy(), False)
-    np.testing.assert_allclose(rest, d, rtol=1e-14)
+    plugin.update(state, 1e4)
+    np.testing.assert_allclose(state.rest_edge_length, d, rtol=1e-14)
 
 
 def test_plasticity_fraction():

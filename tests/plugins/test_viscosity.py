@@ -48,12 +48,12 @@ def test_registered_under_its_name():
 
 
 @pytest.mark.parametrize("params", [{"eta_m": 0.4, "eta_b": 0.7}, {"eta_b": 0.7}, {"eta_m": 0.4}])
-def test_the_edge_and_dihedral_terms_are_the_own_kernels(make_state, params):
+def test_the_edge_and_dihedral_terms_are_its_force(make_state, params):
     state = make_state(subdivisions=2)
     plugin = make_viscosity(state, **params)
     assert [term.elements for term in plugin.element_terms(state)] == [
         name for name, key in (("edges", "eta_m"), ("dihedrals", "eta_b")) if key in params]
-    assert check_element_terms(plugin, state)["force"] <= 1e-12
+    assert max(check_element_terms(plugin, state).values()) <= 1e-12  # one pass, and 1 against 2 threads
 
 
 @pytest.mark.parametrize("params, kind", [({"eta_m": 0.3}, "tangential"), ({"eta_m": 0.3}, "normal"),

@@ -1,4 +1,4 @@
-"""The fused passes: every term of an element set in one numba pass, equal to the plugins run one by one."""
+"""A fused pass: every term of an element set in one numba loop, on one thread or several."""
 from __future__ import annotations
 
 import numba
@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 from numba import njit
 
-from foldframe.core.element_terms import ElementTerm
-from foldframe.core.fused_pass import FusedPass, load_pass_module, pair_pass_source
+from foldframe.core.fusion.fused_pass import FusedPass
+from foldframe.core.fusion.generated_module import load_pass_module
+from foldframe.core.fusion.kinds import pair_pass_source
+from foldframe.core.fusion.passes import Fusion, may_share_a_loop
+from foldframe.core.fusion.terms import ElementTerm
 from foldframe.errors import PluginError
 from foldframe.testing import check_element_terms, find_plugin, make_plugin, make_state
 
@@ -50,11 +53,11 @@ def rest_edges(state):
     ("elasticity", {}), ("elasticity", {"form": "strain", "plasticity_lengths": "end"}),
     ("bending", {"tau_cb": 10.0}), ("damping", {}), ("damping", {"hinges": False}), ("logistic-growth", {"m": 0.05}),
 ])
-def test_each_plugins_terms_do_what_its_own_kernels_do(name, params):
+def test_each_plugins_update_and_force_in_one_pass_are_its_update_then_its_force(name, params):
     state = make_state(subdivisions=3)
     plugin = make_plugin(find_plugin(name).cls, state, **params)
     result = check_element_terms(plugin, state, dt=0.5)
-    assert result["force"] <= 1e-12 and result["update"] <= 1e-12
+    assert max(result.values()) <= 1e-12  # one pass, and 1 against 2 threads
 
 
 def test_growth_terms_follow_regional_rates_face_by_face():
@@ -67,27 +70,23 @@ def test_growth_terms_follow_regional_rates_face_by_face():
 def test_growth_that_stops_being_uniform_during_a_run_still_grows_each_edge_by_its_faces():
     state = make_state(subdivisions=3)
     growth = make_plugin(find_plugin("logistic-growth").cls, state, m=0.05)
-    from foldframe.core.fusion import Fusion
-
     fusion = Fusion([growth], state)  # uniform now: its terms read one number
     state.growth_rate[: state.surface.n_faces // 2] *= 0.5  # then a plugin changes some rates
-    expected = state.rest_edge_length.copy(), state.rest_hinge_length.copy()
-    reference = make_state(subdivisions=3)  # the same seeded state
-    own = make_plugin(find_plugin("logistic-growth").cls, reference, m=0.05)
-    reference.growth_rate[: reference.surface.n_faces // 2] *= 0.5
-    own.update(reference, 1.0)
+    size, rate, edge_faces = state.growth.copy(), state.growth_rate.copy(), state.surface.edge_faces
+    new_size = 3.0 / (1.0 + (3.0 / size - 1.0) * np.exp(-rate * 1.0))  # the closed-form logistic step, k = 3
+    g = new_size / size
+    factor = np.sqrt(0.5 * (g[edge_faces[:, 0]] + g[edge_faces[:, 1]]))
+    expected = state.rest_edge_length * factor, state.rest_hinge_length * factor
     growth.fused_update(state, 1.0)
     fusion.run(state, True, True, False)
-    np.testing.assert_allclose(state.rest_edge_length, reference.rest_edge_length, rtol=1e-14)
-    np.testing.assert_allclose(state.rest_hinge_length, reference.rest_hinge_length, rtol=1e-14)
-    assert not np.allclose(state.rest_edge_length, expected[0])
+    np.testing.assert_allclose(state.rest_edge_length, expected[0], rtol=1e-14)
+    np.testing.assert_allclose(state.rest_hinge_length, expected[1], rtol=1e-14)
+    assert not np.allclose(factor, factor[0])  # the edges grew by their own faces
 
 
 def test_one_pass_composes_the_terms_of_every_plugin_on_its_set_in_spec_order():
     state = make_state(subdivisions=3)
     plugins = [make_plugin(find_plugin(n).cls, state) for n in ("elasticity", "bending", "logistic-growth", "damping")]
-    from foldframe.core.fusion import Fusion
-
     fusion = Fusion(plugins, state)
     assert [p.name for p in fusion.passes] == [
         "edges[elasticity+logistic-growth+damping]+hinges[bending+logistic-growth+damping]"]
@@ -102,8 +101,6 @@ def pull_to_edge_rest(e, i, j, d, rate, data):
 
 def paper_terms_as_two_passes_and_one(state):
     plugins = [make_plugin(find_plugin(n).cls, state) for n in ("elasticity", "bending", "logistic-growth", "damping")]
-    from foldframe.core.fusion import Fusion
-
     joint = Fusion(plugins, state).passes[0]
     for plugin in plugins:  # this step's plasticity fractions and growth factor
         plugin.fused_update(state, 0.5)
@@ -147,8 +144,6 @@ def test_a_hinge_term_reading_what_an_edge_update_writes_keeps_its_own_pass():
     state = make_state(subdivisions=2)
     edge = ElementTerm("edges", lambda: (state.rest_edge_length,), update=double_rest)
     hinge = ElementTerm("hinges", lambda: (state.rest_edge_length,), force=pull_to_edge_rest)
-    from foldframe.core.fusion import may_share_a_loop
-
     assert not may_share_a_loop([edge], [hinge])  # hinge e + 1 would read edge e + 1 before its update
     assert may_share_a_loop([edge], [ElementTerm("hinges", lambda: (state.rest_hinge_length,), force=pull_to_rest)])
 
@@ -184,8 +179,6 @@ def test_two_terms_writing_one_array_see_each_other_in_the_parallel_kernel():
 def test_parallel_kernel_is_bitwise_the_same_run_to_run():
     state = make_state(subdivisions=4)
     plugins = [make_plugin(find_plugin(n).cls, state) for n in ("elasticity", "damping")]
-    from foldframe.core.fusion import Fusion
-
     fusion = Fusion(plugins, state)
     fusion.passes[0].min_parallel_elements = 0
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)

@@ -1,10 +1,12 @@
-"""A simulation with fused passes runs the same model as one calling each plugin by itself."""
+"""A simulation with fused passes runs the same model as one calling each plugin by itself; a
+plugin that cannot join the passes says so."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from numba import njit
 
+from foldframe.errors import FusionWarning
 from foldframe.plugin import ElementTerm, Force, Params, param
 
 from foldframe.core.registry import discover
@@ -19,18 +21,8 @@ def surface_tension(e, i, j, d, rate, data):
     return -k * d
 
 
-@njit(cache=True)
-def add_surface_tension(x, edges, k, f):
-    for e in range(edges.shape[0]):
-        i, j = edges[e, 0], edges[e, 1]
-        for axis in range(3):
-            pull = k * (x[i, axis] - x[j, axis])
-            f[i, axis] -= pull
-            f[j, axis] += pull
-
-
 class SurfaceTension(Force):
-    """A third-party force both ways: its own kernel, and an element term of the edges."""
+    """A third-party force written once, as an element term of the edges."""
 
     name = "tension"
     reads = ("position",)
@@ -38,9 +30,6 @@ class SurfaceTension(Force):
 
     class Params(Params):
         k: float = param(0.01, "force/mm", "zero-rest-length edge springs", ge=0)
-
-    def add_force(self, state):
-        add_surface_tension(state.position, state.surface.edges, self.params.k, state.force)
 
     def element_terms(self, state):
         return [ElementTerm("edges", lambda: (self.params.k,), force=surface_tension)]
@@ -142,7 +131,15 @@ def test_a_plugin_on_its_own_writing_what_fused_updates_write_keeps_those_plugin
     def with_own_plasticity(fuse):
         return with_force(paper_simulation(fuse), OwnPlasticity(OwnPlasticity.Params()), fuse)
 
-    fused, alone = with_own_plasticity(True), with_own_plasticity(False)
+    alone = with_own_plasticity(False)
+    with pytest.warns(FusionWarning) as said:
+        fused = with_own_plasticity(True)
+    messages = [str(w.message) for w in said]
+    assert any(m.startswith("elasticity runs on its own, not in the fused passes: own-plasticity, which runs on its "
+                            "own, also writes rest_edge_length") for m in messages), messages
+    assert any(m.startswith("bending runs on its own") and "logistic-growth" in m and "rest_hinge_length" in m
+               for m in messages), messages
+    assert len(messages) == 3  # once each: elasticity, logistic-growth, bending
     # elasticity and growth write the edges' rest lengths too: their updates must keep the spec's order;
     # then bending, which shares the hinges' rest lengths with growth, leaves as well
     assert {f.name for f in fused.fusion.members} == {"damping"}
@@ -156,10 +153,13 @@ class RestLengthReader(Force):
     reads = ("position", "rest_edge_length")
     writes = ("force",)
 
-    def add_force(self, state):
-        from foldframe_plugins._spring_kernels import add_spring_forces
-
-        add_spring_forces(state.position, state.surface.edges, state.rest_edge_length, 0.3, False, state.force)
+    def add_force(self, state):  # springs of constant 0.3 on the edges' rest lengths
+        x, edges = state.position, state.surface.edges
+        delta = x[edges[:, 0]] - x[edges[:, 1]]
+        d = np.linalg.norm(delta, axis=1)
+        pull = (0.3 * (d - state.rest_edge_length) / d)[:, None] * delta
+        np.add.at(state.force, edges[:, 0], -pull)
+        np.add.at(state.force, edges[:, 1], pull)
 
 
 def test_a_plugin_on_its_own_reads_the_rest_lengths_the_passes_grew_this_step():
