@@ -77,7 +77,9 @@ def test_elasticity_and_bending_together_are_bounded_by_the_summed_rows(make_sta
     from foldframe_plugins.elasticity import Elasticity, ElasticityParams
 
     state = make_state(rest_jitter=0.1)
-    both = [Elasticity(ElasticityParams()), make_bending(state)]
+    elasticity = Elasticity(ElasticityParams())
+    setup_plugins(state, [elasticity])
+    both = [elasticity, make_bending(state)]
 
     class Sum:
         def add_force(self, s):

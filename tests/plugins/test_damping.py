@@ -153,6 +153,7 @@ def test_relative_damping_stabilises_the_papers_explicit_scheme(make_state, mech
     state = make_state(subdivisions=1, rest_jitter=0.0, radius=0.88)
     assert state.mass.mean() == pytest.approx(0.22, rel=0.05)
     springs = [Elasticity(ElasticityParams()), Bending(BendingParams(Kb=Kb))]
+    setup_plugins(state, springs)
     paper_corner_c = 1.5  # the docstring's choice for gamma = 0 at Kb = 5 and 10
 
     def radius(**params):

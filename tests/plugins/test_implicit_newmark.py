@@ -26,7 +26,9 @@ def test_spring_stiffness_blocks_are_the_hessian_of_the_energy(make_state, mecha
     state.rest_edge_length *= 0.9            # every spring stretched: the exact and clamped Hessians agree
     state.rest_hinge_length *= 0.9
     n = state.surface.n_vertices
-    for plugin in (Elasticity(ElasticityParams(Kc=1.3)), Bending(BendingParams(Kb=5.0, form="strain"))):
+    springs = (Elasticity(ElasticityParams(Kc=1.3)), Bending(BendingParams(Kb=5.0, form="strain")))
+    setup_plugins(state, springs)
+    for plugin in springs:
         numeric = mechanics.numeric_hessian(plugin, state)
         for psd in (False, True):
             assert np.allclose(dense_matrix(plugin.stiffness_blocks(state, psd=psd), n), numeric, atol=1e-6)
@@ -36,6 +38,7 @@ def test_compressed_springs_give_an_indefinite_exact_and_a_psd_clamped_stiffness
     state = make_state(subdivisions=1, rest_jitter=0.0)
     state.rest_edge_length *= 1.2            # every spring compressed
     plugin = Elasticity(ElasticityParams())
+    setup_plugins(state, [plugin])
     n = state.surface.n_vertices
     exact = dense_matrix(plugin.stiffness_blocks(state), n)
     assert np.allclose(exact, mechanics.numeric_hessian(plugin, state), atol=1e-6)
@@ -103,8 +106,11 @@ def oscillator(k=4.0, m=1.0, stretch=0.2):
     state = SimpleNamespace(position=x, velocity=np.zeros((2, 3)), acceleration=np.zeros((2, 3)),
                             force=np.zeros((2, 3)), mass=np.full(2, m), restricted=np.zeros(2, bool), t=0.0,
                             surface=SimpleNamespace(edges=np.array([[0, 1]])), rest_edge_length=np.array([1.0]),
-                            extra={"implicit_newmark_da": np.zeros((2, 3))})  # what the core allocates
-    return Context(state, [Elasticity(ElasticityParams(Kc=k, tau_ce=1e300))])
+                            extra={"implicit_newmark_da": np.zeros((2, 3)),  # what the core allocates
+                                   "elasticity_last_length": np.zeros(1)})
+    spring = Elasticity(ElasticityParams(Kc=k, tau_ce=1e300))
+    spring.setup(state)
+    return Context(state, [spring])
 
 
 def oscillator_energy(ctx):
