@@ -20,10 +20,12 @@ from foldframe.testing import (check_adds_not_assigns, check_force_is_gradient, 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def load_module(path: Path, name: str):
-    """Import the generated module from its file without installing it (and without leaving it in sys.modules)."""
+def load_module(path: Path, name: str, monkeypatch: pytest.MonkeyPatch):
+    """Import the generated module from its file without installing it; it is in ``sys.modules`` for
+    the test only (a fused pass imports its element term by module name)."""
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, name, module)
     spec.loader.exec_module(module)
     return module
 
@@ -41,7 +43,7 @@ def test_a_bad_name_is_one_line_error(bad):
         plugin_names(bad)
 
 
-def test_writes_a_package_whose_force_passes_the_checks(tmp_path, capsys):
+def test_writes_a_package_whose_force_passes_the_checks(tmp_path, capsys, monkeypatch):
     out = tmp_path / "pkg"
     assert main(["new-plugin", "radial-glia", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
@@ -52,7 +54,8 @@ def test_writes_a_package_whose_force_passes_the_checks(tmp_path, capsys):
     assert '[project.entry-points.foldframe]\nradial-glia = "foldframe_radial_glia"' in pyproject
     assert "$" not in "".join(p.read_text() for p in out.rglob("*") if p.is_file() and p.suffix != ".md")
 
-    module = load_module(out / "foldframe_radial_glia" / "__init__.py", "foldframe_radial_glia_unregistered")
+    module = load_module(out / "foldframe_radial_glia" / "__init__.py", "foldframe_radial_glia_unregistered",
+                         monkeypatch)
     registry = PluginRegistry()
     registry.add_module(module, "foldframe-radial-glia", "0.1.0")
     cls = registry.force("radial-glia").cls
