@@ -1,7 +1,7 @@
 """Springs between vertex pairs with plastic rest lengths: elasticity and bending, defined once.
 
 :class:`SpringForce` is the whole plugin; ``elasticity`` (edges, ``Kc``, ``tau_ce``) and
-``bending`` (hinges, ``Kb``, ``tau_cb``) are its two parameterisations (:func:`spring_params`).
+``bending`` (hinges, ``Kb``, ``tau_cb``) are its two parameterisations (:func:`spring_force`).
 Its force and plasticity are one element term of the pass over its pairs
 (:func:`spring_term_force`, :func:`spring_term_update`); the kernels here compute what a term does
 not: the energy, the stiffness rows and the Hessian blocks.
@@ -290,3 +290,16 @@ class SpringForce(Force):
             self._hessian = np.zeros((pairs.shape[0], 3, 3))
         spring_hessian_blocks(state.position, pairs, rest, self.spring_constant, self.strain_form, self._hessian, psd)
         return MatrixBlocks(pairs=pairs, blocks=self._hessian)
+
+
+def spring_force(cls_name: str, module: str, name: str, pairs: str, rest: str, constant: str, default: float,
+                 tau: str, doc: str) -> type[SpringForce]:
+    """The :class:`SpringForce` plugin ``module.cls_name`` named ``name`` in specs: springs on the
+    element set ``pairs`` (``"edges"``, ``"hinges"``) with the rest lengths ``State.<rest>``, the
+    spring constant parameter ``constant`` (``default``) and the relaxation time ``tau``; ``doc`` is
+    its docstring (its first line is what ``foldframe plugins`` shows)."""
+    springs, lengths = ("edge", "rest lengths") if pairs == "edges" else ("hinge", "rest distances")
+    params = spring_params(f"{cls_name}Params", module, constant, default, tau, springs, lengths)
+    return type(cls_name, (SpringForce,), {
+        "__module__": module, "__doc__": doc, "name": name, "Params": params, "pairs_name": pairs,
+        "rest_name": rest, "constant_name": constant, "tau_name": tau})

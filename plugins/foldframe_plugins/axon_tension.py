@@ -41,6 +41,7 @@ from pydantic import model_validator
 
 from foldframe.plugin import Force, Params, PluginError, RegionName, hookimpl, param
 from foldframe.geometry.pair_offsets import pair_offset, point_offset
+from foldframe_plugins._pair_kernels import pull
 from foldframe_plugins.regional_growth import Vector3, scene_region
 
 if TYPE_CHECKING:
@@ -68,21 +69,14 @@ def add_fibre_forces(x: np.ndarray, pairs: np.ndarray, anchored: np.ndarray, anc
         if d <= FIBRE_MIN_LENGTH:
             continue
         scale = tension / d
-        f[i, 0] -= scale * dx
-        f[i, 1] -= scale * dy
-        f[i, 2] -= scale * dz
-        f[j, 0] += scale * dx
-        f[j, 1] += scale * dy
-        f[j, 2] += scale * dz
+        pull(f, i, scale, dx, dy, dz)
+        pull(f, j, -scale, dx, dy, dz)
     for s in range(anchored.shape[0]):
         i = anchored[s]
         dx, dy, dz, d = point_offset(x, i, anchors[s])
         if d <= FIBRE_MIN_LENGTH:
             continue
-        scale = tension / d
-        f[i, 0] -= scale * dx
-        f[i, 1] -= scale * dy
-        f[i, 2] -= scale * dz
+        pull(f, i, tension / d, dx, dy, dz)
 
 
 @njit(cache=True)

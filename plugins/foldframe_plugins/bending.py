@@ -12,20 +12,12 @@ is the same force on the edges).
 from __future__ import annotations
 
 from foldframe.plugin import hookimpl
-from foldframe_plugins._spring_kernels import SpringForce, spring_params
+from foldframe_plugins._spring_kernels import spring_force
 
-BendingParams = spring_params("BendingParams", __name__, "Kb", 5.0, "tau_cb", "hinge", "rest distances")
-
-
-class Bending(SpringForce):
-    """Hinge springs with plastic rest distances (eq. 3-4)."""
-
-    name = "bending"
-    Params = BendingParams
-    pairs_name = "hinges"
-    rest_name = "rest_hinge_length"
-    constant_name = "Kb"
-    tau_name = "tau_cb"
+Bending = spring_force("Bending", __name__, "bending", pairs="hinges", rest="rest_hinge_length",
+                       constant="Kb", default=5.0, tau="tau_cb",
+                       doc="Hinge springs with plastic rest distances (eq. 3-4).")
+BendingParams = Bending.Params
 
 
 @hookimpl

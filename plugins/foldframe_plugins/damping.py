@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, hookimpl, param
+from foldframe_plugins._pair_kernels import dashpot_blocks
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -65,29 +66,6 @@ def add_pair_damping_rates(mass: np.ndarray, pairs: np.ndarray, c: float, out: n
         rate = c * (mass[i] + mass[j])
         out[i] += rate
         out[j] += rate
-
-
-@njit(cache=True)
-def pair_damping_blocks(x: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: float, out: np.ndarray) -> None:
-    """Each dashpot's block of the damping matrix ``C = -dF/dv``: ``c m_ij u_ij u_ij^T``, mass/time.
-
-    x (n_vertices, 3) mm; mass (n_vertices,); pairs (n_pairs, 2) int64; out (n_pairs, 3, 3).
-    Coincident vertices (no direction) get a zero block, as they get no force.
-    """
-    for s in range(pairs.shape[0]):
-        i = pairs[s, 0]
-        j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        scale = 0.0 if d2 == 0.0 else c * 0.5 * (mass[i] + mass[j]) / d2
-        out[s, 0, 0] = scale * dx * dx
-        out[s, 1, 1] = scale * dy * dy
-        out[s, 2, 2] = scale * dz * dz
-        out[s, 0, 1] = out[s, 1, 0] = scale * dx * dy
-        out[s, 0, 2] = out[s, 2, 0] = scale * dx * dz
-        out[s, 1, 2] = out[s, 2, 1] = scale * dy * dz
 
 
 @njit(cache=True)
@@ -160,7 +138,9 @@ class Damping(Force):
             return MatrixBlocks(diagonal=c * state.mass)
         if self._blocks is None or self._blocks.shape[0] != self.dashpots.shape[0]:
             self._blocks = np.zeros((self.dashpots.shape[0], 3, 3))
-        pair_damping_blocks(state.position, state.mass, self.dashpots, c, self._blocks)
+        mass = state.mass
+        dashpot_blocks(state.position, self.dashpots, c * 0.5 * (mass[self.dashpots[:, 0]] + mass[self.dashpots[:, 1]]),
+                       self._blocks)
         return MatrixBlocks(pairs=self.dashpots, blocks=self._blocks)
 
 

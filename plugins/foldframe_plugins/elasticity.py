@@ -3,27 +3,18 @@
 ``f_i += -Kc (d_ij - r_ij) u_ij`` and ``f_j -= the same`` for each edge ``(i, j)`` of the
 surface, with the edge's rest length ``r_ij`` (``state.rest_edge_length``) relaxing
 towards its current length, ``dr_ij/dt = (d_ij - r_ij) / tau_ce`` (plasticity), after
-each step.  The spring force, its kernels and the exact meaning of ``form`` and
-``plasticity_update``: :mod:`foldframe_plugins._spring_kernels` (``bending`` is the same force
-on the hinges).
+each step.  The spring force and the exact meaning of ``form`` and ``plasticity_update``:
+:mod:`foldframe_plugins._spring_kernels` (``bending`` is the same force on the hinges).
 """
 from __future__ import annotations
 
 from foldframe.plugin import hookimpl
-from foldframe_plugins._spring_kernels import SpringForce, spring_params
+from foldframe_plugins._spring_kernels import spring_force
 
-ElasticityParams = spring_params("ElasticityParams", __name__, "Kc", 1.0, "tau_ce", "edge", "rest lengths")
-
-
-class Elasticity(SpringForce):
-    """Edge springs with plastic rest lengths (eq. 1-2)."""
-
-    name = "elasticity"
-    Params = ElasticityParams
-    pairs_name = "edges"
-    rest_name = "rest_edge_length"
-    constant_name = "Kc"
-    tau_name = "tau_ce"
+Elasticity = spring_force("Elasticity", __name__, "elasticity", pairs="edges", rest="rest_edge_length",
+                          constant="Kc", default=1.0, tau="tau_ce",
+                          doc="Edge springs with plastic rest lengths (eq. 1-2).")
+ElasticityParams = Elasticity.Params
 
 
 @hookimpl

@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, hookimpl, param
+from foldframe_plugins._pair_kernels import dashpot_blocks
 from foldframe_plugins._shell_kernels import hinge_angle_gradient, hinge_weight, oriented_hinges
 
 if TYPE_CHECKING:
@@ -93,20 +94,6 @@ def hinge_dashpot_blocks(x: np.ndarray, quads: np.ndarray, edge_faces: np.ndarra
                         out[e, a, b, r, c] = k * g[a, r] * g[b, c]
         for a in range(4):
             rows[quads[e, a]] += k * norms[a] * total
-
-
-@njit(cache=True)
-def edge_dashpot_blocks(x: np.ndarray, edges: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
-    """``c_e u u^T`` per edge into ``out`` (m, 3, 3), mass/time."""
-    for e in range(edges.shape[0]):
-        i = edges[e, 0]
-        j = edges[e, 1]
-        d = (x[i, 0] - x[j, 0], x[i, 1] - x[j, 1], x[i, 2] - x[j, 2])
-        dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-        s = 0.0 if dd == 0.0 else c[e] / dd
-        for a in range(3):
-            for b in range(3):
-                out[e, a, b] = s * d[a] * d[b]
 
 
 class ViscosityParams(Params):
@@ -171,7 +158,7 @@ class Viscosity(Force):
     def damping_blocks(self, state: State) -> MatrixBlocks:
         """``C = -dF/dv`` exactly: ``c_e u u^T`` per edge and ``eta_b w_e g g^T`` per hinge (4-vertex elements)."""
         s = state.surface
-        edge_dashpot_blocks(state.position, s.edges, self._coefficients(state), self._edge_blocks)
+        dashpot_blocks(state.position, s.edges, self._coefficients(state), self._edge_blocks)
         if self.params.eta_b > 0:
             return MatrixBlocks(pairs=s.edges, blocks=self._edge_blocks, elements=self.quads,
                                 element_blocks=self._hinge_terms(state))
