@@ -54,3 +54,9 @@ class PluginDeprecationWarning(FutureWarning):
     (the message names its distribution and the new name).  A FutureWarning, not a
     DeprecationWarning, because Python shows it by default: the person who sees it is whoever runs
     foldframe with that plugin installed, who must know the plugin will stop working."""
+
+
+class FusionWarning(UserWarning):
+    """A force that declares element terms runs on its own instead of in the fused passes (it
+    shares a rest-state variable with a plugin outside them): the same model, at the cost of its
+    own loop over the elements."""

@@ -36,7 +36,7 @@ changed from the one before); a package written for API 1 (the first release: th
 with a :class:`PluginDeprecationWarning` saying what to rename.
 """
 from foldframe.core import stages
-from foldframe.core.element_terms import ELEMENT_SETS, ElementTerm
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm
 from foldframe.core.hookspecs import API_VERSION, hookimpl
 from foldframe.core.integrator_api import ExplicitIntegrator, Integrator, StepContext
 from foldframe.core.param_types import RegionName

@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 
 from foldframe.plugin import ElementTerm, Force, MatrixBlocks, Params, hookimpl, param
+from foldframe_plugins._pair_kernels import dashpot_blocks
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -57,34 +58,6 @@ def add_absolute_damping(velocity: np.ndarray, mass: np.ndarray, c: float, f: np
 
 
 @njit(cache=True)
-def add_pair_damping(x: np.ndarray, velocity: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: float,
-                     f: np.ndarray) -> None:
-    """Dashpots along vertex pairs: ``f_i += -c m_ij ((v_i - v_j) . u_ij) u_ij``, ``f_j -= the same``.
-
-    x (mm), velocity (mm/time), f : (n_vertices, 3); mass (n_vertices,); pairs (n_pairs, 2) int64.
-    A pair of coincident vertices (no direction) gets no force.
-    """
-    for s in range(pairs.shape[0]):
-        i = pairs[s, 0]
-        j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        if d2 == 0.0:
-            continue
-        closing = ((velocity[i, 0] - velocity[j, 0]) * dx + (velocity[i, 1] - velocity[j, 1]) * dy
-                   + (velocity[i, 2] - velocity[j, 2]) * dz)
-        scale = c * 0.5 * (mass[i] + mass[j]) * closing / d2
-        f[i, 0] -= scale * dx
-        f[i, 1] -= scale * dy
-        f[i, 2] -= scale * dz
-        f[j, 0] += scale * dx
-        f[j, 1] += scale * dy
-        f[j, 2] += scale * dz
-
-
-@njit(cache=True)
 def add_pair_damping_rates(mass: np.ndarray, pairs: np.ndarray, c: float, out: np.ndarray) -> None:
     """Add ``2 c m_ij`` to both ends of every pair: each vertex's alternating-mode damping, mass/time."""
     for s in range(pairs.shape[0]):
@@ -96,31 +69,9 @@ def add_pair_damping_rates(mass: np.ndarray, pairs: np.ndarray, c: float, out: n
 
 
 @njit(cache=True)
-def pair_damping_blocks(x: np.ndarray, mass: np.ndarray, pairs: np.ndarray, c: float, out: np.ndarray) -> None:
-    """Each dashpot's block of the damping matrix ``C = -dF/dv``: ``c m_ij u_ij u_ij^T``, mass/time.
-
-    x (n_vertices, 3) mm; mass (n_vertices,); pairs (n_pairs, 2) int64; out (n_pairs, 3, 3).
-    Coincident vertices (no direction) get a zero block, as they get no force.
-    """
-    for s in range(pairs.shape[0]):
-        i = pairs[s, 0]
-        j = pairs[s, 1]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        scale = 0.0 if d2 == 0.0 else c * 0.5 * (mass[i] + mass[j]) / d2
-        out[s, 0, 0] = scale * dx * dx
-        out[s, 1, 1] = scale * dy * dy
-        out[s, 2, 2] = scale * dz * dz
-        out[s, 0, 1] = out[s, 1, 0] = scale * dx * dy
-        out[s, 0, 2] = out[s, 2, 0] = scale * dx * dz
-        out[s, 1, 2] = out[s, 2, 1] = scale * dy * dz
-
-
-@njit(cache=True)
 def dashpot_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
-    """Element term (pair kind): the dashpot's ``-c m_ij rate``; ``data = (mass, c)``."""
+    """Element term (pair kind): the dashpot's ``-c m_ij rate``, ``m_ij = (m_i + m_j) / 2``;
+    ``data = (mass, c)``.  The pass adds it along ``u_ij`` (coincident vertices: no force)."""
     mass, c = data
     return -c * 0.5 * (mass[i] + mass[j]) * rate
 
@@ -160,11 +111,11 @@ class Damping(Force):
         return [ElementTerm(name, lambda: data, dashpot_term_force) for name in sets]
 
     def add_force(self, state: State) -> None:
-        c = float(self.params.c)
+        """Absolute mode: the drag kernel; relative mode: the dashpot terms in a pass of their own."""
         if self.params.mode == "absolute":
-            add_absolute_damping(state.velocity, state.mass, c, state.force)
+            add_absolute_damping(state.velocity, state.mass, float(self.params.c), state.force)
         else:
-            add_pair_damping(state.position, state.velocity, state.mass, self.dashpots, c, state.force)
+            super().add_force(state)
 
     def add_damping(self, state: State, out: np.ndarray) -> None:
         """Relative mode: per-vertex dashpot coefficients (mass/time) of the highest mode."""
@@ -187,7 +138,9 @@ class Damping(Force):
             return MatrixBlocks(diagonal=c * state.mass)
         if self._blocks is None or self._blocks.shape[0] != self.dashpots.shape[0]:
             self._blocks = np.zeros((self.dashpots.shape[0], 3, 3))
-        pair_damping_blocks(state.position, state.mass, self.dashpots, c, self._blocks)
+        mass = state.mass
+        dashpot_blocks(state.position, self.dashpots, c * 0.5 * (mass[self.dashpots[:, 0]] + mass[self.dashpots[:, 1]]),
+                       self._blocks)
         return MatrixBlocks(pairs=self.dashpots, blocks=self._blocks)
 
 
