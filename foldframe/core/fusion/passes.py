@@ -48,30 +48,49 @@ def may_share_a_loop(first: Sequence[ElementTerm], second: Sequence[ElementTerm]
     other: when no array that one set's updates may write is in the other set's data (the arrays of
     each term's data tuple, compared with ``np.may_share_memory``).  The values every term sees are
     then those of the two passes; only the order of the force sums differs."""
-    def written(terms):
-        return [a for t in terms if t.update is not None for a in _arrays(t)]
-
     def read(terms):
         return [a for t in terms for a in _arrays(t)]
 
-    return not any(np.may_share_memory(a, b) for a in written(first) for b in read(second)) and \
-        not any(np.may_share_memory(a, b) for a in written(second) for b in read(first))
+    return not any(np.may_share_memory(a, b) for a in _written_by_updates(first) for b in read(second)) and \
+        not any(np.may_share_memory(a, b) for a in _written_by_updates(second) for b in read(first))
 
 
-def _leave_conflicts(forces: Sequence["Force"], plugins: Sequence[object], terms_of: dict[int, list]) -> None:
-    """Drop from ``terms_of`` every force that writes a rest-state variable (besides the force) a
+def _written_by_updates(terms: Sequence[ElementTerm]) -> list[np.ndarray]:
+    """The arrays the terms' updates may write: every array in the data of a term with an update."""
+    return [a for t in terms if t.update is not None for a in _arrays(t)]
+
+
+def _shared_in_passes(name: str, state: "State", written: list[np.ndarray]) -> bool:
+    """Whether variable ``name`` is written inside the passes (an update term's data holds it); a
+    name the state does not know counts as written there (the safe answer)."""
+    try:
+        array = state.get(name)
+    except AttributeError:
+        return True
+    return not isinstance(array, np.ndarray) or any(np.may_share_memory(array, a) for a in written)
+
+
+def _leave_conflicts(forces: Sequence["Force"], plugins: Sequence[object], terms_of: dict[int, list],
+                     state: "State") -> None:
+    """Drop from ``terms_of`` every force whose terms' updates write a rest-state variable that a
     plugin outside the passes also writes, with a :class:`FusionWarning` naming both and the
-    variable; repeated, since a force that leaves may put another in conflict."""
+    variable; repeated, since a force that leaves may put another in conflict.  A variable both
+    write only outside the passes (in ``fused_update`` and the other's ``update``, which keep the
+    spec's order) is no conflict: regional growth's rates beside logistic growth."""
     changed = True
     while changed:
         changed = False
         for force in forces:
             if id(force) not in terms_of:
                 continue
+            in_passes = _written_by_updates(terms_of[id(force)])
             written = set(force.writes) - {"force"}
             for other in plugins:
-                shared = sorted(written & set(getattr(other, "writes", ())))
-                if other is not force and id(other) not in terms_of and shared:
+                if other is force or id(other) in terms_of:
+                    continue
+                shared = sorted(name for name in written & set(getattr(other, "writes", ()))
+                                if _shared_in_passes(name, state, in_passes))
+                if shared:
                     del terms_of[id(force)]
                     changed = True
                     warnings.warn(f"{force.name} runs on its own, not in the fused passes: {other.name}, which "
@@ -97,7 +116,7 @@ class Fusion:
             terms = force_terms(force, state)
             if terms:
                 terms_of[id(force)] = terms
-        _leave_conflicts(forces, [*forces, *others], terms_of)
+        _leave_conflicts(forces, [*forces, *others], terms_of, state)
         grouped: dict[str, tuple[list[ElementTerm], list[str]]] = {}
         self.members: list["Force"] = [force for force in forces if id(force) in terms_of]
         for force in self.members:

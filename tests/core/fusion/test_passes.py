@@ -2,6 +2,8 @@
 plugin that cannot join the passes says so."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from numba import njit
@@ -144,6 +146,17 @@ def test_a_plugin_on_its_own_writing_what_fused_updates_write_keeps_those_plugin
     # then bending, which shares the hinges' rest lengths with growth, leaves as well
     assert {f.name for f in fused.fusion.members} == {"damping"}
     assert_same_run(fused, alone, steps=30)
+
+
+def test_regional_growth_beside_logistic_growth_keeps_the_paper_model_fused():
+    # both write the growth rates, but outside the passes (setup, update, fused_update), in the spec's
+    # order: no conflict, so Table 1's regional runs (e) are fused like the others
+    regional = {"region": "central", "factor": 0.5}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FusionWarning)
+        fused = paper_simulation(True, **{"regional-growth": regional})
+    assert {f.name for f in fused.fusion.members} == {"elasticity", "bending", "logistic-growth", "damping"}
+    assert_same_run(fused, paper_simulation(False, **{"regional-growth": regional}), steps=30)
 
 
 class RestLengthReader(Force):
