@@ -390,66 +390,76 @@ def _cmd_scene(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from foldframe.studies.speed_table import run_bench
+    for flag, study in (("stability", _bench_stability), ("scope", _bench_scope), ("mesh", _bench_mesh),
+                        ("precision", _bench_precision)):
+        if getattr(args, flag):
+            print(study(args))
+            return 0
+    _bench_speed(args)
+    return 0
 
-    if args.stability:
-        from foldframe.studies import stability_map
-        done = []
 
-        def progress(row: dict) -> None:
-            done.append(row)
-            print(f"[{len(done)}/{len(stability_map.DEFAULT_CASES)}] {row['case']}: {row['outcome']} "
-                  f"in {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
+def _bench_stability(args: argparse.Namespace) -> str:
+    from foldframe.studies import stability_map
+    done = []
 
-        rows = stability_map.run_stability_map(subdivisions=args.subdivisions, t_end=args.t_end, on_row=progress)
-        print(json.dumps(rows) if args.json else stability_map.format_stability_map(rows))
-        return 0
-    if args.scope:
-        from foldframe.studies.scope import format_scope_bench, run_scope_bench
+    def progress(row: dict) -> None:
+        done.append(row)
+        print(f"[{len(done)}/{len(stability_map.DEFAULT_CASES)}] {row['case']}: {row['outcome']} "
+              f"in {row['wall_s']:.1f} s", file=sys.stderr, flush=True)
 
-        result = run_scope_bench()
-        print(json.dumps(result) if args.json else format_scope_bench(result))
-        return 0
-    if args.mesh:
-        from foldframe.studies.mesh_convergence import format_mesh_study, mesh_study
+    rows = stability_map.run_stability_map(subdivisions=args.subdivisions, t_end=args.t_end, on_row=progress)
+    return json.dumps(rows) if args.json else stability_map.format_stability_map(rows)
 
-        study = mesh_study() if args.t_end is None else mesh_study(t_end=args.t_end)
-        print(json.dumps(study) if args.json else format_mesh_study(study))
-        return 0
-    subdivisions = 5 if args.subdivisions is None else args.subdivisions
-    if args.precision:
-        from foldframe.studies.precision import format_precision, plot_precision, precision_study
 
-        study = precision_study(subdivisions=subdivisions)
-        if args.plot:
-            plot_precision(study, args.plot)
-        print(json.dumps(study) if args.json else format_precision(study))
-        return 0
+def _bench_scope(args: argparse.Namespace) -> str:
+    from foldframe.studies.scope import format_scope_bench, run_scope_bench
+
+    result = run_scope_bench()
+    return json.dumps(result) if args.json else format_scope_bench(result)
+
+
+def _bench_mesh(args: argparse.Namespace) -> str:
+    from foldframe.studies.mesh_convergence import format_mesh_study, mesh_study
+
+    study = mesh_study() if args.t_end is None else mesh_study(t_end=args.t_end)
+    return json.dumps(study) if args.json else format_mesh_study(study)
+
+
+def _bench_subdivisions(args: argparse.Namespace) -> int:
+    return 5 if args.subdivisions is None else args.subdivisions
+
+
+def _bench_precision(args: argparse.Namespace) -> str:
+    from foldframe.studies.precision import format_precision, plot_precision, precision_study
+
+    study = precision_study(subdivisions=_bench_subdivisions(args))
+    if args.plot:
+        plot_precision(study, args.plot)
+    return json.dumps(study) if args.json else format_precision(study)
+
+
+def _bench_speed(args: argparse.Namespace) -> None:
+    """The default table, with ``--scaling`` and ``--run`` added to it."""
+    from foldframe.studies.speed_table import format_bench, run_bench, run_scaling
+    from foldframe.studies.whole_run import format_whole_run, run_whole_run
+
+    subdivisions = _bench_subdivisions(args)
     result = run_bench(n_steps=args.steps, subdivisions=subdivisions, stream_bytes=args.stream_mb * 2**20,
                        continuum=not args.no_continuum, vertex_order=args.vertex_order)
     if args.scaling:
-        from foldframe.studies.speed_table import run_scaling
-
         result["scaling"] = run_scaling()
     if args.run:
-        from foldframe.studies.whole_run import run_whole_run
-
         result["whole_run"] = run_whole_run(subdivisions)
         if not args.no_continuum:
             result["whole_continuum_run"] = run_whole_run(subdivisions, model="continuum")
     if args.json:
         print(json.dumps(result))
-    else:
-        from foldframe.studies.speed_table import format_bench
-
-        print(format_bench(result))
-        if args.run:
-            from foldframe.studies.whole_run import format_whole_run
-
-            for key in ("whole_run", "whole_continuum_run"):
-                if key in result:
-                    print(format_whole_run(result[key]))
-    return 0
+        return
+    print(format_bench(result))
+    for key in ("whole_run", "whole_continuum_run"):
+        if key in result:
+            print(format_whole_run(result[key]))
 
 
 def _cmd_check(args: argparse.Namespace) -> int:

@@ -42,8 +42,6 @@ PUBLIC = {
     "foldframe.testing": {n for n in vars(foldframe.testing) if not n.startswith("_")},
 }
 #: blocks that import internals until their page is rewritten with the public API: (page, module)
-PENDING_REWRITE = {("docs/write_a_force_plugin.md", "foldframe.experiments.experiment"):
-                   "section 11 runs variants of a spec through internals; it is to use foldframe.run"}
 CHEAP_SKULL = """extends = "{hypotheses}/skull_constraint.toml"
 [scene]
 params = {{ subdivisions = 3 }}
@@ -125,18 +123,11 @@ def internal_imports(block: Block) -> list[str]:
 BLOCKS = code_blocks()
 
 
-def _import_case(block: Block):
-    pending = [why for (page, module), why in PENDING_REWRITE.items()
-               if page == block.page and any(m == module for m, _ in foldframe_imports(block))]
-    marks = [pytest.mark.xfail(reason=pending[0], strict=True)] if pending else []
-    return pytest.param(block, id=str(block), marks=marks)
-
-
 def test_the_pages_have_blocks_to_check():
     assert {b.page for b in BLOCKS} >= {"README.md", "docs/results.md", "docs/write_a_force_plugin.md"}
 
 
-@pytest.mark.parametrize("block", [_import_case(b) for b in BLOCKS])
+@pytest.mark.parametrize("block", [pytest.param(b, id=str(b)) for b in BLOCKS])
 def test_a_block_imports_public_names_only(block):
     assert not internal_imports(block), (
         f"{block} imports {', '.join(internal_imports(block))}; a page imports from foldframe, "

@@ -17,15 +17,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from foldframe.core.fusion.fused_pass import FusedPass
-from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, TermForce
 from foldframe.errors import FusionWarning
 
 if TYPE_CHECKING:
-    from foldframe.core.plugin_api import Force
     from foldframe.core.state import State
 
 
-def force_terms(force: "Force", state: "State") -> list[ElementTerm]:
+def force_terms(force: "TermForce", state: "State") -> list[ElementTerm]:
     """``force.element_terms(state)``, checked, asked once per state (kept on the force): the fused
     passes of a simulation and the force's own pass (:mod:`foldframe.core.fusion.standalone`) run
     the same terms, whose data may hold arrays the plugin made when it returned them."""
@@ -70,7 +69,7 @@ def _shared_in_passes(name: str, state: "State", written: list[np.ndarray]) -> b
     return not isinstance(array, np.ndarray) or any(np.may_share_memory(array, a) for a in written)
 
 
-def _leave_conflicts(forces: Sequence["Force"], plugins: Sequence[object], terms_of: dict[int, list],
+def _leave_conflicts(forces: Sequence["TermForce"], plugins: Sequence[object], terms_of: dict[int, list],
                      state: "State") -> None:
     """Drop from ``terms_of`` every force whose terms' updates write a rest-state variable that a
     plugin outside the passes also writes, with a :class:`FusionWarning` naming both and the
@@ -109,7 +108,7 @@ class Fusion:
     plugin's (docs/architecture.md, "Fused passes").  It then runs its own pass.
     """
 
-    def __init__(self, forces: Sequence["Force"], state: "State", enabled: bool = True,
+    def __init__(self, forces: Sequence["TermForce"], state: "State", enabled: bool = True,
                  others: Sequence[object] = ()) -> None:
         terms_of = {}
         for force in forces if enabled else ():
@@ -118,7 +117,7 @@ class Fusion:
                 terms_of[id(force)] = terms
         _leave_conflicts(forces, [*forces, *others], terms_of, state)
         grouped: dict[str, tuple[list[ElementTerm], list[str]]] = {}
-        self.members: list["Force"] = [force for force in forces if id(force) in terms_of]
+        self.members: list["TermForce"] = [force for force in forces if id(force) in terms_of]
         for force in self.members:
             for term in terms_of[id(force)]:
                 group = grouped.setdefault(term.elements, ([], []))

@@ -12,13 +12,13 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from foldframe.core.fusion.passes import Fusion, force_terms
+from foldframe.core.fusion.terms import TermForce
 
 if TYPE_CHECKING:
-    from foldframe.core.plugin_api import Force
     from foldframe.core.state import State
 
 
-def own_pass(force: "Force", state: "State") -> Fusion | None:
+def own_pass(force: "TermForce", state: "State") -> Fusion | None:
     """The passes of ``force``'s terms alone on ``state`` (made once per state); None without terms."""
     cached = force.__dict__.get("_foldframe_own_pass")
     if cached is None or cached[0] is not state:
@@ -27,7 +27,7 @@ def own_pass(force: "Force", state: "State") -> Fusion | None:
     return cached[1]
 
 
-def add_own_force(force: "Force", state: "State") -> None:
+def add_own_force(force: "TermForce", state: "State") -> None:
     """Add ``force``'s force into ``state.force`` through its own pass."""
     fusion = own_pass(force, state)
     if fusion is None:
@@ -35,7 +35,7 @@ def add_own_force(force: "Force", state: "State") -> None:
     fusion.run(state, False, True, True)
 
 
-def update_own(force: "Force", state: "State", dt: float) -> None:
+def update_own(force: "TermForce", state: "State", dt: float) -> None:
     """``force``'s whole rest-state update by ``dt``: its ``fused_update``, then its terms' updates
     in their order (nothing for a force without terms)."""
     fusion = own_pass(force, state)

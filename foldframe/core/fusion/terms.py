@@ -60,9 +60,9 @@ share one loop (edge ``e``, then its hinge) when neither's updates write what th
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -70,6 +70,7 @@ from foldframe.errors import PluginError
 from foldframe.geometry.hinge_kernels import oriented_hinges
 
 if TYPE_CHECKING:
+    from foldframe.core.state import State
     from foldframe.core.surface import Surface
 
 
@@ -137,3 +138,17 @@ class ElementTerm:
             if getattr(module, fn.__name__, None) is not fn:
                 raise PluginError(f"{who}: the {role} of its term on {self.elements!r}, {fn.__name__}, must be a "
                                   f"module-level @njit function of {fn.__module__} (the core imports it by name)")
+
+
+class TermForce(Protocol):
+    """What the fusion machinery asks of a force (:class:`foldframe.core.plugin_api.Force` is one):
+    its name, the variables it writes, its terms, and the part of its update they do not do.
+    A protocol, so that the passes need not import the plugin contract that builds on them."""
+
+    name: str
+    writes: tuple[str, ...]
+
+    def element_terms(self, state: "State") -> Sequence[ElementTerm]: ...
+
+    def fused_update(self, state: "State", dt: float) -> None: ...
+
