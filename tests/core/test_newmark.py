@@ -59,7 +59,7 @@ def test_central_difference_is_stable_below_w_dt_2_and_conserves_energy():
 
 def test_small_mesh_shows_the_same_amplification():
     """A spring mesh: its highest mode grows without damping under gamma = 0 and stays bounded
-    under gamma = 1/2 below the bound (see also tests/test_simulation.py)."""
+    under gamma = 1/2 below the bound (see also tests/core/test_simulation.py)."""
     import trimesh
 
     from foldframe.core.scene import Scene

@@ -97,7 +97,7 @@ def _with_integrator(write_spec, body: str) -> str:
 
 def test_the_explicit_newmark_plugin_step_is_bitwise_the_stage_order_replayed_by_hand(scene):
     """Move, constraints, rest-state updates (alternating their order), forces, correction.
-    (Without fused passes: they sum the same forces in another order, tests/core/test_fusion.py.)"""
+    (Without fused passes: they sum the same forces in another order, tests/core/fusion/test_passes.py.)"""
     sim = paper_model(scene, fuse=False)
     ref = paper_model(scene, fuse=False)
     rng = np.random.default_rng(3)
