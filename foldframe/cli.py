@@ -248,7 +248,7 @@ def _report_sweep(plan, result, view: bool) -> int:
     n_done = sum(r.status == "complete" for r in result.runs)
     elsewhere = f", {len(result.elsewhere)} running elsewhere" if result.elsewhere else ""
     print(f"{result.out_dir}: {n_done} of {len(result.runs)} runs complete{elsewhere} in "
-          f"{result.wall_time_s:.1f} s; open them with foldframe.experiments.open_runs('{result.out_dir}')")
+          f"{result.wall_time_s:.1f} s; open them with foldframe.open_runs('{result.out_dir}')")
     text, claims = report(plan, result.out_dir)
     print(text)
     if view and len(result.failures) < len(result.runs):
