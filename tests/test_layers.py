@@ -104,3 +104,23 @@ def test_no_module_is_over_600_lines():
     plugins = Path(__file__).parents[1] / "plugins" / "foldframe_plugins"
     long |= {p.name: n for p in plugins.glob("*.py") if (n := len(p.read_text().splitlines())) > 600}
     assert not long, long
+
+
+def long_functions(path: Path, most: int = 60) -> list[str]:
+    """``file:line name (n lines)`` of every function in ``path`` longer than ``most`` lines."""
+    tree = ast.parse(path.read_text())
+    return [f"{path.name}:{node.lineno} {node.name} ({n} lines)" for node in ast.walk(tree)
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and (n := node.end_lineno - node.lineno + 1) > most]
+
+
+def test_no_function_is_over_60_lines():
+    plugins = Path(__file__).parents[1] / "plugins" / "foldframe_plugins"
+    paths = [*modules().values(), *plugins.glob("*.py")]
+    assert [f for p in paths for f in long_functions(p)] == []
+
+
+def test_a_function_over_60_lines_is_found(tmp_path):
+    body = "\n".join(f"    x{i} = {i}" for i in range(61))
+    (tmp_path / "long.py").write_text(f"def short():\n    pass\n\n\ndef long():\n{body}\n")
+    assert long_functions(tmp_path / "long.py") == ["long.py:5 long (62 lines)"]
