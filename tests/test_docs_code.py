@@ -41,7 +41,6 @@ PUBLIC = {
     "foldframe.plugin": set(foldframe.plugin.__all__),
     "foldframe.testing": {n for n in vars(foldframe.testing) if not n.startswith("_")},
 }
-#: blocks that import internals until their page is rewritten with the public API: (page, module)
 CHEAP_SKULL = """extends = "{hypotheses}/skull_constraint.toml"
 [scene]
 params = {{ subdivisions = 3 }}
@@ -136,7 +135,8 @@ def test_a_block_imports_public_names_only(block):
 
 @pytest.fixture(scope="module")
 def scratch(tmp_path_factory) -> Path:
-    """A folder with the results the docs open, made by ``foldframe run`` on cheap specs."""
+    """A folder with the results the docs open, made by ``foldframe run`` on cheap specs, and the
+    repository's ``hypotheses/`` (the docs' paths are the checkout's)."""
     from foldframe.cli import main
 
     folder = tmp_path_factory.mktemp("docs")
@@ -150,6 +150,7 @@ def scratch(tmp_path_factory) -> Path:
                  "--workers", "1", *common]) == 0
     assert main(["run", str(specs / "small.toml"), "--out", str(results / "small.zarr"), *common]) == 0
     (results / "hypothesis1").symlink_to(results / "skull_constraint", target_is_directory=True)
+    (folder / "hypotheses").symlink_to(ROOT / "hypotheses", target_is_directory=True)  # paths from the checkout
     return folder
 
 
