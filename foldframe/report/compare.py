@@ -128,7 +128,8 @@ def write_comparison(runs: Mapping[str, xr.Dataset], out_dir: str | Path,
     Files: ``final_measures.csv`` (:func:`final_measures`, with the coordinates when given),
     ``measures.png`` (Figure 4: area and mean |K| against time), ``snapshots.png``
     (Figure 3: curvature-coloured sagittal snapshots) and, when ``coords`` are given, one
-    ``gi_bars_<coordinate>.png`` per coordinate (final GI grouped by that coordinate).
+    ``gi_bars_<coordinate>.png`` per coordinate that the ones before it do not fix (final GI
+    grouped by that coordinate).
     """
     if not runs:
         raise ValueError("write_comparison: no runs given")
@@ -144,7 +145,8 @@ def write_comparison(runs: Mapping[str, xr.Dataset], out_dir: str | Path,
     written = [out_dir / "final_measures.csv",
                figures.plot_measures_over_time(runs, out_dir / "measures.png"),
                figures.render_snapshot_grid(runs, out_dir / "snapshots.png", times=last)]
-    for name in _coordinate_names(coords or {}):
+    # a coordinate that another one fixes (Table 1's m, Kc, ... fixed by its variant) has no bars of its own
+    for name in figures.independent_columns(table, _coordinate_names(coords or {})):
         written.append(figures.plot_gi_bars(table, out_dir / f"gi_bars_{file_part(name)}.png", by=name))
     return written
 

@@ -360,6 +360,26 @@ def _as_frame(table: pd.DataFrame | Mapping[str, Mapping[str, Any]]) -> pd.DataF
 
 
 def _hue_labels(df: pd.DataFrame, by: str, value: str) -> list[str]:
-    """One label per row naming its other coordinates, e.g. "m=0.004, Kc=4" ("" if there are none)."""
+    """One label per row naming its other coordinates, e.g. "m=0.004, Kc=4" ("" if there are none):
+    only those that ``by`` and the ones named before them leave free (Table 1's variant fixes its
+    m, Kc, Kb, ...: grouped by skull mode its bars are labelled "variant=b", not by all seven)."""
     others = [c for c in df.columns if c not in (by, value) and c not in MEASURE_COLUMNS]
-    return [", ".join(f"{c}={row[c]}" for c in others) for _, row in df.iterrows()]
+    named = independent_columns(df, others, given=(by,))
+    return [", ".join(f"{c}={row[c]}" for c in named) for _, row in df.iterrows()]
+
+
+def independent_columns(df: pd.DataFrame, columns: Sequence[str], given: Sequence[str] = ()) -> list[str]:
+    """``columns``, in order, that are not a function of ``given`` and of the ones kept before
+    them (a column with one value per combination of those is said by them already)."""
+    kept = list(given)
+    free = []
+    for column in columns:
+        if kept:
+            key = df[kept].astype(str).agg("|".join, axis=1)
+            varies = bool((df[column].astype(str).groupby(key).nunique() > 1).any())
+        else:
+            varies = df[column].astype(str).nunique() > 1
+        if varies:
+            kept.append(column)
+            free.append(column)
+    return free

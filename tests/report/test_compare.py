@@ -113,3 +113,10 @@ def test_final_measures_show_the_fold_size_measures_of_a_run(real_runs, table_ru
 def test_write_comparison_without_coords_makes_no_bars(real_runs, tmp_path):
     names = {p.name for p in write_comparison(real_runs, tmp_path / "cmp")}
     assert names == {"final_measures.csv", "measures.png", "snapshots.png"}
+
+
+def test_write_comparison_draws_bars_only_for_coordinates_no_other_fixes(real_runs, tmp_path):
+    # the variant fixes m: bars by variant, none by m
+    coords = {name: {"variant": v, "m": m} for name, v, m in zip(real_runs, ("a", "b"), (0.002, 0.004))}
+    names = {p.name for p in write_comparison(real_runs, tmp_path / "cmp", coords=coords)}
+    assert "gi_bars_variant.png" in names and "gi_bars_m.png" not in names

@@ -241,3 +241,17 @@ def test_render_surface_still_writes_a_coloured_png(tmp_path):
     path = figures.render_surface(tmp_path / "one.png", run.position.values[0], run.faces.values,
                                   run.mean_curvature.values[0], title="one")
     assert_not_blank(read_png(path))
+
+
+def test_gi_bars_label_only_what_the_group_leaves_free():
+    import pandas as pd
+
+    # Table 1's shape: the variant fixes m and Kc, the skull mode is free
+    rows = [{"skull": s, "variant": v, "m": m, "Kc": kc, "gyrification_index": 1.1}
+            for s in ("static", "none") for v, m, kc in (("a", 0.002, 1.0), ("b", 0.004, 1.0), ("c", 0.002, 4.0))]
+    df = pd.DataFrame(rows)
+    assert figures.independent_columns(df, ["variant", "m", "Kc", "skull"]) == ["variant", "skull"]
+    assert figures._hue_labels(df, "skull", "gyrification_index")[:3] == ["variant=a", "variant=b", "variant=c"]
+    assert figures._hue_labels(df, "variant", "gyrification_index")[:3] == ["skull=static"] * 3
+    # grouped by m, the variant is still free (two variants share m = 0.002), and Kc is fixed by it
+    assert figures.independent_columns(df, ["variant", "Kc", "skull"], given=["m"]) == ["variant", "skull"]
