@@ -16,7 +16,7 @@ from foldframe.errors import FoldframeError, SpecError, StoreError
 from foldframe.core.health import HealthLimits
 from foldframe.io.run_store import RunWriter, load_checkpoint
 from foldframe.io.store_lock import StoreLock
-from foldframe.io.store_policy import run_decision, store_status
+from foldframe.io.store_policy import counted, run_decision, store_status
 from foldframe.core.registry import PluginRegistry
 from foldframe.core.scene import Scene
 from foldframe.core.simulation import Simulation, TimeSettings
@@ -33,10 +33,11 @@ def build_scene(spec: Spec, base_dir: Path | None = None) -> Scene:
         return builtin_scene(s.builtin, **s.params)
     from foldframe.io.scene_files import load_scene
 
-    return load_scene(*(_resolve(p, base_dir) for p in (s.surface, s.mask, s.regions)))
+    return load_scene(*(resolve_path(p, base_dir) for p in (s.surface, s.mask, s.regions)))
 
 
-def _resolve(path: str | None, base_dir: Path | str | None) -> Path | None:
+def resolve_path(path: str | None, base_dir: Path | str | None) -> Path | None:
+    """A spec's file path: as written when absolute or without a base folder, else in ``base_dir``."""
     if path is None:
         return None
     p = Path(path)
@@ -56,7 +57,7 @@ def scene_key(spec: Spec, base_dir: Path | str | None = None) -> str:
         return json.dumps(["builtin", s.builtin, s.params], sort_keys=True, default=str)
     files = []
     for p in (s.surface, s.mask, s.regions):
-        path = _resolve(p, base_dir)
+        path = resolve_path(p, base_dir)
         files.append(None if path is None else [str(path.resolve()), path.stat().st_mtime_ns if path.exists() else 0])
     return json.dumps(["files", files])
 
@@ -316,11 +317,7 @@ def _kept(writer: RunWriter) -> str:
         return "no snapshot was committed"
     t = writer.attrs.get("t_committed")
     upto = f" (up to t = {t:g})" if isinstance(t, float) else ""
-    return f"{_count(n, 'committed snapshot')}{upto} and the checkpoint of the last are kept"
-
-
-def _count(n: int, what: str) -> str:
-    return f"{n} {what}" + ("" if n == 1 else "s")
+    return f"{counted(n, 'committed snapshot')}{upto} and the checkpoint of the last are kept"
 
 
 def _one_line(exc: BaseException) -> str:

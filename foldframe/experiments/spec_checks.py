@@ -158,8 +158,9 @@ class SpecChecker:
             raise SpecError(origin.error(["scene", "regions"], str(exc))) from None
 
     def _resolve(self, path: str) -> Path:
-        p = Path(path)
-        return p if p.is_absolute() or self.base_dir is None else self.base_dir / p
+        from foldframe.experiments.experiment import resolve_path
+
+        return resolve_path(path, self.base_dir)
 
     @staticmethod
     def _scene_label(spec: Spec) -> str:

@@ -134,8 +134,8 @@ def run_sweep(plan: Plan, out_dir: str | Path, workers: int | None = None, sched
     base = None if plan.base_dir is None else str(Path(plan.base_dir).resolve())
     tasks = []
     for run, outcome in zip(plan.runs, result.runs):
-        status = store_status(outcome.store, run.spec.model_dump_json())  # a hint: the worker decides under the lock
-        if not overwrite and status.kind == "complete":
+        # a hint: the worker decides under the lock
+        if not overwrite and (status := store_status(outcome.store, run.spec.model_dump_json())).kind == "complete":
             outcome.status, outcome.note, outcome.final_gi = "complete", "already complete", final_gi(status)
         else:
             tasks.append((outcome, RunTask(run.spec, str(outcome.store), resume, overwrite, base)))

@@ -45,11 +45,6 @@ class StoreStatus:
     detail: str = ""
 
     @property
-    def committed(self) -> bool:
-        """Whether the store holds a readable committed snapshot (a run's data to open)."""
-        return self.kind in ("complete", "unfinished", "other_spec")
-
-    @property
     def resumable(self) -> bool:
         """An unfinished run whose last commit names a checkpoint to continue from."""
         return self.kind == "unfinished" and bool(self.attrs.get("checkpoint"))
@@ -57,7 +52,7 @@ class StoreStatus:
     def describe(self) -> str:
         """What is there, for messages: ``'small', complete, 1 snapshot``."""
         name = _spec_name(self.attrs)
-        return f"{name!r}, {self.attrs.get('status')}, {_count(self.attrs.get('n_committed', 0), 'snapshot')}"
+        return f"{name!r}, {self.attrs.get('status')}, {counted(self.attrs.get('n_committed', 0), 'snapshot')}"
 
 
 def store_status(path: str | Path, spec_json: str | None = None) -> StoreStatus:
@@ -102,7 +97,7 @@ def run_decision(status: StoreStatus, *, resume: bool, overwrite: bool) -> RunAc
     if resume:
         return "resume"
     n = status.attrs.get("n_committed", 0)
-    raise StoreError(f"{path}: holds an unfinished run of this spec ({_count(n, 'snapshot')} committed, "
+    raise StoreError(f"{path}: holds an unfinished run of this spec ({counted(n, 'snapshot')} committed, "
                      f"status {status.attrs.get('status')!r}); "
                      "continue it with --resume, or start it again with --overwrite")
 
@@ -143,5 +138,6 @@ def _spec_name(attrs: dict[str, Any]) -> Any:
         return None
 
 
-def _count(n: int, what: str) -> str:
+def counted(n: int, what: str) -> str:
+    """``n`` and ``what``, plural unless n is 1: ``'3 snapshots'``."""
     return f"{n} {what}" + ("" if n == 1 else "s")

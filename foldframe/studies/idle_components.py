@@ -52,14 +52,10 @@ def run_component_costs(n_steps: int = 300, subdivisions: int = 5,
     for name, case in cases.items():
         sims[name] = build_scope_simulation(subdivisions, case.get("constraints"), case.get("forces"),
                                             mask=case.get("mask", True), scene=scene, registry=registry)
-    watch = {}
-    for name, case in cases.items():
-        plugin = plugin_named(sims[name], case["component"].split(":", 1)[1])
-        if hasattr(plugin, "n_rebuilds"):
-            watch[name] = plugin
+    plugins = {name: plugin_named(sims[name], case["component"].split(":", 1)[1]) for name, case in cases.items()}
+    watch = {name: plugin for name, plugin in plugins.items() if hasattr(plugin, "n_rebuilds")}
     timed = time_steps_interleaved(sims, n_steps, watch=watch)
-    direct = time_calls_interleaved({name: plugin_named(sims[name], case["component"].split(":", 1)[1])
-                                     for name, case in cases.items()}, sims, direct_calls)
+    direct = time_calls_interleaved(plugins, sims, direct_calls)
     base = 1e3 * median(timed["paper forces"]["step"])
     rows = []
     for name, case in cases.items():

@@ -41,12 +41,12 @@ class KernelStep:
         fusion = simulation.fusion
         self._updates = [f.fused_update if f in fusion else f.update for f in simulation.forces]
         self._own_forces = [f.add_force for f in simulation.forces if f not in fusion]
-        self._forward = simulation.state.extra["rest_updates"][0] % 2 == 0
 
     def step(self) -> None:
         """One step of ``dt``: move, rest-state updates, forces (fused passes, then the others), correct."""
-        sim, forward = self.simulation, self._forward
+        sim = self.simulation
         state, dt, integrator = sim.state, sim.time.dt, sim.integrator
+        forward = state.extra["rest_updates"][0] % 2 == 0  # the order Simulation.step takes from it
         integrator.propose(state, dt)
         for update in self._updates if forward else self._updates[::-1]:
             update(state, dt)
@@ -55,7 +55,6 @@ class KernelStep:
         for add_force in self._own_forces:
             add_force(state)
         integrator.finish(state, dt)
-        self._forward = not forward
         state.extra["rest_updates"][0] += 1
         state.step += 1
         state.t = state.step * dt

@@ -28,7 +28,7 @@ from foldframe.studies import memory_floor
 from foldframe.studies.kernel_steps import KernelStep
 from foldframe.studies.simulations import (VERTEX_ORDER, build_paper_simulation, build_continuum_row_simulation,
                                            stable_dt)
-from foldframe.studies.timing import machine, median_ms, thread_counts, time_components, time_interleaved_threads
+from foldframe.studies.timing import cell, machine, median_ms, thread_counts, time_components, time_interleaved_threads
 from foldframe.studies.yardstick import minimal_yardstick_for
 
 
@@ -207,10 +207,6 @@ def run_scaling(subdivisions: tuple[int, ...] = (4, 5, 6, 7), rounds: int = 40) 
     return rows
 
 
-def _cell(value, spec: str, width: int) -> str:
-    return f"{'-':>{width}s}" if value is None else f"{value:{width}{spec}}"
-
-
 def _component_lines(components: dict[str, float]) -> list[str]:
     """One line per component, slowest first, the names in a column as wide as the longest."""
     width = max(32, *(len(key) for key in components))
@@ -229,7 +225,7 @@ def format_bench(result: dict) -> str:
              f"  {'':20s} {'ms/step':>10s} {'ms/step':>10s} {'yardstick':>10s} {'':>8s}"]
     for row in result.get("rows", []):
         lines.append(f"  {row['label']:20s} {row['ms_1_thread']:10.3f} {row['ms_all_cores']:10.3f} "
-                     f"{row['over_minimal']:10.2f} {_cell(row.get('over_floor'), '.2f', 8)}")
+                     f"{row['over_minimal']:10.2f} {cell(row.get('over_floor'), '8.2f'):>8s}")
         if row.get("over_own_yardstick") is not None:
             lines.append(f"  {'':20s} ({row['over_own_yardstick']:.2f}x its own yardstick, "
                          f"{row['own_yardstick_ms']:.3f} ms/step)")
