@@ -9,6 +9,7 @@ import numpy as np
 from foldframe.core.surface import Surface
 
 if TYPE_CHECKING:
+    from foldframe.core.volume import Volume
     from foldframe.geometry.voxel_mask import VoxelMask
 
 
@@ -23,6 +24,9 @@ class Scene:
         default scene's ``"central"`` region used by the regional-growth hypothesis
     name : short name used in output attrs and messages
     description : one paragraph on where the scene comes from
+    volume : tetrahedra under the surface (a volumetric scene, :mod:`foldframe.core.volume`), or None;
+        when given, ``surface`` is its boundary and the surface's vertices are its first
+        ``volume.n_surface`` nodes
     """
 
     surface: Surface
@@ -30,3 +34,4 @@ class Scene:
     regions: dict[str, np.ndarray] = field(default_factory=dict)
     name: str = "scene"
     description: str = ""
+    volume: "Volume | None" = None

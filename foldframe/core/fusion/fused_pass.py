@@ -84,7 +84,7 @@ class FusedPass:
             kernel = "force"
         if state.surface is not self._surface:  # the rows are made once per surface (dihedrals: computed)
             self._surface, self._blocks = state.surface, {}
-            self._rows = [element_set.elements(state.surface) for element_set in self._sets]
+            self._rows = [element_set.elements(state) for element_set in self._sets]
             self._vertices = self._rows[0] if len(self._rows) == 1 else np.hstack(self._rows)
         args = (state.position, state.velocity, *self._rows, state.force, *[data() for data in self._data])
         n_threads = self.threads(self._vertices.shape[0])  # element indices, however many lanes

@@ -229,5 +229,6 @@ ELEMENT_KINDS: dict[str, ElementKind] = {
     "pair": ElementKind("pair", 2, pair_pass_source),
     "dihedral": ElementKind("dihedral", 4, dihedral_pass_source, ("foldframe.geometry.hinge_kernels",)),
     "face": corner_kind("face", 3),
+    "tet": corner_kind("tet", 4),
 }
 """The kinds of element a fused pass runs over."""

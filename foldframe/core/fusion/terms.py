@@ -71,11 +71,19 @@ from foldframe.geometry.hinge_kernels import oriented_hinges
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
-    from foldframe.core.surface import Surface
 
 
-def _dihedral_rows(surface: "Surface") -> np.ndarray:
+def _dihedral_rows(state: "State") -> np.ndarray:
+    surface = state.surface
     return oriented_hinges(surface.faces, surface.edge_faces, surface.hinges)
+
+
+def _tet_rows(state: "State") -> np.ndarray:
+    volume = state.scene.volume
+    if volume is None:
+        raise PluginError(f"element terms on 'tets' need a volumetric scene; scene '{state.scene.name}' is a "
+                          "surface only (give [scene] mesh = \"FILE.mesh\" or a tetrahedralized scene)")
+    return volume.tets
 
 
 @dataclass(frozen=True)
@@ -85,23 +93,24 @@ class ElementSet:
     name : the name terms use (``"edges"``)
     kind : the generalized coordinate's kind, a key of
         :data:`foldframe.core.fusion.kinds.ELEMENT_KINDS` (``"pair"``, ``"dihedral"``, ``"face"``)
-    rows : the (n_elements, k) int64 vertex indices of the elements of a surface (k the kind's
-        number of vertices), made once per surface
+    rows : the (n_elements, k) int64 vertex (node) indices of the elements of a state's scene (k the
+        kind's number of vertices), made once per surface
     """
 
     name: str
     kind: str
-    rows: Callable[["Surface"], np.ndarray]
+    rows: Callable[["State"], np.ndarray]
 
-    def elements(self, surface: "Surface") -> np.ndarray:
-        return self.rows(surface)
+    def elements(self, state: "State") -> np.ndarray:
+        return self.rows(state)
 
 
 ELEMENT_SETS: dict[str, ElementSet] = {
-    "edges": ElementSet("edges", "pair", lambda surface: surface.edges),
-    "hinges": ElementSet("hinges", "pair", lambda surface: surface.hinges),
+    "edges": ElementSet("edges", "pair", lambda state: state.surface.edges),
+    "hinges": ElementSet("hinges", "pair", lambda state: state.surface.hinges),
     "dihedrals": ElementSet("dihedrals", "dihedral", _dihedral_rows),
-    "faces": ElementSet("faces", "face", lambda surface: surface.faces),
+    "faces": ElementSet("faces", "face", lambda state: state.surface.faces),
+    "tets": ElementSet("tets", "tet", _tet_rows),
 }
 """The element sets a term may name, in the order their passes run."""
 

@@ -16,8 +16,9 @@ def corner_springs(e, c0, c1, c2, c3, a1x, a1y, a1z, a2x, a2y, a2z, a3x, a3y, a3
     return -k * a1x, -k * a1y, -k * a1z, -k * a2x, -k * a2y, -k * a2z, -k * a3x, -k * a3y, -k * a3z
 
 
-def four_corner_rows(surface) -> np.ndarray:
+def four_corner_rows(state) -> np.ndarray:
     """Each face with the tip of its first edge's other face: four vertices per element."""
+    surface = state.surface
     return np.ascontiguousarray(np.column_stack([surface.faces, surface.hinges[surface.face_edges[:, 0], 0]]))
 
 
@@ -29,7 +30,7 @@ def test_a_kind_with_four_corners_is_one_entry_of_each_table(monkeypatch):
                       ["springs"])
     state.force.fill(0.0)
     fused.run(state, do_update=False, forward=True, do_force=True)
-    x, rows = state.position, four_corner_rows(state.surface)
+    x, rows = state.position, four_corner_rows(state)
     expected = np.zeros_like(x)
     for k in (1, 2, 3):
         a = x[rows[:, k]] - x[rows[:, 0]]
