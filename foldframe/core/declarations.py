@@ -81,6 +81,9 @@ def shape_of(var: Variable, state: "State") -> tuple[int, ...] | None:
     scene without a mask: the plugin then has nothing to keep)."""
     surface = state.surface
     sizes = {"vertex": surface.n_vertices, "edge": len(surface.edges), "face": surface.n_faces, "xyz": 3, "one": 1}
+    volume = state.scene.volume
+    if volume is not None:  # a volume's arrays: per node (the surface's vertices first), per tet, 3x3 tensors
+        sizes.update(node=volume.n_nodes, tet=volume.n_tets, i3=3, j3=3)
     mask = state.scene.mask
     if mask is not None:
         sizes.update(zip(("i", "j", "k"), mask.labels.shape))

@@ -90,6 +90,9 @@ class Simulation:
         self.state = State.initial(scene, density=density, positions=positions)
         self.state.extra["rest_updates"] = np.zeros(1, dtype=np.int64)  # declared in CORE_EXTRA_VARIABLES
         self.mean_edge = self.state.surface.mean_edge_length(self.state.position)
+        # a volume's growth lives in its tets, not in the surface's rest lengths: its surface edges
+        # are not held to them (the crumple check), only its motion is checked
+        self._health_edges = self.state.surface.edges if scene.volume is None else np.empty((0, 2), np.int64)
         self.timings: dict[str, list[float]] | None = None
         self._timer: StageTimer | None = None
         self._observers = plugin_manager()
@@ -292,7 +295,7 @@ class Simulation:
     def diagnose(self) -> Diagnosis | None:
         """The cause if the run has blown up now (``str()`` of it is one line), else None."""
         s = self.state
-        return diagnose(s.position, s.velocity, s.surface.edges, s.rest_edge_length,
+        return diagnose(s.position, s.velocity, self._health_edges, s.rest_edge_length,
                         self.integrator.move_time(self.time.dt), self.mean_edge, self.health)
 
     def _fail(self, cause: "Diagnosis | str") -> InstabilityError:

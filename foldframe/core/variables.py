@@ -14,7 +14,8 @@ class Variable:
     """Declaration of one state array.
 
     dims : names of its axes: ``vertex``, ``edge``, ``face``, ``xyz`` (3), ``one`` (1), ``i``, ``j``,
-        ``k`` (the scene mask's voxel axes); ``time`` for a scalar series a plugin reports
+        ``k`` (the scene mask's voxel axes); in a volumetric scene also ``node``, ``tet`` and ``i3``,
+        ``j3`` (3 each: a tensor's rows and columns); ``time`` for a scalar series a plugin reports
     units : physical units ("mm", "1/time", "" for dimensionless)
     description : one line
     dtype : numpy dtype of the array the core allocates for a provided variable

@@ -75,7 +75,17 @@ def scene_for(spec: Spec, base_dir: Path | str | None = None) -> Scene:
 
 
 def initial_positions(spec: Spec, scene: Scene) -> np.ndarray:
-    """Scene vertices with the spec's initial geometry change (push) and seeded noise, mm."""
+    """Scene vertices with the spec's initial geometry change (push) and seeded noise, mm; in a
+    volumetric scene every node, the surface's moved so and the interior's as they are."""
+    x = _initial_surface_positions(spec, scene)
+    if scene.volume is None:
+        return x
+    nodes = scene.volume.nodes.copy()
+    nodes[:len(x)] = x
+    return nodes
+
+
+def _initial_surface_positions(spec: Spec, scene: Scene) -> np.ndarray:
     surface = scene.surface
     x = surface.vertices.copy()
     normals = surface.vertex_normals(x)
@@ -246,7 +256,7 @@ def _run_to_store(sim: Simulation, writer: RunWriter, progress: bool, skip_first
         for plugin in [*sim.forces, *sim.constraints]:
             reports.update(plugin.report(state))
         with guard.deferred():
-            writer.write_snapshot(state, measure_snapshot(state.position, state.surface.faces), reports)
+            writer.write_snapshot(state, measure_snapshot(state.surface_position, state.surface.faces), reports)
 
     try:
         with guard.installed():

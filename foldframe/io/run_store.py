@@ -8,6 +8,8 @@ Layout (dims ``time``, ``vertex``, ``face``, ``corner``, ``xyz``)::
     gyrification_index(time)             1
     mean_abs_gaussian_curvature(time)    1/mm^2
     mean_curvature(time, vertex)         1/mm
+    node_position(time, node, xyz)       mm, volumetric scenes only: every node, in the file's order
+    vertex_node(vertex)                  volumetric scenes only: each surface vertex's node in that order
     <plugin reports>(time)               e.g. intracranial_volume from the dynamic skull
 
 Each snapshot is appended along ``time``; beside the arrays the store keeps the full
@@ -44,6 +46,8 @@ ZARR_FORMAT = 2
 MEASURE_ATTRS = {
     "position": {"units": "mm", "description": "vertex positions"},
     "faces": {"units": "", "description": "vertex indices of each triangle, counter-clockwise from outside"},
+    "node_position": {"units": "mm", "description": "every node of the volume, in its source file's node order"},
+    "vertex_node": {"units": "", "description": "the volume node (0-based, file order) of each surface vertex"},
     "area": {"units": "mm^2", "description": "total surface area"},
     "gyrification_index": {"units": "1", "description": "3D gyrification index: area / convex hull area"},
     "mean_abs_gaussian_curvature": {"units": "1/mm^2",
@@ -59,13 +63,16 @@ def snapshot_variables(state: State, measures, reports: dict[str, float]) -> dic
     Add a variable here (and its units to :data:`MEASURE_ATTRS`) to store it with every snapshot.
     """
     data = {
-        "position": (("time", "vertex", "xyz"), state.position[None].copy()),
+        "position": (("time", "vertex", "xyz"), state.surface_position[None].copy()),
         "area": (("time",), [measures.area]),
         "gyrification_index": (("time",), [measures.gyrification_index]),
         "mean_abs_gaussian_curvature": (("time",), [measures.mean_abs_gaussian_curvature]),
         "mean_curvature": (("time", "vertex"), measures.mean_curvature[None]),
         **{name: (("time",), [getattr(measures, name)]) for name in FOLD_SIZE_ATTRS},
     }
+    volume = state.scene.volume
+    if volume is not None:  # every node, in the node order of the file the volume came from
+        data["node_position"] = (("time", "node", "xyz"), volume.in_file_order(state.position)[None])
     for name, value in reports.items():
         data[name] = (("time",), [float(value)])
     return data
@@ -146,6 +153,9 @@ class RunWriter:
             self._series = None
             ds["faces"] = (("face", "corner"), state.surface.faces)
             ds["faces"].attrs.update(MEASURE_ATTRS["faces"])
+            if state.scene.volume is not None:
+                ds["vertex_node"] = (("vertex",), state.scene.volume.file_order[:state.n_surface])
+                ds["vertex_node"].attrs.update(MEASURE_ATTRS["vertex_node"])
             ds = ds.assign_coords(xyz=("xyz", ["x", "y", "z"]))
             ds.to_zarr(self.path, mode="w", consolidated=False, zarr_format=ZARR_FORMAT, write_empty_chunks=True)
             self._changed = None

@@ -1,0 +1,210 @@
+"""numba kernels of the volumetric model (``../shared/VOLUME.md``): per-tet shapes, nodal volumes,
+the neo-Hookean stress with the nodal J-bar and its inverted-element branch.
+
+Conventions: ``x`` (n_nodes, 3) float64 positions; ``tets`` (n_tets, 4) int64, positively oriented
+in the reference; a tet's *edge matrix* has the columns ``x1 - x0, x2 - x0, x3 - x0``; the grown rest
+edge matrix is ``Ar = G Ar0`` (``G`` the growth tensor), and the elasticity reads its inverse, the
+*rest shape inverse* ``Ar^-1`` (n_tets, 3, 3), which a growth plugin keeps up to date.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
+    return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
+
+
+@njit(cache=True)
+def reference_edge_matrices(x: np.ndarray, tets: np.ndarray, out: np.ndarray) -> None:
+    """Each tet's edge matrix ``Ar0`` (columns ``x1 - x0, x2 - x0, x3 - x0``) into ``out`` (n_tets, 3, 3)."""
+    for e in range(tets.shape[0]):
+        c0 = tets[e, 0]
+        for k in range(3):
+            ck = tets[e, k + 1]
+            for r in range(3):
+                out[e, r, k] = x[ck, r] - x[c0, r]
+
+
+@njit(cache=True)
+def current_nodal_volumes(x: np.ndarray, tets: np.ndarray, rest_node_volume: np.ndarray, out: np.ndarray,
+                          ratio: np.ndarray) -> None:
+    """``out_v = sum over the tets at v of det(A_e) / 24`` (a quarter of each tet's signed volume) and
+    ``ratio_v = out_v / rest_node_volume_v``, (n_nodes,) each."""
+    out[:] = 0.0
+    for e in range(tets.shape[0]):
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        d = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
+                  x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
+                  x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
+        out[c0] += d
+        out[c1] += d
+        out[c2] += d
+        out[c3] += d
+    for v in range(out.shape[0]):
+        ratio[v] = out[v] / rest_node_volume[v]
+
+
+@njit(cache=True)
+def inverse_edge_matrices(ar0: np.ndarray, out: np.ndarray) -> None:
+    """``out[e] = ar0[e]^-1`` for every tet, (n_tets, 3, 3)."""
+    for e in range(ar0.shape[0]):
+        out[e] = np.linalg.inv(ar0[e])
+
+
+@njit(cache=True, inline="always")
+def _inverted_piola(f: np.ndarray, mu: float, bulk: float, jbar: float, eps: float) -> np.ndarray:
+    """The first Piola stress of the energy extended linearly below the floor stretch ``eps`` on the
+    principal stretches (VOLUME.md, the "else" branch), (3, 3)."""
+    c = f.T @ f
+    l2s, v = np.linalg.eigh(c)  # ascending: l1 is the smallest stretch
+    l1 = math.sqrt(max(l2s[0], 0.0))
+    l2 = math.sqrt(max(l2s[1], 0.0))
+    l3 = math.sqrt(max(l2s[2], 0.0))
+    u = f @ v
+    for r in range(3):
+        u[r, 0] /= l1 if l1 > 0.0 else 1.0
+        u[r, 1] /= l2
+        u[r, 2] /= l3
+    if np.linalg.det(f) < 0.0:
+        l1 = -l1
+        for r in range(3):
+            u[r, 0] = -u[r, 0]
+    q = (eps * l2 * l3) ** (2.0 / 3.0)
+    kj = bulk * (jbar - 1.0)
+    p11 = mu / 3.0 * (2.0 * eps - l2 * l2 / eps - l3 * l3 / eps) / q + kj * l2 * l3
+    p22 = (mu / 3.0 * (-eps * eps / l2 + 2.0 * l2 - l3 * l3 / l2) / q
+           + mu / 9.0 * (-4.0 * eps / l2 - 4.0 * l2 / eps + 2.0 * l3 * l3 / (eps * l2)) / q * (l1 - eps)
+           + kj * l1 * l3)
+    p33 = (mu / 3.0 * (-eps * eps / l3 - l2 * l2 / l3 + 2.0 * l3) / q
+           + mu / 9.0 * (-4.0 * eps / l3 + 2.0 * l2 * l2 / (eps * l3) - 4.0 * l3 / eps) / q * (l1 - eps)
+           + kj * l1 * l2)
+    diag = np.zeros((3, 3))
+    diag[0, 0], diag[1, 1], diag[2, 2] = p11, p22, p33
+    return u @ diag @ v.T
+
+
+@njit(cache=True, inline="always")
+def _load3(m: np.ndarray, e: int) -> tuple:
+    return (m[e, 0, 0], m[e, 0, 1], m[e, 0, 2], m[e, 1, 0], m[e, 1, 1], m[e, 1, 2], m[e, 2, 0], m[e, 2, 1],
+            m[e, 2, 2])
+
+
+@njit(cache=True, inline="always")
+def _mul3(a, b) -> tuple:
+    """The product of two 3x3 matrices given row-major as 9-tuples."""
+    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+            a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
+
+
+@njit(cache=True, inline="always")
+def _cofactor3(m) -> tuple:
+    """The cofactor matrix of a 3x3 matrix (row-major 9-tuple): ``det(m) m^-T``; its columns are
+    ``m2 x m3, m3 x m1, m1 x m2`` for m's columns m1, m2, m3."""
+    return (m[4] * m[8] - m[5] * m[7], m[5] * m[6] - m[3] * m[8], m[3] * m[7] - m[4] * m[6],
+            m[2] * m[7] - m[1] * m[8], m[0] * m[8] - m[2] * m[6], m[1] * m[6] - m[0] * m[7],
+            m[1] * m[5] - m[2] * m[4], m[2] * m[3] - m[0] * m[5], m[0] * m[4] - m[1] * m[3])
+
+
+@njit(cache=True)
+def add_neo_hookean_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
+                           ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float,
+                           f: np.ndarray) -> int:
+    """Add every tet's elastic force into ``f`` (n_nodes, 3); return the number of tets that took the
+    inverted branch.
+
+    rest_inverse (n_tets, 3, 3) ``Ar^-1``; fraction (n_tets,) the cortical fraction ``gm`` (shear modulus
+    ``mu_w (1 - gm) + mu_g gm``); ratio (n_nodes,) each node's current over grown rest volume (averaged
+    over a tet's corners: its J-bar); bulk K; eps the floor stretch.  Regular branch: ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I``
+    and the corner forces ``-(1/6) sigma cof(A)``; inverted branch: ``P cof(Ar) / 6`` from the grown rest shape.
+    """
+    inverted = 0
+    b = np.empty((3, 3))
+    for e in range(tets.shape[0]):
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        a = (x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
+             x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
+             x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2])
+        ri = _load3(rest_inverse, e)
+        fm = _mul3(a, ri)
+        ca = _cofactor3(a)
+        j = (a[0] * ca[0] + a[1] * ca[1] + a[2] * ca[2]) * (ri[0] * (ri[4] * ri[8] - ri[5] * ri[7])
+                                                           - ri[1] * (ri[3] * ri[8] - ri[5] * ri[6])
+                                                           + ri[2] * (ri[3] * ri[7] - ri[4] * ri[6]))
+        b00 = fm[0] * fm[0] + fm[1] * fm[1] + fm[2] * fm[2]
+        b11 = fm[3] * fm[3] + fm[4] * fm[4] + fm[5] * fm[5]
+        b22 = fm[6] * fm[6] + fm[7] * fm[7] + fm[8] * fm[8]
+        b01 = fm[0] * fm[3] + fm[1] * fm[4] + fm[2] * fm[5]
+        b02 = fm[0] * fm[6] + fm[1] * fm[7] + fm[2] * fm[8]
+        b12 = fm[3] * fm[6] + fm[4] * fm[7] + fm[5] * fm[8]
+        jbar = 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3])
+        mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
+        regular = j > 0.0
+        if regular:
+            floor = eps * eps
+            if min(b00 - abs(b01) - abs(b02), min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) < floor:
+                b[0, 0], b[1, 1], b[2, 2] = b00, b11, b22
+                b[0, 1] = b[1, 0] = b01
+                b[0, 2] = b[2, 0] = b02
+                b[1, 2] = b[2, 1] = b12
+                regular = np.linalg.eigvalsh(b)[0] >= floor
+        if regular:
+            s = mu * j ** (-5.0 / 3.0)
+            p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) / 3.0
+            s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
+            s01, s02, s12 = s * b01, s * b02, s * b12
+            k = -1.0 / 6.0
+            for col in range(3):  # corner col + 1 gets -(1/6) sigma (column col of cof(A))
+                n0, n1, n2 = ca[col], ca[3 + col], ca[6 + col]
+                g0 = k * (s00 * n0 + s01 * n1 + s02 * n2)
+                g1 = k * (s01 * n0 + s11 * n1 + s12 * n2)
+                g2 = k * (s02 * n0 + s12 * n1 + s22 * n2)
+                node = tets[e, col + 1]
+                f[node, 0] += g0
+                f[node, 1] += g1
+                f[node, 2] += g2
+                f[c0, 0] -= g0
+                f[c0, 1] -= g1
+                f[c0, 2] -= g2
+        else:
+            inverted += 1
+            fmat = np.array(fm).reshape(3, 3)
+            piola = _inverted_piola(fmat, mu, bulk, jbar, eps)
+            cr = _cofactor3(np.linalg.inv(rest_inverse[e]).ravel())
+            for col in range(3):  # corner col + 1 gets -P (column col of cof(Ar)) / 6
+                n0, n1, n2 = cr[col], cr[3 + col], cr[6 + col]
+                node = tets[e, col + 1]
+                for r in range(3):
+                    g = -(piola[r, 0] * n0 + piola[r, 1] * n1 + piola[r, 2] * n2) / 6.0
+                    f[node, r] += g
+                    f[c0, r] -= g
+    return inverted
+
+
+@njit(cache=True)
+def neo_hookean_energy(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
+                       node_volume: np.ndarray, rest_node_volume: np.ndarray, mu_g: float, mu_w: float,
+                       bulk: float) -> float:
+    """``sum_e V0_e mu_e / 2 (tr(B_e) J_e^(-2/3) - 3) + sum_v V0_v K / 2 (V_v / V0_v - 1)^2`` (regular
+    branch: every tet positive and not compressed below the floor stretch)."""
+    total = 0.0
+    a = np.empty((3, 3))
+    for e in range(tets.shape[0]):
+        for r in range(3):
+            for k in range(3):
+                a[r, k] = x[tets[e, k + 1], r] - x[tets[e, 0], r]
+        fm = a @ rest_inverse[e]
+        mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
+        tr_b = np.sum(fm * fm)
+        total += mu / 2.0 * (tr_b * np.linalg.det(fm) ** (-2.0 / 3.0) - 3.0) / (6.0 * np.linalg.det(rest_inverse[e]))
+    for v in range(node_volume.shape[0]):
+        total += rest_node_volume[v] * bulk / 2.0 * (node_volume[v] / rest_node_volume[v] - 1.0) ** 2
+    return total

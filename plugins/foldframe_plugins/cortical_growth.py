@@ -1,0 +1,193 @@
+"""The `cortical-growth` plugin: tangential growth of a cortical layer of thickness H(t) (Tallinen et al. 2016).
+
+Each tet ``e`` of a volumetric scene grows by ``G_e = I + (I - n_e n_e^T) gm_e a(t)`` (``../shared/VOLUME.md``,
+steps 1, 4 and 6): ``a(t)`` the growth amount of the law, ``n_e`` the tet's growth normal (the
+normalised sum of the surface normals at its corners' nearest surface nodes, fixed), and its
+cortical fraction ``gm_e = gr_e / (1 + exp(sharpness (d_e / H(t) - 1)))``, with ``d_e`` and ``gr_e`` the
+means over its corners of the distance to the nearest surface node and of the growth mask, and the
+layer thickness ``H(t) = thickness + thickness_rate t``.  The cortex grows in its plane only; the
+white matter (``gm`` near 0) does not grow (`core-growth` is the white matter's own growth).
+
+Timing, as the published implementations compute it: the step that brings the state from ``t`` to
+``t + dt`` gives the forces at ``t + dt`` the growth tensor of time ``t`` (the growth lags one step)
+and the shear moduli (``state.extra["cortical_fraction"]``, read by `neo-hookean`) of time ``t + dt``.
+It also brings the grown rest volume of every node (``rest_node_volume``, a quarter of
+``det(G_e Ar0_e)`` of its tets, ``det G_e = (1 + gm_e a)^2``) and the masses ``density V0_v`` up to date.
+
+Laws of ``a(t)`` (``law``): ``"linear"``, ``a = rate t`` (the presets'); ``"logistic"``,
+``a = amount (1 / (1 + exp(-rate (t - midpoint))) - 1 / (1 + exp(rate midpoint)))`` (0 at t = 0, ``amount``
+at the end); ``"table"``, piecewise linear through ``times`` and ``amounts``.  Growth mask (``mask``):
+``"tallinen2016"``, the presets' no-growth ellipsoid deep inside, on the reference coordinates
+(VOLUME.md: ``r = |((X + 0.1) 0.714, Y, Z - 0.05)|``, ``gr = max(1 - 10 (0.6 - r), 0)`` for ``r < 0.6``,
+else 1), or ``"none"`` (1 everywhere).  It adds no force.
+"""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numba import njit
+from pydantic import model_validator
+
+from foldframe.errors import PluginError
+from foldframe.plugin import Force, Params, hookimpl, param
+
+if TYPE_CHECKING:
+    from foldframe.core.state import State
+
+
+@njit(cache=True)
+def grow_tets(tets: np.ndarray, reference_inverse: np.ndarray, normal_image: np.ndarray, normal: np.ndarray,
+              mean_mask: np.ndarray, mean_depth: np.ndarray, rest_share: np.ndarray, amount: float,
+              core_ratio: float, thickness_now: float, sharpness: float, density: float, fraction: np.ndarray,
+              rest_inverse: np.ndarray, rest_node_volume: np.ndarray, mass: np.ndarray) -> None:
+    """One growth update, in place.
+
+    ``fraction`` (n_tets,) holds the cortical fractions of the earlier time on entry (they and ``amount``
+    make this update's growth tensors) and those at ``thickness_now`` on exit.  With ``s = gm a`` the
+    tangential and ``c = core_ratio (1 - gm) a`` the isotropic growth, ``G = (1 + c + s) I - s n n^T``
+    (eigenvalues ``1 + c + s`` twice in the plane, ``1 + c`` along n), so that
+    ``Ar^-1 = Ar0^-1 G^-1 = Ar0^-1 / (1 + c + s) + (1 / (1 + c) - 1 / (1 + c + s)) (Ar0^-1 n) n^T`` into
+    ``rest_inverse`` (n_tets, 3, 3), and ``det(Ar) / 24 = (1 + c + s)^2 (1 + c) rest_share`` summed into the
+    grown nodal rest volumes and the masses ``density V0`` (n_nodes,).  reference_inverse (n_tets, 3, 3)
+    ``Ar0^-1``; normal_image (n_tets, 3) ``Ar0^-1 n``; normal (n_tets, 3) unit n (zero: isotropic growth);
+    mean_mask, mean_depth, rest_share (``det(Ar0) / 24``) (n_tets,)."""
+    rest_node_volume[:] = 0.0
+    for e in range(tets.shape[0]):
+        gm = fraction[e]
+        fraction[e] = mean_mask[e] / (1.0 + math.exp(sharpness * (mean_depth[e] / thickness_now - 1.0)))
+        s = gm * amount
+        c = core_ratio * (1.0 - gm) * amount
+        tangential = 1.0 / (1.0 + c + s)
+        extra = 1.0 / (1.0 + c) - tangential
+        for r in range(3):
+            for k in range(3):
+                rest_inverse[e, r, k] = reference_inverse[e, r, k] * tangential + extra * normal_image[e, r] * normal[e, k]
+        share = (1.0 + c + s) * (1.0 + c + s) * (1.0 + c) * rest_share[e]
+        for k in range(4):
+            rest_node_volume[tets[e, k]] += share
+    for v in range(mass.shape[0]):
+        mass[v] = density * rest_node_volume[v]
+
+
+def growth_normals(x: np.ndarray, surface_faces: np.ndarray, n_surface: int, tets: np.ndarray,
+                   nearest: np.ndarray) -> np.ndarray:
+    """Each tet's growth normal, (n_tets, 3): the normalised sum, over its corners, of the unit normal at the
+    corner's nearest surface node (the sum of its faces' unnormalised normals, normalised); zero where the
+    sum vanishes."""
+    a, b, c = (x[surface_faces[:, k]] for k in range(3))
+    face_normal = np.cross(b - a, c - a)
+    node_normal = np.zeros((n_surface, 3))
+    for k in range(3):
+        np.add.at(node_normal, surface_faces[:, k], face_normal)
+    node_normal /= np.linalg.norm(node_normal, axis=1, keepdims=True)
+    total = node_normal[nearest[tets]].sum(axis=1)
+    length = np.linalg.norm(total, axis=1, keepdims=True)
+    return np.ascontiguousarray(np.divide(total, length, out=np.zeros_like(total), where=length > 0))
+
+
+def tallinen_mask(x: np.ndarray) -> np.ndarray:
+    """The presets' growth mask on reference coordinates ``x`` (n_nodes, 3), normalised units: 0 in an
+    ellipsoid about the basal ganglia, rising to 1 over a shell 0.1 thick."""
+    r = np.linalg.norm(np.column_stack([(x[:, 0] + 0.1) * 0.714, x[:, 1], x[:, 2] - 0.05]), axis=1)
+    return np.where(r < 0.6, np.maximum(1.0 - 10.0 * (0.6 - r), 0.0), 1.0)
+
+
+class CorticalGrowthParams(Params):
+    law: Literal["linear", "logistic", "table"] = param("linear", "", "growth law of the amount a(t)")
+    rate: float = param(1.829, "1/time", "linear: a = rate t; logistic: the logistic rate", ge=0)
+    amount: float = param(1.829, "", "logistic: the amount at the end", ge=0)
+    midpoint: float = param(0.5, "time", "logistic: the time of fastest growth")
+    times: tuple[float, ...] = param((), "time", "table: increasing times")
+    amounts: tuple[float, ...] = param((), "", "table: the amount at each time")
+    thickness: float = param(0.042, "length", "cortical thickness H at t = 0", gt=0)
+    thickness_rate: float = param(0.01, "length/time", "dH/dt")
+    sharpness: float = param(10.0, "", "steepness of the cortical fraction's sigmoid across the depth H", gt=0)
+    mask: Literal["tallinen2016", "none"] = param("tallinen2016", "", "growth mask gr on the nodes")
+    core_ratio: float = param(0.0, "", "isotropic growth of the white matter as a fraction of the cortex's amount a(t) "
+                              "(0: the core does not grow, 1: as fast as the cortex, isotropically)", ge=0)
+
+    @model_validator(mode="after")
+    def _table(self) -> "CorticalGrowthParams":
+        if self.law == "table":
+            if len(self.times) < 2 or len(self.times) != len(self.amounts):
+                raise ValueError("law = 'table' needs times and amounts of the same length, at least 2")
+            if np.any(np.diff(self.times) <= 0):
+                raise ValueError(f"times = {list(self.times)}: expected increasing times")
+        return self
+
+
+class CorticalGrowth(Force):
+    """Tangential growth of the cortical layer's tets, with the one-step lag of the published model."""
+
+    name = "cortical-growth"
+    Params = CorticalGrowthParams
+    reads = ("position",)
+    writes = ("rest_shape_inverse", "cortical_fraction", "rest_node_volume", "mass")
+    runs_after = ("neo-hookean",)
+
+    def amount(self, t: float) -> float:
+        """The growth amount ``a(t)`` of the law (dimensionless)."""
+        p = self.params
+        if p.law == "linear":
+            return p.rate * t
+        if p.law == "logistic":
+            return p.amount * (1.0 / (1.0 + math.exp(-p.rate * (t - p.midpoint)))
+                               - 1.0 / (1.0 + math.exp(p.rate * p.midpoint)))
+        return float(np.interp(t, p.times, p.amounts))
+
+    def thickness(self, t: float) -> float:
+        """The cortical layer's thickness ``H(t)``; a run whose H reaches 0 is refused."""
+        h = self.params.thickness + self.params.thickness_rate * t
+        if h <= 0:
+            raise PluginError(f"cortical-growth: the thickness H = thickness + thickness_rate t = {h:g} at t = {t:g}; "
+                              "expected H > 0 over the run")
+        return h
+
+    def setup(self, state: State) -> None:
+        from scipy.spatial import cKDTree
+
+        volume = state.scene.volume
+        if volume is None:
+            raise PluginError(f"'cortical-growth' needs a volumetric scene; scene '{state.scene.name}' is a surface only")
+        x, n_s = state.extra["reference_position"], state.n_surface
+        depth, nearest = cKDTree(x[:n_s]).query(x)
+        gr = tallinen_mask(x) if self.params.mask == "tallinen2016" else np.ones(len(x))
+        tets = volume.tets
+        self.tets = tets
+        self.normal = growth_normals(x, state.surface.faces, n_s, tets, nearest)
+        self.mean_mask = np.ascontiguousarray(gr[tets].mean(axis=1))
+        self.mean_depth = np.ascontiguousarray(depth[tets].mean(axis=1))
+        self.rest_share = np.ascontiguousarray(volume.tet_volumes(x) / 4.0)
+        self.reference_inverse = state.extra["rest_shape_inverse"].copy()  # neo-hookean's Ar0^-1, before growth
+        self.normal_image = np.ascontiguousarray(np.einsum("eij,ej->ei", self.reference_inverse, self.normal))
+        self.restored(state)
+        self._grow(state, state.t, state.t)
+
+    def restored(self, state: State) -> None:
+        """Nothing of the rest state is derived: it is in the state's arrays (``cortical_fraction`` is the
+        earlier time's at the start of an update).  At setup, the fractions of the start's time."""
+        if state.step == 0:
+            state.extra["cortical_fraction"][:] = self._fraction(self.thickness(state.t))
+
+    def _fraction(self, thickness: float) -> np.ndarray:
+        return self.mean_mask / (1.0 + np.exp(self.params.sharpness * (self.mean_depth / thickness - 1.0)))
+
+    def _grow(self, state: State, then: float, now: float) -> None:
+        extra = state.extra
+        grow_tets(self.tets, self.reference_inverse, self.normal_image, self.normal, self.mean_mask, self.mean_depth,
+                  self.rest_share, self.amount(then), float(self.params.core_ratio), self.thickness(now),
+                  float(self.params.sharpness), float(state.density), extra["cortical_fraction"],
+                  extra["rest_shape_inverse"], extra["rest_node_volume"], state.mass)
+
+    def add_force(self, state: State) -> None:
+        """No force: growth acts on the rest state only."""
+
+    def update(self, state: State, dt: float) -> None:
+        self._grow(state, state.t, state.t + dt)
+
+
+@hookimpl
+def foldframe_register_plugins() -> list[type]:
+    return [CorticalGrowth]

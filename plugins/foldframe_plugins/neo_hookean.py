@@ -1,0 +1,112 @@
+"""The `neo-hookean` force: the brain as a compressible neo-Hookean solid of tetrahedra (Tallinen et al. 2016).
+
+Energy (``../shared/VOLUME.md``, step 5), over the tets ``e`` and the nodes ``v`` of a volumetric scene::
+
+    E = sum_e V0_e mu_e / 2 (tr(B_e) J_e^(-2/3) - 3)  +  sum_v V0_v K / 2 (V_v / V0_v - 1)^2
+
+with ``F = A Ar^-1`` (``A`` the tet's current edge matrix, ``Ar = G Ar0`` its grown rest one, ``G`` the
+growth tensor; a growth plugin such as `cortical-growth` keeps ``Ar^-1``,
+``state.extra["rest_shape_inverse"]``, and the nodes' grown rest volumes up to date), ``B = F F^T``, ``J = det F``,
+``V0_e = det(Ar) / 6``; ``V_v`` and ``V0_v`` a quarter of the current and grown rest volumes of the
+node's tets.  The volume term is a sum over nodes: its stress ``K (Jbar - 1) I`` uses the tet's
+J-bar, the mean of ``V_v / V0_v`` over its corners, which couples neighbouring tets and avoids the
+volumetric locking of linear tets.  ``mu_e = mu_w (1 - gm_e) + mu_g gm_e`` with the tet's cortical
+fraction ``gm_e`` (``state.extra["cortical_fraction"]``, 0 without a growth plugin).
+
+Tets compressed below the floor stretch ``eps`` on a principal axis, or inverted, take the energy
+extended linearly below ``eps`` (VOLUME.md's "else" branch), so an inverted tet is pushed back
+instead of stopping the run; :meth:`NeoHookean.report` counts them at snapshots (``inverted_tets``).
+
+Written with its own two kernels, not as element terms of the fused pass: the J-bar needs every
+node's volume before any tet's stress, a sweep over all tets before the force sweep, which the
+fused pass's one sweep (an element's update, then its force) cannot express.
+
+Units: lengths and moduli as the scene's (the presets' normalised units, or mm and kPa).
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from foldframe.errors import PluginError
+from foldframe.plugin import Force, Params, Variable, hookimpl, param
+from foldframe_plugins._tet_kernels import (add_neo_hookean_forces, current_nodal_volumes, inverse_edge_matrices,
+                                            neo_hookean_energy, reference_edge_matrices)
+
+if TYPE_CHECKING:
+    from foldframe.core.state import State
+
+
+class NeoHookeanParams(Params):
+    mu_g: float = param(1.0, "stress", "shear modulus of the cortex (grey matter), where the cortical fraction is 1",
+                        gt=0)
+    mu_w: float = param(1.167, "stress", "shear modulus of the white matter, where the cortical fraction is 0", gt=0)
+    bulk: float = param(5.0, "stress", "bulk modulus K of the nodal volume term", ge=0)
+    eps: float = param(0.1, "", "floor stretch: below it the energy is extended linearly (inverted tets)",
+                       gt=0, lt=1)
+
+
+class NeoHookean(Force):
+    """Neo-Hookean tetrahedra with the nodal J-bar and the inverted-element extension."""
+
+    name = "neo-hookean"
+    Params = NeoHookeanParams
+    reads = ("position",)
+    writes = ("force",)
+    provides = {
+        "rest_shape_inverse": Variable(("tet", "i3", "j3"), "1/length", "Ar^-1 of each tet: the inverse of its grown "
+                                       "rest edge matrix G Ar0", shared=True),
+        "cortical_fraction": Variable(("tet",), "", "cortical fraction gm of each tet (its shear modulus "
+                                      "mu_w (1 - gm) + mu_g gm)"),
+        "rest_node_volume": Variable(("node",), "volume", "grown rest volume V0 of each node: a quarter of the "
+                                     "grown rest volumes of its tets", shared=True),
+        "node_volume": Variable(("node",), "volume", "current volume V of each node, at the last force sum"),
+        "node_volume_ratio": Variable(("node",), "", "V / V0 of each node, at the last force sum"),
+        "reference_position": Variable(("node", "xyz"), "length", "the start positions: the tets' reference shapes"),
+    }
+    reports = {"inverted_tets": Variable(("time",), "", "tets in the inverted-element branch at the last force sum")}
+
+    def setup(self, state: State) -> None:
+        volume = state.scene.volume
+        if volume is None:
+            raise PluginError(f"force 'neo-hookean' needs a volumetric scene; scene '{state.scene.name}' is a surface "
+                              "only: give [scene] mesh = \"FILE.mesh\" (or a scene with tetrahedra)")
+        extra = state.extra
+        extra["reference_position"][:] = state.position
+        ar0 = np.empty((volume.n_tets, 3, 3))
+        reference_edge_matrices(state.position, volume.tets, ar0)
+        inverse_edge_matrices(ar0, extra["rest_shape_inverse"])
+        extra["rest_node_volume"][:] = volume.nodal_volumes(state.position)
+        self.tets = volume.tets
+        self.inverted = 0
+
+    def restored(self, state: State) -> None:
+        self.tets = state.scene.volume.tets
+
+    def _volumes(self, state: State) -> None:
+        extra = state.extra
+        current_nodal_volumes(state.position, self.tets, extra["rest_node_volume"], extra["node_volume"],
+                              extra["node_volume_ratio"])
+
+    def add_force(self, state: State) -> None:
+        self._volumes(state)
+        extra, p = state.extra, self.params
+        self.inverted = add_neo_hookean_forces(state.position, self.tets, extra["rest_shape_inverse"],
+                                               extra["cortical_fraction"], extra["node_volume_ratio"], float(p.mu_g),
+                                               float(p.mu_w), float(p.bulk), float(p.eps), state.force)
+
+    def energy(self, state: State) -> float:
+        self._volumes(state)
+        extra, p = state.extra, self.params
+        return float(neo_hookean_energy(state.position, self.tets, extra["rest_shape_inverse"],
+                                        extra["cortical_fraction"], extra["node_volume"], extra["rest_node_volume"],
+                                        float(p.mu_g), float(p.mu_w), float(p.bulk)))
+
+    def report(self, state: State) -> dict[str, float]:
+        return {"inverted_tets": float(self.inverted)}
+
+
+@hookimpl
+def foldframe_register_plugins() -> list[type]:
+    return [NeoHookean]
