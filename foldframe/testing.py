@@ -50,7 +50,7 @@ __all__ = [
     "check_adds_not_assigns", "check_element_terms", "check_force_is_gradient", "check_momentum", "check_stiffness_rows", "dense_matrix",
     "find_plugin",
     "forces_of", "gershgorin_bound", "hessian_row_sums", "largest_mass_normalised_eigenvalue", "make_plugin",
-    "make_scene", "make_state", "net_torque", "numeric_gradient", "numeric_hessian",
+    "make_scene", "make_state", "make_volume_scene", "net_torque", "numeric_gradient", "numeric_hessian",
 ]
 
 
@@ -100,6 +100,29 @@ def make_state(subdivisions: int = 2, seed: int = 0, jitter: float = 0.1, rest_j
     state.rest_hinge_length *= 1.0 + rest_jitter * rng.uniform(-1.0, 1.0, n_edges)
     state.velocity[:] = velocity * rng.normal(size=state.velocity.shape)
     return state
+
+
+_KUHN = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
+"""The six tets of a cube (corner ``k`` at ``(k & 1, k >> 1 & 1, k >> 2 & 1)``) around its diagonal 0-7."""
+
+
+def make_volume_scene(cells: int = 3, half_size: float = 1.0, jitter: float = 0.15, seed: int = 0) -> Scene:
+    """A volumetric scene: the cube ``[-half_size, half_size]^3`` cut into ``cells^3`` cubes of six tets
+    each (``6 cells^3`` tets, ``(cells + 1)^3`` nodes), its interior nodes moved by up to ``jitter`` cell
+    sizes (seeded), its boundary the scene's surface."""
+    from foldframe.core.volume import Volume
+
+    n = cells + 1
+    grid = np.stack(np.meshgrid(*[np.linspace(-half_size, half_size, n)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    inside = (np.abs(grid) < half_size - 1e-12).all(axis=1)
+    grid[inside] += jitter * (2 * half_size / cells) * np.random.default_rng(seed).uniform(-1, 1, (inside.sum(), 3))
+    i, j, k = np.meshgrid(*[np.arange(cells)] * 3, indexing="ij")
+    origin = (i * n * n + j * n + k).ravel()
+    corner = np.array([(c >> 2 & 1) * n * n + (c >> 1 & 1) * n + (c & 1) for c in range(8)])
+    tets = (origin[:, None, None] + corner[_KUHN][None]).reshape(-1, 4)
+    volume = Volume.from_arrays(grid, tets, source=f"cube-{cells}")
+    surface = Surface.from_arrays(volume.nodes[:volume.n_surface], volume.boundary_faces, source=volume.source)
+    return Scene(surface=surface, volume=volume, name=f"cube-{cells}")
 
 
 def make_plugin(cls: type["Plugin"], state: State, **params: Any) -> "Plugin":

@@ -76,6 +76,10 @@ def check_declarations(plugins: Sequence, integrator=None) -> dict[str, Variable
     return variables
 
 
+VOLUME_DIMS = ("node", "tet", "i3", "j3")
+"""The dims only a volumetric scene has."""
+
+
 def shape_of(var: Variable, state: "State") -> tuple[int, ...] | None:
     """The array shape of ``var``'s dims on ``state``'s mesh and mask (None for voxel dims in a
     scene without a mask: the plugin then has nothing to keep)."""
@@ -92,6 +96,9 @@ def shape_of(var: Variable, state: "State") -> tuple[int, ...] | None:
     try:
         return tuple(sizes[d] for d in var.dims)
     except KeyError as exc:
+        if exc.args[0] in VOLUME_DIMS:
+            raise PluginError(f"a plugin of this run keeps an array per {exc.args[0]}: it needs a volumetric scene, and "
+                              f"scene '{state.scene.name}' is a surface only (give [scene] mesh = \"FILE.mesh\")") from None
         known = ", ".join(sizes)
         raise PluginError(f"a provided variable has dim {exc.args[0]!r}, which this run does not have "
                           f"(known: {known})") from None

@@ -64,7 +64,8 @@ def grow_tets(tets: np.ndarray, reference_inverse: np.ndarray, normal_image: np.
         for r in range(3):
             for k in range(3):
                 rest_inverse[e, r, k] = reference_inverse[e, r, k] * tangential + extra * normal_image[e, r] * normal[e, k]
-        share = (1.0 + c + s) * (1.0 + c + s) * (1.0 + c) * rest_share[e]
+        along = 1.0 + c + s * (1.0 - (normal[e, 0] ** 2 + normal[e, 1] ** 2 + normal[e, 2] ** 2))  # 1 + c for unit n
+        share = (1.0 + c + s) * (1.0 + c + s) * along * rest_share[e]
         for k in range(4):
             rest_node_volume[tets[e, k]] += share
     for v in range(mass.shape[0]):

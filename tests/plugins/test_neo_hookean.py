@@ -1,0 +1,101 @@
+"""The neo-hookean force: minus the gradient of its energy, momentum-free, zero at rest, and continuous
+where a compressed tet enters the inverted-element branch."""
+import numpy as np
+import pytest
+
+from foldframe.core.declarations import setup_plugins
+from foldframe.core.state import State
+from foldframe.errors import PluginError
+from foldframe.testing import (check_adds_not_assigns, check_force_is_gradient, check_momentum, forces_of,
+                               make_plugin, make_state, make_volume_scene)
+from foldframe_plugins.neo_hookean import NeoHookean
+
+
+def grown_state(seed: int = 0, strain: float = 0.05):
+    """A 162-tet cube whose rest shapes are grown by random tensors near I, with random cortical fractions."""
+    state = State.initial(make_volume_scene(3, seed=seed))
+    plugin = make_plugin(NeoHookean, state)
+    rng = np.random.default_rng(seed)
+    growth = np.eye(3) + strain * rng.uniform(-1, 1, (state.scene.volume.n_tets, 3, 3))
+    inverse = state.extra["rest_shape_inverse"]
+    inverse[:] = np.linalg.solve(growth, np.eye(3)[None]).transpose(0, 2, 1) @ inverse.transpose(0, 2, 1)
+    inverse[:] = inverse.transpose(0, 2, 1)  # (G Ar0)^-1 = Ar0^-1 G^-1
+    state.extra["cortical_fraction"][:] = rng.uniform(0, 1, len(inverse))
+    state.extra["rest_node_volume"] *= 1.0 + 0.1 * rng.uniform(-1, 1, state.position.shape[0])
+    return state, plugin
+
+
+def test_force_is_minus_the_energy_gradient_with_growth_and_the_nodal_jbar():
+    state, plugin = grown_state()
+    assert plugin.energy(state) > 0.0
+    check_force_is_gradient(plugin, state, rtol=1e-6)
+
+
+def test_force_adds_and_carries_no_net_force_or_torque():
+    state, plugin = grown_state(seed=1)
+    check_adds_not_assigns(plugin, state)
+    check_momentum(plugin, state, rtol=1e-10)
+
+
+def test_no_force_at_the_reference_shape():
+    state = State.initial(make_volume_scene(3))
+    plugin = make_plugin(NeoHookean, state)
+    f = forces_of(plugin, state)
+    assert np.abs(f).max() < 1e-13
+    assert plugin.energy(state) == pytest.approx(0.0, abs=1e-13)
+
+
+def test_a_uniformly_compressed_cube_pushes_outward_with_the_bulk_modulus():
+    state = State.initial(make_volume_scene(2, jitter=0.0))
+    plugin = make_plugin(NeoHookean, state, bulk=5.0)
+    state.position *= 0.9  # J = 0.729: the deviatoric stress vanishes, sigma = K (J - 1) I
+    f = forces_of(plugin, state)
+    surface = state.surface_position
+    outward = np.einsum("ij,ij->i", f[:len(surface)], surface)
+    assert (outward > 0).all()
+    # the total normal force on a face of the cube of area A is -sigma A = K (1 - J) A
+    top = np.isclose(surface[:, 2], 0.9)
+    assert f[:len(surface)][top, 2].sum() == pytest.approx(5.0 * (1 - 0.9 ** 3) * 1.8 ** 2, rel=1e-12)
+
+
+def stretched_tet_force(l1: float) -> np.ndarray:
+    """The forces on a single unit tet stretched to ``l1`` along x (1 along y, z)."""
+    from foldframe.core.scene import Scene
+    from foldframe.core.surface import Surface
+    from foldframe.core.volume import Volume
+
+    nodes = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    volume = Volume.from_arrays(nodes, np.array([[0, 1, 2, 3]]))
+    scene = Scene(surface=Surface.from_arrays(volume.nodes, volume.boundary_faces), volume=volume)
+    state = State.initial(scene)
+    plugin = make_plugin(NeoHookean, state, eps=0.1)
+    state.position[:, 0] *= l1
+    return forces_of(plugin, state), plugin.inverted
+
+
+def test_the_inverted_branch_meets_the_regular_one_at_the_floor_stretch():
+    above, inverted_above = stretched_tet_force(0.1 + 1e-9)
+    below, inverted_below = stretched_tet_force(0.1 - 1e-9)
+    assert (inverted_above, inverted_below) == (0, 1)
+    assert np.abs(above - below).max() < 1e-6 * np.abs(above).max()
+
+
+def test_an_inverted_tet_is_pushed_back_toward_positive_volume():
+    f, inverted = stretched_tet_force(-0.3)  # node 1 pushed through the opposite face
+    assert inverted == 1
+    assert f[1, 0] > 0.0  # back toward +x, where the tet has its volume
+
+
+def test_a_surface_scene_is_refused_in_one_line():
+    with pytest.raises(PluginError, match="needs a volumetric scene"):
+        make_plugin(NeoHookean, make_state())
+
+
+def test_the_state_of_a_volume_holds_every_node_with_masses_from_nodal_volumes():
+    scene = make_volume_scene(3)
+    state = State.initial(scene, density=0.01)
+    assert state.position.shape == (scene.volume.n_nodes, 3)
+    assert state.surface_position.shape == (scene.surface.n_vertices, 3)
+    assert np.shares_memory(state.surface_position, state.position)
+    assert state.mass.sum() == pytest.approx(0.01 * 8.0, rel=1e-12)  # the cube [-1, 1]^3
+    setup_plugins(state, [])
