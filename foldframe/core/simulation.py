@@ -108,7 +108,7 @@ class Simulation:
         self._update_calls = [p.fused_update if p in self.fusion else p.update for p in self._plugins]
         self._update_calls_reversed = self._update_calls[::-1]
         for constraint in self.constraints:
-            problem = constraint.check(self.state, self.state.position)
+            problem = constraint.check(self.state, self.state.surface_position)
             if problem:
                 raise ConstraintError(f"the start violates constraint '{constraint.name}': {problem}")
         self.sum_forces()
@@ -148,9 +148,15 @@ class Simulation:
 
     def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
         """Stage ``constrain``: clear ``state.restricted``; every constraint, in spec order,
-        restricts ``x_new`` (n_vertices, 3) mm in place.  Returns the sum of their counts."""
+        restricts ``x_new`` (n_vertices, 3) mm in place.  Returns the sum of their counts.
+
+        Constraints act on the outer surface: in a volumetric scene they get the surface's rows of
+        ``x_old`` and ``x_new`` (views of the first ``n_surface`` nodes), the interior moves freely."""
         state = self.state
         state.restricted.fill(False)
+        n = state.n_surface
+        if x_new.shape[0] != n:
+            x_old, x_new = x_old[:n], x_new[:n]
         if self._observed:
             return self._observed_stage(stages.CONSTRAIN, self.constraints,
                                         lambda c: c.restrict(state, x_old, x_new) or 0)

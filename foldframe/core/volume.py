@@ -22,6 +22,7 @@ import numpy as np
 
 from foldframe.core.surface import INDEX
 from foldframe.errors import SurfaceError
+from foldframe.geometry.vertex_order import locality_order
 
 SLIVER_RATIO = 1e-6
 """A tet whose volume is below this times its longest edge cubed is refused as degenerate (a
@@ -37,7 +38,7 @@ class Volume:
     n_surface : the first ``n_surface`` nodes are the outer surface's vertices, in its order
     boundary_faces : (n_faces, 3) int64, the outer surface's triangles over nodes ``< n_surface``
     file_order : (n_nodes,) int64, node ``k`` here is node ``file_order[k]`` (0-based) of the source
-    labels : (n_tets,) int64, each tet's domain label from the file (0 when it had none)
+    labels : (n_tets,) int64, each tet's domain label from the file (0 when it had none), in this tet order
     source : where it came from, for messages
     """
 
@@ -98,11 +99,17 @@ class Volume:
             raise SurfaceError(f"{source}: face node indices must lie in 0..{n - 1} (0-based)")
         on_surface = np.zeros(n, dtype=bool)
         on_surface[faces.ravel()] = True
-        order = np.concatenate([np.flatnonzero(on_surface), np.flatnonzero(~on_surface)]).astype(INDEX)
+        # locality: neighbours near each other in memory (reverse Cuthill-McKee), then surface first
+        pairs = tets[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2)
+        local = locality_order(pairs, n)
+        order = np.concatenate([local[on_surface[local]], local[~on_surface[local]]]).astype(INDEX)
         new_index = np.empty(n, dtype=INDEX)
         new_index[order] = np.arange(n, dtype=INDEX)
+        new_tets = new_index[tets]
+        tet_order = np.argsort(new_tets.min(axis=1), kind="stable")
         labels = np.zeros(len(tets), dtype=INDEX) if labels is None else np.ascontiguousarray(labels, dtype=INDEX)
-        return cls(nodes=np.ascontiguousarray(nodes[order]), tets=np.ascontiguousarray(new_index[tets]),
+        labels = labels[tet_order]
+        return cls(nodes=np.ascontiguousarray(nodes[order]), tets=np.ascontiguousarray(new_tets[tet_order]),
                    n_surface=int(on_surface.sum()), boundary_faces=np.ascontiguousarray(new_index[faces]),
                    file_order=order, labels=labels, source=source)
 

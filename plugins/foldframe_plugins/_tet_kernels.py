@@ -114,6 +114,26 @@ def _cofactor3(m) -> tuple:
             m[1] * m[5] - m[2] * m[4], m[2] * m[3] - m[0] * m[5], m[0] * m[4] - m[1] * m[3])
 
 
+@njit(cache=True, inline="always")
+def _edge_matrix(x: np.ndarray, tets: np.ndarray, e: int) -> tuple:
+    c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+    return (x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
+            x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
+            x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2])
+
+
+@njit(cache=True, inline="always")
+def _scatter(f: np.ndarray, tets: np.ndarray, e: int, col: int, g0: float, g1: float, g2: float) -> None:
+    """Add ``g`` to corner ``col + 1`` of tet ``e`` and ``-g`` to its corner 0."""
+    node, c0 = tets[e, col + 1], tets[e, 0]
+    f[node, 0] += g0
+    f[node, 1] += g1
+    f[node, 2] += g2
+    f[c0, 0] -= g0
+    f[c0, 1] -= g1
+    f[c0, 2] -= g2
+
+
 @njit(cache=True)
 def add_neo_hookean_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
                            ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float,
@@ -123,16 +143,16 @@ def add_neo_hookean_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.nda
 
     rest_inverse (n_tets, 3, 3) ``Ar^-1``; fraction (n_tets,) the cortical fraction ``gm`` (shear modulus
     ``mu_w (1 - gm) + mu_g gm``); ratio (n_nodes,) each node's current over grown rest volume (averaged
-    over a tet's corners: its J-bar); bulk K; eps the floor stretch.  Regular branch: ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I``
-    and the corner forces ``-(1/6) sigma cof(A)``; inverted branch: ``P cof(Ar) / 6`` from the grown rest shape.
+    over a tet's corners: its J-bar); bulk K; eps the floor stretch.  Regular branch (``J > 0`` and the
+    smallest eigenvalue of ``B`` at least ``eps^2``): ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I`` and the
+    corner forces ``-(1/6) sigma cof(A)``.  The tets Gershgorin's bound cannot place in it are left to
+    :func:`_add_unsure_forces`, after the loop, so that the loop is arithmetic only.
     """
-    inverted = 0
-    b = np.empty((3, 3))
+    unsure = np.empty(tets.shape[0], dtype=np.int64)
+    n_unsure = 0
+    floor = eps * eps
     for e in range(tets.shape[0]):
-        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-        a = (x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
-             x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
-             x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2])
+        a = _edge_matrix(x, tets, e)
         ri = _load3(rest_inverse, e)
         fm = _mul3(a, ri)
         ca = _cofactor3(a)
@@ -145,47 +165,52 @@ def add_neo_hookean_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.nda
         b01 = fm[0] * fm[3] + fm[1] * fm[4] + fm[2] * fm[5]
         b02 = fm[0] * fm[6] + fm[1] * fm[7] + fm[2] * fm[8]
         b12 = fm[3] * fm[6] + fm[4] * fm[7] + fm[5] * fm[8]
+        if not (j > 0.0 and min(b00 - abs(b01) - abs(b02),
+                                min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) >= floor):
+            unsure[n_unsure] = e
+            n_unsure += 1
+            continue
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
         jbar = 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3])
         mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
-        regular = j > 0.0
-        if regular:
-            floor = eps * eps
-            if min(b00 - abs(b01) - abs(b02), min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) < floor:
-                b[0, 0], b[1, 1], b[2, 2] = b00, b11, b22
-                b[0, 1] = b[1, 0] = b01
-                b[0, 2] = b[2, 0] = b02
-                b[1, 2] = b[2, 1] = b12
-                regular = np.linalg.eigvalsh(b)[0] >= floor
-        if regular:
-            s = mu * j ** (-5.0 / 3.0)
-            p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) / 3.0
-            s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
-            s01, s02, s12 = s * b01, s * b02, s * b12
-            k = -1.0 / 6.0
-            for col in range(3):  # corner col + 1 gets -(1/6) sigma (column col of cof(A))
-                n0, n1, n2 = ca[col], ca[3 + col], ca[6 + col]
-                g0 = k * (s00 * n0 + s01 * n1 + s02 * n2)
-                g1 = k * (s01 * n0 + s11 * n1 + s12 * n2)
-                g2 = k * (s02 * n0 + s12 * n1 + s22 * n2)
-                node = tets[e, col + 1]
-                f[node, 0] += g0
-                f[node, 1] += g1
-                f[node, 2] += g2
-                f[c0, 0] -= g0
-                f[c0, 1] -= g1
-                f[c0, 2] -= g2
+        s = mu * j ** (-5.0 / 3.0)
+        p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) / 3.0
+        s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
+        s01, s02, s12 = s * b01, s * b02, s * b12
+        k = -1.0 / 6.0
+        for col in range(3):  # corner col + 1 gets -(1/6) sigma (column col of cof(A))
+            n0, n1, n2 = ca[col], ca[3 + col], ca[6 + col]
+            _scatter(f, tets, e, col, k * (s00 * n0 + s01 * n1 + s02 * n2), k * (s01 * n0 + s11 * n1 + s12 * n2),
+                     k * (s02 * n0 + s12 * n1 + s22 * n2))
+    return _add_unsure_forces(x, tets, rest_inverse, fraction, ratio, mu_g, mu_w, bulk, eps, f, unsure[:n_unsure])
+
+
+@njit(cache=True)
+def _add_unsure_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
+                       ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float, f: np.ndarray,
+                       unsure: np.ndarray) -> int:
+    """The forces of the tets in ``unsure``, whose branch the exact smallest eigenvalue of ``B`` decides;
+    returns how many took the inverted branch (its corner forces ``-P cof(Ar) / 6``)."""
+    inverted = 0
+    for e in unsure:
+        fmat = np.array(_mul3(_edge_matrix(x, tets, e), _load3(rest_inverse, e))).reshape(3, 3)
+        j = np.linalg.det(fmat)
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        jbar = 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3])
+        mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
+        if j > 0.0 and np.linalg.eigvalsh(fmat @ fmat.T)[0] >= eps * eps:
+            b = fmat @ fmat.T
+            sigma = mu * j ** (-5.0 / 3.0) * (b - np.trace(b) / 3.0 * np.eye(3)) + bulk * (jbar - 1.0) * np.eye(3)
+            piola = j * sigma @ np.linalg.inv(fmat).T
         else:
             inverted += 1
-            fmat = np.array(fm).reshape(3, 3)
             piola = _inverted_piola(fmat, mu, bulk, jbar, eps)
-            cr = _cofactor3(np.linalg.inv(rest_inverse[e]).ravel())
-            for col in range(3):  # corner col + 1 gets -P (column col of cof(Ar)) / 6
-                n0, n1, n2 = cr[col], cr[3 + col], cr[6 + col]
-                node = tets[e, col + 1]
-                for r in range(3):
-                    g = -(piola[r, 0] * n0 + piola[r, 1] * n1 + piola[r, 2] * n2) / 6.0
-                    f[node, r] += g
-                    f[c0, r] -= g
+        cr = _cofactor3(np.linalg.inv(rest_inverse[e]).ravel())
+        for col in range(3):  # corner col + 1 gets -P (column col of cof(Ar)) / 6
+            n0, n1, n2 = cr[col], cr[3 + col], cr[6 + col]
+            _scatter(f, tets, e, col, -(piola[0, 0] * n0 + piola[0, 1] * n1 + piola[0, 2] * n2) / 6.0,
+                     -(piola[1, 0] * n0 + piola[1, 1] * n1 + piola[1, 2] * n2) / 6.0,
+                     -(piola[2, 0] * n0 + piola[2, 1] * n1 + piola[2, 2] * n2) / 6.0)
     return inverted
 
 

@@ -39,7 +39,8 @@ def integrator_settings():
     registry = discover()
     out = [("newmark", {"rest_update": "before-forces"}), ("newmark", {"rest_update": "after-step"}),
            ("implicit-newmark", {"newton_iterations": 1}), ("implicit-newmark", {"newton_iterations": 3}),
-           ("adaptive-newmark", {}), ("quasi-static", {"extrapolate": False}), ("quasi-static", {"extrapolate": True})]
+           ("adaptive-newmark", {}), ("quasi-static", {"extrapolate": False}), ("quasi-static", {"extrapolate": True}),
+           ("semi-implicit-euler", {})]
     assert {name for name, _ in out} == set(registry.integrators), "a new integrator needs a row here"
     return out
 

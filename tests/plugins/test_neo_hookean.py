@@ -58,8 +58,9 @@ def test_a_uniformly_compressed_cube_pushes_outward_with_the_bulk_modulus():
     assert f[:len(surface)][top, 2].sum() == pytest.approx(5.0 * (1 - 0.9 ** 3) * 1.8 ** 2, rel=1e-12)
 
 
-def stretched_tet_force(l1: float) -> np.ndarray:
-    """The forces on a single unit tet stretched to ``l1`` along x (1 along y, z)."""
+def stretched_tet_force(l1: float) -> tuple[np.ndarray, int]:
+    """The force on the corner at (1, 0, 0) of a single unit tet stretched to ``l1`` along x (1 along y, z),
+    and the number of inverted tets."""
     from foldframe.core.scene import Scene
     from foldframe.core.surface import Surface
     from foldframe.core.volume import Volume
@@ -70,7 +71,8 @@ def stretched_tet_force(l1: float) -> np.ndarray:
     state = State.initial(scene)
     plugin = make_plugin(NeoHookean, state, eps=0.1)
     state.position[:, 0] *= l1
-    return forces_of(plugin, state), plugin.inverted
+    tip = int(np.argmax(volume.nodes[:, 0]))
+    return forces_of(plugin, state)[tip], plugin.inverted
 
 
 def test_the_inverted_branch_meets_the_regular_one_at_the_floor_stretch():
@@ -83,7 +85,7 @@ def test_the_inverted_branch_meets_the_regular_one_at_the_floor_stretch():
 def test_an_inverted_tet_is_pushed_back_toward_positive_volume():
     f, inverted = stretched_tet_force(-0.3)  # node 1 pushed through the opposite face
     assert inverted == 1
-    assert f[1, 0] > 0.0  # back toward +x, where the tet has its volume
+    assert f[0] > 0.0  # back toward +x, where the tet has its volume
 
 
 def test_a_surface_scene_is_refused_in_one_line():
