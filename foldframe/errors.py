@@ -16,6 +16,12 @@ class SurfaceError(FoldframeError):
     """A surface is not a closed, consistently oriented 2-manifold, or cannot be read."""
 
 
+class MeshFileError(SurfaceError):
+    """A tetrahedral mesh file (``.mesh``) cannot be read: the message names the file, the line and
+    what was expected there.  A :class:`SurfaceError`, so code that catches bad scene geometry
+    catches it too."""
+
+
 class MaskError(FoldframeError):
     """A voxel mask cannot be read, or does not cover the surface."""
 

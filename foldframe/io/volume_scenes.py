@@ -1,0 +1,85 @@
+"""Volumetric scenes: a :class:`~foldframe.core.volume.Volume` and its boundary surface, from a
+``.mesh`` file (:func:`load_volume_scene`) or from a volume built in memory (:func:`volume_scene`).
+
+The scene's surface is the volume's boundary: its vertices are the volume's first ``n_surface``
+nodes, so every surface plugin, measure and the results page see the outer surface.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from foldframe.core.scene import Scene
+from foldframe.core.surface import Surface
+from foldframe.core.volume import Volume, boundary_faces, oriented_tets
+from foldframe.geometry.voxel_mask import VoxelMask
+from foldframe.io.tet_mesh_files import read_mesh
+
+
+def volume_scene(volume: Volume, *, name: str, description: str = "", mask: VoxelMask | None = None,
+                 regions: dict[str, np.ndarray] | None = None) -> Scene:
+    """The scene of ``volume``: its boundary as the surface (checked), with ``mask`` and ``regions``
+    ((n_surface,) bool each, over the surface's vertices)."""
+    surface = Surface.from_arrays(volume.nodes[:volume.n_surface], volume.boundary_faces, source=volume.source)
+    return Scene(surface=surface, mask=mask, regions=dict(regions or {}), name=name, description=description,
+                 volume=volume)
+
+
+def normalisation(nodes: np.ndarray) -> tuple[np.ndarray, float]:
+    """The presets' normalisation of ``nodes`` (n, 3): the centre (the mean node, (3,)) and the scale (the
+    largest distance from it to the bounding box along any axis); normalised = (nodes - centre) / scale."""
+    centre = nodes.mean(axis=0)
+    scale = float(max((nodes.max(axis=0) - centre).max(), (centre - nodes.min(axis=0)).max()))
+    return centre, scale
+
+
+def load_volume_scene(path: str | Path, normalise: bool = False, name: str | None = None) -> Scene:
+    """A volumetric scene from a ``.mesh`` file (:func:`~foldframe.io.tet_mesh_files.read_mesh`).
+
+    normalise : False (default): the coordinates as written (mm, or units already normalised);
+        True: the presets' normalisation (:func:`normalisation`), no axis swapped or mirrored
+    name : the scene's name (default: the file's stem)
+
+    The file's boundary faces are used when they are exactly the tets' boundary (oriented outward,
+    in the file's order); when they are missing or not (some other set of triangles), the boundary
+    is found from the tets and the description says so.  Raises a one-line
+    :class:`~foldframe.errors.SurfaceError` (a :class:`~foldframe.errors.MeshFileError` for the
+    format) naming the file: a bad record, an inverted-beyond-repair (degenerate) or sliver tet, a
+    boundary that is not a closed 2-manifold.
+    """
+    path = Path(path)
+    mesh = read_mesh(path)
+    nodes = mesh.nodes
+    notes = [f"{len(mesh.nodes)} nodes, {len(mesh.tets)} tets"]
+    if normalise:
+        centre, scale = normalisation(nodes)
+        nodes = (nodes - centre) / scale
+        notes.append(f"normalised: centre {np.round(centre, 6).tolist()}, scale {scale:.6g}")
+    source = str(path)
+    faces, note = _boundary(nodes, mesh.tets, mesh.faces, source)
+    if note:
+        notes.append(note)
+    volume = Volume.from_arrays(nodes, mesh.tets, faces, labels=mesh.tet_labels, source=source)
+    return volume_scene(volume, name=name or re.sub(r"\.mesh$", "", path.name, flags=re.IGNORECASE),
+                        description=f"tetrahedral mesh loaded from {path} ({'; '.join(notes)})")
+
+
+def _boundary(nodes: np.ndarray, tets: np.ndarray, faces: np.ndarray, source: str) -> tuple[np.ndarray, str]:
+    """The boundary triangles to use, outward, and a note when the file's own could not be."""
+    if tets.ndim != 2 or tets.shape[1] != 4 or not len(tets):
+        return faces, ""  # Volume.from_arrays says what is wrong
+    found = boundary_faces(oriented_tets(nodes, tets, source))
+    if not len(faces):
+        return found, "boundary faces found from the tets (the file has none)"
+    key_found = np.sort(found, axis=1)
+    key_file = np.sort(faces, axis=1)
+    order_found = np.lexsort(key_found.T[::-1])
+    order_file = np.lexsort(key_file.T[::-1])
+    if len(found) == len(faces) and np.array_equal(key_found[order_found], key_file[order_file]):
+        out = np.empty_like(found)
+        out[order_file] = found[order_found]  # the file's face order, each face oriented outward
+        return out, ""
+    return found, (f"boundary faces found from the tets: the file's {len(faces)} faces are not the tets' "
+                   f"{len(found)} boundary triangles")
