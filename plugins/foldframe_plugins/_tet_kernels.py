@@ -11,7 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from foldframe.plugin import serial_and_parallel
 
 
 @njit(cache=True, inline="always")
@@ -30,23 +32,53 @@ def reference_edge_matrices(x: np.ndarray, tets: np.ndarray, out: np.ndarray) ->
                 out[e, r, k] = x[ck, r] - x[c0, r]
 
 
-@njit(cache=True)
-def current_nodal_volumes(x: np.ndarray, tets: np.ndarray, rest_node_volume: np.ndarray, out: np.ndarray,
-                          ratio: np.ndarray) -> None:
-    """``out_v = sum over the tets at v of det(A_e) / 24`` (a quarter of each tet's signed volume) and
-    ``ratio_v = out_v / rest_node_volume_v``, (n_nodes,) each."""
-    out[:] = 0.0
-    for e in range(tets.shape[0]):
+def _tet_volume_shares(x: np.ndarray, tets: np.ndarray, out: np.ndarray) -> None:
+    """``out_e = det(A_e) / 24``, a quarter of each tet's signed volume, (n_tets,)."""
+    for e in prange(tets.shape[0]):
         c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-        d = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
-                  x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
-                  x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
-        out[c0] += d
-        out[c1] += d
-        out[c2] += d
-        out[c3] += d
-    for v in range(out.shape[0]):
-        ratio[v] = out[v] / rest_node_volume[v]
+        out[e] = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
+                       x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
+                       x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
+
+
+def _gather_volumes(ptr: np.ndarray, incidence: np.ndarray, share: np.ndarray, rest_node_volume: np.ndarray,
+                    out: np.ndarray, ratio: np.ndarray) -> None:
+    """``out_v`` = the sum of the shares of the tets at node v, in tet order; ``ratio_v = out_v / rest_v``."""
+    for v in prange(out.shape[0]):
+        total = 0.0
+        for k in range(ptr[v], ptr[v + 1]):
+            total += share[incidence[k] >> 2]
+        out[v] = total
+        ratio[v] = total / rest_node_volume[v]
+
+
+def _gather_forces(ptr: np.ndarray, incidence: np.ndarray, corner_force: np.ndarray, f: np.ndarray) -> None:
+    """``f_v +=`` the forces of the tet corners at node v (``corner_force`` (4 n_tets, 3), row ``4 e + k``
+    corner k of tet e), summed in tet order."""
+    for v in prange(f.shape[0]):
+        f0 = f1 = f2 = 0.0
+        for k in range(ptr[v], ptr[v + 1]):
+            row = incidence[k]
+            f0 += corner_force[row, 0]
+            f1 += corner_force[row, 1]
+            f2 += corner_force[row, 2]
+        f[v, 0] += f0
+        f[v, 1] += f1
+        f[v, 2] += f2
+
+
+tet_volume_shares, tet_volume_shares_parallel = serial_and_parallel(_tet_volume_shares)
+gather_volumes, gather_volumes_parallel = serial_and_parallel(_gather_volumes)
+gather_forces, gather_forces_parallel = serial_and_parallel(_gather_forces)
+
+
+def node_incidence(tets: np.ndarray, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(ptr, incidence)``: node v's tet corners are ``incidence[ptr[v]:ptr[v + 1]]``, each ``4 e + k``
+    (corner k of tet e), in increasing tet order; (n_nodes + 1,) and (4 n_tets,) int64."""
+    incidence = np.argsort(tets.ravel(), kind="stable").astype(np.int64)
+    ptr = np.zeros(n_nodes + 1, dtype=np.int64)
+    np.cumsum(np.bincount(tets.ravel(), minlength=n_nodes), out=ptr[1:])
+    return ptr, incidence
 
 
 @njit(cache=True)
@@ -123,35 +155,31 @@ def _edge_matrix(x: np.ndarray, tets: np.ndarray, e: int) -> tuple:
 
 
 @njit(cache=True, inline="always")
-def _scatter(f: np.ndarray, tets: np.ndarray, e: int, col: int, g0: float, g1: float, g2: float) -> None:
-    """Add ``g`` to corner ``col + 1`` of tet ``e`` and ``-g`` to its corner 0."""
-    node, c0 = tets[e, col + 1], tets[e, 0]
-    f[node, 0] += g0
-    f[node, 1] += g1
-    f[node, 2] += g2
-    f[c0, 0] -= g0
-    f[c0, 1] -= g1
-    f[c0, 2] -= g2
+def _put(g: np.ndarray, e: int, col: int, g0: float, g1: float, g2: float) -> None:
+    """Corner ``col + 1`` of tet ``e`` gets ``g``; corner 0 gathers minus the sum of the others."""
+    row = 4 * e + col + 1
+    g[row, 0] = g0
+    g[row, 1] = g1
+    g[row, 2] = g2
+    g[4 * e, 0] -= g0
+    g[4 * e, 1] -= g1
+    g[4 * e, 2] -= g2
 
 
-@njit(cache=True)
-def add_neo_hookean_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
-                           ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float,
-                           f: np.ndarray) -> int:
-    """Add every tet's elastic force into ``f`` (n_nodes, 3); return the number of tets that took the
-    inverted branch.
+def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
+                       ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float, g: np.ndarray,
+                       unsure: np.ndarray) -> None:
+    """Every tet's elastic corner forces into ``g`` (4 n_tets, 3), row ``4 e + k`` corner k of tet e.
 
     rest_inverse (n_tets, 3, 3) ``Ar^-1``; fraction (n_tets,) the cortical fraction ``gm`` (shear modulus
     ``mu_w (1 - gm) + mu_g gm``); ratio (n_nodes,) each node's current over grown rest volume (averaged
     over a tet's corners: its J-bar); bulk K; eps the floor stretch.  Regular branch (``J > 0`` and the
     smallest eigenvalue of ``B`` at least ``eps^2``): ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I`` and the
-    corner forces ``-(1/6) sigma cof(A)``.  The tets Gershgorin's bound cannot place in it are left to
-    :func:`_add_unsure_forces`, after the loop, so that the loop is arithmetic only.
+    corner forces ``-(1/6) sigma cof(A)``.  A tet Gershgorin's bound cannot place in it is marked in
+    ``unsure`` (n_tets,) bool for :func:`add_unsure_forces`, so that this loop is arithmetic only.
     """
-    unsure = np.empty(tets.shape[0], dtype=np.int64)
-    n_unsure = 0
     floor = eps * eps
-    for e in range(tets.shape[0]):
+    for e in prange(tets.shape[0]):
         a = _edge_matrix(x, tets, e)
         ri = _load3(rest_inverse, e)
         fm = _mul3(a, ri)
@@ -165,32 +193,34 @@ def add_neo_hookean_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.nda
         b01 = fm[0] * fm[3] + fm[1] * fm[4] + fm[2] * fm[5]
         b02 = fm[0] * fm[6] + fm[1] * fm[7] + fm[2] * fm[8]
         b12 = fm[3] * fm[6] + fm[4] * fm[7] + fm[5] * fm[8]
-        if not (j > 0.0 and min(b00 - abs(b01) - abs(b02),
-                                min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) >= floor):
-            unsure[n_unsure] = e
-            n_unsure += 1
+        unsure[e] = not (j > 0.0 and min(b00 - abs(b01) - abs(b02),
+                                         min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) >= floor)
+        if unsure[e]:
             continue
-        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-        jbar = 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3])
+        jbar = 0.25 * (ratio[tets[e, 0]] + ratio[tets[e, 1]] + ratio[tets[e, 2]] + ratio[tets[e, 3]])
         mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
         s = mu * j ** (-5.0 / 3.0)
         p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) / 3.0
         s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
         s01, s02, s12 = s * b01, s * b02, s * b12
         k = -1.0 / 6.0
+        g[4 * e, 0] = g[4 * e, 1] = g[4 * e, 2] = 0.0
         for col in range(3):  # corner col + 1 gets -(1/6) sigma (column col of cof(A))
             n0, n1, n2 = ca[col], ca[3 + col], ca[6 + col]
-            _scatter(f, tets, e, col, k * (s00 * n0 + s01 * n1 + s02 * n2), k * (s01 * n0 + s11 * n1 + s12 * n2),
-                     k * (s02 * n0 + s12 * n1 + s22 * n2))
-    return _add_unsure_forces(x, tets, rest_inverse, fraction, ratio, mu_g, mu_w, bulk, eps, f, unsure[:n_unsure])
+            _put(g, e, col, k * (s00 * n0 + s01 * n1 + s02 * n2), k * (s01 * n0 + s11 * n1 + s12 * n2),
+                 k * (s02 * n0 + s12 * n1 + s22 * n2))
+
+
+tet_corner_forces, tet_corner_forces_parallel = serial_and_parallel(_tet_corner_forces)
 
 
 @njit(cache=True)
-def _add_unsure_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
-                       ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float, f: np.ndarray,
-                       unsure: np.ndarray) -> int:
-    """The forces of the tets in ``unsure``, whose branch the exact smallest eigenvalue of ``B`` decides;
-    returns how many took the inverted branch (its corner forces ``-P cof(Ar) / 6``)."""
+def add_unsure_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
+                      ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float, g: np.ndarray,
+                      unsure: np.ndarray) -> int:
+    """The corner forces (into ``g``, as :func:`tet_corner_forces`) of the tets listed in ``unsure``, whose
+    branch the exact smallest eigenvalue of ``B`` decides; returns how many took the inverted branch (its
+    corner forces ``-P cof(Ar) / 6``)."""
     inverted = 0
     for e in unsure:
         fmat = np.array(_mul3(_edge_matrix(x, tets, e), _load3(rest_inverse, e))).reshape(3, 3)
@@ -206,11 +236,12 @@ def _add_unsure_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray
             inverted += 1
             piola = _inverted_piola(fmat, mu, bulk, jbar, eps)
         cr = _cofactor3(np.linalg.inv(rest_inverse[e]).ravel())
+        g[4 * e, 0] = g[4 * e, 1] = g[4 * e, 2] = 0.0
         for col in range(3):  # corner col + 1 gets -P (column col of cof(Ar)) / 6
             n0, n1, n2 = cr[col], cr[3 + col], cr[6 + col]
-            _scatter(f, tets, e, col, -(piola[0, 0] * n0 + piola[0, 1] * n1 + piola[0, 2] * n2) / 6.0,
-                     -(piola[1, 0] * n0 + piola[1, 1] * n1 + piola[1, 2] * n2) / 6.0,
-                     -(piola[2, 0] * n0 + piola[2, 1] * n1 + piola[2, 2] * n2) / 6.0)
+            _put(g, e, col, -(piola[0, 0] * n0 + piola[0, 1] * n1 + piola[0, 2] * n2) / 6.0,
+                 -(piola[1, 0] * n0 + piola[1, 1] * n1 + piola[1, 2] * n2) / 6.0,
+                 -(piola[2, 0] * n0 + piola[2, 1] * n1 + piola[2, 2] * n2) / 6.0)
     return inverted
 
 

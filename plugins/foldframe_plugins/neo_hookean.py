@@ -17,9 +17,12 @@ Tets compressed below the floor stretch ``eps`` on a principal axis, or inverted
 extended linearly below ``eps`` (VOLUME.md's "else" branch), so an inverted tet is pushed back
 instead of stopping the run; :meth:`NeoHookean.report` counts them at snapshots (``inverted_tets``).
 
-Written with its own two kernels, not as element terms of the fused pass: the J-bar needs every
+Written with its own kernels, not as element terms of the fused pass: the J-bar needs every
 node's volume before any tet's stress, a sweep over all tets before the force sweep, which the
-fused pass's one sweep (an element's update, then its force) cannot express.
+fused pass's one sweep (an element's update, then its force) cannot express.  Each sweep writes
+per-tet results (volume shares, corner forces: 96 bytes a tet) that a per-node gather then sums in
+tet order, so no two threads add into one node and a run is bitwise the same on any number of
+threads.
 
 Units: lengths and moduli as the scene's (the presets' normalised units, or mm and kPa).
 """
@@ -31,8 +34,13 @@ import numpy as np
 
 from foldframe.errors import PluginError
 from foldframe.plugin import Force, Params, Variable, hookimpl, param
-from foldframe_plugins._tet_kernels import (add_neo_hookean_forces, current_nodal_volumes, inverse_edge_matrices,
-                                            neo_hookean_energy, reference_edge_matrices)
+from foldframe.plugin import node_kernels_parallel
+from foldframe_plugins import _tet_kernels as kernels
+from foldframe_plugins._tet_kernels import (add_unsure_forces, inverse_edge_matrices, neo_hookean_energy,
+                                            node_incidence, reference_edge_matrices)
+
+PARALLEL_MIN_TETS = 4096
+"""Below this many tets the kernels run on one thread (starting the threads costs more)."""
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -78,23 +86,37 @@ class NeoHookean(Force):
         reference_edge_matrices(state.position, volume.tets, ar0)
         inverse_edge_matrices(ar0, extra["rest_shape_inverse"])
         extra["rest_node_volume"][:] = volume.nodal_volumes(state.position)
-        self.tets = volume.tets
-        self.inverted = 0
+        self.restored(state)
 
     def restored(self, state: State) -> None:
-        self.tets = state.scene.volume.tets
+        """Buffers and the node-to-corner incidence, from the scene's tets."""
+        volume = state.scene.volume
+        self.tets = volume.tets
+        self.ptr, self.incidence = node_incidence(volume.tets, volume.n_nodes)
+        self.shares = np.zeros(volume.n_tets)
+        self.corner_forces = np.zeros((4 * volume.n_tets, 3))
+        self.unsure = np.zeros(volume.n_tets, dtype=np.bool_)
+        self.inverted = 0
+
+    def _kernel(self, name: str):
+        parallel = node_kernels_parallel(len(self.tets), PARALLEL_MIN_TETS)
+        return getattr(kernels, name + "_parallel" if parallel else name)
 
     def _volumes(self, state: State) -> None:
         extra = state.extra
-        current_nodal_volumes(state.position, self.tets, extra["rest_node_volume"], extra["node_volume"],
-                              extra["node_volume_ratio"])
+        self._kernel("tet_volume_shares")(state.position, self.tets, self.shares)
+        self._kernel("gather_volumes")(self.ptr, self.incidence, self.shares, extra["rest_node_volume"],
+                                       extra["node_volume"], extra["node_volume_ratio"])
 
     def add_force(self, state: State) -> None:
         self._volumes(state)
         extra, p = state.extra, self.params
-        self.inverted = add_neo_hookean_forces(state.position, self.tets, extra["rest_shape_inverse"],
-                                               extra["cortical_fraction"], extra["node_volume_ratio"], float(p.mu_g),
-                                               float(p.mu_w), float(p.bulk), float(p.eps), state.force)
+        arguments = (state.position, self.tets, extra["rest_shape_inverse"], extra["cortical_fraction"],
+                     extra["node_volume_ratio"], float(p.mu_g), float(p.mu_w), float(p.bulk), float(p.eps),
+                     self.corner_forces)
+        self._kernel("tet_corner_forces")(*arguments, self.unsure)
+        self.inverted = add_unsure_forces(*arguments, np.flatnonzero(self.unsure))
+        self._kernel("gather_forces")(self.ptr, self.incidence, self.corner_forces, state.force)
 
     def energy(self, state: State) -> float:
         self._volumes(state)

@@ -101,3 +101,27 @@ def test_the_state_of_a_volume_holds_every_node_with_masses_from_nodal_volumes()
     assert np.shares_memory(state.surface_position, state.position)
     assert state.mass.sum() == pytest.approx(0.01 * 8.0, rel=1e-12)  # the cube [-1, 1]^3
     setup_plugins(state, [])
+
+
+def test_a_growing_run_is_bitwise_the_same_on_one_and_two_threads():
+    import numba
+
+    from foldframe.core.simulation import Simulation, TimeSettings
+    from foldframe_plugins.cortical_growth import CorticalGrowth, CorticalGrowthParams
+    from foldframe_plugins.semi_implicit_euler import SemiImplicitEuler
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread here")
+    scene = make_volume_scene(10)  # 6,000 tets: above the kernels' parallel threshold
+    ends = []
+    for threads in (1, 2):
+        numba.set_num_threads(threads)
+        try:
+            forces = [NeoHookean(NeoHookean.Params()), CorticalGrowth(CorticalGrowth.Params(rate=20.0, thickness=0.3))]
+            sim = Simulation(scene, forces, [], SemiImplicitEuler(), TimeSettings(t_end=0.02, dt=1e-3), density=0.01)
+            sim.run()
+        finally:
+            numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        ends.append(sim.state.position.copy())
+    assert np.abs(ends[0] - scene.volume.nodes).max() > 1e-4  # it moved
+    assert np.array_equal(ends[0], ends[1])
