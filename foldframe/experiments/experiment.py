@@ -24,13 +24,18 @@ from foldframe.experiments.spec import Spec
 
 
 def build_scene(spec: Spec, base_dir: Path | None = None) -> Scene:
-    """The spec's scene, built anew: a built-in one (with its params) or the user's files
-    (relative to ``base_dir``, default the working directory).  :func:`scene_for` keeps one per process."""
+    """The spec's scene, built anew: a built-in one (with its params), a tet mesh file (a volumetric
+    scene) or the user's surface files (files relative to ``base_dir``, default the working
+    directory).  :func:`scene_for` keeps one per process."""
     from foldframe.io.scenes import builtin_scene
 
     s = spec.scene
     if s.builtin is not None:
         return builtin_scene(s.builtin, **s.params)
+    if s.mesh is not None:
+        from foldframe.io.volume_scenes import load_volume_scene
+
+        return load_volume_scene(resolve_path(s.mesh, base_dir), normalise=s.normalise)
     from foldframe.io.scene_files import load_scene
 
     return load_scene(*(resolve_path(p, base_dir) for p in (s.surface, s.mask, s.regions)))
@@ -56,10 +61,10 @@ def scene_key(spec: Spec, base_dir: Path | str | None = None) -> str:
     if s.builtin is not None:
         return json.dumps(["builtin", s.builtin, s.params], sort_keys=True, default=str)
     files = []
-    for p in (s.surface, s.mask, s.regions):
+    for p in (s.surface, s.mask, s.regions, s.mesh):
         path = resolve_path(p, base_dir)
         files.append(None if path is None else [str(path.resolve()), path.stat().st_mtime_ns if path.exists() else 0])
-    return json.dumps(["files", files])
+    return json.dumps(["files", files, s.normalise])
 
 
 def scene_for(spec: Spec, base_dir: Path | str | None = None) -> Scene:

@@ -41,6 +41,10 @@ class PushSpec(_Strict):
     smooth: float = Field(3.0, description="width of the smooth fall-off at the region border, mm", ge=0)
 
 
+SCENE_FILES = ("surface", "mask", "regions", "mesh")
+"""The scene keys that name files (relative to the spec that writes them)."""
+
+
 class SceneSpec(_Strict):
     """The initial surface and environment: a built-in scene or the user's own files."""
 
@@ -49,6 +53,11 @@ class SceneSpec(_Strict):
     surface: str | None = Field(None, description="surface file (GIFTI, FreeSurfer, PLY, OBJ, STL, OFF)")
     mask: str | None = Field(None, description="NIfTI voxel mask of constraint tissues (nonzero = constraint)")
     regions: str | None = Field(None, description="region file (GIFTI label, FreeSurfer annot/label, .npy)")
+    mesh: str | None = Field(None, description="tetrahedral mesh file (.mesh, Tallinen's plain format or MEDIT): "
+                             "a volumetric scene, its boundary the surface (docs/volume_meshes.md)")
+    normalise: bool = Field(False, description="with mesh: subtract the nodes' mean and divide by the largest "
+                            "distance from it to the bounding box along any axis (the volumetric presets' units); "
+                            "false: the coordinates as written")
     noise: float = Field(0.01, description="seeded random displacement along the normals at t = 0, mm", ge=0)
     noise_length: float = Field(0.0, description="correlation length of the noise, mm (0: independent per-vertex "
                                 "noise, uniform in +-noise; > 0: a smooth field of the same RMS, the same in mm "
@@ -57,10 +66,17 @@ class SceneSpec(_Strict):
 
     @model_validator(mode="after")
     def _one_source(self) -> "SceneSpec":
-        if self.surface is not None:
+        if self.surface is not None and self.mesh is not None:
+            raise ValueError("give either surface = FILE or mesh = FILE.mesh, not both (a mesh's boundary is its surface)")
+        if self.mesh is not None and (self.mask is not None or self.regions is not None):
+            raise ValueError("mask and regions are not read with mesh = FILE.mesh (yet): give a built-in scene "
+                             "or a surface for them")
+        if self.normalise and self.mesh is None:
+            raise ValueError("normalise = true applies to a mesh = FILE.mesh scene only")
+        if self.surface is not None or self.mesh is not None:
             self.builtin = None
-        if self.builtin is None and self.surface is None:
-            raise ValueError("give either builtin = NAME or surface = FILE")
+        if self.builtin is None and self.surface is None and self.mesh is None:
+            raise ValueError("give either builtin = NAME, surface = FILE or mesh = FILE.mesh")
         return self
 
 
@@ -280,7 +296,7 @@ def drop_other_integrators_params(base: dict, child: dict) -> None:
 def _resolve_paths(data: dict, here: Path, base_dir: Path, base: dict) -> None:
     """Scene files inherited from a base spec stay relative to the base spec's folder."""
     scene = data.get("scene", {})
-    for key in ("surface", "mask", "regions"):
+    for key in SCENE_FILES:
         if key in scene and scene[key] == base.get("scene", {}).get(key) and scene[key] is not None:
             scene[key] = str((base_dir / scene[key]).resolve())
 

@@ -9,7 +9,8 @@ spec and on every run of its sweep, before anything runs):
 * the integrator is one of the registry's and every other ``[integrator]`` key is one of
   its parameters (the defaults are filled in: :attr:`IntegratorSpec.params`);
 * a built-in scene exists and takes the ``scene.params`` given, with values of the right
-  type; scene files exist;
+  type; scene files exist; a ``scene.mesh`` file is read and its tets checked (the scene is
+  built, once per process, and its runs use it);
 * every region name (``scene.push.region``, ``claims.N.region``, and every plugin
   parameter declared as :data:`foldframe.core.param_types.RegionName`) is a region of
   the scene.  A built-in scene's region names are known without building it; a scene
@@ -27,7 +28,7 @@ from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from foldframe.core.param_types import region_values
 from foldframe.errors import FoldframeError, PluginError, SpecError
-from foldframe.experiments.spec import Origin, Spec, to_json
+from foldframe.experiments.spec import SCENE_FILES, Origin, Spec, to_json
 
 _PLUGIN_SECTIONS = ("forces", "constraints")
 
@@ -100,10 +101,12 @@ class SpecChecker:
         """A built-in scene's name and parameters (names and types); a file scene's files exist."""
         scene = spec.scene
         if scene.builtin is None:
-            for key in ("surface", "mask", "regions"):
+            for key in SCENE_FILES:
                 value = getattr(scene, key)
                 if value is not None and not self._resolve(value).exists():
                     raise SpecError(origin.error(["scene", key], f"file not found: {self._resolve(value)}"))
+            if scene.mesh is not None:
+                self._check_mesh(spec, origin)
             return
         from foldframe.io.scenes import BUILTIN_SCENES
 
@@ -126,6 +129,15 @@ class SpecChecker:
                 except ValidationError as exc:
                     raise SpecError(origin.error(["scene", "params", key],
                                                  f"{exc.errors()[0]['msg']} (got {value!r})")) from None
+
+    def _check_mesh(self, spec: Spec, origin: Origin) -> None:
+        """A mesh scene is read now, so that a bad record or tet is reported before any run starts."""
+        from foldframe.experiments.experiment import scene_for
+
+        try:
+            scene_for(spec, self.base_dir)
+        except FoldframeError as exc:
+            raise SpecError(origin.error(["scene", "mesh"], str(exc))) from None
 
     def check_regions(self, spec: Spec, origin: Origin, params: dict[tuple[str, str], BaseModel]) -> None:
         """Every region a spec names is one of its scene's (``params``: from :meth:`check_plugins`)."""
@@ -164,7 +176,7 @@ class SpecChecker:
 
     @staticmethod
     def _scene_label(spec: Spec) -> str:
-        return spec.scene.builtin or str(spec.scene.surface)
+        return spec.scene.builtin or str(spec.scene.surface or spec.scene.mesh)
 
 
 def _params_error(origin: Origin, prefix: list[str], exc: ValidationError, model: type[BaseModel],

@@ -29,6 +29,11 @@ MESHER_VERSION = 1
 REGULAR_TET_VOLUME = 1.0 / (6.0 * np.sqrt(2.0))
 """Volume of a regular tet of unit edge."""
 
+EDGE_PER_GMSH_SIZE = 1.38
+"""The median interior edge of gmsh's Delaunay meshes (after optimisation) per unit of its mesh size
+option (measured 1.37-1.39 on a sphere and on fetal22); the size asked of gmsh is the edge wanted
+divided by this."""
+
 
 def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Mean length of the surface's edges (each counted once), in the units of ``vertices``."""
@@ -55,7 +60,7 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, edge_length: float |
     h = mean_edge_length(vertices, faces) if edge_length is None else float(edge_length)
     if not np.isfinite(h) or h <= 0:
         raise SurfaceError(f"{source}: edge_length must be a positive length, got {edge_length!r}")
-    with _gmsh_model(h) as gmsh:
+    with _gmsh_model(h / EDGE_PER_GMSH_SIZE) as gmsh:
         nodes, tets = _mesh_volume(gmsh, vertices, faces, source)
     tets = positively_oriented(nodes, tets)
     _check_boundary(vertices, faces, nodes, tets, source)
@@ -63,8 +68,8 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, edge_length: float |
 
 
 @contextmanager
-def _gmsh_model(h: float):
-    """gmsh (initialised for the block if it was not) with a new current model set up for edge ``h``."""
+def _gmsh_model(size: float):
+    """gmsh (initialised for the block if it was not) with a new current model set up for mesh ``size``."""
     import gmsh
 
     owner = not gmsh.isInitialized()
@@ -73,7 +78,7 @@ def _gmsh_model(h: float):
     previous = None if owner else gmsh.model.getCurrent()
     try:
         gmsh.model.add("foldframe-tetrahedralize")
-        _set_options(gmsh, h)
+        _set_options(gmsh, size)
         yield gmsh
     finally:
         if owner:
@@ -84,11 +89,11 @@ def _gmsh_model(h: float):
                 gmsh.model.setCurrent(previous)
 
 
-def _set_options(gmsh, h: float) -> None:
-    """gmsh settings: quiet, one thread, Delaunay 3D at edge ``h`` inside, optimised, surface as given."""
+def _set_options(gmsh, size: float) -> None:
+    """gmsh settings: quiet, one thread, Delaunay 3D at mesh ``size`` inside, optimised, surface as given."""
     for name, value in (("General.Terminal", 0), ("General.Verbosity", 0), ("General.NumThreads", 1),
                         ("Mesh.Algorithm3D", 1),  # Delaunay (deterministic; HXT is parallel)
-                        ("Mesh.MeshSizeMin", h), ("Mesh.MeshSizeMax", h),
+                        ("Mesh.MeshSizeMin", size), ("Mesh.MeshSizeMax", size),
                         ("Mesh.MeshSizeFromCurvature", 0), ("Mesh.MeshSizeExtendFromBoundary", 0),
                         ("Mesh.Optimize", 1), ("Mesh.OptimizeNetgen", 1),
                         ("Mesh.ElementOrder", 1), ("Mesh.Binary", 0)):
@@ -164,7 +169,7 @@ def ball_mesh(n_tets: int, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]
     if n_tets < 100:
         raise ValueError(f"ball_mesh: n_tets must be at least 100, got {n_tets}")
     edge = radius * (_TETS_PER_REGULAR_VOLUME * 4.0 * np.pi / 3.0 / (n_tets * REGULAR_TET_VOLUME)) ** (1.0 / 3.0)
-    with _gmsh_model(edge) as gmsh:
+    with _gmsh_model(edge / EDGE_PER_GMSH_SIZE) as gmsh:
         gmsh.model.occ.addSphere(0.0, 0.0, 0.0, radius)
         gmsh.model.occ.synchronize()
         gmsh.model.mesh.generate(3)
@@ -178,6 +183,6 @@ def ball_mesh(n_tets: int, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]
     return np.ascontiguousarray(nodes[order]), np.ascontiguousarray(new_index[tets])
 
 
-_TETS_PER_REGULAR_VOLUME = 0.50
-"""gmsh's meshes at edge h hold about this many tets per regular tet volume h^3 / (6 sqrt 2)
-(measured on balls of 5k to 40k tets); used to aim :func:`ball_mesh` at its tet count."""
+_TETS_PER_REGULAR_VOLUME = 1.31
+"""gmsh's meshes of median edge h hold about this many tets per regular tet volume h^3 / (6 sqrt 2)
+(measured on balls of 2k to 35k tets); used to aim :func:`ball_mesh` at its tet count."""

@@ -1,7 +1,9 @@
 """Built-in scenes: initial geometries that ship with foldframe, built from formulas.
 
 ``builtin_scene("fetal22")`` is the default scene: a synthetic brain at about 22
-gestational weeks (see :mod:`foldframe.io.scenes.fetal22`).
+gestational weeks (see :mod:`foldframe.io.scenes.fetal22`); ``builtin_scene("fetal22-volume")``
+is the same brain with its inside tetrahedralized, for the volumetric model
+(:mod:`foldframe.io.scenes.fetal22_volume`).
 """
 from __future__ import annotations
 
@@ -13,13 +15,16 @@ import numpy as np
 from foldframe.errors import FoldframeError
 from foldframe.core.scene import Scene
 from foldframe.io.scenes.fetal22 import build_fetal22, build_regions
+from foldframe.io.scenes.fetal22_volume import build_fetal22_volume
 
 BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
     "fetal22": build_fetal22,
+    "fetal22-volume": build_fetal22_volume,
 }
 #: each built-in scene's region names (the same at every parameter), without building the scene
 _REGION_NAMES: dict[str, Callable[[], list[str]]] = {
     "fetal22": lambda: list(build_regions(np.empty((0, 3)))),
+    "fetal22-volume": lambda: list(build_regions(np.empty((0, 3)))),
 }
 
 

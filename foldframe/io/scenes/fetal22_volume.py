@@ -1,0 +1,45 @@
+"""`fetal22-volume`: the built-in fetal22 brain as a solid, for the volumetric model (Tallinen 2016).
+
+The scene is :func:`~foldframe.io.scenes.fetal22.build_fetal22` (the same surface, skull and
+deep-tissue mask and regions, at the same parameters) with its inside tetrahedralized by gmsh
+(:mod:`foldframe.geometry.tetrahedralize`): the surface's vertices are the volume's first nodes,
+unchanged and in the same order, and its triangles the tets' boundary, so everything defined on
+fetal22's surface holds here.  Interior tets have about the surface's edge length (or
+``edge_length``); the mesh is made once per machine and cached (:mod:`foldframe.io.tet_cache`).
+
+Sizes and times (one core; docs/volume_meshes.md): subdivisions 3: 5,065 tets (0.6 s to mesh);
+4: 37,730 tets (6 s); 5: 292,094 tets (about 100 s); min dihedral angle 23-25 degrees.
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+from foldframe.errors import FoldframeError
+from foldframe.core.scene import Scene
+from foldframe.core.volume import Volume
+from foldframe.io.scenes.fetal22 import build_fetal22
+from foldframe.io.tet_cache import cached_tetrahedralization
+
+NAME = "fetal22-volume"
+
+
+def build_fetal22_volume(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: float = 2.0,
+                         vertex_order: Literal["as-built", "rcm"] = "as-built",
+                         edge_length: float | None = None) -> Scene:
+    """fetal22 (same parameters, see :func:`~foldframe.io.scenes.fetal22.build_fetal22`) with a volume.
+
+    edge_length : mm, target edge of the interior tets; None: the surface's mean edge (4.3 mm at
+        subdivisions=3, 2.1 at 4, 1.07 at 5)
+    """
+    base = build_fetal22(subdivisions=subdivisions, voxel_size=voxel_size, skull_gap=skull_gap,
+                         vertex_order=vertex_order)
+    surface = base.surface
+    if edge_length is not None:
+        if isinstance(edge_length, bool) or not isinstance(edge_length, (int, float)) or not 0.1 <= edge_length <= 20:
+            raise FoldframeError(f"{NAME}: edge_length must be in 0.1..20 mm, got {edge_length!r}")
+    nodes, tets = cached_tetrahedralization(surface.vertices, surface.faces, edge_length, source=NAME)
+    volume = Volume.from_arrays(nodes, tets, surface.faces, source=NAME)
+    # the mesher kept the surface (checked there): the volume's first nodes are its vertices, in order
+    return Scene(surface=surface, mask=base.mask, regions=base.regions, name=NAME, volume=volume,
+                 description=f"{base.description} Its inside tetrahedralized by gmsh: {volume.n_nodes} nodes "
+                             f"({volume.n_surface} on the surface), {volume.n_tets} tets.")
