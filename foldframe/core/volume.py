@@ -99,10 +99,11 @@ class Volume:
             raise SurfaceError(f"{source}: face node indices must lie in 0..{n - 1} (0-based)")
         on_surface = np.zeros(n, dtype=bool)
         on_surface[faces.ravel()] = True
-        # locality: neighbours near each other in memory (reverse Cuthill-McKee), then surface first
+        # surface first, in the file's order (a surface's own vertex order is its scene's choice); the
+        # interior in reverse Cuthill-McKee order, so that a tet's nodes lie near each other in memory
         pairs = tets[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2)
         local = locality_order(pairs, n)
-        order = np.concatenate([local[on_surface[local]], local[~on_surface[local]]]).astype(INDEX)
+        order = np.concatenate([np.flatnonzero(on_surface), local[~on_surface[local]]]).astype(INDEX)
         new_index = np.empty(n, dtype=INDEX)
         new_index[order] = np.arange(n, dtype=INDEX)
         new_tets = new_index[tets]
