@@ -7,6 +7,7 @@ call them within a step.
 """
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -388,9 +389,12 @@ class _progress_bar:
         if enabled and total_steps > 0:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=round(start_t + total_steps * ts.dt, 6), initial=round(start_t, 6),
-                            unit="t", desc="model time", dynamic_ncols=True,
-                            bar_format="{desc}: {n:.1f}/{total:.0f} |{bar}| {elapsed}<{remaining} {postfix}")
+            total = round(start_t + total_steps * ts.dt, 6)
+            # decimals that show the end's first two digits: 200 -> 0, 1 -> 1, 0.1 -> 2 (the time, one more)
+            decimals = max(0, 1 - math.floor(math.log10(total))) if total > 0 else 1
+            self.bar = tqdm(total=total, initial=round(start_t, 6), unit="t", desc="model time", dynamic_ncols=True,
+                            bar_format=f"{{desc}}: {{n:.{decimals + 1}f}}/{{total:.{decimals}f}} |{{bar}}| "
+                                       "{elapsed}<{remaining} {postfix}")
             self.steps_per_t = 1.0 / ts.dt
             self.t0 = time.perf_counter()
             self.start_t = start_t

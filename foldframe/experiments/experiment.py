@@ -31,7 +31,12 @@ def build_scene(spec: Spec, base_dir: Path | None = None) -> Scene:
 
     s = spec.scene
     if s.builtin is not None:
-        return builtin_scene(s.builtin, **s.params)
+        scene = builtin_scene(s.builtin, **s.params)
+        if s.normalise:
+            from foldframe.io.volume_scenes import normalised_scene
+
+            scene = normalised_scene(scene)
+        return scene
     if s.mesh is not None:
         from foldframe.io.volume_scenes import load_volume_scene
 
@@ -59,7 +64,7 @@ def scene_key(spec: Spec, base_dir: Path | str | None = None) -> str:
     modification times (the noise and the push are applied to the start, not to the scene)."""
     s = spec.scene
     if s.builtin is not None:
-        return json.dumps(["builtin", s.builtin, s.params], sort_keys=True, default=str)
+        return json.dumps(["builtin", s.builtin, s.params, s.normalise], sort_keys=True, default=str)
     files = []
     for p in (s.surface, s.mask, s.regions, s.mesh):
         path = resolve_path(p, base_dir)

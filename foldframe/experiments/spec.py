@@ -55,7 +55,7 @@ class SceneSpec(_Strict):
     regions: str | None = Field(None, description="region file (GIFTI label, FreeSurfer annot/label, .npy)")
     mesh: str | None = Field(None, description="tetrahedral mesh file (.mesh, Tallinen's plain format or MEDIT): "
                              "a volumetric scene, its boundary the surface (docs/volume_meshes.md)")
-    normalise: bool = Field(False, description="with mesh: subtract the nodes' mean and divide by the largest "
+    normalise: bool = Field(False, description="a volumetric scene: subtract the nodes' mean and divide by the largest "
                             "distance from it to the bounding box along any axis (the volumetric presets' units); "
                             "false: the coordinates as written")
     noise: float = Field(0.01, description="seeded random displacement along the normals at t = 0, mm", ge=0)
@@ -71,8 +71,8 @@ class SceneSpec(_Strict):
         if self.mesh is not None and (self.mask is not None or self.regions is not None):
             raise ValueError("mask and regions are not read with mesh = FILE.mesh (yet): give a built-in scene "
                              "or a surface for them")
-        if self.normalise and self.mesh is None:
-            raise ValueError("normalise = true applies to a mesh = FILE.mesh scene only")
+        if self.normalise and self.mesh is None and self.surface is not None:
+            raise ValueError("normalise = true applies to a volumetric scene (mesh = FILE.mesh or a built-in one)")
         if self.surface is not None or self.mesh is not None:
             self.builtin = None
         if self.builtin is None and self.surface is None and self.mesh is None:

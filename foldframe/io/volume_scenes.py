@@ -35,6 +35,32 @@ def normalisation(nodes: np.ndarray) -> tuple[np.ndarray, float]:
     return centre, scale
 
 
+def normalised_scene(scene: Scene) -> Scene:
+    """``scene`` in the presets' normalised units (:func:`normalisation` of its volume's nodes): the
+    volume, its surface and its mask's affine moved and scaled alike (regions are per vertex: kept).
+    Raises a one-line :class:`~foldframe.errors.FoldframeError` for a scene without a volume."""
+    import dataclasses
+
+    from foldframe.errors import FoldframeError
+
+    volume = scene.volume
+    if volume is None:
+        raise FoldframeError(f"scene.normalise = true: scene '{scene.name}' has no volume (normalisation is the "
+                             "volumetric presets' units; give mesh = FILE.mesh or a volumetric built-in scene)")
+    centre, scale = normalisation(volume.nodes)
+    nodes = (volume.nodes - centre) / scale
+    mask = scene.mask
+    if mask is not None:
+        to_normalised = np.diag([1 / scale, 1 / scale, 1 / scale, 1.0])
+        to_normalised[:3, 3] = -centre / scale
+        mask = VoxelMask(labels=mask.labels.copy(), affine=to_normalised @ mask.affine, label_names=mask.label_names,
+                         source=mask.source)
+    return dataclasses.replace(scene, surface=scene.surface.with_vertices(nodes[:volume.n_surface]), mask=mask,
+                               volume=dataclasses.replace(volume, nodes=np.ascontiguousarray(nodes)),
+                               description=f"{scene.description} Normalised: centre {np.round(centre, 6).tolist()}, "
+                                           f"scale {scale:.6g}.")
+
+
 def load_volume_scene(path: str | Path, normalise: bool = False, name: str | None = None) -> Scene:
     """A volumetric scene from a ``.mesh`` file (:func:`~foldframe.io.tet_mesh_files.read_mesh`).
 
