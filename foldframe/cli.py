@@ -160,6 +160,10 @@ def _bench_arguments(sub: argparse._SubParsersAction) -> None:
     bench.add_argument("--t-end", type=float, default=None, metavar="T",
                        help="with --stability or --mesh: run to model time T (default: each case's own; "
                        "200 for --mesh)")
+    bench.add_argument("--volume", action="store_true",
+                       help="the volumetric model instead: the BrainGrowth preset against a hand-written numba step "
+                       "on a ball (--tets)")
+    bench.add_argument("--tets", type=int, default=35_000, help="with --volume: about this many tets")
     bench.set_defaults(func=_cmd_bench)
 
 
@@ -391,7 +395,7 @@ def _cmd_scene(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     for flag, study in (("stability", _bench_stability), ("scope", _bench_scope), ("mesh", _bench_mesh),
-                        ("precision", _bench_precision)):
+                        ("precision", _bench_precision), ("volume", _bench_volume)):
         if getattr(args, flag):
             print(study(args))
             return 0
@@ -410,6 +414,13 @@ def _bench_stability(args: argparse.Namespace) -> str:
 
     rows = stability_map.run_stability_map(subdivisions=args.subdivisions, t_end=args.t_end, on_row=progress)
     return json.dumps(rows) if args.json else stability_map.format_stability_map(rows)
+
+
+def _bench_volume(args: argparse.Namespace) -> str:
+    from foldframe.studies.volume_bench import format_volume_bench, run_volume_bench
+
+    result = run_volume_bench(n_tets=args.tets, n_steps=min(args.steps, 200))
+    return json.dumps(result) if args.json else format_volume_bench(result)
 
 
 def _bench_scope(args: argparse.Namespace) -> str:

@@ -1,0 +1,91 @@
+"""`foldframe bench --volume`: a step of the volumetric preset against a hand-written numba step.
+
+Rows, on a gmsh ball of about ``n_tets`` tets in normalised units (the presets' sphere meshes are
+about 35,000), all timed in turn in one loop (:func:`foldframe.studies.timing.time_interleaved_threads`):
+
+* the **hand-written step** (:class:`foldframe.studies.volume_yardstick.VolumeYardstick`): one numba
+  function of VOLUME.md's equations, single-threaded, what a user writing the model by hand gets;
+* **foldframe**: ``hypotheses/volume/braingrowth.toml``'s forces and integrator on the same mesh
+  (:func:`foldframe.experiments.experiment.build_simulation` with the ball as its scene), on one
+  thread and on all.
+
+Both start from the same nodes and take the same steps (checked: their positions after the timed
+steps are compared and the largest difference reported).  ``bytes_per_tet`` is the memory the
+simulation's arrays hold per tet (state, plugin arrays and the neo-hookean's buffers).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from foldframe.core.simulation import Simulation
+from foldframe.studies.timing import machine, time_interleaved_threads, thread_counts
+
+PRESET = "volume/braingrowth.toml"
+
+
+def braingrowth_simulation(nodes: np.ndarray, tets: np.ndarray) -> Simulation:
+    """The BrainGrowth preset's forces and integrator on the volume ``nodes`` (n, 3), ``tets`` (n_tets, 4)
+    (normalised units), starting at rest from the nodes as given."""
+    from foldframe.core.volume import Volume
+    from foldframe.experiments.experiment import build_simulation
+    from foldframe.experiments.paper_model import hypotheses_dir
+    from foldframe.experiments.spec_loader import spec_from_file
+    from foldframe.io.volume_scenes import volume_scene
+
+    spec = spec_from_file(hypotheses_dir() / PRESET)
+    scene = volume_scene(Volume.from_arrays(nodes, tets, source="ball"), name="ball")
+    return build_simulation(spec, scene=scene, positions=scene.volume.nodes.copy())
+
+
+def simulation_bytes(sim: Simulation) -> int:
+    """Bytes of every array the simulation keeps between steps: the state's, the plugins' provided ones
+    and the arrays the plugins hold as attributes (buffers, incidence)."""
+    arrays = {id(a): a for a in sim.state.arrays().values() if isinstance(a, np.ndarray)}
+    for plugin in [*sim.forces, *sim.constraints, sim.integrator]:
+        for value in vars(plugin).values():
+            if isinstance(value, np.ndarray):
+                arrays.setdefault(id(value), value)
+    return sum(a.nbytes for a in arrays.values())
+
+
+def run_volume_bench(n_tets: int = 35_000, n_steps: int = 60) -> dict:
+    """Time the hand-written step and foldframe's on one ball, interleaved; returns one dict with
+    ``rows`` (name, ms per step at each thread count, ns per tet-step), the ratio of foldframe's
+    single-thread step to the hand-written one, ``max_difference`` of their positions after the
+    same steps, ``bytes_per_tet`` and the machine."""
+    from foldframe.geometry.tetrahedralize import ball_mesh
+    from foldframe.studies.volume_yardstick import BRAINGROWTH, VolumeYardstick
+
+    nodes, tets = ball_mesh(n_tets)
+    sim = braingrowth_simulation(nodes, tets)
+    volume = sim.scene.volume
+    faces = volume.boundary_faces
+    hand = VolumeYardstick(volume.nodes, volume.tets, faces, BRAINGROWTH)
+    threads = thread_counts()
+    timed = time_interleaved_threads({"hand": hand.step, "foldframe": sim.step}, n_steps, threads)
+    timed["hand"] = {1: timed["hand"][1]}  # the hand-written step is single-threaded: its other rows are the same
+    n_hand, n_ours = hand.n, sim.state.step
+    rows = [{"name": name, "ms": per, "ns_per_tet": {t: 1e6 * ms / volume.n_tets for t, ms in per.items()}}
+            for name, per in timed.items()]
+    difference = float(np.abs(hand.positions - sim.state.position).max()) if n_hand == n_ours else None
+    return {"n_tets": volume.n_tets, "n_nodes": volume.n_nodes, "n_surface": volume.n_surface, "steps": n_steps,
+            "rows": rows, "ratio_1_thread": timed["foldframe"][1] / timed["hand"][1],
+            "max_difference": difference, "bytes_per_tet": simulation_bytes(sim) / volume.n_tets,
+            "threads": list(threads), "machine": machine()}
+
+
+def format_volume_bench(result: dict) -> str:
+    """The bench's table as text."""
+    threads = result["threads"]
+    lines = [f"volumetric step (BrainGrowth preset) on a ball of {result['n_tets']:,} tets, {result['n_nodes']:,} "
+             f"nodes ({result['n_surface']:,} on the surface), median of {result['steps']} interleaved steps",
+             f"{'row':<14}" + "".join(f"{f'{t} thread' + ('s' if t > 1 else ''):>22}" for t in threads)]
+    for row in result["rows"]:
+        cells = "".join(f"{row['ms'][t]:>9.2f} ms {row['ns_per_tet'][t]:>6.0f} ns/tet" if t in row["ms"] else
+                        f"{'(one thread)':>22}" for t in threads)
+        lines.append(f"{row['name']:<14}{cells}")
+    lines.append(f"foldframe / hand-written, one thread: {result['ratio_1_thread']:.2f}x; memory "
+                 f"{result['bytes_per_tet']:.0f} bytes per tet")
+    if result["max_difference"] is not None:
+        lines.append(f"largest position difference after the same steps: {result['max_difference']:.2g}")
+    return "\n".join(lines)
