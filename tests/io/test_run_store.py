@@ -60,3 +60,20 @@ def test_each_commit_record_is_what_zarr_would_consolidate_from_the_whole_store(
     writer.close()
     assert json.loads((path / COMMIT_FILE).read_text()) == consolidated_copy(path)
     assert xr.open_zarr(path).sizes["time"] == 6 and not list(path.glob("*.partial"))
+
+
+def test_a_volumetric_store_holds_every_node_in_the_files_order_and_which_are_the_surface(tmp_path):
+    from foldframe.core.state import State
+    from foldframe.testing import make_volume_scene
+
+    scene = make_volume_scene(3)
+    volume = scene.volume
+    state = State.initial(scene)
+    state.position += 0.01 * np.random.default_rng(1).normal(size=state.position.shape)
+    writer = RunWriter(tmp_path / "run.zarr", {"spec": "test"})
+    writer.write_snapshot(state, measure_snapshot(state.surface_position, state.surface.faces), {})
+    stored = xr.open_zarr(tmp_path / "run.zarr")
+    nodes = stored["node_position"].isel(time=0).values
+    assert nodes.shape == (volume.n_nodes, 3) and stored["position"].shape == (1, volume.n_surface, 3)
+    np.testing.assert_array_equal(nodes[volume.file_order], state.position)  # file node k is foldframe's node
+    np.testing.assert_array_equal(nodes[stored["vertex_node"].values], stored["position"].isel(time=0).values)
