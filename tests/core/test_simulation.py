@@ -101,3 +101,31 @@ def test_absolute_damping_counts_for_every_mode(scene):
                      time_settings=TimeSettings(dt=0.05), stability="off")
     assert sim.stability is None
     assert sim.check_stability().c_abs == pytest.approx(1.5)
+
+
+def test_in_a_volumetric_scene_constraints_see_the_surfaces_rows_and_the_interior_moves_freely():
+    from foldframe.core.plugin_api import Constraint
+    from foldframe.testing import make_volume_scene
+    from foldframe_plugins.neo_hookean import NeoHookean, NeoHookeanParams
+    from foldframe_plugins.semi_implicit_euler import SemiImplicitEuler
+
+    class HoldTheSurface(Constraint):
+        name = "hold-the-surface"
+        shapes: list = []
+
+        def restrict(self, state, x_old, x_new):
+            self.shapes.append((x_old.shape, x_new.shape, np.shares_memory(x_new, state.position)))
+            x_new[:] = x_old
+            state.restricted[:len(x_new)] = True
+            return len(x_new)
+
+    scene = make_volume_scene(3)
+    n = scene.volume.n_surface
+    start = scene.volume.nodes.copy()
+    start[n:] *= 0.7  # the interior drawn in: the solid pushes it back out
+    sim = Simulation(scene, [NeoHookean(NeoHookeanParams())], [HoldTheSurface(HoldTheSurface.Params())],
+                     SemiImplicitEuler(), TimeSettings(t_end=0.01, dt=1e-3), positions=start, density=0.01)
+    sim.run()
+    assert HoldTheSurface.shapes[0][:2] == ((n, 3), (n, 3)) and HoldTheSurface.shapes[0][2]
+    assert np.array_equal(sim.state.surface_position, start[:n])  # held
+    assert np.abs(sim.state.position[n:] - start[n:]).max() > 1e-4  # the interior moved
