@@ -119,12 +119,14 @@ def test_in_a_volumetric_scene_constraints_see_the_surfaces_rows_and_the_interio
             state.restricted[:len(x_new)] = True
             return len(x_new)
 
+    from foldframe_plugins.cortical_growth import CorticalGrowth, CorticalGrowthParams
+
     scene = make_volume_scene(3)
     n = scene.volume.n_surface
     start = scene.volume.nodes.copy()
-    start[n:] *= 0.7  # the interior drawn in: the solid pushes it back out
-    sim = Simulation(scene, [NeoHookean(NeoHookeanParams())], [HoldTheSurface(HoldTheSurface.Params())],
-                     SemiImplicitEuler(), TimeSettings(t_end=0.01, dt=1e-3), positions=start, density=0.01)
+    forces = [NeoHookean(NeoHookeanParams()), CorticalGrowth(CorticalGrowthParams(rate=20.0, thickness=0.3))]
+    sim = Simulation(scene, forces, [HoldTheSurface(HoldTheSurface.Params())], SemiImplicitEuler(),
+                     TimeSettings(t_end=0.02, dt=1e-3), density=0.01)
     sim.run()
     assert HoldTheSurface.shapes[0][:2] == ((n, 3), (n, 3)) and HoldTheSurface.shapes[0][2]
     assert np.array_equal(sim.state.surface_position, start[:n])  # held
