@@ -20,7 +20,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from foldframe.errors import SurfaceError
+from foldframe.errors import FoldframeError, SurfaceError
 from foldframe.geometry.tet_quality import positively_oriented
 
 MESHER_VERSION = 1
@@ -70,7 +70,13 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, edge_length: float |
 @contextmanager
 def _gmsh_model(size: float):
     """gmsh (initialised for the block if it was not) with a new current model set up for mesh ``size``."""
-    import gmsh
+    try:
+        import gmsh
+    except (ImportError, OSError) as exc:  # the Linux wheel links X11/OpenGL libraries the system may lack
+        raise FoldframeError(f"gmsh, the tetrahedral mesher, cannot be loaded ({type(exc).__name__}: {exc}); on "
+                             "Linux it needs libGLU, libXrender, libXcursor, libXft and libXinerama (Debian: "
+                             "apt-get install libglu1-mesa libxrender1 libxcursor1 libxft2 libxinerama1)"
+                             .splitlines()[0]) from None
 
     owner = not gmsh.isInitialized()
     if owner:

@@ -23,20 +23,22 @@ from foldframe.io.tet_cache import cached_tetrahedralization
 NAME = "fetal22-volume"
 
 
-def build_fetal22_volume(subdivisions: int = 5, voxel_size: float = 0.75, skull_gap: float = 2.0,
+def build_fetal22_volume(subdivisions: int = 4, voxel_size: float = 0.75, skull_gap: float = 2.0,
                          vertex_order: Literal["as-built", "rcm"] = "as-built",
                          edge_length: float | None = None) -> Scene:
     """fetal22 (same parameters, see :func:`~foldframe.io.scenes.fetal22.build_fetal22`) with a volume.
 
+    subdivisions : of the surface, as fetal22's, but 4 by default (fetal22's 5 gives a volume of
+        about 700,000 tets, minutes to mesh; 4 gives 88,000, of the order of the published meshes)
     edge_length : mm, target edge of the interior tets; None: the surface's mean edge (4.3 mm at
         subdivisions=3, 2.1 at 4, 1.07 at 5)
     """
-    base = build_fetal22(subdivisions=subdivisions, voxel_size=voxel_size, skull_gap=skull_gap,
-                         vertex_order=vertex_order)
-    surface = base.surface
     if edge_length is not None:
         if isinstance(edge_length, bool) or not isinstance(edge_length, (int, float)) or not 0.1 <= edge_length <= 20:
             raise FoldframeError(f"{NAME}: edge_length must be in 0.1..20 mm, got {edge_length!r}")
+    base = build_fetal22(subdivisions=subdivisions, voxel_size=voxel_size, skull_gap=skull_gap,
+                         vertex_order=vertex_order)
+    surface = base.surface
     nodes, tets = cached_tetrahedralization(surface.vertices, surface.faces, edge_length, source=NAME)
     volume = Volume.from_arrays(nodes, tets, surface.faces, source=NAME)
     # the mesher kept the surface (checked there): the volume's first nodes are its vertices, in order
