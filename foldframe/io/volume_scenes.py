@@ -7,13 +7,14 @@ nodes, so every surface plugin, measure and the results page see the outer surfa
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from foldframe.core.scene import Scene
 from foldframe.core.surface import Surface
-from foldframe.core.volume import Volume, boundary_faces, oriented_tets
+from foldframe.core.volume import Volume
 from foldframe.geometry.voxel_mask import VoxelMask
 from foldframe.io.tet_mesh_files import read_mesh
 
@@ -68,11 +69,11 @@ def load_volume_scene(path: str | Path, normalise: bool = False, name: str | Non
         True: the presets' normalisation (:func:`normalisation`), no axis swapped or mirrored
     name : the scene's name (default: the file's stem)
 
-    The file's boundary faces are used when they are exactly the tets' boundary (oriented outward,
-    in the file's order); when they are missing or not (some other set of triangles), the boundary
-    is found from the tets and the description says so.  Raises a one-line
+    The tets are checked and oriented by :meth:`~foldframe.core.volume.Volume.from_arrays`, and the
+    boundary is the triangles of one tet only: in the file's face order (each oriented outward) when
+    the file's faces are exactly those, else as found, and the description says so.  Raises a one-line
     :class:`~foldframe.errors.SurfaceError` (a :class:`~foldframe.errors.MeshFileError` for the
-    format) naming the file: a bad record, an inverted-beyond-repair (degenerate) or sliver tet, a
+    format) naming the file: a bad record, a degenerate or sliver tet, a
     boundary that is not a closed 2-manifold.
     """
     path = Path(path)
@@ -83,29 +84,30 @@ def load_volume_scene(path: str | Path, normalise: bool = False, name: str | Non
         centre, scale = normalisation(nodes)
         nodes = (nodes - centre) / scale
         notes.append(f"normalised: centre {np.round(centre, 6).tolist()}, scale {scale:.6g}")
-    source = str(path)
-    faces, note = _boundary(nodes, mesh.tets, mesh.faces, source)
+    volume = Volume.from_arrays(nodes, mesh.tets, None, labels=mesh.tet_labels, source=str(path))
+    volume, note = _with_file_faces(volume, mesh.faces)
     if note:
         notes.append(note)
-    volume = Volume.from_arrays(nodes, mesh.tets, faces, labels=mesh.tet_labels, source=source)
     return volume_scene(volume, name=name or re.sub(r"\.mesh$", "", path.name, flags=re.IGNORECASE),
                         description=f"tetrahedral mesh loaded from {path} ({'; '.join(notes)})")
 
 
-def _boundary(nodes: np.ndarray, tets: np.ndarray, faces: np.ndarray, source: str) -> tuple[np.ndarray, str]:
-    """The boundary triangles to use, outward, and a note when the file's own could not be."""
-    if tets.ndim != 2 or tets.shape[1] != 4 or not len(tets):
-        return faces, ""  # Volume.from_arrays says what is wrong
-    found = boundary_faces(oriented_tets(nodes, tets, source))
+def _with_file_faces(volume: Volume, faces: np.ndarray) -> tuple[Volume, str]:
+    """``volume`` (its boundary found from the tets) with its boundary triangles in the file's face order
+    when the file's faces (0-based, file node numbers) are exactly them; else as found, with a note."""
     if not len(faces):
-        return found, "boundary faces found from the tets (the file has none)"
+        return volume, "boundary faces found from the tets (the file has none)"
+    new_index = np.empty(volume.n_nodes, dtype=np.int64)
+    new_index[volume.file_order] = np.arange(volume.n_nodes)
+    found = volume.boundary_faces
     key_found = np.sort(found, axis=1)
-    key_file = np.sort(faces, axis=1)
-    order_found = np.lexsort(key_found.T[::-1])
-    order_file = np.lexsort(key_file.T[::-1])
-    if len(found) == len(faces) and np.array_equal(key_found[order_found], key_file[order_file]):
-        out = np.empty_like(found)
-        out[order_file] = found[order_found]  # the file's face order, each face oriented outward
-        return out, ""
-    return found, (f"boundary faces found from the tets: the file's {len(faces)} faces are not the tets' "
-                   f"{len(found)} boundary triangles")
+    key_file = np.sort(new_index[faces], axis=1) if 0 <= faces.min() and faces.max() < volume.n_nodes else None
+    if key_file is not None and len(key_file) == len(found):
+        order_found = np.lexsort(key_found.T[::-1])
+        order_file = np.lexsort(key_file.T[::-1])
+        if np.array_equal(key_found[order_found], key_file[order_file]):
+            in_file_order = np.empty_like(found)
+            in_file_order[order_file] = found[order_found]  # each face oriented outward, in the file's order
+            return replace(volume, boundary_faces=in_file_order), ""
+    return volume, (f"boundary faces found from the tets: the file's {len(faces)} faces are not the tets' "
+                    f"{len(found)} boundary triangles")
