@@ -109,6 +109,8 @@ class Volume:
         new_tets = new_index[tets]
         tet_order = np.argsort(new_tets.min(axis=1), kind="stable")
         labels = np.zeros(len(tets), dtype=INDEX) if labels is None else np.ascontiguousarray(labels, dtype=INDEX)
+        if labels.shape != (len(tets),):
+            raise SurfaceError(f"{source}: tet labels must have shape ({len(tets)},), one per tet, got {labels.shape}")
         labels = labels[tet_order]
         return cls(nodes=np.ascontiguousarray(nodes[order]), tets=np.ascontiguousarray(new_tets[tet_order]),
                    n_surface=int(on_surface.sum()), boundary_faces=np.ascontiguousarray(new_index[faces]),

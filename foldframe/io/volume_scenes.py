@@ -1,5 +1,6 @@
 """Volumetric scenes: a :class:`~foldframe.core.volume.Volume` and its boundary surface, from a
-``.mesh`` file (:func:`load_volume_scene`) or from a volume built in memory (:func:`volume_scene`).
+``.mesh`` file (:func:`load_volume_scene`), from a surface scene by tetrahedralizing its inside
+(:func:`tetrahedralized_scene`), or from a volume built in memory (:func:`volume_scene`).
 
 The scene's surface is the volume's boundary: its vertices are the volume's first ``n_surface``
 nodes, so every surface plugin, measure and the results page see the outer surface.
@@ -16,6 +17,7 @@ from foldframe.core.scene import Scene
 from foldframe.core.surface import Surface
 from foldframe.core.volume import Volume
 from foldframe.geometry.voxel_mask import VoxelMask
+from foldframe.io.tet_cache import cached_tetrahedralization
 from foldframe.io.tet_mesh_files import read_mesh
 
 
@@ -26,6 +28,25 @@ def volume_scene(volume: Volume, *, name: str, description: str = "", mask: Voxe
     surface = Surface.from_arrays(volume.nodes[:volume.n_surface], volume.boundary_faces, source=volume.source)
     return Scene(surface=surface, mask=mask, regions=dict(regions or {}), name=name, description=description,
                  volume=volume)
+
+
+def tetrahedralized_scene(scene: Scene, edge_length: float | None = None, *, name: str | None = None) -> Scene:
+    """``scene`` with its inside tetrahedralized (gmsh, cached: :mod:`foldframe.io.tet_cache`).
+
+    The surface stays as it is, vertex for vertex (the volume's first nodes, in its order) and
+    triangle for triangle, so the mask and regions apply unchanged.  edge_length : the interior
+    tets' target edge, mm (None: the surface's mean edge).  Raises a one-line SurfaceError when the
+    surface cannot be filled.
+    """
+    if scene.volume is not None:
+        return scene
+    surface = scene.surface
+    nodes, tets = cached_tetrahedralization(surface.vertices, surface.faces, edge_length, source=surface.source)
+    volume = Volume.from_arrays(nodes, tets, surface.faces, source=surface.source)
+    # the mesher kept the surface (it checks): the volume's boundary is the surface itself
+    return Scene(surface=surface, mask=scene.mask, regions=scene.regions, name=name or scene.name, volume=volume,
+                 description=f"{scene.description} Its inside tetrahedralized by gmsh: {volume.n_nodes} nodes "
+                             f"({volume.n_surface} on the surface), {volume.n_tets} tets.")
 
 
 def normalisation(nodes: np.ndarray) -> tuple[np.ndarray, float]:

@@ -138,3 +138,10 @@ def test_a_missing_file_is_one_line():
 
 def test_signed_volumes_of_the_cube_split_sum_to_its_volume():
     assert np.isclose(np.abs(signed_volumes(CUBE_NODES, CUBE_TETS)).sum(), 1.0)
+
+
+def test_a_volume_refuses_labels_that_are_not_one_per_tet():
+    from foldframe.core.volume import Volume
+
+    with pytest.raises(SurfaceError, match=r"cube: tet labels must have shape \(5,\), one per tet, got \(4,\)"):
+        Volume.from_arrays(CUBE_NODES, CUBE_TETS, labels=[1, 2, 3, 4], source="cube")

@@ -2,7 +2,8 @@
 
 The scene is :func:`~foldframe.io.scenes.fetal22.build_fetal22` (the same surface, skull and
 deep-tissue mask and regions, at the same parameters) with its inside tetrahedralized by gmsh
-(:mod:`foldframe.geometry.tetrahedralize`): the surface's vertices are the volume's first nodes,
+(:mod:`foldframe.geometry.tetrahedralize`, through
+:func:`~foldframe.io.volume_scenes.tetrahedralized_scene`): the surface's vertices are the volume's first nodes,
 unchanged and in the same order, and its triangles the tets' boundary, so everything defined on
 fetal22's surface holds here.  Interior tets have about the surface's edge length (or
 ``edge_length``); the mesh is made once per machine and cached (:mod:`foldframe.io.tet_cache`).
@@ -16,9 +17,8 @@ from typing import Literal
 
 from foldframe.errors import FoldframeError
 from foldframe.core.scene import Scene
-from foldframe.core.volume import Volume
 from foldframe.io.scenes.fetal22 import build_fetal22
-from foldframe.io.tet_cache import cached_tetrahedralization
+from foldframe.io.volume_scenes import tetrahedralized_scene
 
 NAME = "fetal22-volume"
 
@@ -38,10 +38,4 @@ def build_fetal22_volume(subdivisions: int = 4, voxel_size: float = 0.75, skull_
             raise FoldframeError(f"{NAME}: edge_length must be in 0.1..20 mm, got {edge_length!r}")
     base = build_fetal22(subdivisions=subdivisions, voxel_size=voxel_size, skull_gap=skull_gap,
                          vertex_order=vertex_order)
-    surface = base.surface
-    nodes, tets = cached_tetrahedralization(surface.vertices, surface.faces, edge_length, source=NAME)
-    volume = Volume.from_arrays(nodes, tets, surface.faces, source=NAME)
-    # the mesher kept the surface (checked there): the volume's first nodes are its vertices, in order
-    return Scene(surface=surface, mask=base.mask, regions=base.regions, name=NAME, volume=volume,
-                 description=f"{base.description} Its inside tetrahedralized by gmsh: {volume.n_nodes} nodes "
-                             f"({volume.n_surface} on the surface), {volume.n_tets} tets.")
+    return tetrahedralized_scene(base, edge_length, name=NAME)
