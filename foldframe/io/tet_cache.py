@@ -1,5 +1,5 @@
-"""Tetrahedralizations kept on disk: a surface is meshed once per machine (gmsh takes 0.6 s on
-fetal22 at subdivisions=3, 6 s at 4 and about 100 s at 5), then read back in milliseconds.
+"""Tetrahedralizations kept on disk: a surface is meshed once per machine (gmsh takes 0.9 CPU s on
+fetal22 at subdivisions=3, 11 s at 4 and 124 s at 5), then read back in milliseconds.
 
 The files live in ``<cache>/tetmeshes`` (``<cache>``: :func:`foldframe.core.fusion.generated_module.cache_dir`,
 that is ``FOLDFRAME_CACHE_DIR`` when set), named by a hash of the surface's arrays, the edge

@@ -3,13 +3,13 @@
 The scene is :func:`~foldframe.io.scenes.fetal22.build_fetal22` (the same surface, skull and
 deep-tissue mask and regions, at the same parameters) with its inside tetrahedralized by gmsh
 (:mod:`foldframe.geometry.tetrahedralize`, through
-:func:`~foldframe.io.volume_scenes.tetrahedralized_scene`): the surface's vertices are the volume's first nodes,
-unchanged and in the same order, and its triangles the tets' boundary, so everything defined on
-fetal22's surface holds here.  Interior tets have about the surface's edge length (or
+:func:`~foldframe.io.volume_scenes.tetrahedralized_scene`): the surface's vertices are the volume's
+first nodes, unchanged and in the same order, and its triangles the tets' boundary, so everything
+defined on fetal22's surface holds here.  Interior tets have about the surface's edge length (or
 ``edge_length``); the mesh is made once per machine and cached (:mod:`foldframe.io.tet_cache`).
 
-Sizes and times (one core; docs/volume_meshes.md): subdivisions 3: 5,065 tets (0.6 s to mesh);
-4: 37,730 tets (6 s); 5: 292,094 tets (about 100 s); min dihedral angle 23-25 degrees.
+Sizes and CPU times to mesh (docs/volume_meshes.md): subdivisions 3: 10,709 tets (0.9 s); 4: 88,498
+tets (11 s); 5: 718,069 tets (124 s); the smallest dihedral angle 23.6-26.1 degrees.
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def build_fetal22_volume(subdivisions: int = 4, voxel_size: float = 0.75, skull_
     """fetal22 (same parameters, see :func:`~foldframe.io.scenes.fetal22.build_fetal22`) with a volume.
 
     subdivisions : of the surface, as fetal22's, but 4 by default (fetal22's 5 gives a volume of
-        about 700,000 tets, minutes to mesh; 4 gives 88,000, of the order of the published meshes)
+        718,069 tets, 2 CPU minutes to mesh; 4 gives 88,498, of the order of the published meshes)
     edge_length : mm, target edge of the interior tets; None: the surface's mean edge (4.3 mm at
         subdivisions=3, 2.1 at 4, 1.07 at 5)
     """
