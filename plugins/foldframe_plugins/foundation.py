@@ -1,6 +1,6 @@
 """The tissue under the cortex as an elastic (Winkler) foundation along the surface normal.
 
-    ``E = (k_f / 2) sum_i a_i phi_i^2``,  ``phi_i = N_i . d_i + (H_i / 2 s) |P_i d_i|^2 - o_i``,  ``d_i = x_i - X_i``
+    ``E = (k_f / 2) sum_i a_i phi_i^2``,  ``phi_i = N_i . d_i + (H_i / 2 r) |P_i d_i|^2 - o_i``,  ``d_i = x_i - X_i``
 
 ``k_f`` (force/mm^3: force per mm^2 of surface per mm of normal deviation), ``a_i`` the vertex's
 rest area (a third of its faces' ``state.rest_face_area``, so the foundation under a face grows
@@ -14,11 +14,14 @@ and ``X_i`` the reference position:
   the foundation resists only the surface's deviation from it along the normal: folding.  With
   regional growth it still refers to the mean growth, so a region growing faster than the mean is
   held back as a whole (pushed in along its normal) as well as resisted when it folds;
-* ``reference = "fixed"``: ``X_i = X0_i`` (``s = 1``): the tissue below does not grow; a growing
-  surface is held at its initial place and put in compression (the classical buckling set-up).
+* ``reference = "fixed"``: ``X_i = X0_i``: the tissue below does not grow; a growing surface is
+  held at its initial place and put in compression (the classical buckling set-up);
+* ``reference = f``, a number in [0, 1]: differential growth, a core whose linear growth is the
+  fraction ``f`` of the cortex's: ``X_i = c + r (X0_i - c)``, ``r = 1 + f (s - 1)``.  ``"fixed"`` and
+  ``"growth"`` are its two ends, ``f = 0`` and ``f = 1``, to the bit.
 
-``phi_i`` is the distance from ``x_i`` to the reference surface approximated at ``X_i`` by the
-paraboloid of mean curvature ``H_i / s``: a vertex sliding tangentially over a curved reference
+``phi_i`` is the distance``phi_i`` is the distance from ``x_i`` to the reference surface approximated at ``X_i`` by the
+paraboloid of its mean curvature ``H_i / r``: a vertex sliding tangentially over a curved reference
 keeps its distance (with the plain ``N . d`` a sphere held off its reference by ``delta`` would
 gain a negative tangential stiffness ``-k_f a delta / R`` and turn in the foundation); only normal
 deviations are resisted, the surface slides over the foundation (to second order in the slide;
@@ -34,10 +37,11 @@ conservation).  With ``shell-bending`` of rigidity ``D`` it sets the classical f
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
 from numba import njit
+from pydantic import Field, field_validator
 
 from foldframe.geometry.measures import mean_curvature
 from foldframe.plugin import Force, MatrixBlocks, Params, Variable, hookimpl, param
@@ -75,8 +79,9 @@ def _vertex_terms(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature:
 @njit(cache=True)
 def foundation_terms(x: np.ndarray, x0: np.ndarray, normals: np.ndarray, curvature: np.ndarray, centre: np.ndarray,
                      scale: float, offset: np.ndarray, phi: np.ndarray, grad: np.ndarray) -> None:
-    """``phi_i`` (mm) into ``phi`` (n,) and ``grad phi_i = N_i + (H_i / s) P_i d_i`` into ``grad`` (n, 3).
-    x, x0, normals (n, 3) mm; curvature (n,) 1/mm (of the initial surface); centre (3,); scale s."""
+    """``phi_i`` (mm) into ``phi`` (n,) and ``grad phi_i = N_i + (H_i / r) P_i d_i`` into ``grad`` (n, 3).
+    x, x0, normals (n, 3) mm; curvature (n,) 1/mm (of the initial surface); centre (3,); scale r, the
+    reference's linear scale (:meth:`Foundation.scale`)."""
     for i in range(x.shape[0]):
         phi[i], grad[i, 0], grad[i, 1], grad[i, 2] = _vertex_terms(x, x0, normals, curvature, centre, scale,
                                                                    offset, i)
@@ -99,9 +104,9 @@ def add_foundation_forces_at(x: np.ndarray, x0: np.ndarray, normals: np.ndarray,
 @njit(cache=True)
 def foundation_blocks(phi: np.ndarray, grad: np.ndarray, normals: np.ndarray, curvature: np.ndarray, scale: float,
                       area: np.ndarray, k_f: float, clamp: bool, out: np.ndarray, rows: np.ndarray) -> None:
-    """Each vertex's Hessian ``k_f a_i (g g^T + phi_i (H_i / s) P_i)`` into ``out`` (n, 1, 1, 3, 3), force/mm
+    """Each vertex's Hessian ``k_f a_i (g g^T + phi_i (H_i / r) P_i)`` into ``out`` (n, 1, 1, 3, 3), force/mm
     (``clamp``: the second term dropped where negative: positive semi-definite), and its norm bound
-    ``k_f a_i (|g|^2 + |phi_i H_i / s|)``, halved in the core's convention, added into ``rows`` (n,)."""
+    ``k_f a_i (|g|^2 + |phi_i H_i / r|)``, halved in the core's convention, added into ``rows`` (n,)."""
     for i in range(phi.shape[0]):
         k = k_f * area[i]
         c = phi[i] * curvature[i] / scale
@@ -118,14 +123,36 @@ def foundation_blocks(phi: np.ndarray, grad: np.ndarray, normals: np.ndarray, cu
 
 class FoundationParams(Params):
     k_f: float = param(0.01, "force/mm^3", "foundation stiffness: normal force per mm^2 of surface per mm", ge=0)
-    reference: Literal["growth", "fixed"] = param(
-        "growth", "", "'growth': the initial surface scaled by the mean linear growth; 'fixed': the initial surface")
+    reference: Literal["growth", "fixed"] | Annotated[float, Field(ge=0, le=1)] = param(
+        "growth", "", "'growth': the initial surface scaled by the mean linear growth s; 'fixed': the initial "
+        "surface; a number f in [0, 1]: scaled by 1 + f (s - 1), a core growing f times as much as the cortex "
+        "('fixed' is f = 0, 'growth' f = 1)")
     tau: float = param(math.inf, "time", "relaxation time of the reference toward the surface (inf or 0: none)",
                        ge=0)
 
+    @field_validator("reference", mode="before")
+    @classmethod
+    def _an_end_or_a_ratio(cls, value: Any) -> Any:
+        """One message for every wrong value (a union's would name only its first arm), and no second
+        spelling of a number (the string "0.5", the boolean true)."""
+        if isinstance(value, str) and value in ("growth", "fixed"):
+            return value
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value <= 1:
+            return float(value)
+        raise ValueError("expected 'growth', 'fixed' or a number from 0 to 1 (the core's linear growth as a "
+                         "fraction of the cortex's)")
+
+    @property
+    def core_ratio(self) -> float:
+        """``f``: the reference's linear growth as a fraction of the cortex's (0 fixed, 1 growth)."""
+        if isinstance(self.reference, str):
+            return 1.0 if self.reference == "growth" else 0.0
+        return self.reference
+
 
 class Foundation(Force):
-    """Winkler foundation along the initial normals, about a reference that follows the mean growth."""
+    """Winkler foundation along the initial normals, about a reference that grows with the cortex, not at
+    all, or by a fraction of the cortex's growth."""
 
     name = "foundation"
     Params = FoundationParams
@@ -162,10 +189,13 @@ class Foundation(Force):
         self.elements = np.arange(n, dtype=np.int64)[:, None]
 
     def scale(self, state: State) -> float:
-        """``s``: the reference's linear scale (1 for a fixed reference)."""
-        if self.params.reference == "fixed":
+        """``r = 1 + f (s - 1)``: the reference's linear scale, ``s`` the cortex's mean linear growth
+        (written ``f s + (1 - f)``: exactly 1 at ``f = 0`` and exactly ``s`` at ``f = 1``)."""
+        f = self.params.core_ratio
+        if f == 0.0:
             return 1.0
-        return math.sqrt(float(state.rest_face_area.sum()) / float(self.initial_area[0]))
+        s = math.sqrt(float(state.rest_face_area.sum()) / float(self.initial_area[0]))
+        return f * s + (1.0 - f)
 
     def _refresh(self, state: State) -> None:
         vertex_rest_areas(state.surface.faces, state.rest_face_area, self._area)
