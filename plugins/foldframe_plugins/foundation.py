@@ -18,9 +18,10 @@ and ``X_i`` the reference position:
   held at its initial place and put in compression (the classical buckling set-up);
 * ``reference = f``, a number in [0, 1]: differential growth, a core whose linear growth is the
   fraction ``f`` of the cortex's: ``X_i = c + r (X0_i - c)``, ``r = 1 + f (s - 1)``.  ``"fixed"`` and
-  ``"growth"`` are its two ends, ``f = 0`` and ``f = 1``, to the bit.
+  ``"growth"`` are its two ends, ``f = 0`` and ``f = 1``, to the bit.  The core has no growth law of
+  its own: ``f`` rides on whatever law grows the cortex (logistic, regional, ...).
 
-``phi_i`` is the distance``phi_i`` is the distance from ``x_i`` to the reference surface approximated at ``X_i`` by the
+``phi_i`` is the distance from ``x_i`` to the reference surface approximated at ``X_i`` by the
 paraboloid of its mean curvature ``H_i / r``: a vertex sliding tangentially over a curved reference
 keeps its distance (with the plain ``N . d`` a sphere held off its reference by ``delta`` would
 gain a negative tangential stiffness ``-k_f a delta / R`` and turn in the foundation); only normal
@@ -151,8 +152,7 @@ class FoundationParams(Params):
 
 
 class Foundation(Force):
-    """Winkler foundation along the initial normals, about a reference that grows with the cortex, not at
-    all, or by a fraction of the cortex's growth."""
+    """Winkler foundation along the initial normals, about a reference growing by a fraction of the cortex's growth."""
 
     name = "foundation"
     Params = FoundationParams
@@ -190,7 +190,7 @@ class Foundation(Force):
 
     def scale(self, state: State) -> float:
         """``r = 1 + f (s - 1)``: the reference's linear scale, ``s`` the cortex's mean linear growth
-        (written ``f s + (1 - f)``: exactly 1 at ``f = 0`` and exactly ``s`` at ``f = 1``)."""
+        (1 at ``f = 0``; written ``f s + (1 - f)``, which is ``s`` to the bit at ``f = 1``)."""
         f = self.params.core_ratio
         if f == 0.0:
             return 1.0
