@@ -22,8 +22,8 @@ pairs with ``n . N >= 0`` are as above.  That force has no potential (``energy``
 Pairs (``exclude``): ``"touching"`` (default) leaves out a vertex's own triangles and every
 triangle that shares a corner with each triangle at the vertex (rare: the one across a hinge
 from a vertex of valence 3, one over chords of a vertex's ring), as the self-intersection
-constraint does; ``"own"`` leaves out only the
-triangles that contain the vertex (the preset's candidate rule).
+constraint does; ``"own"`` leaves out only the triangles that contain the vertex (the preset's
+candidate rule).
 
 The pairs come from a Verlet list like the constraint's: every pair closer than
 ``delta + skin`` at reference positions, rebuilt when a vertex has drifted more
