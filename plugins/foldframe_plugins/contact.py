@@ -14,10 +14,17 @@ has to keep the walls apart smoothly, before the constraint has to act.
 
 ``side = "outer"`` (the preset's direction): the outer surface meets itself from outside, so a
 vertex on the inner side of a triangle has gone through it.  With ``N`` the triangle's unit
-outward normal (its corners counter-clockwise seen from outside), a pair with ``n . N < 0`` gets
-``n`` mirrored in the triangle's plane, ``n <- n - 2 (n . N) N``: the push is toward the outer
-side (``+N`` itself when ``c`` is inside the triangle) and keeps its part along the triangle;
-pairs with ``n . N >= 0`` are as above.  That force has no potential (``energy`` is None).
+outward normal (its corners counter-clockwise seen from outside), a pair with ``n . N < 0`` has
+its push turned toward the outer side, by ``reflection``:
+
+* ``"mirror"`` (default): ``n <- n - 2 (n . N) N``, mirrored in the triangle's plane: it keeps
+  its part along the triangle (away from the triangle when ``c`` is on an edge or a corner);
+* ``"reverse"``: ``n <- -n``, toward the closest point and through it.
+
+The two agree (``+N``) when ``c`` is inside the triangle, which is where a node that went through
+a triangle usually is; they differ only for a node on the inner side with ``c`` on the
+triangle's rim.  Pairs with ``n . N >= 0`` are as above; a node on the triangle (``r <= 1e-12
+delta``, no ``n``) is pushed along ``+N``.  That force has no potential (``energy`` is None).
 
 Pairs (``exclude``): ``"touching"`` (default) leaves out a vertex's own triangles and every
 triangle that shares a corner with each triangle at the vertex (rare: the one across a hinge
@@ -41,7 +48,7 @@ The preset (``../shared/VOLUME.md``, "Contact": magnitude ``(h_c - r) / h_c k_c 
 ``r < h_c``, candidates within ``h_s``, rebuilt after a drift of ``(h_s - h_c) / 2``) is::
 
     spacing = a,  distance = h_c / a,  skin = (h_s - h_c) / a,  stiffness = k_c a^2 / h_c,
-    side = "outer",  exclude = "own"
+    side = "outer",  exclude = "own",  reflection = "mirror" (VOLUME.md's word) or "reverse"
 
 (Tallinen 2016 and BrainGrowth: ``a = 0.01, h_c = 0.2 a, h_s = 0.6 a, k_c = 10 K, K = 5``:
 ``spacing = 0.01, distance = 0.2, skin = 0.4, stiffness = 2.5``).  The same equation, rounded
@@ -74,7 +81,8 @@ if TYPE_CHECKING:
 
 __all__ = ["ContactParams", "Contact", "vertex_triangle_pairs"]
 
-_TOUCH = 1e-12  # relative distance below which a pair has no defined direction and gets no force
+_TOUCH = 1e-12  # relative distance below which a pair has no direction (n): none, or +N on the outer side
+ANY, MIRROR, REVERSE = 0, 1, 2  # how add_contact_forces turns a push toward a triangle's inner side
 
 
 class ContactParams(Params):
@@ -85,8 +93,10 @@ class ContactParams(Params):
                         "has drifted skin/2", gt=0)
     spacing: float | None = param(None, "mm", "the length a of distance and skin; None: the surface's mean "
                                   "initial edge length", gt=0)
-    side: Literal["any", "outer"] = param("any", "", "push along (x - c)/r ('any'), or mirrored in the "
-                                          "triangle's plane when the vertex is on its inner side ('outer')")
+    side: Literal["any", "outer"] = param("any", "", "push along (x - c)/r ('any'), or turned toward the "
+                                          "triangle's outer side when the vertex is on its inner side ('outer')")
+    reflection: Literal["mirror", "reverse"] = param("mirror", "", "with side = 'outer': the push mirrored in the "
+                                                     "triangle's plane, or reversed")
     exclude: Literal["touching", "own"] = param("touching", "", "pairs left out: the triangles touching every "
                                                 "triangle at the vertex ('touching'), or only its own ('own')")
 
@@ -131,28 +141,40 @@ def vertex_triangle_pairs(x: np.ndarray, faces: np.ndarray, edges: np.ndarray, d
 
 
 @njit(cache=True, inline="always")
-def _outer_side(x, a, b, c, n0, n1, n2):
-    """``n`` mirrored in the plane of triangle ``abc`` if it points to the triangle's inner side."""
+def _outer_side(x, a, b, c, n0, n1, n2, turn):
+    """``n`` turned toward the outer side of triangle ``abc`` if it points to its inner side: mirrored
+    in its plane (``turn = MIRROR``) or reversed (``REVERSE``); ``n = 0`` (a node on it): the unit
+    outward normal."""
     u0, u1, u2 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
     w0, w1, w2 = x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
     m0, m1, m2 = u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0  # outward: abc counter-clockwise
     mm = m0 * m0 + m1 * m1 + m2 * m2
-    along = n0 * m0 + n1 * m1 + n2 * m2
-    if along >= 0.0 or mm == 0.0:
+    if mm == 0.0:
         return n0, n1, n2
+    if n0 == 0.0 and n1 == 0.0 and n2 == 0.0:
+        s = 1.0 / math.sqrt(mm)
+        return s * m0, s * m1, s * m2
+    along = n0 * m0 + n1 * m1 + n2 * m2
+    if along >= 0.0:
+        return n0, n1, n2
+    if turn == REVERSE:
+        return -n0, -n1, -n2
     s = 2.0 * along / mm
     return n0 - s * m0, n1 - s * m1, n2 - s * m2
 
 
 @njit(cache=True)
-def _contact(x, faces, vt, delta, pair):
-    """(r, weights, unit normal) of pair ``pair`` if in contact, else r = -1."""
+def _contact(x, faces, vt, delta, pair, touching=False):
+    """(r, weights, unit normal) of pair ``pair`` if in contact, else r = -1; a pair closer than
+    ``_TOUCH delta`` counts (with a zero normal) only if ``touching``."""
     v, t = vt[pair, 0], vt[pair, 1]
     a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
     d2, wa, wb, wc = point_triangle_closest(point(x, v), point(x, a), point(x, b), point(x, c))
     r = math.sqrt(d2)
-    if r >= delta or r <= _TOUCH * delta:
+    if r >= delta or (r <= _TOUCH * delta and not touching):
         return -1.0, wa, wb, wc, 0.0, 0.0, 0.0
+    if r <= _TOUCH * delta:
+        return r, wa, wb, wc, 0.0, 0.0, 0.0
     n0 = (x[v, 0] - wa * x[a, 0] - wb * x[b, 0] - wc * x[c, 0]) / r
     n1 = (x[v, 1] - wa * x[a, 1] - wb * x[b, 1] - wc * x[c, 1]) / r
     n2 = (x[v, 2] - wa * x[a, 2] - wb * x[b, 2] - wc * x[c, 2]) / r
@@ -160,22 +182,23 @@ def _contact(x, faces, vt, delta, pair):
 
 
 @njit(cache=True)
-def add_contact_forces(x, faces, vt, k, delta, f, outer=False) -> int:
+def add_contact_forces(x, faces, vt, k, delta, f, turn=ANY) -> int:
     """Add the contact forces of the pairs ``vt`` ((m, 2) vertex, face) into ``f`` (n, 3); returns #contacts.
 
     x, f : (n, 3) float64 (mm, force), n at least the largest index in ``vt`` and ``faces``;
-    ``outer``: mirror the push of a vertex on a triangle's inner side (the module's ``side = "outer"``).
+    ``turn``: ``ANY`` (push along ``n``), ``MIRROR`` or ``REVERSE`` (``side = "outer"`` with that
+    ``reflection``, the module's docstring).
     """
     n_contacts = 0
     for pair in range(vt.shape[0]):
-        r, wa, wb, wc, n0, n1, n2 = _contact(x, faces, vt, delta, pair)
+        r, wa, wb, wc, n0, n1, n2 = _contact(x, faces, vt, delta, pair, turn != ANY)
         if r < 0.0:
             continue
         n_contacts += 1
         mag = k * (delta - r)
         v, t = vt[pair, 0], vt[pair, 1]
-        if outer:
-            n0, n1, n2 = _outer_side(x, faces[t, 0], faces[t, 1], faces[t, 2], n0, n1, n2)
+        if turn != ANY:
+            n0, n1, n2 = _outer_side(x, faces[t, 0], faces[t, 1], faces[t, 2], n0, n1, n2, turn)
         f[v, 0] += mag * n0
         f[v, 1] += mag * n1
         f[v, 2] += mag * n2
@@ -231,6 +254,7 @@ class Contact(Force):
         self._faces, self._edges, self._edge_faces = surface.faces, surface.edges, surface.edge_faces
         self._vf_ptr, self._vf_idx = vertex_face_adjacency(surface.faces, surface.n_vertices)
         self._x_ref = np.array(x, dtype=np.float64)
+        self._turn = ANY if p.side == "any" else MIRROR if p.reflection == "mirror" else REVERSE
         self.n_rebuilds = 0
         self.n_contacts = 0
         self._rebuild(x)
@@ -264,7 +288,7 @@ class Contact(Force):
         vt = self._pairs(state)
         if len(vt):
             self.n_contacts = add_contact_forces(state.position, self._faces, vt, self.params.stiffness,
-                                                 self.contact_distance, state.force, self.params.side == "outer")
+                                                 self.contact_distance, state.force, self._turn)
         else:
             self.n_contacts = 0
 
@@ -275,7 +299,7 @@ class Contact(Force):
                                   out)
 
     def energy(self, state: "State") -> float | None:
-        """``sum k (delta - r)^2 / 2`` (force*mm); None with ``side = "outer"``, whose mirrored push has no potential."""
+        """``sum k (delta - r)^2 / 2`` (force*mm); None with ``side = "outer"``, whose turned push has no potential."""
         if self.params.side == "outer":
             return None
         vt = self._pairs(state)

@@ -17,7 +17,8 @@ from foldframe.core.scene import Scene
 from foldframe.core.state import State
 from foldframe.core.surface import Surface
 from foldframe.core.volume import Volume
-from foldframe_plugins.contact import Contact, ContactParams, add_contact_forces, vertex_triangle_pairs
+from foldframe_plugins.contact import (ANY, MIRROR, REVERSE, Contact, ContactParams, add_contact_forces,
+                                       vertex_triangle_pairs)
 
 # Tallinen 2016 / BrainGrowth (normalised units): a = 0.01, h_c = 0.2 a, h_s = 0.6 a, k_c = 10 K, K = 5
 A, H_C, H_S, K_C = 0.01, 0.002, 0.006, 50.0
@@ -126,31 +127,44 @@ def test_the_preset_form_gives_the_preset_force_on_a_node_over_a_triangle():
     assert not f[[3, 5, 6, 7]].any()
 
 
-@pytest.mark.parametrize("side, sign", [("outer", 1.0), ("any", -1.0)])
-def test_a_node_gone_through_a_triangle_is_pushed_back_to_its_outer_side(side, sign):
+@pytest.mark.parametrize("side, reflection, sign", [("outer", "mirror", 1.0), ("outer", "reverse", 1.0),
+                                                   ("any", "mirror", -1.0)])
+def test_a_node_gone_through_a_triangle_is_pushed_back_to_its_outer_side(side, reflection, sign):
     r = 0.25 * H_C
     state = two_tetrahedra(-r)  # B's apex is inside A, just under its top face
-    f = force_of(contact_on(state, **dict(PRESET, side=side)), state)
+    f = force_of(contact_on(state, **dict(PRESET, side=side, reflection=reflection)), state)
     push = (H_C - r) / H_C * K_C * A ** 2
     assert f[4] == pytest.approx([0.0, 0.0, sign * push], rel=1e-13, abs=1e-12 * push)
     assert f.sum(axis=0) == pytest.approx(np.zeros(3), abs=1e-18)
 
 
-def test_the_outer_side_push_near_an_edge_is_mirrored_in_the_triangles_plane():
-    """Closest point on edge 01 (its midpoint), the node below the plane and off the edge: the
-    push keeps its part along the plane (away from the edge) and turns its normal part outward."""
+@pytest.mark.parametrize("turn, direction", [(MIRROR, [0.0, -0.6, 0.8]), (REVERSE, [0.0, 0.6, 0.8]),
+                                             (ANY, [0.0, -0.6, -0.8])], ids=["mirror", "reverse", "any"])
+def test_the_outer_side_push_near_an_edge_is_mirrored_or_reversed(turn, direction):
+    """Closest point on edge 01 (its midpoint), the node below the plane and off the edge: mirrored,
+    the push keeps its part along the plane (away from the edge) and turns its normal part outward;
+    reversed, it points at the closest point; both push outward."""
     x = np.array([[0.0, 0.0, 0.0], [L, 0.0, 0.0], [0.5 * L, 0.8 * L, 0.0], [0.5 * L, -0.0003, -0.0004]])
     faces = np.array([[0, 1, 2]])
     vt = np.array([[3, 0]])
     r = 0.0005
     k = K_C * A ** 2 / H_C
-    for outer, direction in ((True, [0.0, -0.6, 0.8]), (False, [0.0, -0.6, -0.8])):
+    f = np.zeros((4, 3))
+    assert add_contact_forces(x, faces, vt, k, H_C, f, turn) == 1
+    push = k * (H_C - r) * np.array(direction)
+    assert f[3] == pytest.approx(push, rel=1e-12)
+    assert f[0] == pytest.approx(-0.5 * push, rel=1e-12) and f[1] == pytest.approx(-0.5 * push, rel=1e-12)
+    assert not f[2].any()
+
+
+def test_a_node_on_the_triangle_is_pushed_along_its_outward_normal_on_the_outer_side_only():
+    x = np.array([[0.0, 0.0, 0.0], [L, 0.0, 0.0], [0.5 * L, 0.8 * L, 0.0], [0.5 * L, 0.3 * L, 0.0]])
+    faces, vt, k = np.array([[0, 1, 2]]), np.array([[3, 0]]), 2.5
+    for turn, push in ((MIRROR, k * H_C), (REVERSE, k * H_C), (ANY, 0.0)):
         f = np.zeros((4, 3))
-        assert add_contact_forces(x, faces, vt, k, H_C, f, outer) == 1
-        push = k * (H_C - r) * np.array(direction)
-        assert f[3] == pytest.approx(push, rel=1e-12)
-        assert f[0] == pytest.approx(-0.5 * push, rel=1e-12) and f[1] == pytest.approx(-0.5 * push, rel=1e-12)
-        assert not f[2].any()
+        assert add_contact_forces(x, faces, vt, k, H_C, f, turn) == (turn != ANY)
+        assert f[3] == pytest.approx([0.0, 0.0, push], rel=1e-15)
+        assert f.sum(axis=0) == pytest.approx(np.zeros(3), abs=1e-15 * k * H_C)
 
 
 def test_outer_side_contact_from_outside_is_the_plain_push_and_from_inside_pulls_the_walls_together():
