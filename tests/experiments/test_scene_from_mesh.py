@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from foldframe.cli import main
-from foldframe.errors import SpecError
+from foldframe.errors import FoldframeError, SpecError
 from foldframe.experiments.experiment import build_scene, scene_for, scene_key
 from foldframe.experiments.spec_loader import spec_from_file
 from foldframe.io.tet_mesh_files import write_mesh
@@ -69,14 +69,17 @@ def test_check_reports_a_bad_mesh_file_in_one_line(write_spec, tmp_path, monkeyp
                           "expected a tet record 'label n1 n2 n3 n4' (5 numbers), found 4"), err
 
 
-def test_a_mesh_with_a_surface_or_normalise_without_a_mesh_is_refused(write_spec, tmp_path):
+def test_a_mesh_with_a_surface_or_normalise_without_a_volume_is_refused(write_spec, tmp_path):
     write_mesh(tmp_path / "octahedron.mesh", OCTAHEDRON, OCTAHEDRON_TETS)
     both = mesh_spec(write_spec, tmp_path, 'mesh = "octahedron.mesh"\nsurface = "brain.gii"')
     with pytest.raises(SpecError, match="give either surface = FILE or mesh = FILE.mesh, not both"):
         spec_from_file(both)
+    surface = mesh_spec(write_spec, tmp_path, 'surface = "brain.gii"\nnormalise = true', name="surface.toml")
+    with pytest.raises(SpecError, match="normalise = true applies to a volumetric scene"):
+        spec_from_file(surface)
     alone = mesh_spec(write_spec, tmp_path, 'builtin = "fetal22"\nnormalise = true', name="alone.toml")
-    with pytest.raises(SpecError, match="normalise = true applies to a mesh = FILE.mesh scene only"):
-        spec_from_file(alone)
+    with pytest.raises(FoldframeError, match="scene 'fetal22' has no volume"):
+        build_scene(spec_from_file(alone))
     missing = mesh_spec(write_spec, tmp_path, 'mesh = "nope.mesh"', name="missing.toml")
     with pytest.raises(SpecError, match=r"missing\.toml:\d+: scene\.mesh: file not found: .*nope\.mesh"):
         spec_from_file(missing)
