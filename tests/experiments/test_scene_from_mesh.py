@@ -69,14 +69,14 @@ def test_check_reports_a_bad_mesh_file_in_one_line(write_spec, tmp_path, monkeyp
                           "expected a tet record 'label n1 n2 n3 n4' (5 numbers), found 4"), err
 
 
-def test_a_mesh_with_a_surface_or_normalise_without_a_mesh_is_refused(write_spec, tmp_path):
+def test_a_mesh_with_a_surface_or_normalise_on_a_surface_file_is_refused(write_spec, tmp_path):
     write_mesh(tmp_path / "octahedron.mesh", OCTAHEDRON, OCTAHEDRON_TETS)
     both = mesh_spec(write_spec, tmp_path, 'mesh = "octahedron.mesh"\nsurface = "brain.gii"')
     with pytest.raises(SpecError, match="give either surface = FILE or mesh = FILE.mesh, not both"):
         spec_from_file(both)
-    alone = mesh_spec(write_spec, tmp_path, 'builtin = "fetal22"\nnormalise = true', name="alone.toml")
-    with pytest.raises(SpecError, match="normalise = true applies to a mesh = FILE.mesh scene only"):
-        spec_from_file(alone)
+    surface = mesh_spec(write_spec, tmp_path, 'surface = "brain.gii"\nnormalise = true', name="surface.toml")
+    with pytest.raises(SpecError, match="normalise = true applies to a volumetric scene"):
+        spec_from_file(surface)
     missing = mesh_spec(write_spec, tmp_path, 'mesh = "nope.mesh"', name="missing.toml")
     with pytest.raises(SpecError, match=r"missing\.toml:\d+: scene\.mesh: file not found: .*nope\.mesh"):
         spec_from_file(missing)

@@ -95,7 +95,9 @@ def test_a_scene_from_a_mesh_file_has_positive_tets_and_its_boundary_as_surface(
     # the file's faces, in the file's order, each now oriented outward
     assert np.array_equal(np.sort(volume.file_order[volume.boundary_faces], axis=1), np.sort(cube_faces(), axis=1))
     assert np.array_equal(volume.in_file_order(volume.nodes), CUBE_NODES)
-    assert volume.labels.tolist() == [1, 2, 3, 4, 5]
+    # each tet keeps its file label (the volume may order its tets otherwise)
+    label_of = {tuple(sorted(t)): k + 1 for k, t in enumerate(CUBE_TETS.tolist())}
+    assert [label_of[tuple(sorted(t))] for t in volume.file_order[volume.tets].tolist()] == volume.labels.tolist()
 
 
 def test_missing_or_wrong_faces_are_found_from_the_tets(tmp_path):
