@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from foldframe.errors import SurfaceError
 from foldframe.studies.volume_contact import candidate_pairs, contact_forces, moved_beyond
 
 BRAINGROWTH = {
@@ -107,6 +108,12 @@ def _left_cauchy_green(d, ax, ay, az, bx, by, bz, cx, cy, cz, alpha, beta):
             q0 * ay + q1 * by + q2 * cy, q0 * az + q1 * bz + q2 * cz, r0 * az + r1 * bz + r2 * cz)
 
 
+@njit(cache=True)
+def _smallest_eigenvalue(b00, b01, b02, b11, b12, b22):
+    """The smallest eigenvalue of the symmetric 3x3 (xx, xy, xz, yy, yz, zz) (LAPACK, as numpy's)."""
+    return np.linalg.eigvalsh(np.array([[b00, b01, b02], [b01, b11, b12], [b02, b12, b22]]))[0]
+
+
 @njit(cache=True, inline="always")
 def _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
     """Smallest eigenvalue of B at least eps^2 and J > 0.  Since ``lambda_min >= det B / I2(B)`` and
@@ -116,8 +123,7 @@ def _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
     i2 = (b00 * b11 - b01 * b01) + (b00 * b22 - b02 * b02) + (b11 * b22 - b12 * b12)
     if J * J >= eps * eps * i2:
         return True
-    B = np.array([[b00, b01, b02], [b01, b11, b12], [b02, b12, b22]])
-    return np.linalg.eigvalsh(B)[0] >= eps * eps
+    return _smallest_eigenvalue(b00, b01, b02, b11, b12, b22) >= eps * eps
 
 
 @njit(cache=True)
@@ -142,7 +148,8 @@ def elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, no
         mu = mu_w * (1.0 - gm) + mu_g * gm
         pressure = K * (0.25 * (ratio[i0] + ratio[i1] + ratio[i2] + ratio[i3]) - 1.0)
         if _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
-            shear = mu * J ** (-5.0 / 3.0)
+            root = np.cbrt(J)
+            shear = mu / (J * root * root)  # mu J^(-5/3), without a pow
             third = (b00 + b11 + b22) / 3.0
             s00 = shear * (b00 - third) + pressure
             s11 = shear * (b11 - third) + pressure
@@ -262,7 +269,8 @@ def oriented(nodes: np.ndarray, tets: np.ndarray, faces: np.ndarray) -> tuple[np
     wanted = (wanted[:, 0] * n + wanted[:, 1]) * n + wanted[:, 2]
     at = np.minimum(np.searchsorted(keys[order], wanted), len(keys) - 1)
     if not np.array_equal(keys[order][at], wanted):
-        raise ValueError("a boundary face is not a face of any tet")
+        bad = int(np.flatnonzero(keys[order][at] != wanted)[0])
+        raise SurfaceError(f"boundary face {bad} {faces[bad].tolist()} is not a face of any tet")
     p0, p1, p2 = (nodes[faces[:, k]] for k in range(3))
     inward = np.einsum("ij,ij->i", np.cross(p1 - p0, p2 - p0), nodes[opposite[order][at]] - p0) > 0.0
     faces[inward, 1], faces[inward, 2] = faces[inward, 2], faces[inward, 1].copy()
