@@ -43,6 +43,11 @@ TALLINEN2016 = dict(BRAINGROWTH, g=1.85, H0=0.084, H1=-0.042, rho=0.0025,
                     dt=0.025 * math.sqrt(0.0025 * 0.01 ** 2 / 5.0))
 """VOLUME.md's Tallinen 2016 preset."""
 
+DEEP = 50.0
+"""Deeper than this sigmoid exponent ``10 (d/H - 1)`` a tet's cortical fraction (below e^-50 = 2e-22)
+is taken as 0 without an exp: ``1 + gm a_t`` and ``mu`` round to the same doubles either way (for
+``a_t`` and ``mu_g / mu_w`` below 1e5), so the step is unchanged to the last bit."""
+
 TET_DATA = 13
 """Per-tet constants, one row each: M0 (xx, xy, xz, yy, yz, zz), m (3), det(Ar0)/24, 1/det(Ar0),
 mean d and mean growth mask of the 4 vertices."""
@@ -115,6 +120,18 @@ def _smallest_eigenvalue(b00, b01, b02, b11, b12, b22):
 
 
 @njit(cache=True, inline="always")
+def _inverse_cube_root(J, guess):
+    """``J^(-1/3)`` from the tet's value of the last step: one step of the series
+    ``(1 - r)^(-1/3) = 1 + r/3 + 2r^2/9 + 14r^3/81 + ...`` with ``r = 1 - J guess^3`` (its error,
+    ``0.15 r^4``, is below the double's rounding when ``|r| < 1e-4``); else a pow.  A pow's (or a cube
+    root's) latency was a third of the tet's cost."""
+    r = 1.0 - J * guess * guess * guess
+    if abs(r) < 1e-4:
+        return guess * (1.0 + r * (1.0 / 3.0 + r * (2.0 / 9.0 + r * (14.0 / 81.0))))
+    return J ** (-1.0 / 3.0)
+
+
+@njit(cache=True, inline="always")
 def _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
     """Smallest eigenvalue of B at least eps^2 and J > 0.  Since ``lambda_min >= det B / I2(B)`` and
     ``det B = J^2``, most tets are decided without an eigenvalue; the others get one."""
@@ -127,9 +144,10 @@ def _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
 
 
 @njit(cache=True)
-def elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals):
+def elastic_forces(x, tets, data, s, root, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals):
     """Elasticity of every tet added into f (n, 3); ``s`` (n_tets,), the growth amount ``gm a_t`` the
-    step uses, is replaced by the next step's.  ``ratio`` (n,) is ``V_v / V0_v``."""
+    step uses, is replaced by the next step's; ``root`` (n_tets,) holds each regular tet's last
+    ``J^(-1/3)``.  ``ratio`` (n,) is ``V_v / V0_v``."""
     for e in range(tets.shape[0]):
         d = data[e]
         i0, i1, i2, i3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
@@ -144,12 +162,15 @@ def elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, no
         k2x, k2y, k2z = cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax
         k3x, k3y, k3z = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
         J = (ax * k1x + ay * k1y + az * k1z) * alpha * d[10]
-        gm = d[12] / (1.0 + math.exp(10.0 * (d[11] / H - 1.0)))
+        exponent = 10.0 * (d[11] / H - 1.0)
+        gm = d[12] / (1.0 + math.exp(exponent)) if exponent < DEEP else 0.0
         mu = mu_w * (1.0 - gm) + mu_g * gm
         pressure = K * (0.25 * (ratio[i0] + ratio[i1] + ratio[i2] + ratio[i3]) - 1.0)
         if _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
-            root = np.cbrt(J)
-            shear = mu / (J * root * root)  # mu J^(-5/3), without a pow
+            y = _inverse_cube_root(J, root[e])
+            root[e] = y
+            y2 = y * y
+            shear = mu * (y2 * y2 * y)  # mu J^(-5/3)
             third = (b00 + b11 + b22) / 3.0
             s00 = shear * (b00 - third) + pressure
             s11 = shear * (b11 - third) + pressure
@@ -234,7 +255,7 @@ def advance(x, v, f, V0, surface, side, y_m, push, gamma, rho, dt):
 
 
 @njit(cache=True)
-def volume_step(x, v, f, V, V0, ratio, tets, data, s, X, normals, surface, side, faces, pairs, built_at,
+def volume_step(x, v, f, V, V0, ratio, tets, data, s, root, X, normals, surface, side, faces, pairs, built_at,
                 a_t, H, mu_w, mu_g, K, eps, h_s, h_c, contact_scale, cell, y_m, push, gamma, rho, dt):
     """One step of the model, in place (VOLUME.md's order); returns the contact candidate pairs,
     rebuilt (and ``built_at`` updated) when a surface node has moved more than ``(h_s - h_c)/2``."""
@@ -246,7 +267,7 @@ def volume_step(x, v, f, V, V0, ratio, tets, data, s, X, normals, surface, side,
     contact_forces(x, faces, pairs, h_c, contact_scale, f)
     for i in range(x.shape[0]):
         ratio[i] = V[i] / V0[i]
-    elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals)
+    elastic_forces(x, tets, data, s, root, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals)
     advance(x, v, f, V0, surface, side, y_m, push, gamma, rho, dt)
     return pairs
 
@@ -342,6 +363,7 @@ class VolumeYardstick:
         mask = growth_mask(self.X) if p["growth_mask"] else np.ones(len(self.X))
         self.data = tet_constants(self.X, self.tets, self.normals, distance, mask)
         self.s = np.zeros(len(self.tets))
+        self.root = np.ones(len(self.tets))
         n = len(self.X)
         self.positions = self.X.copy()
         self.velocities = np.zeros((n, 3))
@@ -362,7 +384,7 @@ class VolumeYardstick:
         y_m = 0.0 if p["y_m"] is None else p["y_m"]
         self.pairs = volume_step(
             self.positions, self.velocities, self.force, self.V, self.V0, self.ratio, self.tets, self.data, self.s,
-            self.X, self.normals, self.surface, self.side, self.faces, self.pairs, self.built_at,
+            self.root, self.X, self.normals, self.surface, self.side, self.faces, self.pairs, self.built_at,
             p["g"] * t, p["H0"] + p["H1"] * t, p["mu_w"], p["mu_g"], p["K"], p["eps"], p["h_s"], p["h_c"],
             p["k_c"] * p["a"] ** 2, 8.0 * p["a"], y_m, p["a"] ** 2 * p["K"] / p["h_c"], p["gamma"], p["rho"], p["dt"])
         self.n += 1

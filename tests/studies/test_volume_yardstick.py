@@ -167,7 +167,7 @@ def test_the_reference_forces_are_minus_the_energy_gradient(mesh):
     force = model.elastic_forces(H=0.042)
     assert model.regular.all()
     gradient = _finite_difference_gradient(model, model.x)
-    assert np.linalg.norm(force + gradient) < 1e-6 * np.linalg.norm(force)
+    assert np.linalg.norm(force + gradient) < 1e-7 * np.linalg.norm(force)  # 3e-10 here
     assert np.linalg.norm(force) > 1e-3
 
 
@@ -185,18 +185,22 @@ def _stretched(model: ReferenceModel, smallest: float, seed: int = 4) -> np.ndar
 
 
 def test_the_inverted_branch_continues_the_regular_one_at_the_floor_stretch():
+    """Forces just above and just below ``l1 = eps`` differ by O(delta): 100 times less at delta 1e-7
+    than at 1e-5 (a jump would not shrink), and by 3% at ``l1 = eps - 0.05`` (the test can fail)."""
     model = _single_tet_model()
     eps = model.p["eps"]
-    forces = {}
-    for side, delta in (("regular", 1e-7), ("inverted", -1e-7)):
-        model.x = _stretched(model, eps + delta)
-        forces[side] = model.elastic_forces(H=0.042)
-        assert model.regular[0] == (side == "regular")
-    scale = np.linalg.norm(forces["regular"])
-    assert scale > 1e-3
-    assert np.linalg.norm(forces["regular"] - forces["inverted"]) < 1e-5 * scale
+    gaps = {}
+    for delta in (1e-5, 1e-7):
+        forces = {}
+        for side, l1 in (("regular", eps + delta), ("inverted", eps - delta)):
+            model.x = _stretched(model, l1)
+            forces[side] = model.elastic_forces(H=0.042)
+            assert model.regular[0] == (side == "regular")
+        gaps[delta] = np.linalg.norm(forces["regular"] - forces["inverted"]) / np.linalg.norm(forces["regular"])
+    assert gaps[1e-7] < 1e-5
+    assert gaps[1e-5] / gaps[1e-7] == pytest.approx(100.0, rel=0.01)
     model.x = _stretched(model, eps - 0.05)
-    assert np.linalg.norm(model.elastic_forces(H=0.042) - forces["regular"]) > 1e-2 * scale  # the test can fail
+    assert np.linalg.norm(model.elastic_forces(H=0.042) - forces["regular"]) > 1e-2 * np.linalg.norm(forces["regular"])
 
 
 def test_the_yardstick_takes_the_same_inverted_branch_as_the_reference():
@@ -210,8 +214,8 @@ def test_the_yardstick_takes_the_same_inverted_branch_as_the_reference():
         expected = model.elastic_forces(H=0.042)
         ratio = model.V / model.V0
         f = np.zeros((4, 3))
-        volume_yardstick.elastic_forces(model.x, stick.tets, stick.data, stick.s.copy(), ratio, f, 0.0, 0.042,
-                                        1.167, 1.0, 5.0, 0.1, stick.X, stick.normals)
+        volume_yardstick.elastic_forces(model.x, stick.tets, stick.data, stick.s.copy(), stick.root.copy(), ratio, f,
+                                        0.0, 0.042, 1.167, 1.0, 5.0, 0.1, stick.X, stick.normals)
         assert np.linalg.norm(f - expected) < 1e-12 * np.linalg.norm(expected), smallest
 
 
