@@ -17,7 +17,7 @@ from volume_meshes import ball_mesh, kuhn_lattice, outer_faces, quality, read_me
 from volume_reference import ReferenceModel  # noqa: E402
 
 from foldframe.studies import volume_yardstick  # noqa: E402
-from foldframe.studies.volume_contact import contact_forces  # noqa: E402
+from foldframe.studies.volume_contact import candidate_pairs, contact_forces  # noqa: E402
 from foldframe.studies.volume_yardstick import BRAINGROWTH, VolumeYardstick  # noqa: E402
 
 
@@ -236,3 +236,17 @@ def test_contact_pushes_a_node_toward_the_faces_outer_side(gap):
     f_stick = np.zeros_like(f)
     contact_forces(nodes, stick.faces, model.contact_pairs, p["h_c"], p["k_c"] * p["a"] ** 2, f_stick)
     assert _largest(f_stick - f) < 1e-15
+
+
+@pytest.mark.parametrize("h_s", [0.04, 0.1])
+def test_the_grid_finds_every_pair_the_brute_force_finds(big, h_s):
+    """With a search range wide enough for thousands of candidates (the preset's finds none on these
+    meshes), the grid's list (cells of 0.1-0.17, all 27 neighbours) is the reference's brute-force one."""
+    preset = dict(volume_reference.BRAINGROWTH, h_s=h_s)
+    reference = ReferenceModel(*big, preset)
+    reference.x = reference.X + np.random.default_rng(5).normal(0.0, 0.005, reference.X.shape)
+    expected = {tuple(p) for p in reference.candidate_pairs().tolist()}
+    stick = VolumeYardstick(*big, dict(BRAINGROWTH, h_s=h_s))
+    found = candidate_pairs(reference.x, stick.surface, stick.faces, h_s, 8 * BRAINGROWTH["a"])
+    assert len(expected) > 1000
+    assert {tuple(p) for p in found.tolist()} == expected
