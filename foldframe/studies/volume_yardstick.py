@@ -43,10 +43,11 @@ TALLINEN2016 = dict(BRAINGROWTH, g=1.85, H0=0.084, H1=-0.042, rho=0.0025,
                     dt=0.025 * math.sqrt(0.0025 * 0.01 ** 2 / 5.0))
 """VOLUME.md's Tallinen 2016 preset."""
 
-DEEP = 50.0
-"""Deeper than this sigmoid exponent ``10 (d/H - 1)`` a tet's cortical fraction (below e^-50 = 2e-22)
-is taken as 0 without an exp: ``1 + gm a_t`` and ``mu`` round to the same doubles either way (for
-``a_t`` and ``mu_g / mu_w`` below 1e5), so the step is unchanged to the last bit."""
+SIGMOID_CUTOFF = 50.0
+"""Beyond this sigmoid exponent ``10 (d/H - 1)`` (a tet deep in the white matter) the cortical
+fraction, below e^-50 = 2e-22, is taken as 0 without an exp: ``1 + gm a_t`` and ``mu`` round to the
+same doubles either way (for ``a_t`` and ``mu_g / mu_w`` below 1e5), so the regular branch is
+unchanged to the last bit (an inverted tet's G moves by 1e-22)."""
 
 TET_DATA = 13
 """Per-tet constants, one row each: M0 (xx, xy, xz, yy, yz, zz), m (3), det(Ar0)/24, 1/det(Ar0),
@@ -163,7 +164,7 @@ def elastic_forces(x, tets, data, s, root, ratio, f, a_t, H, mu_w, mu_g, K, eps,
         k3x, k3y, k3z = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
         J = (ax * k1x + ay * k1y + az * k1z) * alpha * d[10]
         exponent = 10.0 * (d[11] / H - 1.0)
-        gm = d[12] / (1.0 + math.exp(exponent)) if exponent < DEEP else 0.0
+        gm = d[12] / (1.0 + math.exp(exponent)) if exponent < SIGMOID_CUTOFF else 0.0
         mu = mu_w * (1.0 - gm) + mu_g * gm
         pressure = K * (0.25 * (ratio[i0] + ratio[i1] + ratio[i2] + ratio[i3]) - 1.0)
         if _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
