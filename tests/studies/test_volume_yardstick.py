@@ -72,7 +72,7 @@ def test_the_comparison_sees_a_one_step_shift_of_the_growth_law(small):
     assert _largest(yardstick.run(100) - reference.run(100)) > 1e-7
 
 
-@pytest.mark.slow  # 2-6 minutes: the numpy reference takes 0.1-0.3 s a step on 34,992 tets
+@pytest.mark.slow  # 2-10 minutes: the numpy reference takes 0.1-0.6 s a step on 34,992 tets (2.3e-15 apart here)
 def test_the_yardstick_equals_the_reference_after_1000_steps_on_35k_tets(big):
     reference = ReferenceModel(*big, volume_reference.BRAINGROWTH)
     yardstick = VolumeYardstick(*big, BRAINGROWTH)
