@@ -16,9 +16,13 @@ Ambiguities of VOLUME.md and how they are resolved here (where implementations m
 - **Nodal rest volume and mass** use this step's grown rest shape ``Ar = G(prev) Ar0``: the mass
   ``rho V0_v`` and the drag ``gamma V0_v`` change as the brain grows.
 - **Distances and normals** are computed once from the reference positions X: ``d_i`` to the
-  nearest surface node (ties to the lowest node index; 0 on the surface, where ``s(i) = i``), the
-  surface normals from the outward-oriented boundary faces, ``n_e`` from the 4 vertices'
-  ``N_s[s(v)]``.  The growth mask is evaluated on X (not on the current positions).
+  nearest surface NODE, as VOLUME.md says (not to the nearest point of a face; ties to the lowest
+  node index; 0 on the surface, where ``s(i) = i``), the surface normals from the outward-oriented
+  boundary faces, ``n_e`` from the 4 vertices' ``N_s[s(v)]``.  The growth mask is evaluated on X
+  (not on the current positions), in both presets (the table does not say; ``growth_mask = False``
+  gives ``gr = 1``).
+- **Presets**: BrainGrowth's dt is the issue's literal 2.23606797749979e-05; Tallinen's is
+  ``0.025 sqrt(rho a^2 / K)`` computed; ``k_c = 10 K``, ``h_s``, ``h_c`` from ``a = 0.01``.
 - **Orientation.** Tets with a negative signed reference volume get their last two corners swapped;
   each boundary face is turned so that its normal points away from the fourth vertex of the tet it
   belongs to (outward); a face that is no tet's face is refused.
