@@ -6,8 +6,8 @@ centroid, visiting all 27 neighbour cells of a node's cell.  The cell is widened
 ``h_s + `` the largest centroid-to-corner distance when faces are that large, so that the 27 cells
 always hold every face within ``h_s`` (the list is complete: the forces do not depend on the grid).
 Force for a pair at distance ``r < h_c``: ``(h_c - r) / h_c * k_c a^2`` away from the closest
-point, reversed when the node is on the face's inner side (so it pushes toward the outer side),
-along the face normal at ``r = 0``; ``+fn`` on the node, ``-w fn`` on the face's corners.
+point, mirrored in the face's plane (or reversed) when the node is on the face's inner side (so it
+pushes toward the outer side), along the face normal at ``r = 0``; ``+fn`` on the node, ``-w fn`` on the face's corners.
 """
 from __future__ import annotations
 
@@ -138,8 +138,9 @@ def moved_beyond(x, surface, built_at, limit):
 
 
 @njit(cache=True)
-def contact_forces(x, faces, pairs, h_c, scale, f):
-    """The contact force of every candidate pair closer than ``h_c`` added into f; ``scale = k_c a^2``."""
+def contact_forces(x, faces, pairs, h_c, scale, mirror, f):
+    """The contact force of every candidate pair closer than ``h_c`` added into f; ``scale = k_c a^2``;
+    ``mirror``: a push from the face's inner side is mirrored in the face's plane, else reversed."""
     for k in range(pairs.shape[0]):
         i, face = pairs[k, 0], faces[pairs[k, 1]]
         a, b, c = x[face[0]], x[face[1]], x[face[2]]
@@ -152,7 +153,7 @@ def contact_forces(x, faces, pairs, h_c, scale, f):
         normal /= math.sqrt(np.sum(normal * normal))
         direction = away / r if r > 0.0 else normal
         if np.sum(away * normal) < 0.0:
-            direction = -direction
+            direction = direction - 2.0 * np.sum(direction * normal) * normal if mirror else -direction
         fn = (h_c - r) / h_c * scale * direction
         f[i] += fn
         f[face[0]] -= wa * fn

@@ -16,8 +16,8 @@ pass over the surface nodes per step.
 Its readings of VOLUME.md's ambiguities are those of the test reference
 (``tests/plugins/volume_reference.py``, whose docstring lists them): step n at ``t_n = n dt``,
 ``G = I`` at first, the G of step n used by step n + 1, masses from this step's grown rest volumes,
-contact forces reversed on a face's inner side, the midplane for nodes that started more than
-``a/2`` from the plane and crossed it.
+contact pushes from a face's inner side mirrored in its plane (or reversed), the midplane for nodes
+that started more than ``a/2`` from the plane and crossed it.
 """
 from __future__ import annotations
 
@@ -33,11 +33,12 @@ from foldframe.studies.volume_contact import candidate_pairs, contact_forces, mo
 BRAINGROWTH = {
     "g": 1.829, "H0": 0.042, "H1": 0.01, "mu_g": 1.0, "mu_w": 1.167, "K": 5.0, "gamma": 0.5, "eps": 0.1,
     "rho": 0.01, "a": 0.01, "h_s": 0.6 * 0.01, "h_c": 0.2 * 0.01, "k_c": 10 * 5.0, "y_m": -0.004,
-    "growth_mask": True, "dt": 2.23606797749979e-05,
+    "growth_mask": True, "dt": 2.23606797749979e-05, "reflection": "mirror",
 }
 """VOLUME.md's BrainGrowth preset (normalised units): ``a_t = g t``, ``H = H0 + H1 t``, moduli
 ``mu_g``, ``mu_w``, ``K``, drag ``gamma``, floor stretch ``eps``, density ``rho``, spacing ``a``,
-contact ranges ``h_s``, ``h_c`` and stiffness ``k_c``, midplane ``y_m`` (None: none), step ``dt``."""
+contact ranges ``h_s``, ``h_c`` and stiffness ``k_c``, midplane ``y_m`` (None: none), step ``dt``;
+``reflection``: a contact push from a face's inner side is "mirror"-ed in its plane or "reverse"-d."""
 
 TALLINEN2016 = dict(BRAINGROWTH, g=1.85, H0=0.084, H1=-0.042, rho=0.0025,
                     dt=0.025 * math.sqrt(0.0025 * 0.01 ** 2 / 5.0))
@@ -257,7 +258,7 @@ def advance(x, v, f, V0, surface, side, y_m, push, gamma, rho, dt):
 
 @njit(cache=True)
 def volume_step(x, v, f, V, V0, ratio, tets, data, s, root, X, normals, surface, side, faces, pairs, built_at,
-                a_t, H, mu_w, mu_g, K, eps, h_s, h_c, contact_scale, cell, y_m, push, gamma, rho, dt):
+                a_t, H, mu_w, mu_g, K, eps, h_s, h_c, contact_scale, mirror, cell, y_m, push, gamma, rho, dt):
     """One step of the model, in place (VOLUME.md's order); returns the contact candidate pairs,
     rebuilt (and ``built_at`` updated) when a surface node has moved more than ``(h_s - h_c)/2``."""
     nodal_volumes(x, tets, data, s, V, V0)
@@ -265,7 +266,7 @@ def volume_step(x, v, f, V, V0, ratio, tets, data, s, root, X, normals, surface,
         pairs = candidate_pairs(x, surface, faces, h_s, cell)
         for k in range(surface.shape[0]):
             built_at[k] = x[surface[k]]
-    contact_forces(x, faces, pairs, h_c, contact_scale, f)
+    contact_forces(x, faces, pairs, h_c, contact_scale, mirror, f)
     for i in range(x.shape[0]):
         ratio[i] = V[i] / V0[i]
     elastic_forces(x, tets, data, s, root, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals)
@@ -387,7 +388,8 @@ class VolumeYardstick:
             self.positions, self.velocities, self.force, self.V, self.V0, self.ratio, self.tets, self.data, self.s,
             self.root, self.X, self.normals, self.surface, self.side, self.faces, self.pairs, self.built_at,
             p["g"] * t, p["H0"] + p["H1"] * t, p["mu_w"], p["mu_g"], p["K"], p["eps"], p["h_s"], p["h_c"],
-            p["k_c"] * p["a"] ** 2, 8.0 * p["a"], y_m, p["a"] ** 2 * p["K"] / p["h_c"], p["gamma"], p["rho"], p["dt"])
+            p["k_c"] * p["a"] ** 2, p["reflection"] == "mirror", 8.0 * p["a"], y_m, p["a"] ** 2 * p["K"] / p["h_c"],
+            p["gamma"], p["rho"], p["dt"])
         self.n += 1
 
     def run(self, n_steps: int) -> np.ndarray:

@@ -35,9 +35,14 @@ Ambiguities of VOLUME.md and how they are resolved here (where implementations m
   search finds), built at the first step and rebuilt at the start of a step when some surface node
   has moved more than ``(h_s - h_c) / 2`` since the last build.  Force when ``r < h_c`` (strict),
   of size ``(h_c - r) / h_c * k_c * a^2`` along ``x - c`` (away from the closest point c);
-  "reflected where needed" is read as: when the node lies on the face's inner side
-  (``(x - c) . n_f < 0``, ``n_f`` the face's current outward normal) the force is reversed (it then
-  points from the node to c, toward the outer side); at ``r = 0`` it is along ``n_f``.  It acts
+  "reflected where needed": when the node lies on the face's inner side (``(x - c) . n_f < 0``,
+  ``n_f`` the face's current outward normal) the direction ``u = (x - c)/r`` is either mirrored in
+  the face's plane (``u - 2 (u . n_f) n_f``; preset ``reflection = "mirror"``, the presets' value, as
+  foldframe's braingrowth.toml says) or reversed (``-u``, toward c; ``"reverse"``).  The two agree
+  when c is inside the face (u is then along n_f) and differ when c is on an edge or a corner: a
+  node past a convex edge, on one face's inner side and the other's outer side, is pushed away
+  from the edge when mirrored, and feels two pushes that cancel exactly when reversed.
+  At ``r = 0`` the direction is ``n_f``.  It acts
   whatever the growth mask ("either side may grow").  ``+fn`` on the node, ``-w_k fn`` on the face's
   vertices, ``w`` the closest point's barycentric weights.
 - **Midplane** (when ``y_m`` is not None): a surface node with reference ``Y < y_m - a/2`` and now
@@ -55,7 +60,7 @@ import numpy as np
 BRAINGROWTH = {
     "g": 1.829, "H0": 0.042, "H1": 0.01, "mu_g": 1.0, "mu_w": 1.167, "K": 5.0, "gamma": 0.5, "eps": 0.1,
     "rho": 0.01, "a": 0.01, "h_s": 0.6 * 0.01, "h_c": 0.2 * 0.01, "k_c": 10 * 5.0, "y_m": -0.004,
-    "growth_mask": True, "dt": 2.23606797749979e-05,
+    "growth_mask": True, "dt": 2.23606797749979e-05, "reflection": "mirror",
 }
 """VOLUME.md's BrainGrowth column (normalised units): ``a_t = g t``, ``H = H0 + H1 t``."""
 
@@ -310,7 +315,10 @@ class ReferenceModel:
         with np.errstate(divide="ignore", invalid="ignore"):
             direction = np.where((r > 0)[:, None], away / r[:, None], normal)
         inner = np.einsum("ij,ij->i", away, normal) < 0
-        direction[inner] *= -1.0
+        if p["reflection"] == "mirror":  # in the face's plane
+            direction[inner] -= 2.0 * np.einsum("ij,ij->i", direction[inner], normal[inner])[:, None] * normal[inner]
+        else:  # "reverse": toward the closest point
+            direction[inner] *= -1.0
         fn = ((h_c - r) / h_c * p["k_c"] * p["a"] ** 2)[:, None] * direction
         fn[~touching] = 0.0
         np.add.at(f, node, fn)

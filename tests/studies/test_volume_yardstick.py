@@ -234,8 +234,35 @@ def test_contact_pushes_a_node_toward_the_faces_outer_side(gap):
     assert f[:4].sum(axis=0) == pytest.approx(-f[4], abs=1e-15)
     stick = VolumeYardstick(nodes, tets, model.faces, BRAINGROWTH)
     f_stick = np.zeros_like(f)
-    contact_forces(nodes, stick.faces, model.contact_pairs, p["h_c"], p["k_c"] * p["a"] ** 2, f_stick)
+    contact_forces(nodes, stick.faces, model.contact_pairs, p["h_c"], p["k_c"] * p["a"] ** 2, True, f_stick)
     assert _largest(f_stick - f) < 1e-15
+
+
+def test_a_push_from_inside_past_an_edge_is_mirrored_or_reversed_as_the_preset_says():
+    """A node just below the plane of the first tet's top face but outside the tet, past the edge the
+    top face shares with the slanted one: both faces' closest point is that edge's midpoint.  The top
+    face sees the node on its inner side.  Mirrored in the top face's plane, its push adds to the
+    slanted face's and the node is pushed straight away from the edge (out of the tet); reversed, the
+    two pushes cancel exactly and the node feels nothing."""
+    first = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0], [0.0, 0.0, -0.05]])
+    second = np.array([[0.0262, 0.0262, -0.0005], [0.06, 0.06, 0.0], [0.03, 0.06, 0.04], [0.06, 0.03, 0.04]])
+    nodes = np.concatenate([first, second])
+    tets = np.array([[0, 1, 2, 3], [4, 5, 6, 7]])
+    faces = outer_faces(volume_reference.oriented_tets(nodes, tets))
+    found = {}
+    for reflection in ("mirror", "reverse"):
+        model = ReferenceModel(nodes, tets, faces, dict(volume_reference.BRAINGROWTH, reflection=reflection))
+        found[reflection] = model.contact_forces()
+        assert len(model.contact_pairs) == 2
+        stick = VolumeYardstick(nodes, tets, faces, dict(BRAINGROWTH, reflection=reflection))
+        f_stick = np.zeros_like(nodes)
+        p = model.p
+        contact_forces(nodes, stick.faces, model.contact_pairs, p["h_c"], p["k_c"] * p["a"] ** 2,
+                       reflection == "mirror", f_stick)
+        assert _largest(f_stick - found[reflection]) < 1e-15
+    push = found["mirror"][4]
+    assert push[0] == pytest.approx(push[1]) and push[0] > 1e-4 and abs(push[2]) < 1e-15
+    assert _largest(found["reverse"]) < 1e-15
 
 
 @pytest.mark.parametrize("h_s", [0.04, 0.1])
