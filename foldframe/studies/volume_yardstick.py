@@ -16,8 +16,8 @@ pass over the surface nodes per step.
 Its readings of VOLUME.md's ambiguities are those of the test reference
 (``tests/plugins/volume_reference.py``, whose docstring lists them): step n at ``t_n = n dt``,
 ``G = I`` at first, the G of step n used by step n + 1, masses from this step's grown rest volumes,
-contact forces reversed on a face's inner side, the midplane for nodes that started more than
-``a/2`` from the plane and crossed it.
+contact pushes from a face's inner side mirrored in its plane (or reversed), the midplane for nodes
+that started more than ``a/2`` from the plane and crossed it.
 """
 from __future__ import annotations
 
@@ -27,20 +27,28 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from foldframe.errors import SurfaceError
 from foldframe.studies.volume_contact import candidate_pairs, contact_forces, moved_beyond
 
 BRAINGROWTH = {
     "g": 1.829, "H0": 0.042, "H1": 0.01, "mu_g": 1.0, "mu_w": 1.167, "K": 5.0, "gamma": 0.5, "eps": 0.1,
     "rho": 0.01, "a": 0.01, "h_s": 0.6 * 0.01, "h_c": 0.2 * 0.01, "k_c": 10 * 5.0, "y_m": -0.004,
-    "growth_mask": True, "dt": 2.23606797749979e-05,
+    "growth_mask": True, "dt": 2.23606797749979e-05, "reflection": "mirror",
 }
 """VOLUME.md's BrainGrowth preset (normalised units): ``a_t = g t``, ``H = H0 + H1 t``, moduli
 ``mu_g``, ``mu_w``, ``K``, drag ``gamma``, floor stretch ``eps``, density ``rho``, spacing ``a``,
-contact ranges ``h_s``, ``h_c`` and stiffness ``k_c``, midplane ``y_m`` (None: none), step ``dt``."""
+contact ranges ``h_s``, ``h_c`` and stiffness ``k_c``, midplane ``y_m`` (None: none), step ``dt``;
+``reflection``: a contact push from a face's inner side is "mirror"-ed in its plane or "reverse"-d."""
 
 TALLINEN2016 = dict(BRAINGROWTH, g=1.85, H0=0.084, H1=-0.042, rho=0.0025,
                     dt=0.025 * math.sqrt(0.0025 * 0.01 ** 2 / 5.0))
 """VOLUME.md's Tallinen 2016 preset."""
+
+SIGMOID_CUTOFF = 50.0
+"""Beyond this sigmoid exponent ``10 (d/H - 1)`` (a tet deep in the white matter) the cortical
+fraction, below e^-50 = 2e-22, is taken as 0 without an exp: ``1 + gm a_t`` and ``mu`` round to the
+same doubles either way (for ``a_t`` and ``mu_g / mu_w`` below 1e5), so the regular branch is
+unchanged to the last bit (an inverted tet's G moves by 1e-22)."""
 
 TET_DATA = 13
 """Per-tet constants, one row each: M0 (xx, xy, xz, yy, yz, zz), m (3), det(Ar0)/24, 1/det(Ar0),
@@ -107,6 +115,24 @@ def _left_cauchy_green(d, ax, ay, az, bx, by, bz, cx, cy, cz, alpha, beta):
             q0 * ay + q1 * by + q2 * cy, q0 * az + q1 * bz + q2 * cz, r0 * az + r1 * bz + r2 * cz)
 
 
+@njit(cache=True)
+def _smallest_eigenvalue(b00, b01, b02, b11, b12, b22):
+    """The smallest eigenvalue of the symmetric 3x3 (xx, xy, xz, yy, yz, zz) (LAPACK, as numpy's)."""
+    return np.linalg.eigvalsh(np.array([[b00, b01, b02], [b01, b11, b12], [b02, b12, b22]]))[0]
+
+
+@njit(cache=True, inline="always")
+def _inverse_cube_root(J, guess):
+    """``J^(-1/3)`` from the tet's value of the last step: one step of the series
+    ``(1 - r)^(-1/3) = 1 + r/3 + 2r^2/9 + 14r^3/81 + ...`` with ``r = 1 - J guess^3`` (its error,
+    ``0.15 r^4``, is below the double's rounding when ``|r| < 1e-4``); else a pow.  A pow's (or a cube
+    root's) latency was a third of the tet's cost."""
+    r = 1.0 - J * guess * guess * guess
+    if abs(r) < 1e-4:
+        return guess * (1.0 + r * (1.0 / 3.0 + r * (2.0 / 9.0 + r * (14.0 / 81.0))))
+    return J ** (-1.0 / 3.0)
+
+
 @njit(cache=True, inline="always")
 def _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
     """Smallest eigenvalue of B at least eps^2 and J > 0.  Since ``lambda_min >= det B / I2(B)`` and
@@ -116,14 +142,14 @@ def _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
     i2 = (b00 * b11 - b01 * b01) + (b00 * b22 - b02 * b02) + (b11 * b22 - b12 * b12)
     if J * J >= eps * eps * i2:
         return True
-    B = np.array([[b00, b01, b02], [b01, b11, b12], [b02, b12, b22]])
-    return np.linalg.eigvalsh(B)[0] >= eps * eps
+    return _smallest_eigenvalue(b00, b01, b02, b11, b12, b22) >= eps * eps
 
 
 @njit(cache=True)
-def elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals):
+def elastic_forces(x, tets, data, s, root, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals):
     """Elasticity of every tet added into f (n, 3); ``s`` (n_tets,), the growth amount ``gm a_t`` the
-    step uses, is replaced by the next step's.  ``ratio`` (n,) is ``V_v / V0_v``."""
+    step uses, is replaced by the next step's; ``root`` (n_tets,) holds each regular tet's last
+    ``J^(-1/3)``.  ``ratio`` (n,) is ``V_v / V0_v``."""
     for e in range(tets.shape[0]):
         d = data[e]
         i0, i1, i2, i3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
@@ -138,11 +164,15 @@ def elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, no
         k2x, k2y, k2z = cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax
         k3x, k3y, k3z = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
         J = (ax * k1x + ay * k1y + az * k1z) * alpha * d[10]
-        gm = d[12] / (1.0 + math.exp(10.0 * (d[11] / H - 1.0)))
+        exponent = 10.0 * (d[11] / H - 1.0)
+        gm = d[12] / (1.0 + math.exp(exponent)) if exponent < SIGMOID_CUTOFF else 0.0
         mu = mu_w * (1.0 - gm) + mu_g * gm
         pressure = K * (0.25 * (ratio[i0] + ratio[i1] + ratio[i2] + ratio[i3]) - 1.0)
         if _is_regular(b00, b01, b02, b11, b12, b22, J, eps):
-            shear = mu * J ** (-5.0 / 3.0)
+            y = _inverse_cube_root(J, root[e])
+            root[e] = y
+            y2 = y * y
+            shear = mu * (y2 * y2 * y)  # mu J^(-5/3)
             third = (b00 + b11 + b22) / 3.0
             s00 = shear * (b00 - third) + pressure
             s11 = shear * (b11 - third) + pressure
@@ -227,8 +257,8 @@ def advance(x, v, f, V0, surface, side, y_m, push, gamma, rho, dt):
 
 
 @njit(cache=True)
-def volume_step(x, v, f, V, V0, ratio, tets, data, s, X, normals, surface, side, faces, pairs, built_at,
-                a_t, H, mu_w, mu_g, K, eps, h_s, h_c, contact_scale, cell, y_m, push, gamma, rho, dt):
+def volume_step(x, v, f, V, V0, ratio, tets, data, s, root, X, normals, surface, side, faces, pairs, built_at,
+                a_t, H, mu_w, mu_g, K, eps, h_s, h_c, contact_scale, mirror, cell, y_m, push, gamma, rho, dt):
     """One step of the model, in place (VOLUME.md's order); returns the contact candidate pairs,
     rebuilt (and ``built_at`` updated) when a surface node has moved more than ``(h_s - h_c)/2``."""
     nodal_volumes(x, tets, data, s, V, V0)
@@ -236,10 +266,10 @@ def volume_step(x, v, f, V, V0, ratio, tets, data, s, X, normals, surface, side,
         pairs = candidate_pairs(x, surface, faces, h_s, cell)
         for k in range(surface.shape[0]):
             built_at[k] = x[surface[k]]
-    contact_forces(x, faces, pairs, h_c, contact_scale, f)
+    contact_forces(x, faces, pairs, h_c, contact_scale, mirror, f)
     for i in range(x.shape[0]):
         ratio[i] = V[i] / V0[i]
-    elastic_forces(x, tets, data, s, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals)
+    elastic_forces(x, tets, data, s, root, ratio, f, a_t, H, mu_w, mu_g, K, eps, X, normals)
     advance(x, v, f, V0, surface, side, y_m, push, gamma, rho, dt)
     return pairs
 
@@ -262,7 +292,8 @@ def oriented(nodes: np.ndarray, tets: np.ndarray, faces: np.ndarray) -> tuple[np
     wanted = (wanted[:, 0] * n + wanted[:, 1]) * n + wanted[:, 2]
     at = np.minimum(np.searchsorted(keys[order], wanted), len(keys) - 1)
     if not np.array_equal(keys[order][at], wanted):
-        raise ValueError("a boundary face is not a face of any tet")
+        bad = int(np.flatnonzero(keys[order][at] != wanted)[0])
+        raise SurfaceError(f"boundary face {bad} {faces[bad].tolist()} is not a face of any tet")
     p0, p1, p2 = (nodes[faces[:, k]] for k in range(3))
     inward = np.einsum("ij,ij->i", np.cross(p1 - p0, p2 - p0), nodes[opposite[order][at]] - p0) > 0.0
     faces[inward, 1], faces[inward, 2] = faces[inward, 2], faces[inward, 1].copy()
@@ -334,6 +365,7 @@ class VolumeYardstick:
         mask = growth_mask(self.X) if p["growth_mask"] else np.ones(len(self.X))
         self.data = tet_constants(self.X, self.tets, self.normals, distance, mask)
         self.s = np.zeros(len(self.tets))
+        self.root = np.ones(len(self.tets))
         n = len(self.X)
         self.positions = self.X.copy()
         self.velocities = np.zeros((n, 3))
@@ -354,9 +386,10 @@ class VolumeYardstick:
         y_m = 0.0 if p["y_m"] is None else p["y_m"]
         self.pairs = volume_step(
             self.positions, self.velocities, self.force, self.V, self.V0, self.ratio, self.tets, self.data, self.s,
-            self.X, self.normals, self.surface, self.side, self.faces, self.pairs, self.built_at,
+            self.root, self.X, self.normals, self.surface, self.side, self.faces, self.pairs, self.built_at,
             p["g"] * t, p["H0"] + p["H1"] * t, p["mu_w"], p["mu_g"], p["K"], p["eps"], p["h_s"], p["h_c"],
-            p["k_c"] * p["a"] ** 2, 8.0 * p["a"], y_m, p["a"] ** 2 * p["K"] / p["h_c"], p["gamma"], p["rho"], p["dt"])
+            p["k_c"] * p["a"] ** 2, p["reflection"] == "mirror", 8.0 * p["a"], y_m, p["a"] ** 2 * p["K"] / p["h_c"],
+            p["gamma"], p["rho"], p["dt"])
         self.n += 1
 
     def run(self, n_steps: int) -> np.ndarray:
