@@ -155,6 +155,19 @@ def _edge_matrix(x: np.ndarray, tets: np.ndarray, e: int) -> tuple:
 
 
 @njit(cache=True, inline="always")
+def _inverse_cube_root(j: float, guess: float) -> float:
+    """``j^(-1/3)`` for ``j > 0`` by Newton's iteration ``y <- y (4 - j y^3) / 3`` from ``guess`` (the tet's
+    value at the last call: J changes little between steps, so two iterations reach rounding; a power's
+    latency was a third of a tet's cost).  When they have not (a far guess), the power decides."""
+    y = guess
+    y = y * (4.0 - j * y * y * y) * (1.0 / 3.0)
+    y = y * (4.0 - j * y * y * y) * (1.0 / 3.0)
+    if abs(j * y * y * y - 1.0) > 4e-16:
+        y = j ** (-1.0 / 3.0)
+    return y
+
+
+@njit(cache=True, inline="always")
 def _put(g: np.ndarray, e: int, col: int, g0: float, g1: float, g2: float) -> None:
     """Corner ``col + 1`` of tet ``e`` gets ``g``; corner 0 gathers minus the sum of the others."""
     row = 4 * e + col + 1
@@ -168,7 +181,7 @@ def _put(g: np.ndarray, e: int, col: int, g0: float, g1: float, g2: float) -> No
 
 def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray, fraction: np.ndarray,
                        ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float, eps: float, g: np.ndarray,
-                       unsure: np.ndarray) -> None:
+                       unsure: np.ndarray, cube_root: np.ndarray) -> None:
     """Every tet's elastic corner forces into ``g`` (4 n_tets, 3), row ``4 e + k`` corner k of tet e.
 
     rest_inverse (n_tets, 3, 3) ``Ar^-1``; fraction (n_tets,) the cortical fraction ``gm`` (shear modulus
@@ -177,6 +190,8 @@ def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray
     smallest eigenvalue of ``B`` at least ``eps^2``): ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I`` and the
     corner forces ``-(1/6) sigma cof(A)``.  A tet Gershgorin's bound cannot place in it is marked in
     ``unsure`` (n_tets,) bool for :func:`add_unsure_forces`, so that this loop is arithmetic only.
+    ``cube_root`` (n_tets,) holds each tet's ``J^(-1/3)`` of the last call, from which
+    :func:`_inverse_cube_root` finds this call's.
     """
     floor = eps * eps
     for e in prange(tets.shape[0]):
@@ -199,7 +214,9 @@ def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, rest_inverse: np.ndarray
             continue
         jbar = 0.25 * (ratio[tets[e, 0]] + ratio[tets[e, 1]] + ratio[tets[e, 2]] + ratio[tets[e, 3]])
         mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
-        s = mu * j ** (-5.0 / 3.0)
+        y = _inverse_cube_root(j, cube_root[e])
+        cube_root[e] = y
+        s = mu * y * y / j  # mu J^(-5/3)
         p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) / 3.0
         s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
         s01, s02, s12 = s * b01, s * b02, s * b12

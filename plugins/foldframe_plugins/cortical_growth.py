@@ -37,6 +37,11 @@ if TYPE_CHECKING:
     from foldframe.core.state import State
 
 
+DEEP_EXPONENT = 40.0
+"""Where ``sharpness (d / H - 1)`` exceeds this the cortical fraction is below ``e^-40 = 4e-18``: adding it
+to a modulus or to 1 changes no bit (half an ulp of 1 is 1.1e-16), so it is taken as 0 exactly."""
+
+
 @njit(cache=True)
 def grow_tets(tets: np.ndarray, reference_inverse: np.ndarray, normal_image: np.ndarray, normal: np.ndarray,
               mean_mask: np.ndarray, mean_depth: np.ndarray, rest_share: np.ndarray, amount: float,
@@ -56,7 +61,9 @@ def grow_tets(tets: np.ndarray, reference_inverse: np.ndarray, normal_image: np.
     rest_node_volume[:] = 0.0
     for e in range(tets.shape[0]):
         gm = fraction[e]
-        fraction[e] = mean_mask[e] / (1.0 + math.exp(sharpness * (mean_depth[e] / thickness_now - 1.0)))
+        exponent = sharpness * (mean_depth[e] / thickness_now - 1.0)
+        # below e^-40 the fraction changes no modulus or growth tensor by a bit: skip the exp
+        fraction[e] = 0.0 if exponent > DEEP_EXPONENT else mean_mask[e] / (1.0 + math.exp(exponent))
         s = gm * amount
         c = core_ratio * (1.0 - gm) * amount
         tangential = 1.0 / (1.0 + c + s)
@@ -173,7 +180,10 @@ class CorticalGrowth(Force):
             state.extra["cortical_fraction"][:] = self._fraction(self.thickness(state.t))
 
     def _fraction(self, thickness: float) -> np.ndarray:
-        return self.mean_mask / (1.0 + np.exp(self.params.sharpness * (self.mean_depth / thickness - 1.0)))
+        """The cortical fractions at ``thickness``, as :func:`grow_tets` makes them, (n_tets,)."""
+        exponent = self.params.sharpness * (self.mean_depth / thickness - 1.0)
+        deep = exponent > DEEP_EXPONENT
+        return np.where(deep, 0.0, self.mean_mask / (1.0 + np.exp(np.where(deep, 0.0, exponent))))
 
     def _grow(self, state: State, then: float, now: float) -> None:
         extra = state.extra

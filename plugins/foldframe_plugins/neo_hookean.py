@@ -96,6 +96,7 @@ class NeoHookean(Force):
         self.shares = np.zeros(volume.n_tets)
         self.corner_forces = np.zeros((4 * volume.n_tets, 3))
         self.unsure = np.zeros(volume.n_tets, dtype=np.bool_)
+        self.cube_root = np.ones(volume.n_tets)  # each tet's J^(-1/3) at the last force sum: Newton's start
         self.inverted = 0
 
     def _kernel(self, name: str):
@@ -114,7 +115,7 @@ class NeoHookean(Force):
         arguments = (state.position, self.tets, extra["rest_shape_inverse"], extra["cortical_fraction"],
                      extra["node_volume_ratio"], float(p.mu_g), float(p.mu_w), float(p.bulk), float(p.eps),
                      self.corner_forces)
-        self._kernel("tet_corner_forces")(*arguments, self.unsure)
+        self._kernel("tet_corner_forces")(*arguments, self.unsure, self.cube_root)
         self.inverted = add_unsure_forces(*arguments, np.flatnonzero(self.unsure))
         self._kernel("gather_forces")(self.ptr, self.incidence, self.corner_forces, state.force)
 
