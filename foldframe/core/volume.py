@@ -22,6 +22,7 @@ import numpy as np
 
 from foldframe.core.surface import INDEX
 from foldframe.errors import SurfaceError
+from foldframe.geometry.tet_quality import boundary_faces, positively_oriented, signed_volumes
 from foldframe.geometry.vertex_order import locality_order
 
 SLIVER_RATIO = 1e-6
@@ -132,14 +133,6 @@ class Volume:
         return out
 
 
-def signed_volumes(x: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """``det[x1-x0, x2-x0, x3-x0] / 6`` per tet, (n_tets,) float64 (vectorised numpy)."""
-    a = x[tets[:, 1]] - x[tets[:, 0]]
-    b = x[tets[:, 2]] - x[tets[:, 0]]
-    c = x[tets[:, 3]] - x[tets[:, 0]]
-    return np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-
-
 def oriented_tets(nodes: np.ndarray, tets: np.ndarray, source: str) -> np.ndarray:
     """``tets`` with every negatively oriented tet's last two corners swapped; refuses a degenerate or
     sliver tet (volume below :data:`SLIVER_RATIO` times its longest edge cubed) in one line."""
@@ -151,18 +144,4 @@ def oriented_tets(nodes: np.ndarray, tets: np.ndarray, source: str) -> np.ndarra
         e = int(thin[0])
         raise SurfaceError(f"{source}: tet {e} {tets[e].tolist()} is degenerate or a sliver (volume {volume[e]:.3g}, "
                            f"longest edge {longest[e]:.3g}; {thin.size} such tets): remesh the volume")
-    out = tets.copy()
-    flip = volume < 0
-    out[flip, 2], out[flip, 3] = tets[flip, 3], tets[flip, 2]
-    return out
-
-
-def boundary_faces(tets: np.ndarray) -> np.ndarray:
-    """The triangles of ``tets`` (positively oriented) that belong to one tet only, (n_faces, 3) int64,
-    oriented outward (counter-clockwise seen from outside)."""
-    # the four faces of a positive tet (0,1,2,3), each counter-clockwise seen from outside
-    local = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
-    faces = tets[:, local].reshape(-1, 3)
-    key = np.sort(faces, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return np.ascontiguousarray(faces[counts[inverse.ravel()] == 1], dtype=INDEX)
+    return positively_oriented(nodes, tets)

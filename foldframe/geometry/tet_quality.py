@@ -1,4 +1,5 @@
-"""How good a tetrahedral mesh is: signed volumes, dihedral angles, radius ratios (vectorised numpy).
+"""How good a tetrahedral mesh is: signed volumes, orientation, boundary, dihedral angles, radius ratios
+(vectorised numpy).
 
 Used to judge a mesher's output (:mod:`foldframe.geometry.tetrahedralize`, docs/volume_meshes.md)
 and in tests.  The radius ratio ``3 r_in / r_circ`` is 1 for a regular tet and 0 for a flat one;
@@ -30,6 +31,15 @@ def positively_oriented(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
     flip = signed_volumes(nodes, out) < 0
     out[flip, 2], out[flip, 3] = tets[flip, 3], tets[flip, 2]
     return out
+
+
+def boundary_faces(tets: np.ndarray) -> np.ndarray:
+    """The triangles of positively oriented ``tets`` that belong to one tet only, (n_faces, 3) int64,
+    counter-clockwise seen from outside."""
+    local = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # a positive tet's faces, outward
+    faces = tets[:, local].reshape(-1, 3)
+    _, inverse, counts = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return np.ascontiguousarray(faces[counts[inverse.ravel()] == 1], dtype=np.int64)
 
 
 def dihedral_angles(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:

@@ -21,7 +21,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from foldframe.errors import FoldframeError, SurfaceError
-from foldframe.geometry.tet_quality import positively_oriented
+from foldframe.geometry.tet_quality import boundary_faces, positively_oriented
 
 MESHER_VERSION = 1
 """Bumped when the meshing settings change (caches of meshes key on it and on gmsh's version)."""
@@ -149,19 +149,11 @@ def _check_boundary(vertices: np.ndarray, faces: np.ndarray, nodes: np.ndarray, 
     n = len(vertices)
     if len(nodes) < n or not np.array_equal(nodes[:n], vertices):
         raise SurfaceError(f"{source}: the mesher moved surface vertices; the surface cannot be kept as the boundary")
-    boundary = _boundary_triangles(tets)
+    boundary = np.unique(np.sort(boundary_faces(tets), axis=1), axis=0)  # tets positively oriented
     expected = np.unique(np.sort(faces, axis=1), axis=0)
     if boundary.shape != expected.shape or not np.array_equal(boundary, expected):
         raise SurfaceError(f"{source}: the tets' boundary ({len(boundary)} triangles) is not the surface "
                            f"({len(expected)} triangles); the surface may self-intersect")
-
-
-def _boundary_triangles(tets: np.ndarray) -> np.ndarray:
-    """The triangles of one tet only, corners sorted, rows sorted, (n_faces, 3) int64."""
-    key = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]], tets[:, [1, 2, 3]]]),
-                  axis=1)
-    unique, counts = np.unique(key, axis=0, return_counts=True)
-    return unique[counts == 1]
 
 
 def ball_mesh(n_tets: int, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -182,7 +174,7 @@ def ball_mesh(n_tets: int, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]
         nodes, tets = _nodes_and_tets(gmsh, 0, "ball_mesh")
     tets = positively_oriented(nodes, tets)
     on_surface = np.zeros(len(nodes), dtype=bool)
-    on_surface[_boundary_triangles(tets).ravel()] = True
+    on_surface[boundary_faces(tets).ravel()] = True
     order = np.concatenate([np.flatnonzero(on_surface), np.flatnonzero(~on_surface)])
     new_index = np.empty(len(nodes), dtype=np.int64)
     new_index[order] = np.arange(len(nodes))

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from foldframe.core.volume import signed_volumes
+from foldframe.geometry.tet_quality import signed_volumes
 from foldframe.errors import MeshFileError, SurfaceError
 from foldframe.io.tet_mesh_files import read_mesh, write_mesh
 from foldframe.io.volume_scenes import load_volume_scene, normalisation
