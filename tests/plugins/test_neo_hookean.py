@@ -125,3 +125,16 @@ def test_a_growing_run_is_bitwise_the_same_on_one_and_two_threads():
         ends.append(sim.state.position.copy())
     assert np.abs(ends[0] - scene.volume.nodes).max() > 1e-4  # it moved
     assert np.array_equal(ends[0], ends[1])
+
+
+def test_the_inverse_cube_root_from_the_last_steps_value_is_the_powers_to_rounding():
+    from numba import njit
+
+    from foldframe_plugins._tet_kernels import _inverse_cube_root
+
+    root = njit(lambda j, guess: _inverse_cube_root(j, guess))
+    rng = np.random.default_rng(0)
+    for j in rng.uniform(0.2, 5.0, 200):
+        exact = j ** (-1.0 / 3.0)
+        for guess in (exact * (1 + 1e-3), exact * (1 - 1e-5), 1.0, 7.0):  # near (a step later) and far guesses
+            assert root(j, guess) == pytest.approx(exact, rel=4e-16)
