@@ -109,17 +109,34 @@ def depth_levels(cell: float, thickness: float, depth: float, grading: float, ma
     return np.array(levels[::-1])
 
 
+def imperfection_field(x: np.ndarray, length: float, shortest: float, rms: float, seed: int) -> np.ndarray:
+    """A seeded random height field at ``x`` (n,): ``sum_m g_m cos(m pi x / length)`` over the box's modes
+    ``m = 1 .. 2 length / shortest`` with Gaussian ``g_m`` (a flat spectrum down to ``shortest``), scaled to
+    RMS ``rms`` on ``x``.  The same field at any resolution."""
+    modes = np.arange(1, int(2.0 * length / shortest) + 1)
+    weights = np.random.default_rng(seed).standard_normal(len(modes))
+    w = np.cos(np.pi * np.outer(x, modes) / length) @ weights
+    return w * (rms / np.sqrt(np.mean(w ** 2)))
+
+
 def slab(length: float, depth: float, per_thickness: int, thickness: float = 1.0, width_cells: int = 1,
-         grading: float = 1.2, max_aspect: float = 4.0, imperfection: float = 1e-3, seed: int = 0) -> Slab:
+         grading: float = 1.2, max_aspect: float = 4.0, imperfection: float = 1e-3, seed: int = 0,
+         imperfection_kind: str = "modes") -> Slab:
     """The slab ``[0, length] x [0, width_cells h] x [-depth, 0]`` in Kuhn cubes (``h = thickness /
-    per_thickness``; ``length`` rounded to whole cells), the top nodes raised by a seeded Gaussian
-    imperfection of RMS ``imperfection * thickness``, the same along y (plane strain)."""
+    per_thickness``; ``length`` rounded to whole cells), the top nodes raised by a seeded imperfection of
+    RMS ``imperfection * thickness``, the same along y (plane strain): ``"modes"``,
+    :func:`imperfection_field` down to wavelengths of ``thickness`` (the same field at every resolution);
+    ``"nodes"``, independent Gaussian heights per node column (a different field at each resolution)."""
     h = thickness / per_thickness
     nx, ny = max(int(round(length / h)), 2), width_cells
     zs = depth_levels(h, thickness, depth, grading, max_aspect)
     nz = len(zs) - 1
     X, Y, Z = np.meshgrid(np.arange(nx + 1) * h, np.arange(ny + 1) * h, zs, indexing="ij")
-    Z[:, :, -1] += (imperfection * thickness * np.random.default_rng(seed).standard_normal(nx + 1))[:, None]
+    if imperfection_kind == "nodes":
+        bump = imperfection * thickness * np.random.default_rng(seed).standard_normal(nx + 1)
+    else:
+        bump = imperfection_field(np.arange(nx + 1) * h, nx * h, thickness, imperfection * thickness, seed)
+    Z[:, :, -1] += bump[:, None]
     nodes = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
     i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
     origin = ((i * (ny + 1) + j) * (nz + 1) + k).ravel()
@@ -242,14 +259,25 @@ def layer_thickness(positions: np.ndarray, slab_: Slab) -> float:
     return float(positions[slab_.top, 2].mean() - positions[slab_.interface, 2].mean())
 
 
-def dominant_wavelength(x: np.ndarray, w: np.ndarray, shortest: float) -> float:
-    """The wavelength at the peak of the periodogram ``|sum w e^(-i k x)|^2`` of the profile ``w`` (n,) at
-    ``x`` (n,), on a wavenumber grid 200 times finer than the FFT's, from ``2 pi / length`` up to
-    ``2 pi / shortest``."""
+def spectral_wavelengths(x: np.ndarray, w: np.ndarray, shortest: float, band: float = 1.5) -> tuple[float, float]:
+    """``(peak, centroid)`` wavelengths of the profile ``w`` (n,) at ``x`` (n,): the peak of its periodogram
+    ``|sum w e^(-i k x)|^2`` on a wavenumber grid 200 times finer than the FFT's (from ``2 pi / length`` up
+    to ``2 pi / shortest``), and ``2 pi`` over the power-weighted mean wavenumber within a factor ``band``
+    of the peak's.  Near onset the modes within about 10% of Allen's wavelength grow almost equally fast
+    (its critical strain is flat there: 0.8% higher 9% away), so the profile is a packet of them and its
+    peak jumps between the box's modes (half-waves of ``2 length / m``); the centroid is their mean."""
     length = x[-1] - x[0]
     k = np.linspace(2.0 * math.pi / length, 2.0 * math.pi / shortest, 200 * int(length / shortest) + 1)
     power = np.abs(np.exp(-1j * np.outer(k, x)) @ (w - w.mean())) ** 2
-    return float(2.0 * math.pi / k[int(np.argmax(power))])
+    peak = k[int(np.argmax(power))]
+    near = (k > peak / band) & (k < peak * band)
+    centroid = float((k[near] * power[near]).sum() / power[near].sum())
+    return float(2.0 * math.pi / peak), 2.0 * math.pi / centroid
+
+
+def dominant_wavelength(x: np.ndarray, w: np.ndarray, shortest: float) -> float:
+    """The peak wavelength of :func:`spectral_wavelengths`."""
+    return spectral_wavelengths(x, w, shortest)[0]
 
 
 def crease_depth_ratio(w: np.ndarray) -> float:
@@ -277,14 +305,17 @@ class WrinklingCase:
     measure_rms: float = 0.1
     most_strain: float = 0.6
     imperfection: float = 1e-3
+    imperfection_kind: str = "modes"
     seed: int = 0
     check_every: int = 50
     threads: int = 1
 
     def slab(self) -> Slab:
+        """The case's slab, its length ``waves`` Allen wavelengths rounded to whole thicknesses (the same box
+        at every resolution)."""
         wavelength = allen_wavelength(self.ratio)
-        return slab(self.waves * wavelength, self.depth_waves * wavelength, self.per_thickness,
-                    imperfection=self.imperfection, seed=self.seed)
+        return slab(float(max(round(self.waves * wavelength), 1)), self.depth_waves * wavelength, self.per_thickness,
+                    imperfection=self.imperfection, seed=self.seed, imperfection_kind=self.imperfection_kind)
 
     def time_step(self) -> float:
         """``courant h / c_p``, ``c_p = sqrt(K + 4/3 mu_c)`` the layer's pressure-wave speed."""
@@ -306,6 +337,8 @@ class WrinklingResult:
 
     case: WrinklingCase
     wavelength: float
+    """The centroid wavelength of :func:`spectral_wavelengths` (t, reference x)."""
+    peak_wavelength: float
     onset_strain: float
     theory_wavelength: float
     theory_onset_strain: float
@@ -388,7 +421,8 @@ def _run(case: WrinklingCase) -> WrinklingResult:
             profile = w
             break
     theory = compressible_theory(case.ratio, case.bulk_ratio)
-    return WrinklingResult(case=case, wavelength=dominant_wavelength(slab_.top_x, profile, 2.0),
+    peak, centroid = spectral_wavelengths(slab_.top_x, profile, 2.0)
+    return WrinklingResult(case=case, wavelength=centroid, peak_wavelength=peak,
                            onset_strain=onset, theory_wavelength=allen_wavelength(case.ratio),
                            theory_onset_strain=allen_onset_strain(case.ratio), compressible_wavelength=theory[0],
                            compressible_onset_strain=theory[1], thickness=layer_thickness(sim.state.position, slab_),
@@ -396,3 +430,33 @@ def _run(case: WrinklingCase) -> WrinklingResult:
                            steps=sim.state.step, n_tets=slab_.volume.n_tets, seconds=time.perf_counter() - started,
                            x=slab_.top_x, profile=profile, positions=sim.state.position.copy(),
                            history=np.array(history))
+
+
+# -- the study's cases ----------------------------------------------------------------------------
+RATIOS = (3.0, 6.0, 10.0, 30.0)
+"""The modulus ratios of the law's check (issue 20: at least four from 3 to 30)."""
+
+
+def study_cases(resolutions: tuple[int, ...] = (4, 6)) -> list[WrinklingCase]:
+    """The documented cases (docs/volume_wrinkling.md): every ratio at every resolution, and the equal
+    moduli (its fast ramp stops at 40% of Allen's onset growth: its crease comes near 35% strain, below
+    the 45% the ramp is sized for; measured at RMS 0.3 t to show the developed crease)."""
+    cases = [WrinklingCase(ratio=r, per_thickness=n) for n in resolutions for r in RATIOS]
+    return cases + [WrinklingCase(ratio=1.0, per_thickness=resolutions[0], fast_until=0.4, measure_rms=0.3)]
+
+
+def run_study(cases: list[WrinklingCase]) -> list[WrinklingResult]:
+    """Each case in turn (one thread each: run several processes to use more cores)."""
+    return [run_case(case) for case in cases]
+
+
+def table_rows(results: list[WrinklingResult]) -> list[str]:
+    """Markdown rows: ratio, cells per t, wavelength (centroid, peak), Allen's, error, with the current
+    thickness and its error, onset strain, Allen's, error, steps, tets, seconds."""
+    rows = []
+    for r in results:
+        rows.append(f"| {r.case.ratio:g} | {r.case.per_thickness} | {r.wavelength:.2f} ({r.peak_wavelength:.2f}) | "
+                    f"{r.theory_wavelength:.2f} | {100 * r.wavelength_error:+.1f}% | {r.thickness:.3f} | "
+                    f"{100 * r.current_wavelength_error:+.1f}% | {r.onset_strain:.4f} | {r.theory_onset_strain:.4f} | "
+                    f"{100 * r.onset_error:+.1f}% | {r.steps:,} | {r.n_tets:,} | {r.seconds:.0f} |")
+    return rows

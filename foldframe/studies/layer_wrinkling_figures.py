@@ -37,27 +37,32 @@ def profiles_figure(rows: Sequence[tuple[str, np.ndarray, np.ndarray]], path: Pa
     plt.close(fig)
 
 
-def law_figure(measured: dict[int, Sequence[tuple[float, float, float, float]]], path: Path) -> None:
-    """Wavelength and onset strain against the modulus ratio: ``measured[per_thickness]`` rows of
-    ``(ratio, wavelength, layer thickness at the measurement, onset strain)``, with Allen's law for the
-    reference thickness and for the current one; to ``path`` (PNG)."""
+def law_figure(measured: dict[str, Sequence[tuple[float, float, float]]], path: Path) -> None:
+    """Wavelength and onset strain against the modulus ratio: ``measured[label]`` rows of
+    ``(ratio, wavelength, onset strain)`` (t), with Allen's law; to ``path`` (PNG)."""
     plt = _pyplot()
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4.2))
     ratios = np.geomspace(2.5, 40, 100)
-    left.plot(ratios, [allen_wavelength(r) for r in ratios], "k-", label="Allen, reference t")
+    left.plot(ratios, [allen_wavelength(r) for r in ratios], "k-", label="Allen")
+    left.fill_between(ratios, [0.9 * allen_wavelength(r) for r in ratios], [1.1 * allen_wavelength(r) for r in ratios],
+                      color="0.9", label="Allen +-10%")
     right.plot(ratios, [allen_onset_strain(r) for r in ratios], "k-", label="Allen")
-    for (n, rows), marker in zip(sorted(measured.items()), "os^"):
+    right.fill_between(ratios, [0.85 * allen_onset_strain(r) for r in ratios],
+                       [1.15 * allen_onset_strain(r) for r in ratios], color="0.9", label="Allen +-15%")
+    for (label, rows), marker in zip(measured.items(), "os^Dv"):
         rows = np.array(rows, dtype=float)
-        left.plot(rows[:, 0], rows[:, 1], marker, mfc="none", ms=8, label=f"measured, {n} cells per t")
-        left.plot(rows[:, 0], [allen_wavelength(r, h) for r, h in rows[:, :3:2]], "x", ms=6,
-                  label=f"Allen, current thickness ({n} per t)")
-        right.plot(rows[:, 0], rows[:, 3], marker, mfc="none", ms=8, label=f"measured, {n} cells per t")
+        left.plot(rows[:, 0], rows[:, 1], marker, mfc="none", ms=8, label=label)
+        right.plot(rows[:, 0], rows[:, 2], marker, mfc="none", ms=8, label=label)
     for ax, name in ((left, "wavelength / t"), (right, "onset strain s / (1 + s)")):
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.minorticks_off()
+        ax.set_xticks([3, 6, 10, 20, 30], ["3", "6", "10", "20", "30"])
         ax.set_xlabel("mu_c / mu_s")
         ax.set_ylabel(name)
         ax.legend(fontsize=8)
+    left.set_yticks([5, 6, 8, 10, 12, 15], ["5", "6", "8", "10", "12", "15"])
+    right.set_yticks([0.04, 0.06, 0.1, 0.15, 0.2, 0.3], ["0.04", "0.06", "0.1", "0.15", "0.2", "0.3"])
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -9,6 +9,7 @@ import pytest
 
 from foldframe.studies.layer_wrinkling import (WrinklingCase, allen_onset_strain, allen_wavelength,
                                                compressible_theory, crease_depth_ratio, dominant_wavelength,
+                                               spectral_wavelengths,
                                                height_deviation, run_case, simulation, slab)
 
 
@@ -90,3 +91,26 @@ def test_creases_are_deep_narrow_troughs_and_wrinkles_are_not():
     assert crease_depth_ratio(np.cos(2 * math.pi * x / 6)) == pytest.approx(1.0, rel=0.01)
     cusps = -np.exp(-np.abs((x % 8) - 4) / 0.4)
     assert crease_depth_ratio(cusps - cusps.mean()) > 3.0
+
+
+def test_the_centroid_is_the_mean_of_a_packet_of_modes():
+    x = np.arange(0, 48.0001, 0.25)
+    packet = np.cos(11 * math.pi * x / 48) + 0.9 * np.cos(13 * math.pi * x / 48)  # half-waves 11 and 13
+    peak, centroid = spectral_wavelengths(x, packet, shortest=2.0)
+    assert peak == pytest.approx(96 / 11, rel=0.04)  # pulled 2.6% toward mode 13 by its leakage
+    assert centroid == pytest.approx(96 / 12, rel=0.03)  # between them, nearer the stronger
+
+
+@pytest.mark.slow
+def test_wrinkles_of_two_modulus_ratios_follow_allens_law():
+    """The issue's check on its two cheapest documented cases (ratios 3 and 6, 4 cells per t): the
+    wavelength within 10% of Allen's, the onset strain within 15%, a wrinkle (not a crease), and the
+    wavelength growing with the ratio as the law says.  About 2 min on an idle core (4-6 min when shared):
+    the growth must be slow for the onset to be quasi-static (docs/volume_wrinkling.md)."""
+    results = {ratio: run_case(WrinklingCase(ratio=ratio, per_thickness=4)) for ratio in (3.0, 6.0)}
+    for result in results.values():
+        assert abs(result.wavelength_error) < 0.10  # measured: +4.6% (3), see the docs' table (6)
+        assert abs(result.onset_error) < 0.15  # measured: -3.4% (3)
+        assert result.crease_ratio < 1.5
+    growth = results[6.0].wavelength / results[3.0].wavelength
+    assert growth == pytest.approx(2.0 ** (1.0 / 3.0), rel=0.10)
