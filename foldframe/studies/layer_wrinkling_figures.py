@@ -49,7 +49,7 @@ def law_figure(measured: dict[str, Sequence[tuple[float, float, float]]], path: 
     right.plot(ratios, [allen_onset_strain(r) for r in ratios], "k-", label="Allen")
     right.fill_between(ratios, [0.85 * allen_onset_strain(r) for r in ratios],
                        [1.15 * allen_onset_strain(r) for r in ratios], color="0.9", label="Allen +-15%")
-    for (label, rows), marker in zip(measured.items(), "os^Dv"):
+    for (label, rows), marker in zip(measured.items(), "os^Dv<>ph"):
         rows = np.array(rows, dtype=float)
         left.plot(rows[:, 0], rows[:, 1], marker, mfc="none", ms=8, label=label)
         right.plot(rows[:, 0], rows[:, 2], marker, mfc="none", ms=8, label=label)

@@ -105,12 +105,12 @@ def test_the_centroid_is_the_mean_of_a_packet_of_modes():
 def test_wrinkles_of_two_modulus_ratios_follow_allens_law():
     """The issue's check on its two cheapest documented cases (ratios 3 and 6, 4 cells per t): the
     wavelength within 10% of Allen's, the onset strain within 15%, a wrinkle (not a crease), and the
-    wavelength growing with the ratio as the law says.  About 2 min on an idle core (4-6 min when shared):
+    wavelength growing with the ratio as the law says.  About 3 min on an idle core (12 min when shared):
     the growth must be slow for the onset to be quasi-static (docs/volume_wrinkling.md)."""
     results = {ratio: run_case(WrinklingCase(ratio=ratio, per_thickness=4)) for ratio in (3.0, 6.0)}
     for result in results.values():
-        assert abs(result.wavelength_error) < 0.10  # measured: +4.6% (3), see the docs' table (6)
-        assert abs(result.onset_error) < 0.15  # measured: -3.4% (3)
-        assert result.crease_ratio < 1.5
+        assert abs(result.wavelength_error) < 0.10  # measured: +4.6% (3), -2.6% (6)
+        assert abs(result.onset_error) < 0.15  # measured: -3.4% (3), +3.0% (6)
+        assert result.crease_ratio < 1.5  # measured: 1.05, 1.0 (a crease: 3.6)
     growth = results[6.0].wavelength / results[3.0].wavelength
-    assert growth == pytest.approx(2.0 ** (1.0 / 3.0), rel=0.10)
+    assert growth == pytest.approx(2.0 ** (1.0 / 3.0), rel=0.10)  # measured: 1.17 against 1.26
