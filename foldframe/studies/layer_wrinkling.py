@@ -439,13 +439,14 @@ RATIOS = (3.0, 6.0, 10.0, 30.0)
 
 def study_cases() -> list[WrinklingCase]:
     """The documented cases (docs/volume_wrinkling.md, mode-sum imperfection): ratio 3 at 4 and 6 cells per t
-    with seeds 0-2 and a ramp twice as slow, ratios 6 (4 and 6 per t) and 10 (4 per t), ratio 30 at 3 per t
+    with seeds 0-2 and a ramp twice as slow, ratio 6 at 4 and 6 per t with seeds 0-1, ratio 10 at 4 per t, ratio 30 at 3 per t
     in a box of 4 wavelengths (4 per t and 6 wavelengths is 1.6 h on a shared core) with its ramp fast to 85%
     of Allen's onset, at the standard slow rate and at twice it, and the equal moduli (the fast ramp to 40%:
     its crease comes near 35-40% strain; measured at RMS 0.3 t to show the developed crease)."""
     cases = [WrinklingCase(ratio=3.0, per_thickness=n, seed=seed) for seed in (0, 1, 2) for n in (4, 6)]
     cases += [WrinklingCase(ratio=3.0, relaxation_times=80.0)]
-    cases += [WrinklingCase(ratio=6.0, per_thickness=n) for n in (4, 6)] + [WrinklingCase(ratio=10.0)]
+    cases += [WrinklingCase(ratio=6.0, per_thickness=n, seed=seed) for seed in (0, 1) for n in (4, 6)]
+    cases += [WrinklingCase(ratio=10.0)]
     cases += [WrinklingCase(ratio=30.0, per_thickness=3, waves=4.0, fast_until=0.85, relaxation_times=rt)
               for rt in (40.0, 20.0)]
     return cases + [WrinklingCase(ratio=1.0, fast_until=0.4, measure_rms=0.3)]

@@ -105,7 +105,7 @@ def test_the_centroid_is_the_mean_of_a_packet_of_modes():
 def test_wrinkles_of_two_modulus_ratios_follow_allens_law():
     """The issue's check on its two cheapest documented cases (ratios 3 and 6, 4 cells per t): the
     wavelength within 10% of Allen's, the onset strain within 15%, a wrinkle (not a crease), and the
-    wavelength growing with the ratio as the law says.  About 3 min on an idle core (12 min when shared):
+    wavelength growing with the ratio as the law says.  About 6 min on a shared core (measured 359 s at load 6-8):
     the growth must be slow for the onset to be quasi-static (docs/volume_wrinkling.md)."""
     results = {ratio: run_case(WrinklingCase(ratio=ratio, per_thickness=4)) for ratio in (3.0, 6.0)}
     for result in results.values():
