@@ -157,8 +157,9 @@ def _edge_matrix(x: np.ndarray, tets: np.ndarray, e: int) -> tuple:
 @njit(cache=True, inline="always")
 def _inverse_cube_root(j: float, guess: float) -> float:
     """``j^(-1/3)`` for ``j > 0`` by Newton's iteration ``y <- y (4 - j y^3) / 3`` from ``guess`` (the tet's
-    value at the last call: J changes little between steps, so two iterations reach rounding; a power's
-    latency was a third of a tet's cost).  When they have not (a far guess), the power decides."""
+    value at the last call: J changes little between steps, so two iterations reach rounding; in the
+    hand-written step a power's latency was a third of a tet's cost).  When they have not (a far guess), the
+    power decides."""
     y = guess
     y = y * (4.0 - j * y * y * y) * (1.0 / 3.0)
     y = y * (4.0 - j * y * y * y) * (1.0 / 3.0)
