@@ -107,7 +107,7 @@ def test_a_growing_run_is_bitwise_the_same_on_one_and_two_threads():
     import numba
 
     from foldframe.core.simulation import Simulation, TimeSettings
-    from foldframe_plugins.cortical_growth import CorticalGrowth, CorticalGrowthParams
+    from foldframe_plugins.cortical_growth import CorticalGrowth
     from foldframe_plugins.semi_implicit_euler import SemiImplicitEuler
 
     if numba.config.NUMBA_NUM_THREADS < 2:
