@@ -25,10 +25,15 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    import dask.config
+    import dask.threaded
+
     show = warnings.showwarning
     warnings.showwarning = functools.partial(_one_line_warning, show)
     try:
-        return int(args.func(args) or 0)
+        # dask's default threads, given as the function: a name would make dask import distributed (0.7 s)
+        with dask.config.set(scheduler=dask.threaded.get):
+            return int(args.func(args) or 0)
     except FoldframeError as exc:
         if args.traceback:
             _print_broken_plugin_tracebacks(str(exc))

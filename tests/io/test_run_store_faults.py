@@ -99,11 +99,17 @@ def test_two_runs_on_one_out_one_writes_the_other_is_refused_in_one_line(tiny, t
     spec, store = tiny(t_end=1.5), tmp_path / "run.zarr"
     first = cli("run", spec, "--out", store, "--no-progress")
     wait_for_commits(store, first, 1)
+    # the first writer is paused while the second starts (on a loaded machine the second's start-up can
+    # outlast the whole first run): it still holds its lock, which is what the second must meet
+    first.send_signal(signal.SIGSTOP)
     with warnings.catch_warnings():
         warnings.simplefilter("error", StoreWarning)  # a store being written is read quietly ...
         live = open_run(store).position.load()  # ... up to its last commit
     second = cli("run", spec, "--out", store, "--no-progress")
-    _, err = second.communicate(timeout=120)
+    try:
+        _, err = second.communicate(timeout=120)
+    finally:
+        first.send_signal(signal.SIGCONT)
     assert second.returncode == 2
     line = one_line(err)
     assert line.startswith(f"foldframe: error: {store}: being written by pid {first.pid} on "), line

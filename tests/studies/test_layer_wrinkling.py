@@ -2,7 +2,9 @@
 and (slow) the wrinkle wavelength and onset strain of the volumetric model against the law."""
 from __future__ import annotations
 
+import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -102,16 +104,36 @@ def test_the_centroid_is_the_mean_of_a_packet_of_modes():
     assert centroid == pytest.approx(96 / 12, rel=0.03)  # between them, nearer the stronger
 
 
+@pytest.fixture(scope="session")
+def shared_folder(tmp_path_factory, testrun_uid):
+    """A folder every worker of this test run sees (under pytest-xdist each worker's basetemp is inside it)."""
+    base = tmp_path_factory.getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / f"shared-{testrun_uid}"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+RATIOS = (3.0, 6.0)
+
+
 @pytest.mark.slow
-def test_wrinkles_of_two_modulus_ratios_follow_allens_law():
+@pytest.mark.parametrize("ratio", RATIOS)
+def test_wrinkles_of_two_modulus_ratios_follow_allens_law(ratio, shared_folder):
     """The issue's check on its two cheapest documented cases (ratios 3 and 6, 4 cells per t): the
     wavelength within 10% of Allen's, the onset strain within 15%, a wrinkle (not a crease), and the
-    wavelength growing with the ratio as the law says.  About 6 min on a shared core (measured 359 s at load 6-8):
-    the growth must be slow for the onset to be quasi-static (docs/volume_wrinkling.md)."""
-    results = {ratio: run_case(WrinklingCase(ratio=ratio, per_thickness=4)) for ratio in (3.0, 6.0)}
-    for result in results.values():
-        assert abs(result.wavelength_error) < 0.10  # measured: +4.6% (3), -2.6% (6)
-        assert abs(result.onset_error) < 0.15  # measured: -3.4% (3), +3.0% (6)
-        assert result.crease_ratio < 1.5  # measured: 1.05, 1.0 (a crease: 3.6)
-    growth = results[6.0].wavelength / results[3.0].wavelength
-    assert growth == pytest.approx(2.0 ** (1.0 / 3.0), rel=0.10)  # measured: 1.17 against 1.26
+    wavelength growing with the ratio as the law says.  One case a test, so that two workers run them side by
+    side (about 65 s of CPU together, measured; ratio 6 is two thirds of it): the growth must be slow for the
+    onset to be quasi-static (docs/volume_wrinkling.md).  Each case leaves its wavelength in a folder the
+    workers share; the case that ends second (each writes before it looks) checks the ratio between them."""
+    result = run_case(WrinklingCase(ratio=ratio, per_thickness=4))
+    assert abs(result.wavelength_error) < 0.10  # measured: +4.6% (3), -2.6% (6)
+    assert abs(result.onset_error) < 0.15  # measured: -3.4% (3), +3.0% (6)
+    assert result.crease_ratio < 1.5  # measured: 1.05, 1.0 (a crease: 3.6)
+    mine = shared_folder / f"wavelength_{ratio:g}.json"
+    mine.with_suffix(".tmp").write_text(json.dumps(result.wavelength))
+    mine.with_suffix(".tmp").replace(mine)
+    found = {r: shared_folder / f"wavelength_{r:g}.json" for r in RATIOS}
+    if all(path.exists() for path in found.values()):
+        wavelength = {r: json.loads(path.read_text()) for r, path in found.items()}
+        growth = wavelength[6.0] / wavelength[3.0]
+        assert growth == pytest.approx(2.0 ** (1.0 / 3.0), rel=0.10)  # measured: 1.17 against 1.26
