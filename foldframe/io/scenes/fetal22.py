@@ -53,6 +53,7 @@ import numpy as np
 
 from foldframe.errors import FoldframeError
 from foldframe.geometry.vertex_order import VERTEX_ORDERS, locality_order, renumbered
+from foldframe.io.icosphere_cache import cached_icosphere
 from foldframe.geometry.voxel_mask import BASAL_GANGLIA_THALAMI, SKULL, STANDARD_LABEL_NAMES, VENTRICLES, VoxelMask
 from foldframe.core.scene import Scene
 from foldframe.core.surface import Surface
@@ -200,15 +201,12 @@ def radius(u: np.ndarray) -> np.ndarray:
 def build_surface(subdivisions: int, vertex_order: str = "as-built") -> Surface:
     """The brain surface: icosphere directions mapped radially, (4^s * 10 + 2) vertices, in the
     icosphere's vertex order or (``"rcm"``) a locality order (:mod:`foldframe.geometry.vertex_order`)."""
-    import trimesh
-
-    sphere = trimesh.creation.icosphere(subdivisions=int(subdivisions))
-    u = np.asarray(sphere.vertices, dtype=np.float64)
+    u, faces = cached_icosphere(subdivisions)
     u /= np.linalg.norm(u, axis=1)[:, None]
     # A radial map (r > 0) of an outward-oriented icosphere is a closed, outward-oriented
     # 2-manifold without self-intersections by construction, so the load-time checks
     # (75% of the build time at subdivisions=7) are skipped; the tests run them.
-    surface = Surface.from_arrays(u * radius(u)[:, None], np.asarray(sphere.faces, dtype=np.int64), source=NAME,
+    surface = Surface.from_arrays(u * radius(u)[:, None], faces, source=NAME,
                                   check=False)
     if vertex_order == "as-built":
         return surface
@@ -247,9 +245,7 @@ def build_mask(voxel_size: float, skull_gap: float) -> VoxelMask:
 
 def _skull_box(skull_gap: float) -> tuple[np.ndarray, np.ndarray]:
     """World box (lo, hi), (3,) each, mm, of the skull's inner surface, from a fixed set of directions."""
-    import trimesh
-
-    u = np.asarray(trimesh.creation.icosphere(subdivisions=4).vertices)
+    u = cached_icosphere(4)[0]
     points = u * (smooth_radius(u) + skull_gap)[:, None]
     return points.min(axis=0), points.max(axis=0)
 
