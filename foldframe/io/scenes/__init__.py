@@ -3,7 +3,9 @@
 ``builtin_scene("fetal22")`` is the default scene: a synthetic brain at about 22
 gestational weeks (see :mod:`foldframe.io.scenes.fetal22`); ``builtin_scene("fetal22-volume")``
 is the same brain with its inside tetrahedralized, for the volumetric model
-(:mod:`foldframe.io.scenes.fetal22_volume`).
+(:mod:`foldframe.io.scenes.fetal22_volume`); ``builtin_scene("anatomical22")`` is a 22-week-sized
+left hemisphere made from a real brain, read from a small embedded file
+(:mod:`foldframe.io.scenes.anatomical22`).
 """
 from __future__ import annotations
 
@@ -14,17 +16,21 @@ import numpy as np
 
 from foldframe.errors import FoldframeError
 from foldframe.core.scene import Scene
+from foldframe.io.scenes.anatomical22 import REGION_NAMES as ANATOMICAL22_REGIONS
+from foldframe.io.scenes.anatomical22 import build_anatomical22
 from foldframe.io.scenes.fetal22 import build_fetal22, build_regions
 from foldframe.io.scenes.fetal22_volume import build_fetal22_volume
 
 BUILTIN_SCENES: dict[str, Callable[..., Scene]] = {
     "fetal22": build_fetal22,
     "fetal22-volume": build_fetal22_volume,
+    "anatomical22": build_anatomical22,
 }
 #: each built-in scene's region names (the same at every parameter), without building the scene
 _REGION_NAMES: dict[str, Callable[[], list[str]]] = {
     "fetal22": lambda: list(build_regions(np.empty((0, 3)))),
     "fetal22-volume": lambda: list(build_regions(np.empty((0, 3)))),
+    "anatomical22": lambda: list(ANATOMICAL22_REGIONS),
 }
 
 
