@@ -25,9 +25,6 @@ NICE_STEPS = (0.1, 0.05, 0.04, 0.025, 0.02, 0.0125, 0.01, 0.005, 0.004, 0.0025, 
 CONTINUUM = ("continuum", "base.toml")
 NO_GROWTH = {"region": "medial_wall", "m": 0.0}
 """``[forces.regional-growth]`` of a scene with a medial wall: the wall does not grow."""
-DEFAULT_MASK = {"skull_gap": 2.0, "core_depth": 10.0}
-"""The mask built when the command is given none (the continuum preset's static skull needs one): fetal22's
-2 mm skull gap, and an inner tissue 10 mm inside.  ``--no-mask`` builds none."""
 
 
 def add_arguments(scene: argparse.ArgumentParser) -> None:
@@ -55,10 +52,7 @@ def options_from_args(args: argparse.Namespace) -> "SurfaceOptions":
     from foldframe.io.surface_scene import SurfaceOptions
 
     keys = SurfaceOptions.model_fields
-    given = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
-    if not (getattr(args, "no_mask", False) or args.mask is not None or "skull_gap" in given or "core_depth" in given):
-        given.update(DEFAULT_MASK)
-    return SurfaceOptions(**given)
+    return SurfaceOptions(**{k: getattr(args, k) for k in keys if getattr(args, k, None) is not None})
 
 
 def run_from_surface(args: argparse.Namespace) -> int:

@@ -15,7 +15,8 @@
    vertices, carried to the remeshed vertices by the nearest vertex of the file, or by the rule
    of :mod:`foldframe.geometry.medial_wall` (``medial_wall = "auto"``);
 6. the mask: the user's NIfTI (``mask``), or a skull ``skull_gap`` mm outside the surface and an
-   inner tissue ``core_depth`` mm inside (:mod:`foldframe.geometry.surface_masks`).
+   inner tissue ``core_depth`` mm inside (:mod:`foldframe.geometry.surface_masks`); given neither,
+   :data:`DEFAULT_MASK` (the continuum preset's static skull needs a mask), unless ``no_mask``.
 
 Each step adds one line to :attr:`PreparedScene.report`.
 """
@@ -47,7 +48,12 @@ MEDIAL_WALL = "medial_wall"
 MEDIAL_WALL_NAMES = re.compile(r"medial.?wall|^unknown$|^\?\?\?$|corpus.?callosum", re.IGNORECASE)
 """Label names taken as the medial wall when no ``medial_wall_label`` is given (Destrieux' Medial_wall,
 Desikan-Killiany's unknown and corpuscallosum); every match joins the wall."""
+CORTEX_NAME = re.compile(r"(^|[._])cortex$", re.IGNORECASE)
+"""A file whose only label is named like this (FreeSurfer's ``lh.cortex.label``) marks the cortex: the medial
+wall is the rest."""
 UNIT_KEYS = ("units", "voxel_size", "affine")
+DEFAULT_MASK = {"skull_gap": 2.0, "core_depth": 10.0}
+"""mm: the mask built when none is asked for: fetal22's 2 mm skull gap, an inner tissue 10 mm inside."""
 
 
 class SurfaceOptions(BaseModel):
@@ -64,6 +70,8 @@ class SurfaceOptions(BaseModel):
     skull_gap: float | None = Field(None, description="build a skull this far outside the surface, mm", gt=0)
     core_depth: float | None = Field(None, description="build an inner tissue this far inside the surface, mm", gt=0)
     mask_voxel_size: float = Field(0.75, description="voxel edge of a built mask, mm", gt=0)
+    no_mask: bool = Field(False, description="build no mask (else, without mask, skull_gap or core_depth: a skull "
+                          "2 mm outside and an inner tissue 10 mm inside)")
     wall_gap: float | None = Field(None, description="the built skull and inner tissue come this close to the "
                                    "medial wall on both sides, mm: the midline holds the wall", gt=0)
     medial_wall: str | None = Field(None, description="label file of the medial wall (GIFTI label, .annot, .label, "
@@ -190,7 +198,8 @@ def _regions(path: Path, options: SurfaceOptions, regions_path: str | Path | Non
     elif options.medial_wall is not None:
         wall_file = _resolve(options.medial_wall, base_dir)
         wall = _medial_wall_from_file(wall_file, options.medial_wall_label, len(file_vertices), str(path))[nearest]
-        how = f"from {options.medial_wall}"
+        how = f"from {options.medial_wall}" + (" (the vertices its cortex label leaves out)"
+                                               if CORTEX_NAME.search(_stem_of_label(wall_file)) else "")
     else:
         return regions
     if not wall.any():
@@ -210,16 +219,21 @@ def _nearest_file_vertex(file_vertices: np.ndarray, vertices: np.ndarray) -> np.
     return cKDTree(file_vertices).query(vertices)[1]
 
 
+def _stem_of_label(path: Path) -> str:
+    return path.name[: -len(".label")] if path.name.endswith(".label") else path.stem
+
+
 def _medial_wall_from_file(path: Path, label: str | None, n_vertices: int, surface: str) -> np.ndarray:
     """(n_vertices,) bool: the named label, else every label :data:`MEDIAL_WALL_NAMES` matches (or a file's
-    only region)."""
+    only region; its complement when it is named like the cortex, :data:`CORTEX_NAME`)."""
     regions = read_regions(path, n_vertices, surface)
     if label is not None:
         if label not in regions:
             raise FoldframeError(f"{path}: no label {label!r} for the medial wall; labels: {', '.join(regions)}")
         return regions[label]
     if len(regions) == 1:
-        return next(iter(regions.values()))
+        name, region = next(iter(regions.items()))
+        return ~region if CORTEX_NAME.search(name) else region
     matches = [name for name in regions if MEDIAL_WALL_NAMES.search(name)]
     if not matches:
         raise FoldframeError(f"{path}: no label named like a medial wall; choose one with medial_wall_label "
@@ -235,20 +249,23 @@ def _mask(path: Path, options: SurfaceOptions, mask_path: str | Path | None, sur
         mask = VoxelMask.from_nifti(mask_path)
         mask.check_covers(surface.vertices, source=str(path))
         report.append(f"mask: {mask_path}, {mask.shape} voxels of {mask.voxel_size.tolist()} mm")
-    elif options.skull_gap is None and options.core_depth is None:
-        report.append("mask: none (skull_gap = MM and core_depth = MM build one)")
+    elif options.no_mask:
+        report.append("mask: none (no_mask)")
         return None
     else:
         if options.wall_gap is not None and wall is None:
             raise FoldframeError(f"{path}: wall_gap holds the medial wall: give medial_wall too")
-        mask = surface_mask(surface.vertices, surface.faces, skull_gap=options.skull_gap,
-                            core_depth=options.core_depth, voxel_size=options.mask_voxel_size, held=wall,
+        gaps = {"skull_gap": options.skull_gap, "core_depth": options.core_depth}
+        default = all(value is None for value in gaps.values())
+        gaps = DEFAULT_MASK if default else gaps
+        mask = surface_mask(surface.vertices, surface.faces, **gaps, voxel_size=options.mask_voxel_size, held=wall,
                             held_gap=options.wall_gap, source=str(path))
         counts = mask.counts()
         held = "" if options.wall_gap is None else f"; both {options.wall_gap} mm from the medial wall"
         report.append(f"mask: {mask.shape} voxels of {options.mask_voxel_size:g} mm, skull {counts.get(1, 0)} "
-                      f"voxels ({options.skull_gap} mm outside), inner tissue {counts.get(4, 0)} "
-                      f"({options.core_depth} mm inside){held}")
+                      f"voxels ({gaps['skull_gap']} mm outside), inner tissue {counts.get(4, 0)} "
+                      f"({gaps['core_depth']} mm inside){held}" + (" (the default; no_mask = true for none)"
+                                                                   if default else ""))
     touching = np.flatnonzero(mask.lookup(surface.vertices))
     if touching.size:
         raise FoldframeError(f"{path}: {touching.size} vertices lie in masked voxels at the start (vertex "

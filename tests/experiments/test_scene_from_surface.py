@@ -80,3 +80,14 @@ def test_steps_divide_the_snapshot_interval_and_toml_round_trips():
 def test_a_built_in_scene_with_a_surface_file_is_one_line(tmp_path, capsys):
     assert main(["scene", "fetal22", "lh.pial", "--out", str(tmp_path / "x")]) == 2
     assert "a built-in scene takes no surface file (lh.pial)" in capsys.readouterr().err
+
+
+def test_without_mask_options_the_command_builds_the_default_skull_and_inner_tissue(surface_files, tmp_path, capsys):
+    out = tmp_path / "scene"
+    assert main(["scene", "from-surface", str(surface_files / "lh.surf.gii"), "--out", str(out),
+                 "--mask-voxel-size", "1.5", "--no-dt"]) == 0
+    assert "skull" in capsys.readouterr().out and "(2.0 mm outside), inner tissue" in (out / "scene.toml").read_text()
+    assert tomllib.loads((out / "scene.toml").read_text())["scene"]["mask"] == "mask.nii.gz"
+    assert main(["scene", "from-surface", str(surface_files / "lh.surf.gii"), "--out", str(tmp_path / "bare"),
+                 "--no-mask", "--no-dt"]) == 0
+    assert "mask" not in tomllib.loads((tmp_path / "bare" / "scene.toml").read_text())["scene"]

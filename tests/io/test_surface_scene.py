@@ -27,7 +27,7 @@ def test_a_surface_in_metres_is_refused_naming_the_fix(hemisphere):
 
 def test_units_fix_it_and_the_surface_is_turned_outward(hemisphere):
     folder, _ = hemisphere
-    prepared = prepare_surface_scene(folder / "lh_m.surf.gii", SurfaceOptions(units="m"))
+    prepared = prepare_surface_scene(folder / "lh_m.surf.gii", SurfaceOptions(units="m", no_mask=True))
     extent = np.ptp(prepared.scene.surface.vertices, axis=0).max()
     assert 60.0 < extent < 75.0                                   # mm: a 24 x 34 x 28 mm half-axes hemisphere
     assert "flipped to point outward" in " ".join(prepared.report)
@@ -64,3 +64,24 @@ def test_holding_the_wall_needs_a_wall(hemisphere):
     folder, _ = hemisphere
     with pytest.raises(FoldframeError, match="wall_gap holds the medial wall: give medial_wall too"):
         prepare_surface_scene(folder / "lh.surf.gii", SurfaceOptions(skull_gap=2.0, wall_gap=1.0))
+
+
+def test_without_a_mask_asked_for_the_default_skull_and_inner_tissue_are_built(hemisphere):
+    folder, _ = hemisphere
+    prepared = prepare_surface_scene(folder / "lh.surf.gii", SurfaceOptions(edge_length=2.5, mask_voxel_size=1.5))
+    counts = prepared.scene.mask.counts()
+    assert counts[1] > 0 and counts[4] > 0                      # skull and inner tissue
+    assert "skull" in prepared.report[-1] and "(2.0 mm outside)" in prepared.report[-1]
+    assert "the default" in prepared.report[-1]
+    assert prepare_surface_scene(folder / "lh.surf.gii", SurfaceOptions(no_mask=True)).scene.mask is None
+
+
+def test_freesurfers_cortex_label_gives_the_medial_wall_as_the_rest(hemisphere):
+    folder, wall = hemisphere
+    cortex = np.flatnonzero(~wall)
+    lines = [f"{i} 0.0 0.0 0.0 0.0" for i in cortex]          # FreeSurfer's ASCII label: vertex, x, y, z, value
+    (folder / "lh.cortex.label").write_text(f"#!ascii label\n{len(cortex)}\n" + "\n".join(lines) + "\n")
+    prepared = prepare_surface_scene(folder / "lh.surf.gii", SurfaceOptions(medial_wall="lh.cortex.label",
+                                                                            no_mask=True), base_dir=folder)
+    assert np.array_equal(prepared.scene.regions[MEDIAL_WALL], wall)
+    assert "the vertices its cortex label leaves out" in prepared.report[-2]
