@@ -262,10 +262,10 @@ def _mask(path: Path, options: SurfaceOptions, mask_path: str | Path | None, sur
                             held_gap=options.wall_gap, source=str(path))
         counts = mask.counts()
         held = "" if options.wall_gap is None else f"; both {options.wall_gap} mm from the medial wall"
+        note = " (the default; --no-mask or no_mask = true for none)" if default else ""
         report.append(f"mask: {mask.shape} voxels of {options.mask_voxel_size:g} mm, skull {counts.get(1, 0)} "
                       f"voxels ({gaps['skull_gap']} mm outside), inner tissue {counts.get(4, 0)} "
-                      f"({gaps['core_depth']} mm inside){held}" + (" (the default; no_mask = true for none)"
-                                                                   if default else ""))
+                      f"({gaps['core_depth']} mm inside){held}{note}")
     touching = np.flatnonzero(mask.lookup(surface.vertices))
     if touching.size:
         raise FoldframeError(f"{path}: {touching.size} vertices lie in masked voxels at the start (vertex "
