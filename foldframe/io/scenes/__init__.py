@@ -43,7 +43,7 @@ def builtin_scene(name: str, **params) -> Scene:
     try:
         builder = BUILTIN_SCENES[name]
     except KeyError:
-        raise FoldframeError(f"unknown scene '{name}'; known scenes: {', '.join(sorted(BUILTIN_SCENES))}") from None
+        raise FoldframeError(f"unknown scene '{name}'; known scenes: {', '.join(BUILTIN_SCENES)}") from None
     signature = inspect.signature(builder)
     try:
         signature.bind(**params)
@@ -55,5 +55,5 @@ def builtin_scene(name: str, **params) -> Scene:
 def builtin_region_names(name: str) -> list[str]:
     """The names of the regions of built-in scene ``name`` (cheap: the scene is not built)."""
     if name not in BUILTIN_SCENES:
-        raise FoldframeError(f"unknown scene '{name}'; known scenes: {', '.join(sorted(BUILTIN_SCENES))}")
+        raise FoldframeError(f"unknown scene '{name}'; known scenes: {', '.join(BUILTIN_SCENES)}")
     return _REGION_NAMES[name]()
