@@ -44,6 +44,7 @@ def add_arguments(scene: argparse.ArgumentParser) -> None:
     add("--medial-wall", help="label file of the medial wall (.label.gii, .annot, .label, .npy), or 'auto'")
     add("--medial-wall-label", help="the medial wall's label name in that file")
     add("--regions", type=Path, help="a region file on the surface's vertices, carried to the remeshed ones")
+    add("--no-mask", action="store_true", help="build no mask (default: skull 2 mm outside, inner tissue 10 mm inside)")
     add("--no-dt", action="store_true", help="do not measure the stable time step")
 
 
