@@ -131,7 +131,7 @@ def spring_energy(x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, k: float, 
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
     """Element term (pair kind, :class:`foldframe.plugin.ElementTerm`): the spring's ``-k (d - r)``,
     0 for a degenerate spring.  ``data``: :meth:`SpringForce.term_data`."""
@@ -142,7 +142,7 @@ def spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple
     return -k * (d - r)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def strain_spring_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
     """:func:`spring_term_force` in the strain form, ``-k (d - r) / r`` (a function of its own: a
     select between the two forms computed the division for every spring, 15% of the pass)."""
@@ -153,15 +153,16 @@ def strain_spring_term_force(e: int, i: int, j: int, d: float, rate: float, data
     return -k * (d - r) / r
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def spring_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
     """Element term: plasticity of one spring, ``rest += alpha (target - rest)`` (mm), ``target`` the
     mean of its length at the last update (``last_length``) and now when ``average`` (trapezoidal:
     second order in dt), else its length now; ``last_length`` then holds the length now."""
     rest, k, strain_form, alpha, last_length, average = data
     target = 0.5 * (d + last_length[e]) if average else d
-    rest[e] += alpha * (target - rest[e])
+    relaxed = rest[e] + alpha * (target - rest[e])
     last_length[e] = d
+    rest[e] = relaxed  # stored last: a term after this one reads it straight back (no wait on memory)
 
 
 def plasticity_fraction(dt: float, tau: float, update: PlasticityUpdate, who: str) -> float:

@@ -68,7 +68,7 @@ def add_pair_damping_rates(mass: np.ndarray, pairs: np.ndarray, c: float, out: n
         out[j] += rate
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dashpot_term_force(e: int, i: int, j: int, d: float, rate: float, data: tuple) -> float:
     """Element term (pair kind): the dashpot's ``-c m_ij rate``, ``m_ij = (m_i + m_j) / 2``;
     ``data = (mass, c)``.  The pass adds it along ``u_ij`` (coincident vertices: no force)."""

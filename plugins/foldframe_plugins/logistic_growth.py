@@ -116,7 +116,7 @@ def scale_rest_lengths(edge_faces: np.ndarray, area_factor: np.ndarray, rest_edg
         rest_hinge_length[e] *= length_factor
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def uniform_growth_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
     """Element term (pair kind): scale one rest length by this step's uniform length factor.
     ``data``: ``(rest, factor)``."""
@@ -124,7 +124,7 @@ def uniform_growth_term_update(e: int, i: int, j: int, d: float, data: tuple) ->
     rest[e] *= factor
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def growth_term_update(e: int, i: int, j: int, d: float, data: tuple) -> None:
     """Element term (pair kind): scale one rest length by this step's growth, ``sqrt((g_a + g_b) / 2)``
     of the edge's two faces.  ``data``: ``(rest, edge_faces, area_factor)``.  (No branch for uniform

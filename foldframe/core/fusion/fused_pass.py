@@ -16,7 +16,7 @@ import numpy as np
 from foldframe.core import threads as _threads  # noqa: F401  (sets GOMP_SPINCOUNT before numba starts its threads)
 from foldframe.core.fusion.generated_module import KERNELS, load_pass_module
 from foldframe.core.fusion.kinds import ELEMENT_KINDS
-from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, data_layout
 from foldframe.core.fusion.vertex_blocks import element_blocks
 
 if TYPE_CHECKING:
@@ -49,29 +49,57 @@ class FusedPass:
         self.name = "+".join(
             f"{lane}[{'+'.join(dict.fromkeys(o for t, o in zip(terms, owners) if t.elements == lane))}]"
             for lane in self.lanes)
-        kind = ELEMENT_KINDS[kinds.pop()]
-        modules = [fn.__module__ for t in terms for fn in (t.force, t.update) if fn is not None]
-        self.source = kind.source(terms)
-        self._module = load_pass_module(self.source, modules + list(kind.modules))
+        self._kind = ELEMENT_KINDS[kinds.pop()]
         self._blocks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.has_update = any(t.update is not None for t in terms)
         self.has_force = any(t.force is not None for t in terms)
-        kernels = [k for k in KERNELS if hasattr(self._module, "serial_" + k)]
-        self._serial = {k: getattr(self._module, "serial_" + k) for k in kernels}
-        self._parallel = {k: getattr(self._module, "parallel_" + k) for k in kernels}
         self._data = [term.data for term in terms]
+        self._load()
         self._sets = [ELEMENT_SETS[lane] for lane in self.lanes]
         self._surface = None
         self._rows: list[np.ndarray] = []
         self._vertices: np.ndarray | None = None
+
+    def _load(self) -> None:
+        """Generate (or load) the pass's module for the terms' data as it is now (:func:`data_layout`)."""
+        terms, kind = self.terms, self._kind
+        modules = [fn.__module__ for t in terms for fn in (t.force, t.update) if fn is not None]
+        self._layout = data_layout(terms)
+        self.source = kind.source(terms)
+        self._module = load_pass_module(self.source, modules + list(kind.modules))
+        kernels = [k for k in KERNELS if hasattr(self._module, "serial_" + k)]
+        self._serial = {k: getattr(self._module, "serial_" + k) for k in kernels}
+        self._parallel = {k: getattr(self._module, "parallel_" + k) for k in kernels}
+        first: dict[int, tuple[int, int]] = {}
+        self._shared: list[tuple[int, int, int, int]] = []  # (term, item) holding the object of (term, item)
+        for k, row in enumerate(self._layout):
+            for m, slot in enumerate(row):
+                if slot in first:
+                    self._shared.append((k, m, *first[slot]))
+                else:
+                    first[slot] = (k, m)
+        self._firsts = [first[slot] for slot in range(len(first))]
+        self._lengths = [len(row) for row in self._layout]
+
+    def _data_items(self) -> list:
+        """The terms' data items for this call, one per slot of the kernels' arguments; the module is
+        made again if a term's data no longer has the layout it was made for (a term gave another
+        array, or a tuple of another length)."""
+        datas = [data() for data in self._data]
+        if [len(d) for d in datas] != self._lengths or any(datas[k][m] is not datas[k0][m0]
+                                                           for k, m, k0, m0 in self._shared):
+            self._load()
+        return [datas[k][m] for k, m in self._firsts]
 
     min_parallel_elements = PARALLEL_MIN_ELEMENTS
     """Below this many elements the serial kernel runs whatever numba's thread count (0: never)."""
 
     def threads(self, n_elements: int) -> int:
         """The threads the pass uses now: numba's count, or 1 below :attr:`min_parallel_elements`."""
+        if n_elements < self.min_parallel_elements:  # asking numba first costs a lock, each call
+            return 1
         n = numba.get_num_threads()
-        return n if n > 1 and n_elements >= self.min_parallel_elements else 1
+        return n if n > 1 else 1
 
     def run(self, state: "State", do_update: bool, forward: bool, do_force: bool) -> None:
         do_force = do_force and self.has_force
@@ -86,7 +114,7 @@ class FusedPass:
             self._surface, self._blocks = state.surface, {}
             self._rows = [element_set.elements(state) for element_set in self._sets]
             self._vertices = self._rows[0] if len(self._rows) == 1 else np.hstack(self._rows)
-        args = (state.position, state.velocity, *self._rows, state.force, *[data() for data in self._data])
+        args = (state.position, state.velocity, *self._rows, state.force, *self._data_items())
         n_threads = self.threads(self._vertices.shape[0])  # element indices, however many lanes
         if n_threads == 1:
             self._serial[kernel](*args)

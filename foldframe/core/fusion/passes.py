@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from foldframe.core.fusion.fused_pass import FusedPass
-from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, TermForce
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, TermForce, data_arrays, written_by_updates
 from foldframe.errors import FusionWarning
 
 if TYPE_CHECKING:
@@ -37,10 +37,6 @@ def force_terms(force: "TermForce", state: "State") -> list[ElementTerm]:
     return cached[1]
 
 
-def _arrays(term: ElementTerm) -> list[np.ndarray]:
-    return [item for item in term.data() if isinstance(item, np.ndarray)]
-
-
 def may_share_a_loop(first: Sequence[ElementTerm], second: Sequence[ElementTerm]) -> bool:
     """Whether the terms on two pair sets of one length (edges and hinges) may run in one loop,
     element ``e`` of the first set, then element ``e`` of the second, instead of one pass after the
@@ -48,15 +44,10 @@ def may_share_a_loop(first: Sequence[ElementTerm], second: Sequence[ElementTerm]
     each term's data tuple, compared with ``np.may_share_memory``).  The values every term sees are
     then those of the two passes; only the order of the force sums differs."""
     def read(terms):
-        return [a for t in terms for a in _arrays(t)]
+        return [a for t in terms for a in data_arrays(t)]
 
-    return not any(np.may_share_memory(a, b) for a in _written_by_updates(first) for b in read(second)) and \
-        not any(np.may_share_memory(a, b) for a in _written_by_updates(second) for b in read(first))
-
-
-def _written_by_updates(terms: Sequence[ElementTerm]) -> list[np.ndarray]:
-    """The arrays the terms' updates may write: every array in the data of a term with an update."""
-    return [a for t in terms if t.update is not None for a in _arrays(t)]
+    return not any(np.may_share_memory(a, b) for a in written_by_updates(first) for b in read(second)) and \
+        not any(np.may_share_memory(a, b) for a in written_by_updates(second) for b in read(first))
 
 
 def _shared_in_passes(name: str, state: "State", written: list[np.ndarray]) -> bool:
@@ -82,7 +73,7 @@ def _leave_conflicts(forces: Sequence["TermForce"], plugins: Sequence[object], t
         for force in forces:
             if id(force) not in terms_of:
                 continue
-            in_passes = _written_by_updates(terms_of[id(force)])
+            in_passes = written_by_updates(terms_of[id(force)])
             written = set(force.writes) - {"force"}
             for other in plugins:
                 if other is force or id(other) in terms_of:

@@ -161,3 +161,39 @@ class TermForce(Protocol):
 
     def fused_update(self, state: "State", dt: float) -> None: ...
 
+
+def data_arrays(term: ElementTerm) -> list[np.ndarray]:
+    """The arrays in ``term``'s data tuple (what its functions may read or write)."""
+    return [item for item in term.data() if isinstance(item, np.ndarray)]
+
+
+def written_by_updates(terms: Sequence[ElementTerm]) -> list[np.ndarray]:
+    """The arrays the terms' updates may write: every array in the data of a term with an update."""
+    return [a for t in terms if t.update is not None for a in data_arrays(t)]
+
+
+def reads_no_update(term: ElementTerm, terms: Sequence[ElementTerm]) -> bool:
+    """Whether no array in ``term``'s data may share memory with one that an update of ``terms``
+    may write (``np.may_share_memory``, judged once, when a pass is built): its force then has the
+    same value before those updates as after them."""
+    written = written_by_updates(terms)
+    return not any(np.may_share_memory(a, b) for a in data_arrays(term) for b in written)
+
+
+def data_layout(terms: Sequence[ElementTerm]) -> list[list[int]]:
+    """Per term, the argument slot of each item of its data tuple (as :meth:`ElementTerm.data`
+    returns it now): an array that is the same object as an earlier term's item shares its slot,
+    every other item has a slot of its own (:func:`foldframe.core.fusion.generated_module.data_arguments`)."""
+    slots: list[object] = []
+    layout = []
+    for term in terms:
+        row = []
+        for item in term.data():
+            slot = next((n for n, other in enumerate(slots) if other is item), None) \
+                if isinstance(item, np.ndarray) else None
+            if slot is None:
+                slots.append(item)
+                slot = len(slots) - 1
+            row.append(slot)
+        layout.append(row)
+    return layout
