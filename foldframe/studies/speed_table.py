@@ -5,6 +5,9 @@ Rows (docs/speed.md, "What each row is"):
 * the **minimal yardstick** (:mod:`foldframe.studies.yardstick`): a hand-written numba step of
   the simplest spring model, the plugins elasticity + bending + absolute damping with the
   paper's parameters: what a hand-written simulator of that model costs;
+* the **paper yardstick** (:mod:`foldframe.studies.paper_yardstick`): a hand-written numba step
+  of hypotheses/base.toml's force physics (springs with plastic, growing rest lengths, relative
+  dashpots on every edge and hinge, explicit Newmark), the unit the paper rows are held to;
 * the **own fused loop**: the paper's force set stepped by the framework's own kernels with
   nothing around them (:class:`foldframe.studies.kernel_steps.KernelStep`: the plugins' element
   terms in the core's fused pass, the growth's per-face update, the Newmark predictor and
@@ -15,7 +18,8 @@ Rows (docs/speed.md, "What each row is"):
 
 Every row is timed on one numba thread and on all of them, all interleaved in one loop
 (:func:`foldframe.studies.timing.time_interleaved_threads`), and compared with the single-thread
-minimal yardstick and with the memory-traffic floor (:mod:`foldframe.studies.memory_floor`).
+minimal yardstick, with the single-thread paper yardstick and with the memory-traffic floor
+(:mod:`foldframe.studies.memory_floor`).
 """
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ import numba
 from foldframe.experiments.paper_model import paper_constraints, paper_forces
 from foldframe.studies import memory_floor
 from foldframe.studies.kernel_steps import KernelStep
+from foldframe.studies.paper_yardstick import PaperYardstick
 from foldframe.studies.simulations import (VERTEX_ORDER, build_paper_simulation, build_continuum_row_simulation,
                                            stable_dt)
 from foldframe.studies.timing import cell, machine, median_ms, thread_counts, time_components, time_interleaved_threads
@@ -44,11 +49,13 @@ def continuum_row(subdivisions: int) -> dict:
     return {"simulation": sim, "step": sim.step, "yardstick": reference.step}
 
 
-ROWS = (("minimal_yardstick", "minimal yardstick"), ("own_fused_loop", "own fused loop"),
+ROWS = (("minimal_yardstick", "minimal yardstick"), ("paper_yardstick", "paper yardstick"),
+        ("own_fused_loop", "own fused loop"),
         ("paper_forces", "paper forces"), ("whole_model", "whole model"), ("continuum", "continuum"))
 """The table's rows: JSON name and label, in order (docs/speed.md, "What each row is")."""
 
-ROW_FLOOR = {"minimal_yardstick": "minimal", "own_fused_loop": "paper", "paper_forces": "paper",
+ROW_FLOOR = {"minimal_yardstick": "minimal", "paper_yardstick": "paper", "own_fused_loop": "paper",
+             "paper_forces": "paper",
              "whole_model": "paper"}
 """Which :func:`foldframe.studies.memory_floor.step_bytes` model bounds each row (the continuum: none yet)."""
 
@@ -59,7 +66,8 @@ def run_bench(n_steps: int = 400, subdivisions: int = 5, stream_bytes: int = mem
 
     Returns one dict.  ``rows``: per row (:data:`ROWS`) ``name``, ``label``, ``ms_1_thread``,
     ``ms_all_cores`` (medians of ``n_steps`` calls), ``over_minimal`` (both over the minimal
-    yardstick's single-thread time: ``over_minimal`` and ``over_minimal_all_cores``),
+    yardstick's single-thread time: ``over_minimal`` and ``over_minimal_all_cores``), the same over
+    the paper yardstick's (``over_paper_yardstick``, ``over_paper_yardstick_all_cores``),
     ``floor_ms`` / ``over_floor`` (single thread; ``*_all_cores`` with all threads' bandwidth;
     None for the continuum) and, for the continuum, ``own_yardstick_ms`` and ``over_own_yardstick``
     (its own kernels' step, :func:`continuum_row`).  ``bandwidth_gb_s`` and ``floor``: the
@@ -83,7 +91,8 @@ def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bo
     forces_only = build_paper_simulation(subdivisions, {})
     whole = build_paper_simulation(subdivisions, paper_constraints())
     own = KernelStep(build_paper_simulation(subdivisions, {}))
-    steps = {"minimal_yardstick": minimal_yardstick_for(forces_only), "own_fused_loop": own.step,
+    steps = {"minimal_yardstick": minimal_yardstick_for(forces_only),
+             "paper_yardstick": PaperYardstick(forces_only).step, "own_fused_loop": own.step,
              "paper_forces": forces_only.step, "whole_model": whole.step}
     cont = continuum_row(subdivisions) if continuum else None
     if cont is not None:
@@ -101,7 +110,7 @@ def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bo
         counted = memory_floor.surface_step_bytes(surface, model)
         floors[model] = {"bytes": counted, "ms_1_thread": _floor(counted, bandwidth[one]),
                          "ms_all_cores": _floor(counted, bandwidth[every])}
-    minimal_ms = ms["minimal_yardstick"][one]
+    minimal_ms, paper_ms = ms["minimal_yardstick"][one], ms["paper_yardstick"][one]
     rows = []
     for name, label in ROWS:
         if name not in ms:
@@ -109,6 +118,8 @@ def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bo
         row = {"name": name, "label": label, "ms_1_thread": round(ms[name][one], 4),
                "ms_all_cores": round(ms[name][every], 4), "over_minimal": round(ms[name][one] / minimal_ms, 3),
                "over_minimal_all_cores": round(ms[name][every] / minimal_ms, 3),
+               "over_paper_yardstick": round(ms[name][one] / paper_ms, 3),
+               "over_paper_yardstick_all_cores": round(ms[name][every] / paper_ms, 3),
                "floor_ms": None, "over_floor": None, "over_floor_all_cores": None}
         floor = floors.get(ROW_FLOOR.get(name))
         if floor is not None:
@@ -126,6 +137,7 @@ def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bo
         "threads": {"one": one, "all": every},
         "rows": rows,
         "minimal_yardstick_ms_per_step": round(minimal_ms, 4),
+        "paper_yardstick_ms_per_step": round(paper_ms, 4),
         "bandwidth_gb_s": {str(t): {k: round(v, 2) for k, v in bw.items() if k in ("copy", "triad")}
                            for t, bw in bandwidth.items()},
         "stream_array_bytes": bandwidth[one]["array_bytes"],
@@ -170,6 +182,8 @@ def _single_thread_summary(forces_only, whole, ms: dict, one: int, n_steps: int)
         "yardstick_ms_per_step": round(own, 4),
         "paper_forces_over_yardstick": round(paper / own, 3),
         "whole_model_over_yardstick": round(total / own, 3),
+        "paper_forces_over_paper_yardstick": round(paper / ms["paper_yardstick"][one], 3),
+        "whole_model_over_paper_yardstick": round(total / ms["paper_yardstick"][one], 3),
         "us_per_vertex_step": round(1e3 * total / n, 4),
         "machine": {**machine(), "numba": numba.__version__, "numba_threads": int(numba.config.NUMBA_NUM_THREADS)},
     }
@@ -221,11 +235,14 @@ def format_bench(result: dict) -> str:
              + (f" in the {order} vertex order" if order != "as-built" else "")
              + f", median of {result['n_steps']} steps per row and thread count, all interleaved",
              f"  {'':20s} {'1 thread':>10s} {'all (' + str(threads['all']) + ')':>10s} "
-             f"{'x minimal':>10s} {'x floor':>8s}",
-             f"  {'':20s} {'ms/step':>10s} {'ms/step':>10s} {'yardstick':>10s} {'':>8s}"]
+             f"{'x minimal':>10s} {'x paper':>10s} {'x paper':>10s} {'x floor':>8s}",
+             f"  {'':20s} {'ms/step':>10s} {'ms/step':>10s} {'yardstick':>10s} {'yardstick':>10s} "
+             f"{'all':>10s} {'':>8s}"]
     for row in result.get("rows", []):
         lines.append(f"  {row['label']:20s} {row['ms_1_thread']:10.3f} {row['ms_all_cores']:10.3f} "
-                     f"{row['over_minimal']:10.2f} {cell(row.get('over_floor'), '8.2f'):>8s}")
+                     f"{row['over_minimal']:10.2f} {cell(row.get('over_paper_yardstick'), '10.2f'):>10s} "
+                     f"{cell(row.get('over_paper_yardstick_all_cores'), '10.2f'):>10s} "
+                     f"{cell(row.get('over_floor'), '8.2f'):>8s}")
         if row.get("over_own_yardstick") is not None:
             lines.append(f"  {'':20s} ({row['over_own_yardstick']:.2f}x its own yardstick, "
                          f"{row['own_yardstick_ms']:.3f} ms/step)")

@@ -21,6 +21,7 @@ import numba
 import numpy as np
 
 from foldframe.experiments.paper_model import paper_constraints, paper_model
+from foldframe.studies.paper_yardstick import PaperYardstick
 from foldframe.studies.simulations import build_paper_simulation, build_continuum_row_simulation, stable_dt
 
 BLOCK = 25
@@ -58,9 +59,12 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
     ``ms_per_step`` (mean over the untimed blocks; the first :data:`WARM_UP` steps are in no
     block), ``quarters`` (the same mean for each quarter of the run), ``components`` (mean
     ms/step per component over the timed blocks, slowest first), ``self_intersection`` (its
-    near-list refreshes: ``local_updates``, ``full_rebuilds``, and ``near_pairs`` at the end)
-    and ``restricted_late`` (mean vertices the constraints restricted per step in the timed
-    blocks of the last quarter).
+    near-list refreshes: ``local_updates``, ``full_rebuilds``, and ``near_pairs`` at the end),
+    ``restricted_late`` (mean vertices the constraints restricted per step in the timed
+    blocks of the last quarter) and, for the paper model, ``paper_yardstick_ms_per_step`` (the
+    hand-written step of its forces, :mod:`foldframe.studies.paper_yardstick`, stepped on its own
+    copy of the start for a block after every untimed block: measured beside the run) and
+    ``over_paper_yardstick`` (the run's mean step over it).
     """
     sim = _simulation(model, subdivisions)
     n_steps = paper_steps(subdivisions) if n_steps is None else int(n_steps)
@@ -68,7 +72,8 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
     numba.set_num_threads(1)
     started = time.perf_counter()
     try:
-        untimed, restricted_late = _step_in_blocks(sim, n_steps)
+        reference = PaperYardstick(build_paper_simulation(subdivisions, {})) if model == "paper" else None
+        untimed, restricted_late, yardstick = _step_in_blocks(sim, n_steps, reference)
     finally:
         numba.set_num_threads(previous)
     wall = time.perf_counter() - started
@@ -77,7 +82,7 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
     components = {k: round(v, 4) for k, v in sorted(components.items(), key=lambda kv: -kv[1]) if v >= 5e-4}
     every = [s for q in untimed for s in q]
     si = next((c for c in sim.constraints if c.name == "self-intersection"), None)
-    return {
+    result = {
         "model": model,
         "n_vertices": sim.state.surface.n_vertices,
         "n_steps": n_steps,
@@ -90,15 +95,21 @@ def run_whole_run(subdivisions: int = 5, n_steps: int | None = None, model: str 
             "near_pairs": int(si.n_near_pairs)},
         "restricted_late": round(float(np.mean(restricted_late)), 1) if restricted_late else None,
     }
+    if yardstick:
+        result["paper_yardstick_ms_per_step"] = round(1e3 * float(np.mean(yardstick)), 4)
+        result["over_paper_yardstick"] = round(float(np.mean(every) / np.mean(yardstick)), 3)
+    return result
 
 
-def _step_in_blocks(sim, n_steps: int) -> tuple[list[list[float]], list[int]]:
+def _step_in_blocks(sim, n_steps: int, reference=None) -> tuple[list[list[float]], list[int], list[float]]:
     """Step ``sim`` ``n_steps`` times: :data:`WARM_UP` steps, then untimed and timed blocks of
     :data:`BLOCK` in turn.  Returns the untimed blocks' seconds per step by quarter of the run, and
     the vertices the constraints restricted in each timed step of the last quarter; the timed
-    blocks' components are in ``sim.timings``."""
+    blocks' components are in ``sim.timings``.  With ``reference`` (an object with ``step()``), also
+    the seconds per step of a block of it after each untimed block."""
     untimed: list[list[float]] = [[] for _ in range(QUARTERS)]
     restricted_late: list[int] = []
+    reference_steps: list[float] = []
     sim.timings = {}
     clock = time.perf_counter
     step = min(WARM_UP, n_steps)
@@ -113,13 +124,18 @@ def _step_in_blocks(sim, n_steps: int) -> tuple[list[list[float]], list[int]]:
                 for _ in range(block):
                     sim.step()
                 untimed[quarter].append((clock() - t0) / block)
+            if reference is not None:
+                t0 = clock()
+                for _ in range(block):
+                    reference.step()
+                reference_steps.append((clock() - t0) / block)
         else:
             for _ in range(block):
                 sim.timed_step()
                 if quarter == QUARTERS - 1:
                     restricted_late.append(int(np.count_nonzero(sim.state.restricted)))
         step += block
-    return untimed, restricted_late
+    return untimed, restricted_late, reference_steps
 
 
 def format_whole_run(result: dict) -> str:
@@ -135,6 +151,9 @@ def format_whole_run(result: dict) -> str:
     if si:
         lines.append(f"  self-intersection: {si['local_updates']} local near-list updates, {si['full_rebuilds']} "
                      f"whole rebuilds, {si['near_pairs']} near pairs at the end")
+    if result.get("over_paper_yardstick") is not None:
+        lines.append(f"  against the paper yardstick beside it ({result['paper_yardstick_ms_per_step']:.3f} ms/step): "
+                     f"{result['over_paper_yardstick']:.2f}x")
     if result.get("restricted_late") is not None:
         lines.append(f"  vertices restricted per step in the last quarter: {result['restricted_late']:.0f}")
     return "\n".join(lines)

@@ -15,7 +15,8 @@ RESULT = {
         {"name": "minimal_yardstick", "label": "minimal yardstick", "ms_1_thread": 0.4704, "ms_all_cores": 0.4731,
          "over_minimal": 1.0, "over_floor": 2.614},
         {"name": "whole_model", "label": "whole model", "ms_1_thread": 1.7701, "ms_all_cores": 0.9527,
-         "over_minimal": 3.763, "over_floor": 6.936},
+         "over_minimal": 3.763, "over_paper_yardstick": 1.312, "over_paper_yardstick_all_cores": 0.706,
+         "over_floor": 6.936},
         {"name": "continuum", "label": "continuum", "ms_1_thread": 7.6546, "ms_all_cores": 4.1,
          "over_minimal": 16.273, "over_floor": None, "over_own_yardstick": 1.234, "own_yardstick_ms": 6.2},
     ],
@@ -28,9 +29,9 @@ def test_the_table_shows_the_json_it_is_given():
     table = format_bench(json.loads(json.dumps(RESULT)))  # what --json printed, read back
     lines = table.splitlines()
     whole = next(line for line in lines if line.strip().startswith("whole model"))
-    assert whole.split()[2:] == ["1.770", "0.953", "3.76", "6.94"]
+    assert whole.split()[2:] == ["1.770", "0.953", "3.76", "1.31", "0.71", "6.94"]
     continuum = next(line for line in lines if line.strip().startswith("continuum "))
-    assert continuum.split()[1:] == ["7.655", "4.100", "16.27", "-"]  # no floor counted for it
+    assert continuum.split()[1:] == ["7.655", "4.100", "16.27", "-", "-", "-"]  # no floor, no paper ratio given
     assert "1.23x its own yardstick" in table
     assert "all (2)" in lines[1]
     assert "4.51 MB/step -> 0.180 ms (1 thread), 0.145 ms (all cores)" in table
@@ -49,7 +50,10 @@ def test_foldframe_bench_json_runs(capsys):
     assert main(["bench", "--json", "--steps", "20"]) == 0
     result = json.loads(capsys.readouterr().out)
     rows = {row["name"]: row for row in result["rows"]}
-    assert list(rows) == ["minimal_yardstick", "own_fused_loop", "paper_forces", "whole_model", "continuum"]
+    assert list(rows) == ["minimal_yardstick", "paper_yardstick", "own_fused_loop", "paper_forces", "whole_model",
+                          "continuum"]
+    assert rows["paper_yardstick"]["over_paper_yardstick"] == 1.0
+    assert result["whole_model_over_paper_yardstick"] == rows["whole_model"]["over_paper_yardstick"]
     assert result["n_vertices"] == 10242 and rows["minimal_yardstick"]["over_minimal"] == 1.0
     for row in rows.values():
         assert row["ms_1_thread"] > 0 and row["ms_all_cores"] > 0

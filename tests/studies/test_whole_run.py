@@ -25,9 +25,13 @@ def test_a_whole_run_reports_its_mean_its_quarters_and_its_components():
     assert 0.3 < sum(components.values()) / result["ms_per_step"] < 3.0
     assert result["self_intersection"]["full_rebuilds"] >= 1  # the one at setup
     assert result["restricted_late"] >= 0
+    # the hand-written step of the same forces, timed beside the run
+    assert result["paper_yardstick_ms_per_step"] > 0
+    assert result["over_paper_yardstick"] == pytest.approx(result["ms_per_step"] / result["paper_yardstick_ms_per_step"],
+                                                           rel=0.02)
     text = format_whole_run(json.loads(json.dumps(result)))
     assert text.startswith("a whole paper run: 642 vertices, 200 steps, 1 thread")
-    assert "constraint:skull" in text and "local near-list updates" in text
+    assert "constraint:skull" in text and "local near-list updates" in text and "against the paper yardstick" in text
 
 
 def test_foldframe_bench_run_prints_the_table_then_the_whole_run(capsys):
