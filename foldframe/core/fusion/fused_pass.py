@@ -86,9 +86,13 @@ class FusedPass:
         made again if a term's data no longer has the layout it was made for (a term gave another
         array, or a tuple of another length)."""
         datas = [data() for data in self._data]
-        if [len(d) for d in datas] != self._lengths or any(datas[k][m] is not datas[k0][m0]
-                                                           for k, m, k0, m0 in self._shared):
+        if list(map(len, datas)) != self._lengths:
             self._load()
+        else:
+            for k, m, k0, m0 in self._shared:
+                if datas[k][m] is not datas[k0][m0]:
+                    self._load()
+                    break
         return [datas[k][m] for k, m in self._firsts]
 
     min_parallel_elements = PARALLEL_MIN_ELEMENTS

@@ -256,3 +256,27 @@ def test_dihedral_terms_share_one_angle_and_its_gradient():
         numeric = -(energy(plus) - energy(minus)) / (2 * h)
         assert force[vertex, axis] == pytest.approx(numeric, rel=1e-6, abs=1e-9)
 
+
+
+def test_terms_sharing_an_array_pass_it_once_and_a_term_that_changes_array_is_followed():
+    state = make_state(subdivisions=2)
+    rest = state.rest_edge_length
+    held = {"rest": rest}
+    terms = [ElementTerm("edges", lambda: (rest,), update=double_rest),
+             ElementTerm("edges", lambda: (held["rest"],), force=pull_to_rest)]
+    fused = FusedPass("edges", terms, ["grow", "pull"])
+    assert "data_1 = (u_0,)" in fused.source  # one argument for the one array both hold
+    x, edges = state.position, state.surface.edges
+    d = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+    start = rest.copy()
+    state.force.fill(0.0)
+    fused.run(state, do_update=True, forward=True, do_force=True)
+    np.testing.assert_array_equal(rest, 2.0 * start)  # the pull read the doubled rest lengths
+    first = state.force.copy()
+    assert np.abs(first).max() > 0.1
+    held["rest"] = d.copy()  # the force's term now holds another array: the springs at rest
+    state.force.fill(0.0)
+    fused.run(state, do_update=True, forward=True, do_force=True)
+    assert "data_1 = (u_1,)" in fused.source
+    np.testing.assert_array_equal(rest, 4.0 * start)
+    assert np.abs(state.force).max() < 1e-12
