@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
-TEMPLATE_VERSION = 12
+TEMPLATE_VERSION = 13
 
 KERNELS = ("force", "forward", "reverse", "forward_force", "reverse_force")
 """A pass module's kernels, each serial and parallel: ``force`` (the forces), ``forward`` and

@@ -23,8 +23,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from foldframe.core.fusion.generated_module import indent, kernel_bodies, module_source
-from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, data_layout, reads_no_update
+from foldframe.core.fusion.generated_module import kernel_bodies, module_source
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, data_layout
 
 
 @dataclass(frozen=True)
@@ -66,18 +66,12 @@ dz = x[i, 2] - x[j, 2]
 d = math.sqrt(dx * dx + dy * dy + dz * dz)
 """
 
-_PAIR_VELOCITY = """\
-dvx = v[i, 0] - v[j, 0]
-dvy = v[i, 1] - v[j, 1]
-dvz = v[i, 2] - v[j, 2]
-"""
-
-_PAIR_RATE = """\
-inv = 1.0 / d
-rate = (dvx * dx + dvy * dy + dvz * dz) * inv
-"""
-
-_PAIR_SCATTER = """\
+_PAIR_FORCE = """\
+if d > 0.0:
+    inv = 1.0 / d
+    rate = ((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) * inv
+    q = 0.0
+{forces}
     s = q * inv
     f[i, 0] += s * dx
     f[i, 1] += s * dy
@@ -86,28 +80,6 @@ _PAIR_SCATTER = """\
     f[j, 1] -= s * dy
     f[j, 2] -= s * dz
 """
-
-
-def _pair_forces(lane: list[int], with_force: list[int], early: set[int]) -> tuple[str, str]:
-    """A lane's force code in two parts: the part before its updates (the velocities read, and the
-    terms in ``early``, which read nothing the updates write, evaluated into ``t_k``) and the part
-    after them (the other terms, the sum in term order, the scatter).
-
-    Reading before the updates' stores is what makes it faster: the compiler cannot tell the
-    updates' arrays from the velocities and masses, so a load after a store waits for it (a
-    quarter of the paper step at 10k vertices: docs/speed.md, "The paper yardstick").  The values
-    and the order of the sum are those of evaluating every term after the updates."""
-    forces = [k for k in lane if k in with_force]
-    before = [k for k in forces if k in early]
-    head = _PAIR_VELOCITY
-    if before:
-        head += "inv = 0.0\nrate = 0.0\n" + "".join(f"t_{k} = 0.0\n" for k in before)
-        head += "if d > 0.0:\n" + indent(_PAIR_RATE, 4)
-        head += "".join(f"    t_{k} = force_{k}(e, i, j, d, rate, data_{k})\n" for k in before)
-    tail = "if d > 0.0:\n" + ("" if before else indent(_PAIR_RATE, 4)) + "    q = 0.0\n"
-    tail += "".join(f"    q += t_{k}\n" if k in early else f"    q += force_{k}(e, i, j, d, rate, data_{k})\n"
-                    for k in forces)
-    return head, tail + _PAIR_SCATTER
 
 
 def pair_lanes(terms: list[ElementTerm]) -> list[list[int]]:
@@ -123,8 +95,7 @@ def pair_pass_source(terms: list[ElementTerm]) -> str:
     then its terms' forces summed and scattered once.  One lane reads its rows as ``pairs``; the
     joint pass over edges and hinges reads ``pairs_0`` (edge ``e``) and ``pairs_1`` (its hinge), so
     that one loop visits the four vertices of an edge's two faces together.  A lane takes part in
-    the kernels of its terms' roles (a lane of updates only is not in ``force``).  A force term
-    that reads nothing its lane's updates write is evaluated before them (:func:`_pair_forces`)."""
+    the kernels of its terms' roles (a lane of updates only is not in ``force``)."""
     imports, with_force, with_update = _term_imports(terms)
     lanes = pair_lanes(terms)
     rows = ["pairs"] if len(lanes) == 1 else [f"pairs_{n}" for n in range(len(lanes))]
@@ -134,14 +105,13 @@ def pair_pass_source(terms: list[ElementTerm]) -> str:
     for lane, pairs in zip(lanes, rows):
         geometry = _PAIR_GEOMETRY.replace("pairs[", pairs + "[")
         updates = [f"update_{k}(e, i, j, d, data_{k})\n" for k in lane if k in with_update]
-        lane_updates = [terms[k] for k in lane if k in with_update]
-        early = {k for k in lane if k in with_force and reads_no_update(terms[k], lane_updates)}
-        head, tail = _pair_forces(lane, with_force, early) if any(k in with_force for k in lane) else ("", "")
-        parts = {"force": [head, tail] if any_force else None,
+        forces = [f"    q += force_{k}(e, i, j, d, rate, data_{k})" for k in lane if k in with_force]
+        force = _PAIR_FORCE.format(forces="\n".join(forces)) if forces else ""
+        parts = {"force": [force] if any_force else None,
                  "forward": updates if any_update else None,
                  "reverse": updates[::-1] if any_update else None,
-                 "forward_force": [head, *updates, tail] if any_update and any_force else None,
-                 "reverse_force": [head, *updates[::-1], tail] if any_update and any_force else None}
+                 "forward_force": [*updates, force] if any_update and any_force else None,
+                 "reverse_force": [*updates[::-1], force] if any_update and any_force else None}
         for name, lines in parts.items():
             if lines is not None:
                 body = "".join(lines)

@@ -172,14 +172,6 @@ def written_by_updates(terms: Sequence[ElementTerm]) -> list[np.ndarray]:
     return [a for t in terms if t.update is not None for a in data_arrays(t)]
 
 
-def reads_no_update(term: ElementTerm, terms: Sequence[ElementTerm]) -> bool:
-    """Whether no array in ``term``'s data may share memory with one that an update of ``terms``
-    may write (``np.may_share_memory``, judged once, when a pass is built): its force then has the
-    same value before those updates as after them."""
-    written = written_by_updates(terms)
-    return not any(np.may_share_memory(a, b) for a in data_arrays(term) for b in written)
-
-
 def data_layout(terms: Sequence[ElementTerm]) -> list[list[int]]:
     """Per term, the argument slot of each item of its data tuple (as :meth:`ElementTerm.data`
     returns it now): an array that is the same object as an earlier term's item shares its slot,
