@@ -110,6 +110,30 @@ def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bo
         counted = memory_floor.surface_step_bytes(surface, model)
         floors[model] = {"bytes": counted, "ms_1_thread": _floor(counted, bandwidth[one]),
                          "ms_all_cores": _floor(counted, bandwidth[every])}
+    rows = _rows(ms, floors, one, every)
+    result = _single_thread_summary(forces_only, whole, ms, one, n_steps)
+    result.update({
+        "subdivisions": subdivisions,
+        "dt": forces_only.time.dt,
+        "threads": {"one": one, "all": every},
+        "rows": rows,
+        "minimal_yardstick_ms_per_step": round(ms["minimal_yardstick"][one], 4),
+        "paper_yardstick_ms_per_step": round(ms["paper_yardstick"][one], 4),
+        "bandwidth_gb_s": {str(t): {k: round(v, 2) for k, v in bw.items() if k in ("copy", "triad")}
+                           for t, bw in bandwidth.items()},
+        "stream_array_bytes": bandwidth[one]["array_bytes"],
+        "floor": {m: {"bytes": f["bytes"]["total"], "bytes_by_array": f["bytes"],
+                      "ms_1_thread": round(f["ms_1_thread"], 4), "ms_all_cores": round(f["ms_all_cores"], 4)}
+                  for m, f in floors.items()},
+        "working_set_bytes": memory_floor.working_set_bytes(surface.n_vertices, surface.edges.shape[0]),
+    })
+    if cont is not None:
+        result["continuum_components"] = time_components(cont["simulation"], max(20, n_steps // 4))
+    return result
+
+
+def _rows(ms: dict, floors: dict, one: int, every: int) -> list[dict]:
+    """The table's rows (:data:`ROWS`, those timed) from the medians ``ms`` and the ``floors``."""
     minimal_ms, paper_ms = ms["minimal_yardstick"][one], ms["paper_yardstick"][one]
     rows = []
     for name, label in ROWS:
@@ -130,25 +154,7 @@ def _run_bench(n_steps: int, subdivisions: int, stream_bytes: int, continuum: bo
             row["own_yardstick_ms"] = round(ms["continuum_yardstick"][one], 4)
             row["over_own_yardstick"] = round(ms[name][one] / ms["continuum_yardstick"][one], 3)
         rows.append(row)
-    result = _single_thread_summary(forces_only, whole, ms, one, n_steps)
-    result.update({
-        "subdivisions": subdivisions,
-        "dt": forces_only.time.dt,
-        "threads": {"one": one, "all": every},
-        "rows": rows,
-        "minimal_yardstick_ms_per_step": round(minimal_ms, 4),
-        "paper_yardstick_ms_per_step": round(paper_ms, 4),
-        "bandwidth_gb_s": {str(t): {k: round(v, 2) for k, v in bw.items() if k in ("copy", "triad")}
-                           for t, bw in bandwidth.items()},
-        "stream_array_bytes": bandwidth[one]["array_bytes"],
-        "floor": {m: {"bytes": f["bytes"]["total"], "bytes_by_array": f["bytes"],
-                      "ms_1_thread": round(f["ms_1_thread"], 4), "ms_all_cores": round(f["ms_all_cores"], 4)}
-                  for m, f in floors.items()},
-        "working_set_bytes": memory_floor.working_set_bytes(surface.n_vertices, surface.edges.shape[0]),
-    })
-    if cont is not None:
-        result["continuum_components"] = time_components(cont["simulation"], max(20, n_steps // 4))
-    return result
+    return rows
 
 
 def _faster(first: dict, second: dict) -> dict:
