@@ -68,10 +68,6 @@ def is_uniform(a: np.ndarray, b: np.ndarray) -> bool:
     return True
 
 
-GROWTH_CHUNK = 4096
-"""Faces or vertices per task of :func:`_grow_uniformly`'s one loop over threads."""
-
-
 def _grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float, dt: float,
                     rest_face_area: np.ndarray, mass: np.ndarray, area_factor: np.ndarray,
                     every_factor: bool = True) -> bool:
@@ -83,33 +79,26 @@ def _grow_uniformly(growth: np.ndarray, growth_rate: np.ndarray, capacity: float
     ``every_factor``: the uniform terms read that one number).  Otherwise nothing is changed and
     it returns False.  Arrays as in :func:`grow_faces`.  Each face and vertex alone:
     :data:`grow_uniformly_parallel` gives the same bits.
-
-    The check runs on one thread (a read of two arrays, stopping at the first face that differs)
-    and the faces and vertices in one loop over chunks of either: one parallel region a step,
-    not three, since on a shared machine each region waits for the other threads to be scheduled.
     """
     size, rate = growth[0], growth_rate[0]
-    n_faces = growth.shape[0]
-    for f in range(n_faces):
+    differ = 0
+    for f in prange(growth.shape[0]):
         if growth[f] != size or growth_rate[f] != rate:
-            return False
+            differ += 1
+    if differ > 0:
+        return False
     new_size = capacity / (1.0 + (capacity / size - 1.0) * math.exp(-rate * dt))
     g = new_size / size
-    face_chunks = (n_faces + GROWTH_CHUNK - 1) // GROWTH_CHUNK
-    vertex_chunks = (mass.shape[0] + GROWTH_CHUNK - 1) // GROWTH_CHUNK
-    for c in prange(face_chunks + vertex_chunks):
-        if c < face_chunks:
-            for f in range(c * GROWTH_CHUNK, min(n_faces, (c + 1) * GROWTH_CHUNK)):
-                growth[f] = new_size
-                rest_face_area[f] *= g
-            if every_factor:
-                for f in range(c * GROWTH_CHUNK, min(n_faces, (c + 1) * GROWTH_CHUNK)):
-                    area_factor[f] = g
-        else:
-            v = c - face_chunks
-            for i in range(v * GROWTH_CHUNK, min(mass.shape[0], (v + 1) * GROWTH_CHUNK)):
-                mass[i] *= g
-    area_factor[0] = g
+    for f in prange(growth.shape[0]):
+        growth[f] = new_size
+        rest_face_area[f] *= g
+    if every_factor:
+        for f in prange(growth.shape[0]):
+            area_factor[f] = g
+    else:
+        area_factor[0] = g
+    for i in prange(mass.shape[0]):
+        mass[i] *= g
     return True
 
 
