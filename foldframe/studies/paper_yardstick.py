@@ -68,8 +68,8 @@ def _spring_and_dashpot(x, v, f, mass, i, j, rest, last, e, k, c, alpha, factor,
     added into ``f`` at ``i`` and subtracted at ``j``.
 
     The velocities and masses are read before the rest lengths are written: the compiler cannot
-    tell the arrays apart, so loads after those stores wait for them (measured: a quarter of the
-    step at 10k vertices, docs/speed.md, "The paper yardstick")."""
+    tell the arrays apart, so loads after those stores wait for them (measured: the step with them
+    read after the stores costs 1.3x as much at 10k vertices, docs/speed.md, "The paper yardstick")."""
     dx = x[i, 0] - x[j, 0]
     dy = x[i, 1] - x[j, 1]
     dz = x[i, 2] - x[j, 2]
