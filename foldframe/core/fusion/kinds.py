@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from foldframe.core.fusion.generated_module import kernel_bodies, module_source
-from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm
+from foldframe.core.fusion.terms import ELEMENT_SETS, ElementTerm, data_layout
 
 
 @dataclass(frozen=True)
@@ -99,7 +99,7 @@ def pair_pass_source(terms: list[ElementTerm]) -> str:
     imports, with_force, with_update = _term_imports(terms)
     lanes = pair_lanes(terms)
     rows = ["pairs"] if len(lanes) == 1 else [f"pairs_{n}" for n in range(len(lanes))]
-    args = "x, v, " + ", ".join(rows) + ", f" + "".join(f", data_{k}" for k in range(len(terms)))
+    args = "x, v, " + ", ".join(rows) + ", f"
     any_force, any_update = bool(with_force), bool(with_update)
     bodies: dict[str, str] = {}
     for lane, pairs in zip(lanes, rows):
@@ -116,7 +116,7 @@ def pair_pass_source(terms: list[ElementTerm]) -> str:
             if lines is not None:
                 body = "".join(lines)
                 bodies[name] = bodies.get(name, "") + (geometry + body if body else "")
-    return module_source("", imports, rows[0], args, bodies)
+    return module_source("", imports, rows[0], args, bodies, data_layout(terms))
 
 
 # -- dihedral --------------------------------------------------------------------------------
@@ -152,7 +152,7 @@ def dihedral_pass_source(terms: list[ElementTerm]) -> str:
     computed once, its updates, then its terms' generalized forces summed and scattered along the
     gradient once."""
     imports, with_force, with_update = _term_imports(terms)
-    args = "x, v, quads, f" + "".join(f", data_{k}" for k in range(len(terms)))
+    args = "x, v, quads, f"
     updates = [f"update_{k}(e, q0, q1, q2, q3, theta, data_{k})" for k in with_update]
     forces = "\n".join(f"    q += force_{k}(e, q0, q1, q2, q3, theta, rate, data_{k})" for k in with_force)
 
@@ -165,7 +165,7 @@ def dihedral_pass_source(terms: list[ElementTerm]) -> str:
         return _DIHEDRAL_ROWS + _DIHEDRAL_ANGLE.format(updates="\n".join("    " + line for line in sequence))
 
     return module_source(_DIHEDRAL_IMPORTS, imports, "quads", args,
-                         kernel_bodies(force_body if with_force else None, update_body, updates))
+                         kernel_bodies(force_body if with_force else None, update_body, updates), data_layout(terms))
 
 
 # -- corner kinds (faces; tetrahedra would be one more) ---------------------------------------
@@ -205,7 +205,7 @@ def corner_pass_source(terms: list[ElementTerm], n_corners: int) -> str:
     imports, with_force, with_update = _term_imports(terms)
     corners, vectors = _corner_names(n_corners)
     arguments = ", ".join(["e", *corners, *vectors])
-    args = "x, v, rows, f" + "".join(f", data_{k}" for k in range(len(terms)))
+    args = "x, v, rows, f"
     updates = [f"update_{k}({arguments}, data_{k})" for k in with_update]
     geometry, force = _corner_geometry(n_corners), _corner_force(n_corners, with_force)
 
@@ -216,7 +216,7 @@ def corner_pass_source(terms: list[ElementTerm], n_corners: int) -> str:
         return geometry + "".join(line + "\n" for line in sequence)
 
     return module_source("", imports, "rows", args,
-                         kernel_bodies(force_body if with_force else None, update_body, updates))
+                         kernel_bodies(force_body if with_force else None, update_body, updates), data_layout(terms))
 
 
 def corner_kind(name: str, n_corners: int) -> ElementKind:
