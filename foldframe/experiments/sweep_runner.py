@@ -171,7 +171,10 @@ def run_one(task: RunTask) -> dict[str, Any]:
     (plain, picklable); status "elsewhere" when another process holds the store; a signal
     stopping the worker fails its run.
     """
-    return _run_task(task, None, stop_is_failure=True)
+    from foldframe.experiments.worker_guard import running
+
+    with running():  # a pool worker whose parent died stops this run with SIGTERM
+        return _run_task(task, None, stop_is_failure=True)
 
 
 def _run_task(task: RunTask, registry, stop_is_failure: bool) -> dict[str, Any]:
@@ -265,14 +268,15 @@ def _execute_local(tasks: list[Task], workers: int | None,
                    threads: int | None = None) -> Iterator[tuple[RunOutcome, Any]]:
     """Run ``tasks`` on a local process pool; yield (outcome, report or exception) as they finish.
 
-    Each worker sets its numba threads as it starts (:func:`foldframe.core.threads.threads_per_worker`)."""
+    Each worker sets its numba threads as it starts (:func:`foldframe.core.threads.threads_per_worker`)
+    and ends when this process dies (:mod:`foldframe.experiments.worker_guard`)."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     if not tasks:
         return
     n = max(1, min(workers or available_cores(), len(tasks)))
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context(), initializer=set_threads,
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=pool_context(), initializer=start_worker,
                                initargs=(threads_per_worker(n, threads),))
     try:
         futures = {pool.submit(run_one, task): outcome for outcome, task in tasks}
@@ -286,8 +290,18 @@ def _execute_local(tasks: list[Task], workers: int | None,
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+def start_worker(threads: int) -> None:
+    """A pool worker's initializer: its numba threads, and a watcher that ends it when the pool's
+    owner dies (a ``kill -9`` of ``foldframe run`` or ``fit`` leaves no worker behind)."""
+    from foldframe.experiments.worker_guard import exit_with_parent
+
+    set_threads(threads)
+    exit_with_parent()
+
+
 #: modules a run imports on its first snapshot (about 2 s): the fork server imports them once
-PRELOAD = ("foldframe.experiments.sweep_runner", "foldframe.experiments.experiment", "foldframe.geometry.measures", "foldframe.io.run_store", "foldframe.io.scenes",
+PRELOAD = ("foldframe.experiments.sweep_runner", "foldframe.experiments.worker_guard", "foldframe.experiments.experiment",
+           "foldframe.geometry.measures", "foldframe.io.run_store", "foldframe.io.scenes",
            "xarray", "zarr", "numcodecs", "dask.array", "scipy.spatial", "trimesh", "filelock")
 
 
