@@ -202,7 +202,7 @@ def _export_arguments(sub: argparse._SubParsersAction) -> None:
 
 def _view_arguments(sub: argparse._SubParsersAction) -> None:
     view = sub.add_parser("view", help="write the results page: surfaces in time in the browser (one HTML file)")
-    view.add_argument("results", type=Path, nargs="+", help="a sweep folder, or result stores (*.zarr)")
+    view.add_argument("results", type=Path, nargs="+", help="a sweep folder, a fit's folder, or result stores (*.zarr)")
     view.add_argument("--out", type=Path, help="the page (default: <sweep>/view.html or <store>.html)")
     view.add_argument("--open", action="store_true", help="open the page in the web browser")
     view.add_argument("--max-vertices", type=int, default=None, metavar="N",
@@ -539,6 +539,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 def _cmd_view(args: argparse.Namespace) -> int:
     first = args.results[0]
+    if len(args.results) == 1 and (first / "fit.json").exists():  # a fit's folder: its page
+        from foldframe.experiments.fit_cli import view_fit
+
+        return view_fit(first, args.out, args.open)
     default = first / "view.html" if len(args.results) == 1 and (first / "sweep.json").exists() else (
         first.with_suffix(".html") if len(args.results) == 1 else Path("view.html"))
     page = _write_page(args.results, args.out or default, max_vertices=args.max_vertices)

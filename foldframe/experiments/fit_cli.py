@@ -74,9 +74,63 @@ def summary_lines(summary: dict, names: dict[str, str], out_dir: Path) -> list[s
     return lines
 
 
+def write_fit_page(fit_dir: Path, out: Path | None = None) -> Path | None:
+    """The fit's results page, ``fit.html`` in its folder (or ``out``): the target beside the best
+    fit at the compared times, their distance, the loss over evaluations and the parameters
+    (:mod:`foldframe.report.fit_view`); None when the target is no store on the runs' mesh."""
+    from foldframe.experiments.fit_result import best_run
+    from foldframe.experiments.fit_runner import FIT_INDEX
+    from foldframe.experiments.results import open_run
+    from foldframe.report.fit_view import write_fit_view
+
+    record = json.loads((fit_dir / FIT_INDEX).read_text())
+    store = record.get("target_store")
+    if not store or not record.get("summary", {}).get("best_store"):
+        return None
+    target, best = open_run(store), best_run(fit_dir)
+    if target.sizes["vertex"] != best.sizes["vertex"]:
+        return None
+    times = [t for t in record["fit"]["target"]["at"] if t != "end"] or [float(best.time[-1])]
+    smooth = max((term.get("smooth") or 0.0 for term in record["fit"]["loss"] if term["kind"] == "vertex-distance"),
+                 default=0.0)
+    return write_fit_view(record, target, best, times, out or fit_dir / "fit.html",
+                          loss_distance=_smoothed_distance(target, best, times, smooth) if smooth else None,
+                          smooth_mm=smooth)
+
+
+def _smoothed_distance(target, best, times: list[float], smooth_mm: float):
+    """(n_times, n_vertices) mm: ``|S x_best - S x_target|`` per vertex, S the loss' Gaussian smoothing
+    over the target's first surface (:class:`foldframe.experiments.fit_loss.Target`)."""
+    import numpy as np
+
+    from foldframe.experiments.claims import smoothing_matrix
+    from foldframe.experiments.fit_loss import snapshot
+
+    smoother = smoothing_matrix(np.asarray(target.position.isel(time=0).values), smooth_mm)
+    return np.stack([np.linalg.norm(smoother @ (np.asarray(snapshot(best, t).position.values)
+                                                - np.asarray(snapshot(target, t).position.values)), axis=1)
+                     for t in times])
+
+
+def view_fit(fit_dir: Path, out: Path | None = None, open_it: bool = False) -> int:
+    """``foldframe view FIT_DIR``: write (and open) the fit's page; print its path."""
+    from foldframe.errors import FoldframeError
+
+    page = write_fit_page(fit_dir, out)
+    if page is None:
+        raise FoldframeError(f"{fit_dir}: no fit page: the fit is not finished, or its target is no result "
+                             "store on the runs' mesh (its figures are fit_loss.png and target_and_best.png)")
+    print(f"fit page: {page} ({page.stat().st_size / 1e6:.1f} MB); open it in a web browser")
+    if open_it:
+        from foldframe.report.view import open_page
+
+        open_page(page)
+    return 0
+
+
 def write_figures(result) -> list[Path]:
     """``fit_loss.png`` (the loss over evaluations) and, when the target shares the runs' mesh,
-    ``target_and_best.png`` (at the last compared time) in the fit's folder."""
+    ``target_and_best.png`` (at the last compared time) and the page ``fit.html`` in the fit's folder."""
     from foldframe.experiments.fit_loss import snapshot
     from foldframe.experiments.fit_result import best_run
     from foldframe.experiments.results import open_run
@@ -92,4 +146,5 @@ def write_figures(result) -> list[Path]:
         if target.sizes["vertex"] == best.sizes["vertex"]:
             out.append(plot_target_and_best(snapshot(target, t), snapshot(best, t),
                                             result.out_dir / "target_and_best.png"))
-    return out
+    page = write_fit_page(result.out_dir)
+    return out + ([page] if page is not None else [])

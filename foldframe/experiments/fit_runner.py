@@ -174,7 +174,11 @@ class Evaluator:
         from foldframe.io.store_lock import write_json_atomic
 
         index = self.out_dir / FIT_INDEX
+        store, base = self.fit_plan.fit.target.store, self.fit_plan.base_dir
+        if store is not None:  # resolved: `foldframe view FIT_DIR` finds the target from here
+            store = str((Path(store) if Path(store).is_absolute() or base is None else Path(base) / store).resolve())
         data = {"name": self.fit_plan.plan.spec.name, "fit": self.fit_plan.fit.model_dump(mode="json"),
+                "target_store": store,
                 "coords": self.names, "baseline_loss": self.baseline,
                 "wall_time_s": time.perf_counter() - self.started,
                 "evaluations": [e.record() for e in self.evaluations], "summary": summary or {}}

@@ -13,7 +13,7 @@ curvature by default) with one linked camera, a time slider with play/pause
 (``#t=200`` in the address opens at that model time), a difference view (one
 run's variable minus another's, drawn on the first one's surface), the scalar
 measures' time curves with a marker at the current time, and a hypothesis'
-claims with their verdicts.
+claims with their verdicts; a fit's page (:mod:`foldframe.report.fit_view`) adds its panel.
 """
 from __future__ import annotations
 
@@ -50,8 +50,9 @@ _PAGE = """<!doctype html>
   <input id="time" type="range" min="0" max="0" step="1" value="0" aria-label="snapshot">
   <span id="time-label"></span>
   <label>colour by <select id="variable"></select></label>
-  <span id="diff-controls"><label>difference <select id="diff-a"></select></label>
-  <label>minus <select id="diff-b"></select></label> <span id="diff-stat"></span></span>
+  <span id="diff-controls"><label>difference of <select id="diff-kind"></select></label>
+  <label>between <select id="diff-a"></select></label>
+  <label>and <select id="diff-b"></select></label> <span id="diff-stat"></span></span>
 </div>
 <div id="error"></div>
 <main>
@@ -61,6 +62,8 @@ _PAGE = """<!doctype html>
     <div class="bar"><canvas id="bar-diff"></canvas></div>
   </div>
   <aside>
+    <section id="fit-box" hidden><h2 id="fit-title">Fit</h2><canvas id="fit-loss"></canvas><div id="fit-legend"></div>
+      <table id="fit-params"></table><div id="fit-summary"></div></section>
     <section><h2>Measures over time</h2><div id="curves"></div><div id="legend"></div></section>
     <section id="claims-box"><h2 id="claims-title">Claims</h2><div id="claims"></div></section>
   </aside>
@@ -90,6 +93,7 @@ def page_html(data: ViewData) -> str:
     importmap = json.dumps({"imports": {
         "three": _data_url(_asset("three.module.min.js")),
         "three/addons/controls/OrbitControls.js": _data_url(_asset("OrbitControls.js")),
+        "foldframe/fit-panel": _data_url(_asset("fit_panel.js")),
     }})
     return _PAGE.format(three_version=THREE_VERSION, title=html.escape(str(data.payload["title"])),
                         css=_asset("view.css"), importmap=importmap,

@@ -233,7 +233,8 @@ def _colormaps() -> dict[str, list[int]]:
     import matplotlib
 
     out = {}
-    for key, name in (("signed", "coolwarm"), ("unsigned", "viridis"), ("difference", "PuOr_r")):
+    for key, name in (("signed", "coolwarm"), ("unsigned", "viridis"), ("difference", "PuOr_r"),
+                      ("distance", "magma_r")):
         table = matplotlib.colormaps[name](np.linspace(0, 1, 256))[:, :3]
         out[key] = np.rint(table * 255).astype(int).reshape(-1).tolist()
     return out

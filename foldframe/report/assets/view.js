@@ -3,6 +3,7 @@
 // one GL context and one camera.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { drawFitPanel } from 'foldframe/fit-panel';
 
 const D = JSON.parse(document.getElementById('ff-data').textContent);
 const $ = (id) => document.getElementById(id);
@@ -29,9 +30,12 @@ const faces = D.index_bits === 16 ? new Uint16Array(buffer(D.faces)) : new Uint3
 const runs = D.runs.map((r) => ({ ...r, pos: new Uint16Array(buffer(r.positions)) }));
 const variables = D.variables;
 for (const [name, v] of Object.entries(variables)) v.codes = v.data.map((d) => codes(d, v.bits));
+const lossDistance = D.loss_distance ? { ...D.loss_distance, codes: [codes(D.loss_distance.data, 16)],
+  width: `${+D.loss_distance.smooth_mm.toPrecision(3)} mm` } : null;
 const varNames = Object.keys(variables);
 const state = { t: 0, variable: varNames[0] || null, diffA: 0, diffB: Math.min(1, runs.length - 1),
-  playing: false, frames: 0, diffMaxAbs: null, diffLimit: 1 };
+  playing: false, frames: 0, diffMaxAbs: null, diffLimit: 1,
+  diffKind: D.difference === 'distance' || !varNames.length ? 'distance' : 'variable' };
 let pending = false;  // a frame is requested
 
 // ---------------------------------------------------------------- decoding
@@ -45,6 +49,10 @@ function fillPositions(run, t, out) {
     out[i + 1] = boxLo[1] + p[base + i + 1] * posStep[1];
     out[i + 2] = boxLo[2] + p[base + i + 2] * posStep[2];
   }
+}
+function distanceAt(a, b, t, out, pa, pb) {  // |x_a - x_b| per vertex of runs a, b at snapshot t (mm)
+  fillPositions(runs[a], t, pa); fillPositions(runs[b], t, pb);
+  for (let i = 0; i < V; i++) out[i] = Math.hypot(pa[3 * i] - pb[3 * i], pa[3 * i + 1] - pb[3 * i + 1], pa[3 * i + 2] - pb[3 * i + 2]);
 }
 function valueAt(v, r, t, out) {  // per-vertex values of variable v, run index r, snapshot t -> out (NaN: none)
   const top = (1 << v.bits) - 1, step = (v.hi - v.lo || 1) / (top - 1), c = v.codes[r];
@@ -99,11 +107,11 @@ function makeView(label, sub, isDiff) {
   const controls = new OrbitControls(camera, canvas);
   controls.addEventListener('change', requestRender);
   return { cell, head, canvas, ctx: canvas.getContext('2d'), geometry, scene, light, controls,
-    scratch: new Float32Array(V), scratch2: new Float32Array(V) };
+    scratch: new Float32Array(V), scratch2: new Float32Array(V), xyz: new Float32Array(3 * V) };
 }
 
 const views = runs.map((r, i) => makeView(r.label, r.status && r.status !== 'complete' ? `(${r.status})` : '', false));
-const diffView = varNames.length ? makeView('difference', '', true) : null;
+const diffView = runs.length > 1 || varNames.length ? makeView('difference', '', true) : null;
 const allViews = diffView ? [...views, diffView] : views;
 for (const v of allViews) { v.controls.target = center; v.controls.update(); }
 
@@ -123,38 +131,53 @@ function updateRun(i) {
   view.head.querySelector('.sub').textContent = (run.status && run.status !== 'complete' ? `(${run.status})` : '') + ended;
 }
 
-function diffVariable() { return variables[state.variable || varNames[0]]; }
+function diffVariable() { return variables[state.variable || varNames[0]] || null; }
+
+function pairDifference(v, t, a, b) {  // a <- A - B (a variable) or |x_A - x_B| (the distance) at snapshot t
+  if (state.diffKind === 'distance') { distanceAt(state.diffA, state.diffB, t, a, diffView.xyz, diffView.geometry.attributes.position.array); return; }
+  if (state.diffKind === 'loss') {  // given for the pair (target, best fit), in either order; zero for a run and itself
+    if (state.diffA === state.diffB) a.fill(0); else valueAt(lossDistance, 0, t, a);
+    return;
+  }
+  valueAt(v, state.diffA, t, a); valueAt(v, state.diffB, t, b);
+  for (let i = 0; i < V; i++) a[i] = a[i] - b[i];
+}
 function pairLimit(v) {  // 99th percentile of |A - B| over every snapshot of the pair (a stable colour range)
   const a = diffView.scratch, b = diffView.scratch2, samples = [];
   let maxAbs = 0;
   for (let t = 0; t < T; t++) {
-    valueAt(v, state.diffA, t, a); valueAt(v, state.diffB, t, b);
+    pairDifference(v, t, a, b);
     for (let i = 0; i < V; i++) {
-      const d = Math.abs(a[i] - b[i]);
+      const d = Math.abs(a[i]);
       if (!Number.isNaN(d)) { if (d > maxAbs) maxAbs = d; if (i % 7 === 0) samples.push(d); }
     }
   }
   samples.sort((x, y) => x - y);
   const q = samples.length ? samples[Math.floor(0.99 * (samples.length - 1))] : 0;
-  return q > 0 ? q : (maxAbs > 0 ? maxAbs : (v.hi - v.lo) / 2 || 1);
+  return q > 0 ? q : (maxAbs > 0 ? maxAbs : (v ? (v.hi - v.lo) / 2 : 0) || 1);
 }
 
 function updateDiff() {
   if (!diffView) return;
   const v = diffVariable(), a = diffView.scratch, b = diffView.scratch2;
-  fillPositions(runs[state.diffA], state.t, diffView.geometry.attributes.position.array);
+  pairDifference(v, state.t, a, b);
+  fillPositions(runs[state.diffA], state.t, diffView.geometry.attributes.position.array);  // after: distanceAt used it
   diffView.geometry.attributes.position.needsUpdate = true;
   diffView.geometry.computeVertexNormals();
-  valueAt(v, state.diffA, state.t, a);
-  valueAt(v, state.diffB, state.t, b);
   let maxAbs = 0, n = 0;
-  for (let i = 0; i < V; i++) { a[i] = a[i] - b[i]; if (!Number.isNaN(a[i])) { n++; maxAbs = Math.max(maxAbs, Math.abs(a[i])); } }
-  paint(a, -state.diffLimit, state.diffLimit, LUT.difference, diffView.geometry.attributes.color.array);
+  for (let i = 0; i < V; i++) { if (!Number.isNaN(a[i])) { n++; maxAbs = Math.max(maxAbs, Math.abs(a[i])); } }
+  const distance = state.diffKind !== 'variable';
+  paint(a, distance ? 0 : -state.diffLimit, state.diffLimit, distance ? LUT.distance : LUT.difference,
+    diffView.geometry.attributes.color.array);
   diffView.geometry.attributes.color.needsUpdate = true;
   state.diffMaxAbs = n ? maxAbs : null;
-  diffView.head.querySelector('.name').textContent = `difference: ${runs[state.diffA].label} \u2212 ${runs[state.diffB].label}`;
-  diffView.head.querySelector('.sub').textContent = n ? `max |\u0394| = ${fmt(maxAbs)} ${v.units}` : '(no snapshot)';
-  $('diff-stat').textContent = n ? `max |\u0394| = ${fmt(maxAbs)} ${v.units} at t = ${fmt(D.times[state.t])}` : '';
+  const [la, lb] = [runs[state.diffA].label, runs[state.diffB].label];
+  const what = state.diffKind === 'loss' ? `smoothed distance (${lossDistance.width}, the loss)` : 'distance';
+  diffView.head.querySelector('.name').textContent = distance ? `${what}: ${la} \u2194 ${lb} (on ${la})`
+    : `difference: ${la} \u2212 ${lb}`;
+  const stat = distance ? `max distance = ${fmt(maxAbs)} mm` : `max |\u0394| = ${fmt(maxAbs)} ${v.units}`;
+  diffView.head.querySelector('.sub').textContent = n ? stat : '(no snapshot)';
+  $('diff-stat').textContent = n ? `${stat} at t = ${fmt(D.times[state.t])}` : '';
 }
 
 // ---------------------------------------------------------------- drawing
@@ -211,7 +234,9 @@ function drawBars() {
     colourBar($('bar-main'), v.signed ? 'signed' : 'unsigned', v.range[0], v.range[1], `${v.label} (${v.units})`);
   }
   const v = diffVariable();
-  if (diffView) colourBar($('bar-diff'), 'difference', -state.diffLimit, state.diffLimit, `difference of ${v.label} (${v.units})`);
+  if (diffView && state.diffKind !== 'variable') colourBar($('bar-diff'), 'distance', 0, state.diffLimit,
+    state.diffKind === 'loss' ? `distance between the surfaces smoothed over ${lossDistance.width} (mm)` : 'distance between the surfaces (mm)');
+  else if (diffView) colourBar($('bar-diff'), 'difference', -state.diffLimit, state.diffLimit, `difference of ${v.label} (${v.units})`);
 }
 
 function drawCurves() {
@@ -278,6 +303,10 @@ function setVariable(name) {
   drawBars();
   setTime(state.t, true);
 }
+function setDiffKind(kind) {
+  state.diffKind = kind === 'loss' && lossDistance ? 'loss' : kind === 'distance' || !varNames.length ? 'distance' : 'variable';
+  setPair(state.diffA, state.diffB);
+}
 function setPair(a, b) {
   state.diffA = a; state.diffB = b;
   state.diffLimit = pairLimit(diffVariable());
@@ -317,8 +346,14 @@ function setup() {
     s.addEventListener('change', () => setPair(parseInt($('diff-a').value, 10), parseInt($('diff-b').value, 10)));
   }
   $('diff-a').value = String(state.diffA); $('diff-b').value = String(state.diffB);
+  const kind = $('diff-kind');
+  if (varNames.length) kind.add(new Option('the colour variable', 'variable'));
+  kind.add(new Option('the surfaces\u2019 distance (mm)', 'distance'));
+  if (lossDistance) kind.add(new Option(`the distance smoothed over ${lossDistance.width} (the loss)`, 'loss'));
+  kind.value = state.diffKind;
+  kind.addEventListener('change', () => setDiffKind(kind.value));
   if (!diffView) $('diff-controls').style.display = 'none';
-  const cols = allViews.length <= 2 ? allViews.length : allViews.length <= 4 ? 2 : allViews.length <= 9 ? 3 : 4;
+  const cols = D.fit || allViews.length <= 2 ? allViews.length : allViews.length <= 4 ? 2 : allViews.length <= 9 ? 3 : 4;
   $('views').style.gridTemplateColumns = `repeat(${cols}, minmax(0, 1fr))`;
   const curves = $('curves');
   for (const name of Object.keys(D.scalars).slice(0, 3)) {
@@ -340,7 +375,8 @@ function setup() {
       div.append(badge, document.createTextNode(' ' + c.description), pre); $('claims').append(div);
     }
   } else $('claims-box').style.display = 'none';
-  window.addEventListener('resize', () => { drawBars(); drawCurves(); requestRender(); });
+  const fitPanel = D.fit ? drawFitPanel(D.fit, fmt) : null;
+  window.addEventListener('resize', () => { drawBars(); drawCurves(); if (fitPanel) fitPanel.redraw(); requestRender(); });
   window.addEventListener('hashchange', () => { const t = timeFromHash(); if (t !== null && t !== state.t) setTime(t, true); });
   if (diffView) state.diffLimit = pairLimit(diffVariable());
   drawBars();
@@ -349,7 +385,7 @@ function setup() {
 }
 
 window.foldframeView = {
-  state, runs: runs.map((r) => r.label), times: D.times, setTime, setVariable, setPair,
+  state, runs: runs.map((r) => r.label), times: D.times, setTime, setVariable, setPair, setDiffKind,
   get frames() { return state.frames; }, get diffMaxAbs() { return state.diffMaxAbs; },
 };
 try { setup(); } catch (e) { $('error').textContent = 'foldframe view: ' + e; throw e; }
