@@ -96,3 +96,19 @@ def test_a_fit_started_again_repeats_no_finished_run_and_ends_where_an_unbroken_
     assert math.isclose(resumed.summary["best_loss"], fresh.summary["best_loss"], rel_tol=1e-12)
     reused = sum(len(e.seeds) - len(e.ran) for e in resumed.evaluator.evaluations)
     assert reused >= len(first) and resumed.summary["runs_ran"] + reused == fresh.summary["runs_ran"]
+
+
+def test_foldframe_view_of_a_fit_folder_writes_its_page_with_the_target_and_the_best_run(folder, fresh, capsys):
+    import json
+
+    from foldframe.cli import main
+
+    assert main(["view", str(fresh.out_dir)]) == 0
+    page = fresh.out_dir / "fit.html"
+    assert capsys.readouterr().out.startswith(f"fit page: {page} (")
+    text = page.read_text()
+    data = json.loads(text[text.index('id="ff-data">') + len('id="ff-data">'):text.index("</script>", text.index('id="ff-data"'))])
+    assert [r["name"] for r in data["runs"]] == ["target", "best fit"] and data["times"] == [5.0, 10.0]
+    assert data["fit"]["best_n"] == fresh.summary["best_index"] + 1
+    assert len(data["fit"]["evaluations"]) == fresh.summary["n_evaluations"]
+    assert json.loads((fresh.out_dir / "fit.json").read_text())["target_store"] == str((folder / "target.zarr").resolve())
