@@ -46,7 +46,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     result = run_fit(fit_plan, args.out, workers=args.workers, threads=args.threads, progress=not args.quiet)
     print("\n".join(summary_lines(result.summary, result.evaluator.names, result.out_dir)))
     for figure in write_figures(result):
-        print(f"  figure: {figure}")
+        print(f"  {'results page' if figure.suffix == '.html' else 'figure'}: {figure}")
     if args.compare is not None:
         from foldframe.experiments.claims import fit_claim
 

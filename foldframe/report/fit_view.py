@@ -3,7 +3,8 @@
 The page is the results page (:mod:`foldframe.report.view`) of two runs, the target and the best
 fit, at the times the loss compares them (one camera for both, the time slider over those times),
 with its difference view showing the distance between the two surfaces per vertex
-(``|x_best - x_target|``, mm, painted on the target), and a fit panel: the loss of every
+(``|x_best - x_target|``, mm, painted on the target; or, given, the distance the loss sees, of the
+positions smoothed: it opens on that one), and a fit panel: the loss of every
 evaluation in order (by phase, the best so far as a line, the best evaluation marked, the
 persistence baseline, the band of the seed noise above the best loss) and the table of the free
 parameters (bounds, start, best and its uncertainty) with the baseline and the verdict.
@@ -107,8 +108,9 @@ def build_fit_view(record: Mapping[str, Any], target: xr.Dataset, best: xr.Datas
     pair = pair_dataset(target, best, times)
     data = build_view_data(pair, title=title, max_vertices=max_vertices)
     data.payload["fit"] = fit_panel(record)
-    data.payload["difference"] = "distance"  # the difference view opens on the surfaces' distance
+    data.payload["difference"] = "distance"  # the difference view opens on the surfaces' distance ...
     if loss_distance is not None:
+        data.payload["difference"] = "loss"  # ... or on the one the loss sees
         values = np.asarray(loss_distance, dtype=np.float64)
         if values.shape != (len(times), target.sizes["vertex"]):
             raise FoldframeError(f"fit view: loss_distance has shape {values.shape}; expected "

@@ -95,12 +95,16 @@ def test_the_page_shows_target_best_and_their_distance_with_the_fit_panel(browse
         assert page.errors == [] and all(u.startswith(("file:", "data:")) for u in page.requests)
         assert page.locator(".cell:not(.diff) .label .name").all_inner_texts() == ["target", "best fit"]
         assert all(image.var() > BLANK_VARIANCE for image in pixels(page))  # target, best fit, distance
-        # the difference view opens on the distance per vertex, max |x_best - x_target| (16-bit positions)
+        assert page.evaluate("window.foldframeView.state.diffKind") == "loss"  # it opens on what the loss sees
+        frames = page.evaluate("window.foldframeView.frames")
+        page.select_option("#diff-kind", "distance")
+        redrawn(page, frames)
+        # the raw distance per vertex, max |x_best - x_target| (of 16-bit positions)
         assert page.evaluate("window.foldframeView.diffMaxAbs") == pytest.approx(_distance(pair, 200.0).max(),
                                                                                   abs=0.005)
         assert "distance: target \u2194 best fit" in page.locator(".cell.diff .label").inner_text()
         rows = page.locator("#fit-params tbody tr").all_inner_texts()
-        assert rows[0].split("\t") == ["logistic_growth_m", "0.00500\u20130.0400", "0.0100", "0.0210 \u00b1 0.00180 (9%)"]
+        assert rows[0].split("\t") == ["logistic_growth_m", "0.00500\u20130.0400", "0.0100", "0.02100 \u00b1 0.00180 (9%)"]
         assert "credited" in page.locator("#fit-summary").inner_text()
         loss = np.asarray(page.evaluate("""() => { const c = document.getElementById('fit-loss');
             return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data); }""")).reshape(-1, 4)
@@ -118,7 +122,6 @@ def test_the_distance_of_a_run_with_itself_is_zero_and_the_loss_distance_is_the_
         assert page.evaluate("window.foldframeView.diffMaxAbs") == 0
         frames = page.evaluate("window.foldframeView.frames")
         page.select_option("#diff-b", "1")
-        page.select_option("#diff-kind", "loss")
         redrawn(page, frames)
         assert page.evaluate("window.foldframeView.diffMaxAbs") == pytest.approx(0.5, abs=1e-4)  # vertex 0 at t = 100
         assert "smoothed distance (5 mm, the loss)" in page.locator(".cell.diff .label").inner_text()
@@ -130,5 +133,5 @@ def test_the_fit_page_data_is_json_with_the_panel(pair):
     target, best = pair
     data = build_fit_view(RECORD, target, best, TIMES)
     payload = json.loads(data.to_json())
-    assert payload["difference"] == "distance" and "loss_distance" not in payload
+    assert payload["difference"] == "distance" and "loss_distance" not in payload  # none given: the raw one
     assert payload["fit"]["evaluations"][1]["loss"] is None and data.n_runs == 2

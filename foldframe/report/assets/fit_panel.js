@@ -82,7 +82,7 @@ function table(F, fmt) {
     const tr = document.createElement('tr');
     const pm = r.uncertainty === null || r.uncertainty === undefined ? ''
       : ` \u00b1 ${fmt(r.uncertainty)}` + (r.best ? ` (${(100 * r.uncertainty / Math.abs(r.best)).toFixed(0)}%)` : '');
-    for (const text of [r.name, `${fmt(r.low)}\u2013${fmt(r.high)}`, fmt(r.start), r.best === null ? '\u2013' : fmt(r.best) + pm]) {
+    for (const text of [r.name, `${fmt(r.low)}\u2013${fmt(r.high)}`, fmt(r.start), r.best === null ? '\u2013' : r.best.toPrecision(4) + pm]) {
       const td = document.createElement('td'); td.textContent = text; tr.append(td);
     }
     tr.firstChild.title = r.path;

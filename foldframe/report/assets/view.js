@@ -35,7 +35,7 @@ const lossDistance = D.loss_distance ? { ...D.loss_distance, codes: [codes(D.los
 const varNames = Object.keys(variables);
 const state = { t: 0, variable: varNames[0] || null, diffA: 0, diffB: Math.min(1, runs.length - 1),
   playing: false, frames: 0, diffMaxAbs: null, diffLimit: 1,
-  diffKind: D.difference === 'distance' || !varNames.length ? 'distance' : 'variable' };
+  diffKind: D.difference === 'loss' && lossDistance ? 'loss' : D.difference === 'distance' || !varNames.length ? 'distance' : 'variable' };
 let pending = false;  // a frame is requested
 
 // ---------------------------------------------------------------- decoding
