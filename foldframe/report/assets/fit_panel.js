@@ -22,10 +22,15 @@ function drawLoss(F, fmt) {
   g.strokeStyle = '#bbb'; g.lineWidth = 1; g.strokeRect(L, Tp, w - L - R, h - Tp - B);
   g.font = '11px sans-serif'; g.fillStyle = '#333';
   g.textAlign = 'right'; g.textBaseline = 'middle';
-  for (let p = Math.ceil(lo); p <= Math.floor(hi); p++) {
-    const y = Y(10 ** p);
-    g.fillText(p >= 0 && p <= 4 ? String(10 ** p) : `1e${p}`, L - 4, y);
-    g.strokeStyle = '#eee'; g.beginPath(); g.moveTo(L + 1, y); g.lineTo(w - R - 1, y); g.stroke();
+  const decades = Math.floor(hi) - Math.ceil(lo) + 1;  // fewer than two: label 2 and 5 of each decade too
+  for (let p = Math.floor(lo); p <= Math.ceil(hi); p++) {
+    for (const m of decades >= 2 ? [1] : [1, 2, 5]) {
+      const v = m * 10 ** p;
+      if (Math.log10(v) < lo || Math.log10(v) > hi) continue;
+      const y = Y(v);
+      g.fillText(m === 1 && (p < -3 || p > 4) ? `1e${p}` : String(+v.toPrecision(3)), L - 4, y);
+      g.strokeStyle = '#eee'; g.beginPath(); g.moveTo(L + 1, y); g.lineTo(w - R - 1, y); g.stroke();
+    }
   }
   g.textAlign = 'center'; g.textBaseline = 'top';
   g.fillText('1', X(1), h - B + 3); g.fillText(String(n), X(n), h - B + 3);
