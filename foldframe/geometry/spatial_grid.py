@@ -303,12 +303,16 @@ def _box_query_kernel(qlo, qhi, query_ids, query_elements, bucket_start, entry_b
     nx, ny, nz = dims[0], dims[1], dims[2]
     for k in range(query_ids.shape[0]):
         q = query_ids[k]
-        x0 = min(max(_cell_coord(qlo[k, 0], origin[0], inv_cell), 0), nx - 1)
-        y0 = min(max(_cell_coord(qlo[k, 1], origin[1], inv_cell), 0), ny - 1)
-        z0 = min(max(_cell_coord(qlo[k, 2], origin[2], inv_cell), 0), nz - 1)
-        x1 = min(max(_cell_coord(qhi[k, 0], origin[0], inv_cell), 0), nx - 1)
-        y1 = min(max(_cell_coord(qhi[k, 1], origin[1], inv_cell), 0), ny - 1)
-        z1 = min(max(_cell_coord(qhi[k, 2], origin[2], inv_cell), 0), nz - 1)
+        x0 = _cell_coord(qlo[k, 0], origin[0], inv_cell)
+        y0 = _cell_coord(qlo[k, 1], origin[1], inv_cell)
+        z0 = _cell_coord(qlo[k, 2], origin[2], inv_cell)
+        x1 = _cell_coord(qhi[k, 0], origin[0], inv_cell)
+        y1 = _cell_coord(qhi[k, 1], origin[1], inv_cell)
+        z1 = _cell_coord(qhi[k, 2], origin[2], inv_cell)
+        if x1 < 0 or y1 < 0 or z1 < 0 or x0 >= nx or y0 >= ny or z0 >= nz:
+            continue  # beyond every grid box (they lie in cells 0 .. dims - 1): the common case of few boxes
+        x0, y0, z0 = max(x0, 0), max(y0, 0), max(z0, 0)
+        x1, y1, z1 = min(x1, nx - 1), min(y1, ny - 1), min(z1, nz - 1)
         for iz in range(z0, z1 + 1):
             for iy in range(y0, y1 + 1):
                 for ix in range(x0, x1 + 1):

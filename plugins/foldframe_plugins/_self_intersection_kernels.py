@@ -42,18 +42,20 @@ def affine_image_kernel(x_ref, cr, a, out):
             out[i, k] = a[k, 0] * r0 + a[k, 1] * r1 + a[k, 2] * r2
 
 
-def _cap_moves(x_old, x_new, limit, image, cy, restricted, changed, step_id):
+def _cap_moves(x_old, x_new, limit, image, cy, allowed2, restricted, changed, step_id):
     """Cap each move ``x_new[i] - x_old[i]`` at ``limit[i]`` mm (in place); measure the drift from the
     affine image ``cy + image`` of the reference (:func:`affine_image_kernel`; the reference itself
-    right after a rebuild).
+    right after a rebuild) against each vertex's own allowed offset.
 
-    x_old, x_new, image : (n, 3) float64 mm; limit : (n,) float64 mm; cy : (3,) mm;
-    restricted : (n,) bool; changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this
-    plugin moved).  Returns (number of capped vertices, largest squared distance of x_old or x_new
-    from the image).  Each vertex alone: :data:`cap_moves_parallel_kernel` gives the same bits.
+    x_old, x_new, image : (n, 3) float64 mm; limit : (n,) float64 mm; cy : (3,) mm; allowed2 : (n,)
+    mm^2, the squared offset each vertex may have (its clearance's bound); restricted : (n,) bool;
+    changed : (n,) int64 stamps (``changed[i] = step_id`` marks a vertex this plugin moved).  Returns
+    (number of capped vertices, the largest excess ``offset^2 - allowed2[i]`` of x_old or x_new over
+    the vertices, or 0 when none exceeds).  Each vertex alone: :data:`cap_moves_parallel_kernel` gives
+    the same bits.
     """
     n_capped = 0
-    drift2 = 0.0
+    excess = 0.0
     c0, c1, c2 = cy[0], cy[1], cy[2]
     for i in prange(x_old.shape[0]):
         d0 = x_new[i, 0] - x_old[i, 0]
@@ -75,25 +77,28 @@ def _cap_moves(x_old, x_new, limit, image, cy, restricted, changed, step_id):
         f0 = x_new[i, 0] - c0 - image[i, 0]
         f1 = x_new[i, 1] - c1 - image[i, 1]
         f2 = x_new[i, 2] - c2 - image[i, 2]
-        drift2 = max(drift2, max(e0 * e0 + e1 * e1 + e2 * e2, f0 * f0 + f1 * f1 + f2 * f2))  # a reduction numba knows
-    return n_capped, drift2
+        # a - b > 0 exactly when a > b in IEEE arithmetic (gradual underflow)
+        excess = max(excess, max(e0 * e0 + e1 * e1 + e2 * e2, f0 * f0 + f1 * f1 + f2 * f2) - allowed2[i])
+    return n_capped, excess
 
 
 cap_moves_kernel, cap_moves_parallel_kernel = serial_and_parallel(_cap_moves)
 
 
 @njit(cache=True)
-def drifted_vertices_kernel(x_old, x_new, x_ref, cy, cr, a, hot2, out):
-    """Vertices whose x_old or x_new is more than ``sqrt(hot2)`` mm from its reference's affine image.
+def drifted_vertices_kernel(x_old, x_new, x_ref, cy, cr, a, allowed2, hot_fraction2, out):
+    """Vertices whose x_old or x_new is more than ``sqrt(hot_fraction2 allowed2[i])`` mm from its
+    reference's affine image (allowed2 (n,) mm^2: each vertex's squared allowed offset).
 
-    Writes them to ``out`` (n,) int64; returns (their number, largest squared offset of any vertex).
+    Writes them to ``out`` (n,) int64; returns (their number, the largest excess ``offset^2 -
+    allowed2[i]`` of any vertex, or 0 when none exceeds).
     """
     n = 0
     worst = 0.0
     for i in range(x_old.shape[0]):
         r = max(_affine_offset2(x_old, i, x_ref, cy, cr, a), _affine_offset2(x_new, i, x_ref, cy, cr, a))
-        worst = max(worst, r)
-        if r > hot2:
+        worst = max(worst, r - allowed2[i])
+        if r > hot_fraction2 * allowed2[i]:
             out[n] = i
             n += 1
     return n, worst
@@ -122,6 +127,43 @@ def rereference_kernel(x_old, x_new, x_ref, x_grid, hot, cy, cr, a, a_inv, is_ho
             g += (x_ref[i, k] - x_grid[i, k]) ** 2
         shift = max(shift, g)
     return worst, shift
+
+
+@njit(cache=True)
+def lower_clearance_kernel(faces, edges, vt, vt_d, ee, ee_d, list_distance, clearance):
+    """Lower ``clearance`` (n,) mm to the distance of every pair at or beyond ``list_distance`` mm
+    (the pairs off the near list), on each of the pair's four vertices.
+
+    vt (k, 2) rows ``(vertex, face)`` and ee (l, 2) rows ``(edge, edge)`` with their distances vt_d,
+    ee_d (mm), as :func:`foldframe.geometry.near_pairs.near_pairs` or :func:`local_pairs_kernel` give them.
+    """
+    for k in range(vt.shape[0]):
+        d = vt_d[k]
+        if d < list_distance:
+            continue
+        v = vt[k, 0]
+        clearance[v] = min(clearance[v], d)
+        for c in range(3):
+            w = faces[vt[k, 1], c]
+            clearance[w] = min(clearance[w], d)
+    for k in range(ee.shape[0]):
+        d = ee_d[k]
+        if d < list_distance:
+            continue
+        for side in range(2):
+            for c in range(2):
+                w = edges[ee[k, side], c]
+                clearance[w] = min(clearance[w], d)
+
+
+@njit(cache=True)
+def allowed_offsets_kernel(clearance, stretch, min_distance, out):
+    """``out[i] = ((stretch clearance[i] - min_distance) / 2)^2`` (n,) mm^2: the squared offset from
+    the affine image up to which vertex ``i`` keeps every pair off the list at least ``min_distance``
+    apart (docs/self_intersection.md, "Per-vertex clearance")."""
+    for i in range(clearance.shape[0]):
+        t = 0.5 * (stretch * clearance[i] - min_distance)
+        out[i] = t * t
 
 
 @njit(cache=True)
@@ -205,42 +247,58 @@ the list distance by this much, far above the rounding of a projection (about 1e
 coordinates), so the pairs skipped are exactly ones the distance tests would have refused."""
 
 
+@njit(inline="always")
+def _lower_clearance(clearance, i, d) -> None:
+    if d < clearance[i]:
+        clearance[i] = d
+
+
 @njit(cache=True)
-def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, vt, vt_d, ee, ee_d):
+def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, list_distance, reach, clearance,
+                       vt, vt_d, ee, ee_d):
     """Vertex-triangle and edge-edge pairs on the vertex-disjoint triangle pairs ``tri_pairs`` that hold
-    a vertex of ``is_hot`` and are closer than ``sqrt(limit2)`` mm at ``x`` (duplicates possible).
+    a vertex of ``is_hot`` and are closer than ``list_distance`` mm at ``x`` (duplicates possible); the
+    ``clearance`` (n,) mm of the four vertices of each such pair from ``list_distance`` to ``reach``
+    lowered to its distance.
 
     vt rows ``(vertex, face)``, ee rows ``(edge a, edge b)``, ``a < b``, with their distances; the
     distances are computed with the same arguments as :func:`foldframe.geometry.spatial_grid.near_pairs`.
     Output room: 6 vt and 9 ee rows per triangle pair.  Returns (n_vt, n_ee).
     """
+    limit2 = list_distance * list_distance
+    reach2 = reach * reach
     n_vt = 0
     n_ee = 0
     for k in range(tri_pairs.shape[0]):
-        if _elements_gap_sq(x, faces, tri_pairs[k, 0], faces, tri_pairs[k, 1]) >= limit2:
-            continue  # the grid's boxes are loose (slack); the triangles' own boxes at x are apart
-        gap = _centroid_axis_gap(x, faces, tri_pairs[k, 0], tri_pairs[k, 1])
-        if gap > 0.0 and gap * gap >= limit2 * (1.0 + AXIS_GAP_SLACK):
-            continue  # apart along the centroids' line: 98% of the pairs with overlapping boxes (measured)
-        for side in range(2):
-            s = tri_pairs[k, side]
-            t = tri_pairs[k, 1 - side]
-            t_hot = is_hot[faces[t, 0]] or is_hot[faces[t, 1]] or is_hot[faces[t, 2]]
-            for c in range(3):
-                v = faces[s, c]
-                if not (t_hot or is_hot[v]):
-                    continue
-                if _point_box_gap_sq(x, v, faces, t) >= limit2:
-                    continue
-                d2 = point_triangle_sq_distance(point(x, v), point(x, faces[t, 0]), point(x, faces[t, 1]),
-                                                point(x, faces[t, 2]))
-                if d2 < limit2:
-                    vt[n_vt, 0] = v
-                    vt[n_vt, 1] = t
-                    vt_d[n_vt] = np.sqrt(d2)
-                    n_vt += 1
         s = tri_pairs[k, 0]
         t = tri_pairs[k, 1]
+        if _elements_gap_sq(x, faces, s, faces, t) >= reach2:
+            continue  # the grid's boxes are loose (slack); the triangles' own boxes at x are apart
+        gap = _centroid_axis_gap(x, faces, s, t)
+        if gap > 0.0 and gap * gap >= reach2 * (1.0 + AXIS_GAP_SLACK):
+            continue  # apart along the centroids' line: most pairs with overlapping boxes (measured)
+        for side in range(2):
+            u = tri_pairs[k, side]
+            w = tri_pairs[k, 1 - side]
+            w_hot = is_hot[faces[w, 0]] or is_hot[faces[w, 1]] or is_hot[faces[w, 2]]
+            for c in range(3):
+                v = faces[u, c]
+                if not (w_hot or is_hot[v]):
+                    continue
+                if _point_box_gap_sq(x, v, faces, w) >= reach2:
+                    continue
+                d2 = point_triangle_sq_distance(point(x, v), point(x, faces[w, 0]), point(x, faces[w, 1]),
+                                                point(x, faces[w, 2]))
+                if d2 < limit2:
+                    vt[n_vt, 0] = v
+                    vt[n_vt, 1] = w
+                    vt_d[n_vt] = np.sqrt(d2)
+                    n_vt += 1
+                elif d2 < reach2:
+                    d = np.sqrt(d2)
+                    _lower_clearance(clearance, v, d)
+                    for j in range(3):
+                        _lower_clearance(clearance, faces[w, j], d)
         for i in range(3):
             for j in range(3):
                 ea = face_edges[s, i]
@@ -248,7 +306,7 @@ def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, v
                 a, b = min(ea, eb), max(ea, eb)
                 if not (is_hot[edges[a, 0]] or is_hot[edges[a, 1]] or is_hot[edges[b, 0]] or is_hot[edges[b, 1]]):
                     continue
-                if _elements_gap_sq(x, edges, a, edges, b) >= limit2:
+                if _elements_gap_sq(x, edges, a, edges, b) >= reach2:
                     continue
                 d2 = segment_segment_sq_distance(point(x, edges[a, 0]), point(x, edges[a, 1]),
                                                  point(x, edges[b, 0]), point(x, edges[b, 1]))
@@ -257,6 +315,11 @@ def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, limit2, v
                     ee[n_ee, 1] = b
                     ee_d[n_ee] = np.sqrt(d2)
                     n_ee += 1
+                elif d2 < reach2:
+                    d = np.sqrt(d2)
+                    for c in range(2):
+                        _lower_clearance(clearance, edges[a, c], d)
+                        _lower_clearance(clearance, edges[b, c], d)
     return n_vt, n_ee
 
 

@@ -75,15 +75,62 @@ def _into_blocked(i: int, j: int, k: int, affine: np.ndarray, blocked: np.ndarra
 
 
 @njit(inline="always")
+def _stays(v: int, voxel: int, x_old: np.ndarray, d0: float, d1: float, d2: float, inv_affine: np.ndarray,
+           blocked: np.ndarray) -> bool:
+    """Whether every try of :func:`_move_to_free` (``x_old[v] + s d``, s = 1, 1/2, 1/4, 1/8) is blocked,
+    decided from the first and the last alone: when both fall in the same blocked voxel, so do the
+    ones between.  Exact for a diagonal ``inv_affine`` only: then each voxel index is a monotone
+    function of one coordinate, and each computed coordinate ``x_old + s d`` of ``s`` (rounding is
+    monotone), so the middle tries' indices lie between the ends'.  ``voxel``: the linear index of a
+    voxel known to be blocked (the target's), read without a look-up.  False: try one by one."""
+    i, j, k, inside = _voxel_index(x_old[v, 0] + d0, x_old[v, 1] + d1, x_old[v, 2] + d2, inv_affine, blocked.shape)
+    if not inside:
+        return False
+    i8, j8, k8, inside8 = _voxel_index(x_old[v, 0] + 0.125 * d0, x_old[v, 1] + 0.125 * d1, x_old[v, 2] + 0.125 * d2,
+                                       inv_affine, blocked.shape)
+    if not inside8 or i8 != i or j8 != j or k8 != k:
+        return False
+    return (i * blocked.shape[1] + j) * blocked.shape[2] + k == voxel or blocked[i, j, k] != 0
+
+
+@njit(inline="always")
+def _near_free_radius(p0: float, p1: float, p2: float, i: int, j: int, k: int, inv_affine: np.ndarray,
+                      voxel_size: np.ndarray, blocked: np.ndarray) -> float:
+    """Distance (mm) from the point ``p`` in the free voxel ``(i, j, k)`` to the nearest blocked voxel's
+    cube, at most one voxel (the cubes beyond the 26 neighbours are at least one voxel away along
+    some axis); for a diagonal affine with voxel sizes ``voxel_size`` (3,) mm.  The free ball of a
+    vertex next to the skull, where the chessboard clearance gives none."""
+    f0 = inv_affine[0, 0] * p0 + inv_affine[0, 3]
+    f1 = inv_affine[1, 1] * p1 + inv_affine[1, 3]
+    f2 = inv_affine[2, 2] * p2 + inv_affine[2, 3]
+    best = min(voxel_size[0], voxel_size[1], voxel_size[2])
+    best2 = best * best
+    nx, ny, nz = blocked.shape
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            for dk in range(-1, 2):
+                ii, jj, kk = i + di, j + dj, k + dk
+                if not (0 <= ii < nx and 0 <= jj < ny and 0 <= kk < nz) or blocked[ii, jj, kk] == 0:
+                    continue
+                g0 = voxel_size[0] * max(abs(f0 - ii) - 0.5, 0.0)
+                g1 = voxel_size[1] * max(abs(f1 - jj) - 0.5, 0.0)
+                g2 = voxel_size[2] * max(abs(f2 - kk) - 0.5, 0.0)
+                best2 = min(best2, g0 * g0 + g1 * g1 + g2 * g2)
+    return np.sqrt(best2)
+
+
+@njit(inline="always")
 def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray,
-                  affine: np.ndarray, blocked: np.ndarray, pressed_voxel: np.ndarray, pressed_g: np.ndarray) -> None:
+                  affine: np.ndarray, blocked: np.ndarray, pressed_voxel: np.ndarray, pressed_g: np.ndarray,
+                  monotone: bool) -> None:
     """Move vertex ``v``, whose target ``x_new[v]`` is in the blocked voxel ``(i, j, k)``, to a free
     position: slide along the blocked region, back off along the slid move, or stay at ``x_old[v]``.
 
     ``pressed_voxel`` (n_vertices,) int64 and ``pressed_g`` (n_vertices, 3) mm cache each vertex's last
     voxel and its :func:`_into_blocked` direction: a vertex pressed on the skull meets the same voxel
     step after step, and the 27 neighbours lie on 9 cache lines of a mask of megabytes (-1: none;
-    the owner clears the cache whenever ``blocked`` changes)."""
+    the owner clears the cache whenever ``blocked`` changes).  ``monotone``: the affine is diagonal
+    (:func:`_stays` may decide the four tries at once)."""
     voxel = (i * blocked.shape[1] + j) * blocked.shape[2] + k
     if pressed_voxel[v] == voxel:
         g0, g1, g2 = pressed_g[v, 0], pressed_g[v, 1], pressed_g[v, 2]
@@ -106,6 +153,11 @@ def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.n
             d0 -= inward * g0
             d1 -= inward * g1
             d2 -= inward * g2
+    if monotone and _stays(v, voxel, x_old, d0, d1, d2, inv_affine, blocked):
+        x_new[v, 0] = x_old[v, 0]
+        x_new[v, 1] = x_old[v, 1]
+        x_new[v, 2] = x_old[v, 2]
+        return
     scale = 1.0
     for _ in range(4):
         p0 = x_old[v, 0] + scale * d0
@@ -125,7 +177,8 @@ def _move_to_free(v: int, i: int, j: int, k: int, x_old: np.ndarray, x_new: np.n
 def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarray, affine: np.ndarray,
                       blocked: np.ndarray, attempts: np.ndarray, record: bool, restricted: np.ndarray,
                       clearance: np.ndarray, voxel_mm: float, free_centre: np.ndarray, free_radius2: np.ndarray,
-                      pressed_voxel: np.ndarray, pressed_g: np.ndarray) -> int:
+                      pressed_voxel: np.ndarray, pressed_g: np.ndarray, voxel_size: np.ndarray,
+                      monotone: bool) -> int:
     """Move every vertex whose target ``x_new[i]`` is in a blocked voxel to a free position.
 
     x_old, x_new : (n_vertices, 3) float64 mm (x_old free); blocked, attempts : (nx, ny, nz) uint8;
@@ -135,7 +188,10 @@ def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarr
     A target found free becomes its vertex's centre, the radius from ``clearance`` (nx, ny, nz)
     uint8, the chessboard distance in voxels from a voxel to the nearest blocked one (a
     lower bound of it where voxels opened since), times ``voxel_mm``, the smallest scale of
-    the affine (mm per voxel).  ``pressed_voxel``, ``pressed_g``: :func:`_move_to_free`'s cache.
+    the affine (mm per voxel); next to a blocked voxel (clearance 1) and with a diagonal affine
+    (``monotone``; ``voxel_size`` (3,) mm per index step) the target's own distance to the
+    blocked cubes around (:func:`_near_free_radius`).  A target in the voxel its vertex last pressed
+    on (``pressed_voxel``, :func:`_move_to_free`'s cache) is blocked without a look-up.
     Returns the number of vertices moved.
     """
     n_moved = 0
@@ -149,9 +205,14 @@ def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarr
         if not inside:
             free_radius2[v] = 0.0
             continue
-        if blocked[i, j, k] == 0:
-            # the voxel's cube and a blocked voxel's cube are (chessboard distance - 1) voxels apart
-            r = 0.999 * (clearance[i, j, k] - 1.0) * voxel_mm
+        if pressed_voxel[v] != (i * blocked.shape[1] + j) * blocked.shape[2] + k and blocked[i, j, k] == 0:
+            c = clearance[i, j, k]
+            if c == 1 and monotone:
+                r = 0.999 * _near_free_radius(x_new[v, 0], x_new[v, 1], x_new[v, 2], i, j, k, inv_affine,
+                                              voxel_size, blocked)
+            else:
+                # the voxel's cube and a blocked voxel's cube are (chessboard distance - 1) voxels apart
+                r = 0.999 * (c - 1.0) * voxel_mm
             free_radius2[v] = r * r if r > 0.0 else 0.0
             free_centre[v, 0] = x_new[v, 0]
             free_centre[v, 1] = x_new[v, 1]
@@ -160,7 +221,7 @@ def _restrict_to_free(x_old: np.ndarray, x_new: np.ndarray, inv_affine: np.ndarr
         free_radius2[v] = 0.0
         if record:
             attempts[i, j, k] = 1
-        _move_to_free(v, i, j, k, x_old, x_new, inv_affine, affine, blocked, pressed_voxel, pressed_g)
+        _move_to_free(v, i, j, k, x_old, x_new, inv_affine, affine, blocked, pressed_voxel, pressed_g, monotone)
         restricted[v] = True
         n_moved += 1
     return n_moved
@@ -218,6 +279,9 @@ class SkullConstraint(Constraint):
         self._level = level
         self.blocked = np.zeros(mask.shape, dtype=np.uint8)
         self._voxel_mm = float(np.linalg.svd(mask.affine[:3, :3], compute_uv=False).min())
+        linear = mask.inverse_affine[:3, :3]
+        self._monotone = bool(np.count_nonzero(linear - np.diag(np.diag(linear))) == 0)
+        self._voxel_size = np.ascontiguousarray(np.abs(np.diag(mask.affine[:3, :3])), dtype=np.float64)
         n = state.position.shape[0]
         self._free_centre = np.zeros((n, 3))
         self._free_radius2 = np.zeros(n)
@@ -265,7 +329,8 @@ class SkullConstraint(Constraint):
         kernel = restrict_to_free_parallel_kernel if node_kernels_parallel(x_new.shape[0]) else restrict_to_free_kernel
         return kernel(x_old, x_new, self.mask.inverse_affine, self.mask.affine, self.blocked,
                       state.extra["skull_attempts"], self.params.mode == "dynamic", state.restricted, self._clearance,
-                      self._voxel_mm, self._free_centre, self._free_radius2, self._pressed_voxel, self._pressed_g)
+                      self._voxel_mm, self._free_centre, self._free_radius2, self._pressed_voxel, self._pressed_g,
+                      self._voxel_size, self._monotone)
 
     def update(self, state, dt: float) -> None:
         if not self.active or self.params.mode != "dynamic":

@@ -463,7 +463,8 @@ def test_the_cap_over_two_threads_is_bitwise_the_serial_cap():
     try:
         for cap in (cap_moves_kernel, cap_moves_parallel_kernel):
             out, restricted, changed = x_new.copy(), np.zeros(len(v), dtype=bool), np.zeros(len(v), dtype=np.int64)
-            n, drift2 = cap(x_old, out, plugin._limit, plugin._image, plugin._cy, restricted, changed, 7)
+            n, drift2 = cap(x_old, out, plugin._limit, plugin._image, plugin._cy, plugin._allowed2, restricted,
+                            changed, 7)
             results.append((n, drift2, out, restricted, changed))
     finally:
         numba.set_num_threads(1)
@@ -474,7 +475,8 @@ def test_the_cap_over_two_threads_is_bitwise_the_serial_cap():
 
 def test_the_drift_each_step_measures_is_the_offset_from_the_cached_maps_image():
     """The per-step drift reads the reference's image cached with the map: after affine refits
-    and local updates it is still the largest offset of x_old or x_new from ``cy + a (x_ref - cr)``."""
+    and local updates it is still the largest offset of x_old or x_new from ``cy + a (x_ref - cr)``,
+    measured against each vertex's own allowed offset."""
     from foldframe_plugins._self_intersection_kernels import cap_moves_kernel
 
     v, f = icosphere(4)
@@ -485,9 +487,56 @@ def test_the_drift_each_step_measures_is_the_offset_from_the_cached_maps_image()
     drive(plugin, state, lambda x, step: 0.001 * x + 0.01 * h * bump[:, None] * v, 60)
     assert plugin.stats["affine_fits"] > 0 and plugin.n_local_updates > 0
     x_old = state.position.copy()
-    x_new = x_old + 0.01 * h * np.random.default_rng(0).normal(size=x_old.shape)
+    x_new = x_old + 0.2 * h * np.random.default_rng(0).normal(size=x_old.shape)
     image = plugin._cy + (plugin._x_ref - plugin._cr) @ plugin._a.T
-    expected = max(((x - image) ** 2).sum(axis=1).max() for x in (x_old, x_new))
-    _, drift2 = cap_moves_kernel(x_old, x_new.copy(), plugin._limit, plugin._image, plugin._cy,
+    offset2 = np.maximum(*(((x - image) ** 2).sum(axis=1) for x in (x_old, x_new)))
+    expected = (offset2 - plugin._allowed2).max()
+    assert expected > 0.0
+    _, excess = cap_moves_kernel(x_old, x_new, np.full(len(v), np.inf), plugin._image, plugin._cy, plugin._allowed2,
                                  np.zeros(len(v), dtype=bool), np.zeros(len(v), dtype=np.int64), -1)
-    assert drift2 == pytest.approx(expected, rel=1e-9, abs=1e-24)
+    assert excess == pytest.approx(expected, rel=1e-9, abs=1e-24)
+
+
+def clearance_holds(plugin: SelfIntersection) -> bool:
+    """Every vertex's clearance is at most the reference distance of every pair off the list holding it."""
+    s = plugin._faces, plugin._edges
+    near = near_pairs(plugin._x_ref, plugin._faces, plugin._edges, plugin._edge_faces, plugin._vf_ptr,
+                      plugin._vf_idx, plugin.clearance_distance)
+    listed_vt, listed_ee = list_keys(plugin)
+    for (v, t), d in zip(near.vt.tolist(), near.vt_distance):
+        if (v, t) not in listed_vt and plugin._clearance[[v, *s[0][t]]].max() > d:
+            return False
+    for (a, b), d in zip(near.ee.tolist(), near.ee_distance):
+        if (a, b) not in listed_ee and plugin._clearance[[*s[1][a], *s[1][b]]].max() > d:
+            return False
+    return True
+
+
+def test_a_vertex_crossing_its_clearance_fast_is_caught():
+    """Nothing is near on a flattened sphere (empty list, each vertex's clearance from its own
+    neighbourhood); one vertex of the top sheet is driven through the gap at 5x the step cap.
+    Its drift crosses its clearance within a few steps: the list is updated (not rebuilt), the
+    vertex is held at the gap above the bottom sheet, and nothing crosses; clearances stay lower
+    bounds of the distances off the list, and the list is what a rebuild would give."""
+    v, f = icosphere(2)
+    flat = v * [1.0, 1.0, 0.5]
+    state = make_state(flat, f)
+    plugin = make_plugin(state)
+    assert plugin.n_near_pairs == 0
+    assert (plugin._clearance >= plugin.list_distance).all() and (plugin._clearance < plugin.clearance_distance).any()
+    top = int(np.argmin(np.hypot(flat[:, 0], flat[:, 1]) - flat[:, 2]))
+    cap = plugin._limit[top]
+    drive_down = np.zeros_like(flat)
+    drive_down[top, 2] = -5.0 * cap
+    steps_to_cross = int(np.ceil((flat[top, 2] + 0.5) / cap))
+    counts = drive(plugin, state, lambda x, step: drive_down, steps_to_cross + 20)
+    assert counts["restricted"] > 0 and plugin.n_rounds > 0
+    assert plugin.n_rebuilds == 1 and plugin.n_local_updates >= 2
+    assert plugin.n_near_pairs > 0
+    x = state.position
+    bottom = f[(flat[f, 2] < -0.2).all(axis=1)]
+    closest = trimesh.triangles.closest_point(x[bottom], np.repeat(x[top][None], len(bottom), axis=0))
+    gap = np.linalg.norm(closest - x[top], axis=1).min()
+    assert plugin.min_distance * (1 - 1e-12) <= gap < plugin.min_distance + 2.0 * cap
+    assert list_keys(plugin) == rebuild_keys(plugin)
+    assert clearance_holds(plugin)
