@@ -253,6 +253,61 @@ def _lower_clearance(clearance, i, d) -> None:
         clearance[i] = d
 
 
+@njit(inline="always")
+def _local_vertex_triangle_pairs(x, faces, s, t, is_hot, limit2, reach2, clearance, vt, vt_d, n_vt) -> int:
+    """:func:`local_pairs_kernel`'s vertex-triangle pairs on triangles ``s`` and ``t``; returns the new count."""
+    for side in range(2):
+        u = s if side == 0 else t
+        w = t if side == 0 else s
+        w_hot = is_hot[faces[w, 0]] or is_hot[faces[w, 1]] or is_hot[faces[w, 2]]
+        for c in range(3):
+            v = faces[u, c]
+            if not (w_hot or is_hot[v]):
+                continue
+            if _point_box_gap_sq(x, v, faces, w) >= reach2:
+                continue
+            d2 = point_triangle_sq_distance(point(x, v), point(x, faces[w, 0]), point(x, faces[w, 1]),
+                                            point(x, faces[w, 2]))
+            if d2 < limit2:
+                vt[n_vt, 0] = v
+                vt[n_vt, 1] = w
+                vt_d[n_vt] = np.sqrt(d2)
+                n_vt += 1
+            elif d2 < reach2:
+                d = np.sqrt(d2)
+                _lower_clearance(clearance, v, d)
+                for j in range(3):
+                    _lower_clearance(clearance, faces[w, j], d)
+    return n_vt
+
+
+@njit(inline="always")
+def _local_edge_edge_pairs(x, face_edges, edges, s, t, is_hot, limit2, reach2, clearance, ee, ee_d, n_ee) -> int:
+    """:func:`local_pairs_kernel`'s edge-edge pairs on triangles ``s`` and ``t``; returns the new count."""
+    for i in range(3):
+        for j in range(3):
+            ea = face_edges[s, i]
+            eb = face_edges[t, j]
+            a, b = min(ea, eb), max(ea, eb)
+            if not (is_hot[edges[a, 0]] or is_hot[edges[a, 1]] or is_hot[edges[b, 0]] or is_hot[edges[b, 1]]):
+                continue
+            if _elements_gap_sq(x, edges, a, edges, b) >= reach2:
+                continue
+            d2 = segment_segment_sq_distance(point(x, edges[a, 0]), point(x, edges[a, 1]),
+                                             point(x, edges[b, 0]), point(x, edges[b, 1]))
+            if d2 < limit2:
+                ee[n_ee, 0] = a
+                ee[n_ee, 1] = b
+                ee_d[n_ee] = np.sqrt(d2)
+                n_ee += 1
+            elif d2 < reach2:
+                d = np.sqrt(d2)
+                for c in range(2):
+                    _lower_clearance(clearance, edges[a, c], d)
+                    _lower_clearance(clearance, edges[b, c], d)
+    return n_ee
+
+
 @njit(cache=True)
 def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, list_distance, reach, clearance,
                        vt, vt_d, ee, ee_d):
@@ -277,49 +332,8 @@ def local_pairs_kernel(x, faces, face_edges, edges, tri_pairs, is_hot, list_dist
         gap = _centroid_axis_gap(x, faces, s, t)
         if gap > 0.0 and gap * gap >= reach2 * (1.0 + AXIS_GAP_SLACK):
             continue  # apart along the centroids' line: most pairs with overlapping boxes (measured)
-        for side in range(2):
-            u = tri_pairs[k, side]
-            w = tri_pairs[k, 1 - side]
-            w_hot = is_hot[faces[w, 0]] or is_hot[faces[w, 1]] or is_hot[faces[w, 2]]
-            for c in range(3):
-                v = faces[u, c]
-                if not (w_hot or is_hot[v]):
-                    continue
-                if _point_box_gap_sq(x, v, faces, w) >= reach2:
-                    continue
-                d2 = point_triangle_sq_distance(point(x, v), point(x, faces[w, 0]), point(x, faces[w, 1]),
-                                                point(x, faces[w, 2]))
-                if d2 < limit2:
-                    vt[n_vt, 0] = v
-                    vt[n_vt, 1] = w
-                    vt_d[n_vt] = np.sqrt(d2)
-                    n_vt += 1
-                elif d2 < reach2:
-                    d = np.sqrt(d2)
-                    _lower_clearance(clearance, v, d)
-                    for j in range(3):
-                        _lower_clearance(clearance, faces[w, j], d)
-        for i in range(3):
-            for j in range(3):
-                ea = face_edges[s, i]
-                eb = face_edges[t, j]
-                a, b = min(ea, eb), max(ea, eb)
-                if not (is_hot[edges[a, 0]] or is_hot[edges[a, 1]] or is_hot[edges[b, 0]] or is_hot[edges[b, 1]]):
-                    continue
-                if _elements_gap_sq(x, edges, a, edges, b) >= reach2:
-                    continue
-                d2 = segment_segment_sq_distance(point(x, edges[a, 0]), point(x, edges[a, 1]),
-                                                 point(x, edges[b, 0]), point(x, edges[b, 1]))
-                if d2 < limit2:
-                    ee[n_ee, 0] = a
-                    ee[n_ee, 1] = b
-                    ee_d[n_ee] = np.sqrt(d2)
-                    n_ee += 1
-                elif d2 < reach2:
-                    d = np.sqrt(d2)
-                    for c in range(2):
-                        _lower_clearance(clearance, edges[a, c], d)
-                        _lower_clearance(clearance, edges[b, c], d)
+        n_vt = _local_vertex_triangle_pairs(x, faces, s, t, is_hot, limit2, reach2, clearance, vt, vt_d, n_vt)
+        n_ee = _local_edge_edge_pairs(x, face_edges, edges, s, t, is_hot, limit2, reach2, clearance, ee, ee_d, n_ee)
     return n_vt, n_ee
 
 

@@ -15,7 +15,12 @@ around the target, in world mm) is removed; if that position is blocked too it
 backs off along the slid move (halving three times) and finally stays where it
 was, which is free by induction.  A target within its vertex's free ball (around an earlier
 free target, its radius the distance from there to the nearest blocked voxel) is free without a
-voxel look-up, which saves nearly every look-up of a step.  Only vertices are tested, as in the paper's
+voxel look-up, which saves nearly every look-up of a step; next to the skull the ball's radius
+is the target's own distance to the blocked voxels around it.  A vertex pressed on the skull
+meets the same voxel step after step: its target in the voxel it last pressed on is blocked
+without a look-up, and with an axis-aligned mask the four tries are decided from the first and
+the last (when both are in one blocked voxel, so are the ones between): a vertex blocked at
+every try costs one look-up or none.  Only vertices are tested, as in the paper's
 vertex rule; with voxels smaller than an edge a triangle can graze a voxel corner.
 """
 from __future__ import annotations

@@ -192,3 +192,31 @@ def test_a_vertex_pressed_on_one_voxel_again_moves_as_a_fresh_plugin_moves_it():
         if round_ == 1:
             plugin.update(state, 1.0)  # the pushed skull voxels open: the cache must be cleared
             assert (plugin._pressed_voxel < 0).all()
+
+
+def test_a_vertex_blocked_at_every_try_stays_as_after_trying_each():
+    """Vertices just inside the skull pressed a little into it, with a sideways part, step after step
+    from where they were kept: with the mask's affine diagonal, the four tries of a pressed vertex are
+    decided from the first and the last (and the voxel it pressed on before needs no look-up); the
+    positions are bitwise those of trying each, and most of the vertices stay where they were."""
+    plugin, state = constraint(sphere_scene(), mode="static")
+    slow, slow_state = constraint(sphere_scene(), mode="static")
+    slow._monotone = False  # the tries one by one, as for a rotated mask
+    assert plugin._monotone
+    direction = state.position / np.linalg.norm(state.position, axis=1, keepdims=True)
+    radius = np.full(len(direction), 12.5)
+    while (inside := blocked_at(plugin, state, direction * radius[:, None])).any():
+        radius[inside] -= 0.01  # just inside the last free voxel towards the skull
+    x_old = direction * radius[:, None]
+    rng = np.random.default_rng(1)
+    stayed = 0
+    for _ in range(5):
+        push_in = direction * rng.uniform(0.02, 0.6, size=(len(direction), 1))
+        x_new = x_old + push_in + rng.normal(scale=0.05, size=x_old.shape)
+        fast_out, slow_out = x_new.copy(), x_new.copy()
+        state.restricted[:] = slow_state.restricted[:] = False
+        assert plugin.restrict(state, x_old, fast_out) == slow.restrict(slow_state, x_old, slow_out) > 0
+        assert np.array_equal(fast_out, slow_out) and np.array_equal(state.restricted, slow_state.restricted)
+        stayed += int((fast_out == x_old).all(axis=1).sum())
+        assert not blocked_at(plugin, state, fast_out).any()
+    assert stayed > len(direction)  # the path of every try blocked was taken, about half the time
