@@ -8,6 +8,7 @@ to load, prints the traceback of its import first): for plugin authors debugging
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import sys
@@ -25,14 +26,10 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    import dask.config
-    import dask.threaded
-
     show = warnings.showwarning
     warnings.showwarning = functools.partial(_one_line_warning, show)
     try:
-        # dask's default threads, given as the function: a name would make dask import distributed (0.7 s)
-        with dask.config.set(scheduler=dask.threaded.get):
+        with _dask_threads():
             return int(args.func(args) or 0)
     except FoldframeError as exc:
         if args.traceback:
@@ -50,6 +47,17 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + signum
     finally:
         warnings.showwarning = show
+
+
+def _dask_threads():
+    """dask's default threads scheduler, given as the function: a name would make dask import distributed
+    (0.7 s) whenever results are read.  Nothing without dask (an optional dependency)."""
+    try:
+        import dask.config
+        import dask.threaded
+    except ImportError:
+        return contextlib.nullcontext()
+    return dask.config.set(scheduler=dask.threaded.get)
 
 
 def _one_line_warning(show, message, category, filename, lineno, file=None, line=None) -> None:

@@ -1,6 +1,7 @@
 """The command line: real output for good input, one line and exit 2 for a user's mistake."""
 import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -173,3 +174,13 @@ def test_plugins_lists_declarations_and_each_integrators_step(capsys):
     assert "one step: constrain -> rest-update -> forces" in out  # the default newmark
     assert "runs after: logistic-growth" in out
     assert "reports intracranial_volume(time) [mm^3]" in out
+
+
+def test_a_run_needs_no_dask_which_is_optional(capsys, write_spec, tmp_path, monkeypatch):
+    """`pip install .` brings no dask (it is the `distributed` extra): a run and its summary must not need it."""
+    for name in [m for m in sys.modules if m == "dask" or m.startswith("dask.")] + ["dask"]:
+        monkeypatch.setitem(sys.modules, name, None)  # `import dask...` now raises ImportError
+    spec = write_spec(t_end=0.2, snapshot_every=0.1)
+    code, out, err = run_cli(capsys, "run", spec, "--out", tmp_path / "run.zarr", "--no-progress", "--no-view")
+    assert code == 0, err
+    assert "complete, 3 snapshots" in out
