@@ -11,14 +11,12 @@ atomically like the tetrahedralizations (:mod:`foldframe.io.tet_cache`).
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from importlib.metadata import version
-from pathlib import Path
 
 import numpy as np
 
 from foldframe.core.fusion.generated_module import cache_dir
+from foldframe.io.atomic_npz import write_npz_atomically
 
 
 def cached_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
@@ -35,20 +33,6 @@ def cached_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     sphere = trimesh.creation.icosphere(subdivisions=int(subdivisions))
     vertices = np.array(sphere.vertices, dtype=np.float64)
     faces = np.array(sphere.faces, dtype=np.int64)
-    _write(path, vertices, faces)
+    write_npz_atomically(path, vertices=vertices, faces=faces)
     return vertices, faces
 
-
-def _write(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """Write atomically; a cache that cannot be written is skipped (the sphere is made again next time)."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    except OSError:
-        return
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, vertices=vertices, faces=faces)
-        os.replace(tmp, path)
-    except OSError:
-        Path(tmp).unlink(missing_ok=True)

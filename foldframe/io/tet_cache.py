@@ -9,13 +9,12 @@ atomically, so sweep workers meshing the same surface at once do not read half a
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from foldframe.core.fusion.generated_module import cache_dir
+from foldframe.io.atomic_npz import write_npz_atomically
 from foldframe.geometry.tetrahedralize import MESHER_VERSION, tetrahedralize
 
 
@@ -30,7 +29,7 @@ def cached_tetrahedralization(vertices: np.ndarray, faces: np.ndarray, edge_leng
     if cached is not None:
         return cached
     nodes, tets = tetrahedralize(vertices, faces, edge_length, source=source)
-    _write(path, nodes, tets)
+    write_npz_atomically(path, nodes=nodes, tets=tets)
     return nodes, tets
 
 
@@ -58,18 +57,3 @@ def _read(path: Path, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray] | N
         return None
     return np.ascontiguousarray(nodes, dtype=np.float64), np.ascontiguousarray(tets, dtype=np.int64)
 
-
-def _write(path: Path, nodes: np.ndarray, tets: np.ndarray) -> None:
-    """Write atomically (a temporary file in the same folder, then renamed); a cache that cannot be
-    written (read-only home, full disk) is skipped: the mesh is simply made again next time."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    except OSError:
-        return
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, nodes=nodes, tets=tets)
-        os.replace(tmp, path)
-    except OSError:
-        Path(tmp).unlink(missing_ok=True)
