@@ -1,6 +1,7 @@
 """The command line: real output for good input, one line and exit 2 for a user's mistake."""
 import json
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -176,11 +177,13 @@ def test_plugins_lists_declarations_and_each_integrators_step(capsys):
     assert "reports intracranial_volume(time) [mm^3]" in out
 
 
-def test_a_run_needs_no_dask_which_is_optional(capsys, write_spec, tmp_path, monkeypatch):
-    """`pip install .` brings no dask (it is the `distributed` extra): a run and its summary must not need it."""
-    for name in [m for m in sys.modules if m == "dask" or m.startswith("dask.")] + ["dask"]:
-        monkeypatch.setitem(sys.modules, name, None)  # `import dask...` now raises ImportError
+def test_a_run_needs_no_dask_which_is_optional(write_spec, tmp_path):
+    """`pip install .` brings no dask (it is the `distributed` extra): a run and its summary must not need it.
+    A new interpreter, dask hidden before anything is imported (xarray remembers whether dask is there)."""
     spec = write_spec(t_end=0.2, snapshot_every=0.1)
-    code, out, err = run_cli(capsys, "run", spec, "--out", tmp_path / "run.zarr", "--no-progress", "--no-view")
-    assert code == 0, err
-    assert "complete, 3 snapshots" in out
+    hide_dask = ("import sys; sys.modules['dask'] = None; from foldframe.cli import main; "
+                 "sys.exit(main(sys.argv[1:]))")
+    done = subprocess.run([sys.executable, "-c", hide_dask, "run", str(spec), "--out", str(tmp_path / "run.zarr"),
+                           "--no-progress", "--no-view"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "complete, 3 snapshots" in done.stdout
