@@ -7,7 +7,7 @@ are trimesh's, bit for bit (``np.savez`` stores them as they are).
 
 The files live in ``<cache>/icospheres`` (``<cache>``: :func:`foldframe.core.fusion.generated_module.cache_dir`,
 ``FOLDFRAME_CACHE_DIR`` when set), named by the subdivision count and trimesh's version; written
-atomically like the tetrahedralizations (:mod:`foldframe.io.tet_cache`).
+atomically (:mod:`foldframe.io.atomic_npz`), as the tetrahedralizations are.
 """
 from __future__ import annotations
 
