@@ -212,8 +212,29 @@ def _rms(values: np.ndarray) -> float:
     return float(np.sqrt(np.mean(values ** 2))) if values.size else float("nan")
 
 
+_SMOOTHERS: dict[tuple[bytes, float], object] = {}  # the last few smoothing matrices, by positions and sigma
+_SMOOTHERS_KEPT = 2
+
+
 def smoothing_matrix(positions: np.ndarray, sigma: float):
-    """Row-normalised Gaussian smoothing over vertices within 3 sigma, (n, n) scipy CSR; sigma in mm."""
+    """Row-normalised Gaussian smoothing over vertices within 3 sigma, (n, n) scipy CSR; sigma in mm.
+
+    The last two matrices are kept (by a digest of ``positions`` and ``sigma``): the map claims of one
+    hypothesis smooth every run on the same first snapshot, and building the matrix costs more than
+    all the maps it smooths (1-1.5 s on fetal22 at 5 mm).  Treat the returned matrix as read-only."""
+    import hashlib
+
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    key = (hashlib.blake2b(positions.tobytes(), digest_size=16).digest() + repr(positions.shape).encode(),
+           float(sigma))
+    if key not in _SMOOTHERS:
+        while len(_SMOOTHERS) >= _SMOOTHERS_KEPT:
+            _SMOOTHERS.pop(next(iter(_SMOOTHERS)))
+        _SMOOTHERS[key] = _smoothing_matrix(positions, sigma)
+    return _SMOOTHERS[key]
+
+
+def _smoothing_matrix(positions: np.ndarray, sigma: float):
     from scipy.sparse import diags
     from scipy.spatial import cKDTree
 

@@ -10,12 +10,13 @@ from foldframe.experiments.spec import Spec
 
 
 def load_records(sweep_dir: str | Path) -> list[RunRecord]:
-    """The complete runs of a sweep folder (from its ``sweep.json``), opened lazily."""
+    """The complete runs of a sweep folder (from its ``sweep.json``), opened lazily, without dask (a report
+    reads a few values of each run: dask's task graphs cost more than the reads)."""
     from foldframe.experiments.results import open_run
 
     sweep_dir = Path(sweep_dir)
     index = json.loads((sweep_dir / "sweep.json").read_text())
-    return [RunRecord(r["name"], dict(r["coords"]), open_run(sweep_dir / r["store"]))
+    return [RunRecord(r["name"], dict(r["coords"]), open_run(sweep_dir / r["store"], dask=False))
             for r in index["runs"] if r["status"] == "complete"]
 
 

@@ -62,8 +62,10 @@ class _Entry:
     status: str | None = None
 
 
-def open_run(path: str | Path) -> xr.Dataset:
+def open_run(path: str | Path, *, dask: bool = True) -> xr.Dataset:
     """One run's Dataset up to its last committed snapshot, lazily; dims time, vertex, xyz, face, corner.
+
+    ``dask=False`` reads without dask (what is indexed, when it is indexed): cheaper for a few values.
 
     A snapshot a kill or a full disk left half written is left out, with a
     :class:`~foldframe.errors.StoreWarning` saying so; a damaged store raises
@@ -71,7 +73,7 @@ def open_run(path: str | Path) -> xr.Dataset:
     """
     from foldframe.io.run_store import open_committed
 
-    return open_committed(path)
+    return open_committed(path, dask=dask)
 
 
 def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) -> xr.Dataset:

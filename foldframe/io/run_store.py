@@ -282,9 +282,14 @@ def _concurrently(writes: list) -> None:
     sync(together())
 
 
-def open_committed(path: str | Path):
-    """A store's Dataset up to its last commit, lazily (dask arrays); one :class:`StoreWarning`
-    when later data is left out.  Raises :class:`StoreError` (one line) naming what is wrong."""
+def open_committed(path: str | Path, *, dask: bool = True):
+    """A store's Dataset up to its last commit, lazily; one :class:`StoreWarning` when later data is
+    left out.  Raises :class:`StoreError` (one line) naming what is wrong.
+
+    ``dask=True``: every variable a dask array (chunked as stored), for computations over many runs.
+    ``dask=False``: xarray's own lazy indexing of the zarr arrays, which reads what is indexed when it is
+    indexed; a report reading a few values of each of many runs is several times cheaper so (each dask
+    ``.values`` builds and schedules a task graph)."""
     import xarray as xr
 
     path = Path(path)
@@ -293,7 +298,7 @@ def open_committed(path: str | Path):
     n = attrs["n_committed"]
     verify(path, meta, n)
     try:
-        ds = xr.open_zarr(path, consolidated=True)
+        ds = xr.open_zarr(path, consolidated=True, **({} if dask else {"chunks": None}))
     except Exception as exc:
         raise StoreError(f"{path}: not a readable foldframe result ({type(exc).__name__}: {exc})") from None
     if "time" in ds.dims and ds.sizes["time"] != n:

@@ -73,6 +73,19 @@ def test_smoothing_averages_out_small_scale_noise_but_keeps_a_shift():
     np.testing.assert_allclose(smoother @ np.ones(100), 1.0)
 
 
+def test_the_smoothing_matrix_of_the_same_positions_is_built_once_and_of_moved_ones_again():
+    from foldframe.experiments.claims import smoothing_matrix
+
+    first = smoothing_matrix(POSITIONS, 5.0)
+    assert smoothing_matrix(POSITIONS.copy(), 5.0) is first  # same values, another array: the kept one
+    moved = POSITIONS.copy()
+    moved[0] += 3.0
+    other = smoothing_matrix(moved, 5.0)
+    assert other is not first and smoothing_matrix(POSITIONS, 2.0) is not first
+    fresh = smoothing_matrix.__globals__["_smoothing_matrix"](moved, 5.0)
+    assert abs(other - fresh).max() == 0.0  # the kept matrix is the one built from those positions
+
+
 def test_unknown_measure_is_a_one_line_spec_error():
     with pytest.raises(SpecError, match=r"^h\.toml: claims\.0\.measure: no such measure 'gi'; known: .*gyrification"):
         validate_claims([Claim(measure="gi", left="a", right="b")], [], "h.toml")
