@@ -87,7 +87,8 @@ class GrowingSphere:
         mass = sp.diags(np.repeat(self.state.mass, 3)).tocsc()
         # tol: ARPACK's relative accuracy in 1 / (lambda - sigma); 1e-9 puts lambda within ~1e-12 of the
         # machine-precision default (the same eigenvalues to 8 digits, measured) in a quarter of the time
-        values, vectors = spla.eigsh(stiffness, k=8, M=mass, sigma=-1.5e-3, which="LM", tol=1e-9)
+        values, vectors = spla.eigsh(stiffness, k=8, M=mass, sigma=SHIFT, which="LM", tol=1e-9,
+                                     OPinv=shift_inverse(stiffness - SHIFT * mass, self.x0))
         for k in np.argsort(values):
             v = vectors[:, k].reshape(-1, 3)
             normal = np.sum(v * self.radial, axis=1)
@@ -110,6 +111,53 @@ class GrowingSphere:
         raise AssertionError(f"the onset search did not converge (last g = {b})")
 
 
+SHIFT = -1.5e-3  # 1/time^2, below the onset's lowest eigenvalue
+
+
+def shift_inverse(matrix: sp.spmatrix, points: np.ndarray) -> spla.LinearOperator:
+    """``matrix^-1`` (3 dof per vertex) by an LU of it in a nested-dissection order of its vertices.
+
+    What eigsh's shift-invert does by itself (SuperLU, COLAMD order), but with less fill: at 10,242
+    vertices 18M entries in L + U instead of 28M, factored 2.5x and an eigen-solve 1.6x faster (measured).
+    scipy has no nested-dissection ordering (METIS is not a dependency); a median-plane bisection of the
+    vertices, each cut's separator last, is enough on a sphere."""
+    n = len(points)
+    pattern = matrix.tocoo()
+    graph = sp.csr_matrix((np.ones(pattern.nnz), (pattern.row // 3, pattern.col // 3)), shape=(n, n))
+    order = nested_dissection(points, graph)
+    perm = (3 * order[:, None] + np.arange(3)).ravel()
+    back = np.empty_like(perm)
+    back[perm] = np.arange(len(perm))
+    lu = spla.splu(matrix.tocsr()[perm][:, perm].tocsc(), permc_spec="NATURAL",
+                   options={"SymmetricMode": True}, diag_pivot_thresh=0.0)  # symmetric: pivots on the diagonal
+    return spla.LinearOperator(matrix.shape, matvec=lambda b: lu.solve(np.asarray(b).ravel()[perm])[back],
+                               dtype=float)
+
+
+def nested_dissection(points: np.ndarray, graph: sp.csr_matrix, leaf: int = 64) -> np.ndarray:
+    """A vertex order: halve the vertices at the median of their widest coordinate; the vertices of the
+    first half coupled (``graph``) to the second are the separator, ordered after both halves, each
+    ordered so in turn down to ``leaf`` vertices."""
+    order: list[np.ndarray] = []
+
+    def split(part: np.ndarray) -> None:
+        if len(part) <= leaf:
+            order.append(part)
+            return
+        p = points[part]
+        axis = int(np.argmax(np.ptp(p, axis=0)))
+        first = p[:, axis] <= np.median(p[:, axis])
+        in_second = np.zeros(len(points), bool)
+        in_second[part[~first]] = True
+        coupled = np.asarray(graph[part[first]] @ in_second.astype(float)).ravel() > 0
+        split(part[first][~coupled])
+        split(part[~first])
+        order.append(part[first][coupled])
+
+    split(np.arange(len(points)))
+    return np.concatenate(order)
+
+
 def dominant_degree(radial: np.ndarray, values: np.ndarray, max_degree: int = 20) -> int:
     """The spherical-harmonic degree with the most power in ``values`` (least squares on real harmonics)."""
     polar = np.arccos(np.clip(radial[:, 2], -1.0, 1.0))
@@ -124,7 +172,19 @@ def dominant_degree(radial: np.ndarray, values: np.ndarray, max_degree: int = 20
     return int(np.argmax(np.bincount(degrees, weights=coefficients ** 2)))
 
 
-# slow at 10,242 vertices (about 80 s of CPU): four shift-invert eigen-solves of a 30,726-dof stiffness; the
+def test_the_nested_dissection_solve_inverts_the_shifted_stiffness():
+    sphere = GrowingSphere(3)
+    sphere.equilibrium(0.05)
+    n = len(sphere.x0)
+    matrix = (sum(sparse_matrix(f.stiffness_blocks(sphere.state), n) for f in sphere.forces)
+              - SHIFT * sp.diags(np.repeat(sphere.state.mass, 3))).tocsc()
+    order = nested_dissection(sphere.x0, (abs(matrix) > 0).astype(float)[::3, ::3].tocsr())
+    assert np.array_equal(np.sort(order), np.arange(n))  # every vertex once
+    x = np.random.default_rng(0).normal(size=3 * n)
+    np.testing.assert_allclose(shift_inverse(matrix, sphere.x0) @ (matrix @ x), x, rtol=0, atol=1e-8 * np.abs(x).max())
+
+
+# slow at 10,242 vertices (about 50 s of CPU): six or so shift-invert eigen-solves of a 30,726-dof stiffness; the
 # second resolution is what shows the onset converging with the mesh, so it cannot be a smaller sphere
 @pytest.mark.parametrize("subdivisions", [4, pytest.param(5, marks=pytest.mark.slow)])
 def test_sphere_on_a_foundation_buckles_at_the_classical_wavelength_and_strain(subdivisions):
