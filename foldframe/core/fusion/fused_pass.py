@@ -72,9 +72,12 @@ class FusedPass:
         self._parallel = {k: getattr(self._module, "parallel_" + k) for k in kernels}
         first: dict[int, tuple[int, int]] = {}
         self._shared: list[tuple[int, int, int, int]] = []  # (term, item) holding the object of (term, item)
+        self._literals: list[tuple[int, int, bool]] = []  # (term, item) written into the pass as this bool
         for k, row in enumerate(self._layout):
             for m, slot in enumerate(row):
-                if slot in first:
+                if type(slot) is bool:
+                    self._literals.append((k, m, slot))
+                elif slot in first:
                     self._shared.append((k, m, *first[slot]))
                 else:
                     first[slot] = (k, m)
@@ -84,15 +87,11 @@ class FusedPass:
     def _data_items(self) -> list:
         """The terms' data items for this call, one per slot of the kernels' arguments; the module is
         made again if a term's data no longer has the layout it was made for (a term gave another
-        array, or a tuple of another length)."""
+        array, another bool than the one written into the pass, or a tuple of another length)."""
         datas = [data() for data in self._data]
-        if list(map(len, datas)) != self._lengths:
+        if list(map(len, datas)) != self._lengths or any(datas[k][m] is not value for k, m, value in self._literals) \
+                or any(datas[k][m] is not datas[k0][m0] for k, m, k0, m0 in self._shared):
             self._load()
-        else:
-            for k, m, k0, m0 in self._shared:
-                if datas[k][m] is not datas[k0][m0]:
-                    self._load()
-                    break
         return [datas[k][m] for k, m in self._firsts]
 
     min_parallel_elements = PARALLEL_MIN_ELEMENTS

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
-TEMPLATE_VERSION = 13
+TEMPLATE_VERSION = 14
 
 KERNELS = ("force", "forward", "reverse", "forward_force", "reverse_force")
 """A pass module's kernels, each serial and parallel: ``force`` (the forces), ``forward`` and
@@ -82,24 +82,28 @@ def _loops(body: str, args: str, name: str, rows: str, prelude: str) -> str:
     return "\n\n".join((serial, block, parallel))
 
 
-def data_arguments(layout: list[list[int]]) -> tuple[str, str]:
+def data_arguments(layout: list[list[int | bool]]) -> tuple[str, str]:
     """The kernels' data arguments ``u_0, u_1, ...`` (one per slot of ``layout``, which gives each
-    term's data items their slots) and the prelude making each term's tuple ``data_k`` of them.
+    term's data items their slots) and the prelude making each term's tuple ``data_k`` of them; a
+    ``bool`` of the layout goes into its tuple as the literal ``True`` or ``False``.
 
     A pass takes the items of its terms' data tuples one by one, an array that several terms hold
     once: the compiler then knows that a rest length one term stores is the one the next term
     loads, and passes the value on in a register instead of through memory (measured: the paper
     pass's plasticity-then-growth order 0.96 -> 0.79 ms at 10k vertices, docs/speed.md, "The
     paper yardstick")."""
-    n_slots = 1 + max((slot for row in layout for slot in row), default=-1)
+    def item(slot: int | bool) -> str:
+        return repr(slot) if type(slot) is bool else f"u_{slot}"
+
+    n_slots = 1 + max((slot for row in layout for slot in row if type(slot) is not bool), default=-1)
     args = ", ".join(f"u_{slot}" for slot in range(n_slots))
-    prelude = "".join(f"data_{k} = ({''.join(f'u_{slot}, ' for slot in row).rstrip(' ')})\n"
+    prelude = "".join(f"data_{k} = ({''.join(f'{item(slot)}, ' for slot in row).rstrip(' ')})\n"
                       for k, row in enumerate(layout))
     return args, prelude
 
 
 def module_source(kind_imports: str, imports: list[str], rows: str, args: str, bodies: dict[str, str],
-                  layout: list[list[int]]) -> str:
+                  layout: list[list[int | bool]]) -> str:
     """The module of one pass from the body of each of its :data:`KERNELS` (``bodies``; a kernel
     without a body is left out); ``rows`` names the argument holding the elements' vertices,
     ``args`` the arguments before the terms' data, ``layout`` the slots of the terms' data items

@@ -172,15 +172,21 @@ def written_by_updates(terms: Sequence[ElementTerm]) -> list[np.ndarray]:
     return [a for t in terms if t.update is not None for a in data_arrays(t)]
 
 
-def data_layout(terms: Sequence[ElementTerm]) -> list[list[int]]:
+def data_layout(terms: Sequence[ElementTerm]) -> list[list[int | bool]]:
     """Per term, the argument slot of each item of its data tuple (as :meth:`ElementTerm.data`
     returns it now): an array that is the same object as an earlier term's item shares its slot,
-    every other item has a slot of its own (:func:`foldframe.core.fusion.generated_module.data_arguments`)."""
+    every other item has a slot of its own (:func:`foldframe.core.fusion.generated_module.data_arguments`),
+    but for a Python ``bool``, which stands in the layout as itself: the pass is written with it as
+    a literal, so the compiler drops the code it switches off (a spring's ``average`` read as an
+    argument cost 3-5% of the paper pass, docs/speed.md), and is made again if it changes."""
     slots: list[object] = []
-    layout = []
+    layout: list[list[int | bool]] = []
     for term in terms:
-        row = []
+        row: list[int | bool] = []
         for item in term.data():
+            if type(item) is bool:
+                row.append(item)
+                continue
             slot = next((n for n, other in enumerate(slots) if other is item), None) \
                 if isinstance(item, np.ndarray) else None
             if slot is None:
