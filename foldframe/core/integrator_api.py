@@ -155,9 +155,15 @@ class ExplicitIntegrator(Integrator):
        state: a first-order error, measured in docs/speed_vs_error.md);
     5. ``ctx.sum_forces()``: forces at the new positions;
     6. ``finish(state, dt)``: accelerations ``F / M`` and the final velocities.
+
+    An integrator whose ``propose`` zeroes ``state.force`` in the pass it makes over the vertices
+    anyway sets :attr:`zeroes_force`: the core then skips its own zeroing in that step's force sum
+    (``zeroed=True``).
     """
 
     explicit: ClassVar[bool] = True
+    zeroes_force: ClassVar[bool] = False
+    """True when :meth:`propose` leaves ``state.force`` zeroed for the step's force sum."""
 
     @property
     def stage_order(self) -> StageOrder:
@@ -185,7 +191,7 @@ class ExplicitIntegrator(Integrator):
         ctx.constrain(x_old, x_new)
         self.accept(state, dt)
         if self.calls_rest_update:
-            ctx.update_and_sum_forces(dt)
+            ctx.update_and_sum_forces(dt, zeroed=self.zeroes_force)
         else:
-            ctx.sum_forces()
+            ctx.sum_forces(zeroed=self.zeroes_force)
         self.finish(state, dt)

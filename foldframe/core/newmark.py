@@ -37,22 +37,24 @@ if TYPE_CHECKING:
 
 @njit(cache=True)
 def predict_in_place_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
-                            x_old: np.ndarray) -> None:
-    """In one pass: x_old = x; x <- x + dt v + dt^2/2 a; v <- v + dt (1 - gamma) a.
+                            x_old: np.ndarray, force: np.ndarray) -> None:
+    """In one pass: x_old = x; x <- x + dt v + dt^2/2 a; v <- v + dt (1 - gamma) a; force <- 0 (for
+    the step's force sum: zeroed here, beside the other rows, it costs a fifth of a pass of its own).
     All (n_vertices, 3) float64, C-contiguous; ``x`` and ``v`` are updated in place (a flat loop:
     the compiler vectorises it, a 2-d loop over k < 3 it does not)."""
     half_dt2 = 0.5 * dt * dt
     w = dt * (1.0 - gamma)
-    xf, vf, af, xo = x.reshape(-1), v.reshape(-1), a.reshape(-1), x_old.reshape(-1)
+    xf, vf, af, xo, ff = x.reshape(-1), v.reshape(-1), a.reshape(-1), x_old.reshape(-1), force.reshape(-1)
     for j in range(xf.shape[0]):
         xo[j] = xf[j]
         xf[j] = xf[j] + dt * vf[j] + half_dt2 * af[j]
         vf[j] = vf[j] + w * af[j]
+        ff[j] = 0.0
 
 
 @njit(cache=True, parallel=True)
 def predict_in_place_parallel_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
-                                     x_old: np.ndarray) -> None:
+                                     x_old: np.ndarray, force: np.ndarray) -> None:
     """:func:`predict_in_place_kernel` over numba's threads (the same results: no reductions)."""
     half_dt2 = 0.5 * dt * dt
     w = dt * (1.0 - gamma)
@@ -61,6 +63,7 @@ def predict_in_place_parallel_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray
             x_old[i, k] = x[i, k]
             x[i, k] = x[i, k] + dt * v[i, k] + half_dt2 * a[i, k]
             v[i, k] = v[i, k] + w * a[i, k]
+            force[i, k] = 0.0
 
 
 @njit(cache=True)
@@ -188,14 +191,19 @@ class NewmarkIntegrator(ExplicitIntegrator):
         they save).  Both variants give bitwise the same results."""
         return _threads.node_kernels_parallel(n_vertices, PARALLEL_MIN_VERTICES)
 
+    @property
+    def zeroes_force(self) -> bool:
+        """True: :meth:`propose` zeroes ``state.force`` (not in a subclass that writes its own ``propose``)."""
+        return type(self).propose is NewmarkIntegrator.propose
+
     def propose(self, state: "State", dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Move ``state.position`` to the proposal in place and return ``(x_old, x_new)``,
         (n_vertices, 3) each: ``x_old`` the integrator's copy of the positions before the move,
         ``x_new`` is ``state.position`` itself.  The same pass writes the predictor ``v_pred`` into
-        ``state.velocity``."""
+        ``state.velocity`` and zeroes ``state.force`` (:attr:`zeroes_force`)."""
         x, v, a = state.position, state.velocity, state.acceleration
         kernel = predict_in_place_parallel_kernel if self.parallel(x.shape[0]) else predict_in_place_kernel
-        kernel(x, v, a, dt, self.gamma, self._x_old)
+        kernel(x, v, a, dt, self.gamma, self._x_old, state.force)
         return self._x_old, x
 
     def accept(self, state: "State", dt: float) -> None:

@@ -23,7 +23,7 @@ from foldframe.core.hookspecs import hookimpl
 from foldframe.core.registry import plugin_manager
 from foldframe.core.integrator_api import Integrator
 from foldframe.core.newmark import NewmarkIntegrator
-from foldframe.core.plugin_api import Constraint, Force
+from foldframe.core.plugin_api import Constraint, Force, Plugin
 from foldframe.core.scene import Scene
 from foldframe.core.stability import StabilityReport, measured_stable_dt, uneven_edges_note, with_measured_bound
 from foldframe.core.state import State
@@ -59,6 +59,12 @@ STABILITY_POLICIES = ("error", "measured", "off")
 """What the start-of-run check of the explicit family does (:mod:`foldframe.core.stability`)."""
 MEASURED_RECHECK_EVERY = 50.0
 """Model time between re-measurements of the stable step under the ``"measured"`` policy."""
+
+
+def _is_base_no_op(call: Callable) -> bool:
+    """Whether the bound method ``call`` is :meth:`Plugin.update` or :meth:`Force.fused_update` as the
+    base classes define them (they do nothing)."""
+    return getattr(call, "__func__", None) in (Plugin.update, Force.fused_update)
 
 
 def surface_label(scene: Scene) -> str:
@@ -114,6 +120,9 @@ class Simulation:
         self._plugins_reversed = self._plugins[::-1]
         self._update_calls = [p.fused_update if p in self.fusion else p.update for p in self._plugins]
         self._update_calls_reversed = self._update_calls[::-1]
+        # unobserved steps skip the updates a plugin left as the base class's no-op (a Python call each)
+        self._active_calls = [call for call in self._update_calls if not _is_base_no_op(call)]
+        self._active_calls_reversed = self._active_calls[::-1]
         for constraint in self.constraints:
             problem = constraint.check(self.state, self.state.surface_position)
             if problem:
@@ -137,16 +146,18 @@ class Simulation:
                 self.stability_note = self.integrator.stability_note()
 
     # -- the step context the integrator works in (the stages of foldframe.core.stages) ---------
-    def sum_forces(self) -> None:
-        """Stage ``forces``: zero ``state.force``; every force plugin adds its force: the fused passes
-        first (:mod:`foldframe.core.fusion.passes`), then the plugins on their own, in spec order."""
-        self._sum_forces(False, True)
+    def sum_forces(self, zeroed: bool = False) -> None:
+        """Stage ``forces``: zero ``state.force`` (unless ``zeroed``: the integrator's predictor did);
+        every force plugin adds its force: the fused passes first (:mod:`foldframe.core.fusion.passes`),
+        then the plugins on their own, in spec order."""
+        self._sum_forces(False, True, zeroed)
 
-    def _sum_forces(self, do_update: bool, forward: bool) -> None:
+    def _sum_forces(self, do_update: bool, forward: bool, zeroed: bool) -> None:
         """The passes first: with ``do_update`` they finish this step's rest update (the rest lengths
         they grow and relax), which a plugin on its own may read in its ``add_force``."""
         state = self.state
-        state.force.fill(0.0)
+        if not zeroed:
+            state.force.fill(0.0)
         if self._observed:
             self._observed_stage(stages.FORCES, self.fusion.passes,
                                  lambda fused: fused.run(state, do_update, forward, True), prefix="pass:")
@@ -191,20 +202,20 @@ class Simulation:
             return
         self.fusion.run(self.state, True, forward, False)
 
-    def update_and_sum_forces(self, dt: float) -> None:
+    def update_and_sum_forces(self, dt: float, zeroed: bool = False) -> None:
         """:meth:`update_rest_state` then :meth:`sum_forces` at the same positions, with the fused
         passes' per-element updates run inside their force pass (one pass, not two)."""
-        self._sum_forces(True, self._plugin_updates(dt))
+        self._sum_forces(True, self._plugin_updates(dt), zeroed)
 
     def _plugin_updates(self, dt: float) -> bool:
         """The plugins' own part of the rest-state update; True when this update runs in spec order."""
         plugins = self._update_order()
         forward = plugins is self._plugins
-        calls = self._update_calls if forward else self._update_calls_reversed
         if self._observed:
+            calls = self._update_calls if forward else self._update_calls_reversed
             self._observed_stage(stages.REST_UPDATE, plugins, lambda plugin: calls[plugins.index(plugin)](self.state, dt))
         else:
-            for call in calls:
+            for call in self._active_calls if forward else self._active_calls_reversed:
                 call(self.state, dt)
         return forward
 

@@ -22,9 +22,9 @@ class StepContext(Protocol):
     forces: Sequence["Force"]
     constraints: Sequence["Constraint"]
 
-    def sum_forces(self) -> None:
-        """Zero ``state.force``; every force plugin adds its force at ``state.position`` and
-        ``state.velocity`` (n_vertices, 3), in spec order."""
+    def sum_forces(self, zeroed: bool = False) -> None:
+        """Zero ``state.force`` (unless ``zeroed``: the integrator just did); every force plugin adds its
+        force at ``state.position`` and ``state.velocity`` (n_vertices, 3), in spec order."""
 
     def constrain(self, x_old: np.ndarray, x_new: np.ndarray) -> int:
         """Clear ``state.restricted``; every constraint restricts ``x_new`` (n_vertices, 3) mm in place,
@@ -35,6 +35,6 @@ class StepContext(Protocol):
         constraints, in spec order on odd updates and reversed on even ones; called by integrators
         with :attr:`Integrator.calls_rest_update`, else by the core after the step."""
 
-    def update_and_sum_forces(self, dt: float) -> None:
-        """``update_rest_state(dt)`` then ``sum_forces()`` with no move between: the core runs the
+    def update_and_sum_forces(self, dt: float, zeroed: bool = False) -> None:
+        """``update_rest_state(dt)`` then ``sum_forces(zeroed)`` with no move between: the core runs the
         fused passes' per-element updates inside their force pass."""

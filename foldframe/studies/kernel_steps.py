@@ -50,7 +50,8 @@ class KernelStep:
         integrator.propose(state, dt)
         for update in self._updates if forward else self._updates[::-1]:
             update(state, dt)
-        state.force.fill(0.0)
+        if not integrator.zeroes_force:
+            state.force.fill(0.0)
         sim.fusion.run(state, True, forward, True)
         for add_force in self._own_forces:
             add_force(state)

@@ -259,7 +259,7 @@ class SpringForce(Force):
     def element_terms(self, state: State) -> list[ElementTerm]:
         """The springs as one term of the pass over their pairs: force and plasticity."""
         self._rest = getattr(state, self.rest_name)
-        self._alpha = 0.0
+        self._alpha, self._alpha_key = 0.0, None
         force = strain_spring_term_force if self.strain_form else spring_term_force
         return [ElementTerm(self.pairs_name, self.term_data, force, spring_term_update)]
 
@@ -268,10 +268,15 @@ class SpringForce(Force):
         return (self._rest, self.spring_constant, self.strain_form, self._alpha, self._last_length,
                 self.params.plasticity_lengths == "step-average")
 
+    _alpha_key: tuple | None = None  # (dt, tau, update) self._alpha was computed for
+
     def fused_update(self, state: State, dt: float) -> None:
-        """This step's plasticity fraction, for the term's update in the coming pass."""
-        self._alpha = plasticity_fraction(dt, self.relaxation_time, self.params.plasticity_update,
-                                          f"{self.name}.{self.tau_name}")
+        """This step's plasticity fraction, for the term's update in the coming pass (computed again
+        only when ``dt`` or the parameters change)."""
+        key = (dt, self.relaxation_time, self.params.plasticity_update)
+        if key != self._alpha_key:
+            self._alpha = plasticity_fraction(dt, key[1], key[2], f"{self.name}.{self.tau_name}")
+            self._alpha_key = key
 
     def add_stiffness(self, state: State, out: np.ndarray) -> None:
         pairs, rest = self._arrays(state)

@@ -108,7 +108,7 @@ def test_the_explicit_newmark_plugin_step_is_bitwise_the_stage_order_replayed_by
     x_old = np.zeros_like(s.position)
     for _ in range(60):
         sim.step()
-        predict_in_place_kernel(s.position, s.velocity, s.acceleration, dt, 0.5, x_old)  # x_new, v_pred in place
+        predict_in_place_kernel(s.position, s.velocity, s.acceleration, dt, 0.5, x_old, s.force)  # x_new, v_pred
         s.restricted.fill(False)
         for constraint in ref.constraints:
             constraint.restrict(s, x_old, s.position)
@@ -117,7 +117,7 @@ def test_the_explicit_newmark_plugin_step_is_bitwise_the_stage_order_replayed_by
         plugins = [*ref.forces, *ref.constraints]
         for plugin in plugins if s.step % 2 == 0 else plugins[::-1]:
             plugin.update(s, dt)
-        s.force.fill(0.0)
+        assert not s.force.any()  # the predictor zeroed it for the force sum
         for force in ref.forces:
             force.add_force(s)
         correct_kernel(s.force, s.mass, s.velocity, dt, 0.5, s.acceleration, s.velocity)

@@ -18,8 +18,8 @@ def oscillate(w2, c, dt, gamma, n_steps):
     x_old, force = np.zeros((1, 3)), np.zeros((1, 3))
     energies = []
     for _ in range(n_steps):
-        predict_in_place_kernel(x, v, a, dt, gamma, x_old)  # x <- x_new, v <- v_pred
-        force[:] = -w2 * x - c * v
+        predict_in_place_kernel(x, v, a, dt, gamma, x_old, force)  # x <- x_new, v <- v_pred, force <- 0
+        force += -w2 * x - c * v
         correct_kernel(force, mass, v, dt, gamma, a, v)
         energies.append(0.5 * (v[0, 0] ** 2 + w2 * x[0, 0] ** 2))
     return np.array(energies)
