@@ -211,7 +211,8 @@ class NewmarkIntegrator(ExplicitIntegrator):
         get the velocity consistent with the move taken, ``(x_new - x_old) / dt``; with
         ``damping_velocity = "forward-euler"`` the others get ``v + dt a``."""
         if self.lam is None:
-            take_restricted_kernel(self._x_old, state.position, state.restricted, dt, state.velocity)
+            if state.restricted.any():  # numpy's scan of the flags costs a fifth of the kernel's loop
+                take_restricted_kernel(self._x_old, state.position, state.restricted, dt, state.velocity)
         else:
             accept_forward_euler_kernel(self._x_old, state.restricted, state.acceleration, dt, self.gamma,
                                         state.position, state.velocity, self._v_pred)

@@ -70,7 +70,6 @@ _PAIR_FORCE = """\
 if d > 0.0:
     inv = 1.0 / d
     rate = ((v[i, 0] - v[j, 0]) * dx + (v[i, 1] - v[j, 1]) * dy + (v[i, 2] - v[j, 2]) * dz) * inv
-    q = 0.0
 {forces}
     s = q * inv
     f[i, 0] += s * dx
@@ -95,7 +94,8 @@ def pair_pass_source(terms: list[ElementTerm]) -> str:
     then its terms' forces summed and scattered once.  One lane reads its rows as ``pairs``; the
     joint pass over edges and hinges reads ``pairs_0`` (edge ``e``) and ``pairs_1`` (its hinge), so
     that one loop visits the four vertices of an edge's two faces together.  A lane takes part in
-    the kernels of its terms' roles (a lane of updates only is not in ``force``)."""
+    the kernels of its terms' roles (a lane of updates only is not in ``force``).  The first term's
+    force starts the sum (``0.0 +`` it is an add the compiler may not drop: -0.0; 1% of the paper pass)."""
     imports, with_force, with_update = _term_imports(terms)
     lanes = pair_lanes(terms)
     rows = ["pairs"] if len(lanes) == 1 else [f"pairs_{n}" for n in range(len(lanes))]
@@ -105,7 +105,8 @@ def pair_pass_source(terms: list[ElementTerm]) -> str:
     for lane, pairs in zip(lanes, rows):
         geometry = _PAIR_GEOMETRY.replace("pairs[", pairs + "[")
         updates = [f"update_{k}(e, i, j, d, data_{k})\n" for k in lane if k in with_update]
-        forces = [f"    q += force_{k}(e, i, j, d, rate, data_{k})" for k in lane if k in with_force]
+        forces = [f"    q {'+' if n else ''}= force_{k}(e, i, j, d, rate, data_{k})"
+                  for n, k in enumerate(k for k in lane if k in with_force)]
         force = _PAIR_FORCE.format(forces="\n".join(forces)) if forces else ""
         parts = {"force": [force] if any_force else None,
                  "forward": updates if any_update else None,
