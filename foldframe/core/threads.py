@@ -40,12 +40,14 @@ os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 __all__ = ["available_cores", "max_threads", "resolve_threads", "set_threads", "use_threads",
            "threads_per_worker", "node_kernels_parallel", "serial_and_parallel", "PARALLEL_MIN_VERTICES"]
 
-PARALLEL_MIN_VERTICES = 20_000
+PARALLEL_MIN_VERTICES = 100_000
 """Smallest mesh on which per-vertex and per-face kernels (the integrator's node updates, uniform
-growth of the areas and masses) run over numba's threads.  On smaller meshes the force passes run
-serially (:data:`foldframe.core.fusion.fused_pass.PARALLEL_MIN_ELEMENTS`), so these kernels would be the
-only parallel regions of a step and each would wait for numba's sleeping workers to wake, which on
-a 2-core machine cost more than the whole serial kernel."""
+growth of the areas and masses, the constraints' per-vertex checks) run over numba's threads.  Each
+such kernel is a parallel region of its own, and each region waits for numba's workers to be
+scheduled: at 41k vertices the six of a paper step besides the force pass made two threads 2.9x
+slower than one under a load of 7 (36.6 against 12.8 ms; with the force pass the only region, 12.8
+against 12.9), for kernels that are a tenth of the step's time.  On smaller meshes the force passes
+run serially too (:data:`foldframe.core.fusion.fused_pass.PARALLEL_MIN_ELEMENTS`)."""
 
 
 def node_kernels_parallel(n_vertices: int, minimum: int | None = None) -> bool:
