@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 def predict_in_place_kernel(x: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, gamma: float,
                             x_old: np.ndarray, force: np.ndarray) -> None:
     """In one pass: x_old = x; x <- x + dt v + dt^2/2 a; v <- v + dt (1 - gamma) a; force <- 0 (for
-    the step's force sum: zeroed here, beside the other rows, it costs a fifth of a pass of its own).
+    the step's force sum: zeroed here, beside the other rows, it costs a quarter of a pass of its own).
     All (n_vertices, 3) float64, C-contiguous; ``x`` and ``v`` are updated in place (a flat loop:
     the compiler vectorises it, a 2-d loop over k < 3 it does not)."""
     half_dt2 = 0.5 * dt * dt

@@ -44,9 +44,10 @@ PARALLEL_MIN_VERTICES = 100_000
 """Smallest mesh on which per-vertex and per-face kernels (the integrator's node updates, uniform
 growth of the areas and masses, the constraints' per-vertex checks) run over numba's threads.  Each
 such kernel is a parallel region of its own, and each region waits for numba's workers to be
-scheduled: at 41k vertices the six of a paper step besides the force pass made two threads 2.9x
-slower than one under a load of 7 (36.6 against 12.8 ms; with the force pass the only region, 12.8
-against 12.9), for kernels that are a tenth of the step's time.  On smaller meshes the force passes
+scheduled: at 41k vertices the five of a paper step besides its force pass (seven with the skull and
+self-intersection) made two threads 2.8x slower than one under a load of 7 (36.6 against 13.2 ms;
+with the force pass the only region, 12.8 against 12.9; docs/speed.md), for kernels that are a tenth
+of the step's time.  On smaller meshes the force passes
 run serially too (:data:`foldframe.core.fusion.fused_pass.PARALLEL_MIN_ELEMENTS`)."""
 
 
