@@ -328,7 +328,7 @@ def _open_results(paths: list[Path], with_claims: bool = True):
 def _print_run_summary(path: Path) -> None:
     from foldframe.experiments.results import open_run
 
-    ds = open_run(path)
+    ds = open_run(path, dask=False)
     a0, a1 = float(ds.area[0]), float(ds.area[-1])
     print(f"{path}: {ds.attrs.get('status')}, {ds.sizes['time']} snapshots, t = 0..{float(ds.time[-1]):g}, "
           f"{ds.sizes['vertex']} vertices, wall time {float(ds.attrs.get('wall_time_s', 0)):.1f} s")
@@ -537,7 +537,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from foldframe.report.export import export_gifti, export_paraview, export_shapes
     from foldframe.experiments.results import open_run
 
-    ds = open_run(args.result)
+    ds = open_run(args.result, dask=False)
     written: list[Path] = []
     if "gifti" in args.formats:
         written += export_gifti(ds, args.out, times=args.times)

@@ -62,7 +62,7 @@ def check_result(path: Path, mask: VoxelMask | None = None) -> CheckReport:
     """Every snapshot of a result; without ``mask``, the run's own scene mask as its skull mode used it."""
     from foldframe.experiments.results import open_run
 
-    ds = open_run(path)
+    ds = open_run(path, dask=False)
     faces = np.ascontiguousarray(ds.faces.values, dtype=np.int64)
     note = f"mask {mask.source}, every nonzero label" if mask is not None else "no mask"
     notes = []

@@ -90,7 +90,7 @@ def load_target(fit_plan: FitPlan) -> Target:
                       start=np.asarray(surface.vertices, dtype=float))
     from foldframe.experiments.results import open_run
 
-    ds = open_run(_resolved(spec.store, base))
+    ds = open_run(_resolved(spec.store, base), dask=False)
     snaps = [snapshot(ds, t) for t in spec.times]
     return Target(spec.times, np.stack([np.asarray(s.position.values) for s in snaps]),
                   np.asarray(ds.faces.values), {k: np.array([float(s[k]) for s in snaps])

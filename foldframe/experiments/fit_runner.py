@@ -147,7 +147,7 @@ class Evaluator:
             if outcome.status != "complete":
                 ev.error = outcome.error or outcome.status
                 continue
-            ds = open_run(outcome.store)
+            ds = open_run(outcome.store, dask=False)
             ev.wall_time_s += float(ds.attrs.get("wall_time_s", 0.0))
             res = residuals(ds, self.target, self.terms)
             terms.append(loss_terms(res, self.terms))

@@ -143,7 +143,7 @@ def _entries_from_index(index: Path) -> tuple[list[_Entry], str | None]:
 
 def _entries_from_stores(paths: list[Path]) -> list[_Entry]:
     """Runs named after their stores; coordinates = the spec values that differ between them."""
-    specs = [_flat_spec(open_run(p).attrs, p) for p in paths]
+    specs = [_flat_spec(open_run(p, dask=False).attrs, p) for p in paths]
     differing = [key for key in dict.fromkeys(k for s in specs for k in s)
                  if len({json.dumps(s.get(key), sort_keys=True) for s in specs}) > 1]
     names = coordinate_names(differing)

@@ -89,7 +89,7 @@ def one_line(stderr):
 
 def assert_same_result(store, reference):
     """Every variable of ``store`` equals the reference run's, bitwise, and it is complete."""
-    got, want = open_run(store), open_run(reference)
+    got, want = open_run(store, dask=False), open_run(reference, dask=False)
     assert got.attrs["status"] == "complete" and got.sizes == want.sizes
     for name in want.variables:
         np.testing.assert_array_equal(got[name].values, want[name].values, err_msg=name)
