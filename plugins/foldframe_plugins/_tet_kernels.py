@@ -118,8 +118,9 @@ def _cofactor3(m) -> tuple:
 
 
 @njit(cache=True, inline="always")
-def _edge_matrix(x: np.ndarray, tets: np.ndarray, e: int) -> tuple:
-    c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+def _edge_matrix(x: np.ndarray, c0: int, c1: int, c2: int, c3: int) -> tuple:
+    """The edge matrix of the tet with corners c0..c3 (row-major 9-tuple); the corners are passed loaded, so
+    that the stores into force arrays after it do not make the compiler load them again."""
     return (x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
             x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
             x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2])
@@ -187,32 +188,32 @@ def _grown_cauchy_green(a: tuple, d: np.ndarray, alpha: float, beta: float) -> t
 
 
 @njit(cache=True, inline="always")
-def _regular_corner_forces(x: np.ndarray, tets: np.ndarray, e: int, data: np.ndarray, tangential: np.ndarray,
-                           normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray, mu_g: float, mu_w: float,
-                           bulk: float, floor: float, guess: float) -> tuple:
-    """Tet e in the regular branch: ``(ok, J^(-1/3), g1, g2, g3)``, the forces ``-(1/6) sigma cof(A)`` on
-    corners 1..3 (3-tuples), ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I``.  ``ok`` is False (and the rest
-    meaningless) where Gershgorin's bound cannot place the smallest eigenvalue of B at least ``floor``
+def _regular_shape(a: tuple, d: np.ndarray, g_t: float, g_n: float, floor: float) -> tuple:
+    """``(ok, J, B, cof(A))`` of a tet with edge matrix ``a`` (row-major 9-tuple), its row ``d`` of
+    :func:`shape_constants` and its growth stretches: ``B = A M A^T`` (xx, xy, xz, yy, yz, zz), ``J = det F``.
+    ``ok`` is False where Gershgorin's bound cannot place the smallest eigenvalue of B at least ``floor``
     or J is not positive: the exact pass decides those."""
-    a = _edge_matrix(x, tets, e)
-    d = data[e]
-    across, along = 1.0 / tangential[e], 1.0 / normal[e]
+    across, along = 1.0 / g_t, 1.0 / g_n
     alpha = across * across
-    b00, b01, b02, b11, b12, b22 = _grown_cauchy_green(a, d, alpha, along * along - alpha)
+    b = _grown_cauchy_green(a, d, alpha, along * along - alpha)  # xx, xy, xz, yy, yz, zz
     ca = _cofactor3(a)
     j = (a[0] * ca[0] + a[1] * ca[1] + a[2] * ca[2]) * d[9] * alpha * along
-    zero = (0.0, 0.0, 0.0)
-    if not (j > 0.0 and min(b00 - abs(b01) - abs(b02),
-                            min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) >= floor):
-        return False, guess, zero, zero, zero
-    jbar = 0.25 * (ratio[tets[e, 0]] + ratio[tets[e, 1]] + ratio[tets[e, 2]] + ratio[tets[e, 3]])
-    mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
+    ok = j > 0.0 and min(b[0] - abs(b[1]) - abs(b[2]), min(b[3] - abs(b[1]) - abs(b[4]),
+                                                          b[5] - abs(b[2]) - abs(b[4]))) >= floor
+    return ok, j, b, ca
+
+
+@njit(cache=True, inline="always")
+def _regular_forces(j: float, b: tuple, ca: tuple, jbar: float, mu: float, bulk: float, guess: float) -> tuple:
+    """A regular tet's ``(J^(-1/3), g1, g2, g3)``: the forces ``-(1/6) sigma cof(A)`` on corners 1..3
+    (3-tuples), ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I``, from :func:`_regular_shape`'s J, B and
+    cof(A); ``guess`` the tet's last ``J^(-1/3)``."""
     y = _inverse_cube_root(j, guess)
     y2 = y * y
     s = mu * y2 * y2 * y  # mu J^(-5/3)
-    p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) * (1.0 / 3.0)
-    s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
-    s01, s02, s12 = s * b01, s * b02, s * b12
+    p = bulk * (jbar - 1.0) - s * (b[0] + b[3] + b[5]) * (1.0 / 3.0)
+    s00, s11, s22 = s * b[0] + p, s * b[3] + p, s * b[5] + p
+    s01, s02, s12 = s * b[1], s * b[2], s * b[4]
     k = -1.0 / 6.0
     g1 = (k * (s00 * ca[0] + s01 * ca[3] + s02 * ca[6]), k * (s01 * ca[0] + s11 * ca[3] + s12 * ca[6]),
           k * (s02 * ca[0] + s12 * ca[3] + s22 * ca[6]))
@@ -220,7 +221,7 @@ def _regular_corner_forces(x: np.ndarray, tets: np.ndarray, e: int, data: np.nda
           k * (s02 * ca[1] + s12 * ca[4] + s22 * ca[7]))
     g3 = (k * (s00 * ca[2] + s01 * ca[5] + s02 * ca[8]), k * (s01 * ca[2] + s11 * ca[5] + s12 * ca[8]),
           k * (s02 * ca[2] + s12 * ca[5] + s22 * ca[8]))
-    return True, y, g1, g2, g3
+    return y, g1, g2, g3
 
 
 @njit(cache=True)
@@ -236,7 +237,8 @@ def _exact_corner_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray,
     n = direction[e]
     grow = tangential[e] * np.eye(3) + (normal[e] - tangential[e]) * np.outer(n, n)
     ar = grow @ ar0
-    fmat = np.array(_edge_matrix(x, tets, e)).reshape(3, 3) @ np.linalg.inv(ar)
+    a = _edge_matrix(x, tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3])
+    fmat = np.array(a).reshape(3, 3) @ np.linalg.inv(ar)
     j = np.linalg.det(fmat)
     jbar = 0.25 * (ratio[tets[e, 0]] + ratio[tets[e, 1]] + ratio[tets[e, 2]] + ratio[tets[e, 3]])
     mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
@@ -266,6 +268,24 @@ def _put(g: np.ndarray, e: int, g1: tuple, g2: tuple, g3: tuple) -> None:
         g[4 * e, c] = ((0.0 - g1[c]) - g2[c]) - g3[c]
 
 
+@njit(cache=True)
+def _put_regular(x: np.ndarray, tets: np.ndarray, e: int, data: np.ndarray, tangential: np.ndarray,
+                 normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float,
+                 floor: float, cube_root: np.ndarray, g: np.ndarray) -> bool:
+    """Tet e's corner forces into rows ``4 e ..`` of ``g`` and its ``J^(-1/3)`` into ``cube_root`` if it is in the
+    regular branch; returns whether it was.  A function of its own (not inlined into the parallel loop: numba's
+    parallel analysis fails on the tuples of the inlined helpers)."""
+    c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+    ok, j, b, ca = _regular_shape(_edge_matrix(x, c0, c1, c2, c3), data[e], tangential[e], normal[e], floor)
+    if ok:
+        gm = fraction[e]
+        y, g1, g2, g3 = _regular_forces(j, b, ca, 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3]),
+                                        mu_w * (1.0 - gm) + mu_g * gm, bulk, cube_root[e])
+        cube_root[e] = y
+        _put(g, e, g1, g2, g3)
+    return ok
+
+
 def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, data: np.ndarray, tangential: np.ndarray,
                        normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray, mu_g: float, mu_w: float,
                        bulk: float, eps: float, g: np.ndarray, unsure: np.ndarray, cube_root: np.ndarray) -> None:
@@ -278,12 +298,8 @@ def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, data: np.ndarray, tangen
     ``J^(-1/3)`` of the last call, from which :func:`_inverse_cube_root` finds this call's."""
     floor = eps * eps
     for e in prange(tets.shape[0]):
-        ok, y, g1, g2, g3 = _regular_corner_forces(x, tets, e, data, tangential, normal, fraction, ratio, mu_g,
-                                                   mu_w, bulk, floor, cube_root[e])
-        unsure[e] = not ok
-        if ok:
-            cube_root[e] = y
-            _put(g, e, g1, g2, g3)
+        unsure[e] = not _put_regular(x, tets, e, data, tangential, normal, fraction, ratio, mu_g, mu_w, bulk, floor,
+                                     cube_root, g)
 
 
 tet_corner_forces, tet_corner_forces_parallel = serial_and_parallel(_tet_corner_forces)
@@ -305,13 +321,13 @@ def add_unsure_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray, di
 
 
 @njit(cache=True, inline="always")
-def _scatter(f: np.ndarray, tets: np.ndarray, e: int, g1: tuple, g2: tuple, g3: tuple) -> None:
-    """Corners 1..3 of tet e get g1..g3 and corner 0 minus their sum, computed as :func:`_put` does."""
+def _scatter(f: np.ndarray, c0: int, c1: int, c2: int, c3: int, g1: tuple, g2: tuple, g3: tuple) -> None:
+    """Corners c1..c3 of a tet get g1..g3 and corner c0 minus their sum, computed as :func:`_put` does."""
     for c in range(3):
-        f[tets[e, 0], c] += ((0.0 - g1[c]) - g2[c]) - g3[c]
-        f[tets[e, 1], c] += g1[c]
-        f[tets[e, 2], c] += g2[c]
-        f[tets[e, 3], c] += g3[c]
+        f[c0, c] += ((0.0 - g1[c]) - g2[c]) - g3[c]
+        f[c1, c] += g1[c]
+        f[c2, c] += g2[c]
+        f[c3, c] += g3[c]
 
 
 @njit(cache=True)
@@ -328,15 +344,18 @@ def scatter_corner_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray
     inverted = 0
     scratch[:] = 0.0
     for e in range(tets.shape[0]):
-        ok, y, g1, g2, g3 = _regular_corner_forces(x, tets, e, data, tangential, normal, fraction, ratio, mu_g,
-                                                   mu_w, bulk, floor, cube_root[e])
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        ok, j, b, ca = _regular_shape(_edge_matrix(x, c0, c1, c2, c3), data[e], tangential[e], normal[e], floor)
         if ok:
+            gm = fraction[e]
+            y, g1, g2, g3 = _regular_forces(j, b, ca, 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3]),
+                                            mu_w * (1.0 - gm) + mu_g * gm, bulk, cube_root[e])
             cube_root[e] = y
         else:
             flipped, g1, g2, g3 = _exact_corner_forces(x, reference, tets, e, direction, tangential, normal,
                                                        fraction, ratio, mu_g, mu_w, bulk, eps)
             inverted += flipped
-        _scatter(scratch, tets, e, g1, g2, g3)
+        _scatter(scratch, c0, c1, c2, c3, g1, g2, g3)
     for v in range(f.shape[0]):
         for c in range(3):
             f[v, c] += scratch[v, c]
