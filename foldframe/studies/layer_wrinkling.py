@@ -162,14 +162,14 @@ class LayerGrowthParams(Params):
 class LayerGrowth(Force):
     """Study-only growth: the layer (centroid above ``z = -thickness``) grows along x by ``s(t)``, at
     ``fast_rate`` up to ``fast_until`` and at ``rate`` after; it sets the cortical fraction (1 in the
-    layer, 0 below) once at setup.  The grown nodal rest volumes are linear in s:
-    ``V0 = V0_ref + s V0_layer`` (the layer tets' quarter volumes).  Masses stay the reference's (the study is
+    layer, 0 below) once at setup.  `neo-hookean` sums the grown nodal rest volumes from ``g_n = 1 + s``
+    (``V0 = V0_ref + s V0_layer``, the layer tets' quarter volumes).  Masses stay the reference's (the study is
     quasi-static)."""
 
     name = "layer-growth"
     Params = LayerGrowthParams
     reads = ("position",)
-    writes = ("growth_direction", "growth_normal", "cortical_fraction", "rest_node_volume")
+    writes = ("growth_direction", "growth_normal", "cortical_fraction")
     runs_after = ("neo-hookean",)
 
     def setup(self, state) -> None:
@@ -179,9 +179,6 @@ class LayerGrowth(Force):
         self.layer_tets = np.ascontiguousarray(np.flatnonzero(layer))
         extra["cortical_fraction"][:] = layer
         extra["growth_direction"][self.layer_tets] = (1.0, 0.0, 0.0)  # G = diag(1 + s, 1, 1): g_n = 1 + s along x
-        quarter = np.repeat(volume.tet_volumes(x) / 4.0 * layer, 4)
-        self.node_volume = extra["rest_node_volume"].copy()
-        self.layer_node_volume = np.bincount(volume.tets.ravel(), weights=quarter, minlength=volume.n_nodes)
 
     def growth(self, t: float) -> float:
         """The layer's growth ``s`` at time ``t``."""
@@ -196,8 +193,6 @@ class LayerGrowth(Force):
     def update(self, state, dt: float) -> None:
         s = self.growth(state.t + dt)
         state.extra["growth_normal"][self.layer_tets] = 1.0 + s
-        np.multiply(self.layer_node_volume, s, out=state.extra["rest_node_volume"])
-        state.extra["rest_node_volume"] += self.node_volume
 
 
 class SlabBoundaryParams(Params):

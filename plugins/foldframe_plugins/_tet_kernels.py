@@ -27,24 +27,34 @@ def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
     return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
-def _tet_volume_shares(x: np.ndarray, tets: np.ndarray, out: np.ndarray) -> None:
-    """``out_e = det(A_e) / 24``, a quarter of each tet's signed volume, (n_tets,)."""
+def _tet_volume_shares(x: np.ndarray, tets: np.ndarray, tangential: np.ndarray, normal: np.ndarray,
+                       rest_share: np.ndarray, out: np.ndarray) -> None:
+    """``out[e, 0] = det(A_e) / 24``, a quarter of each tet's signed volume, and ``out[e, 1] = g_t^2 g_n
+    rest_share_e``, a quarter of its grown rest volume ``det(G Ar0) / 6`` (``rest_share = det(Ar0) / 24``,
+    ``det G = g_t^2 g_n``), (n_tets, 2)."""
     for e in prange(tets.shape[0]):
         c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-        out[e] = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
-                       x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
-                       x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
+        out[e, 0] = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
+                          x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
+                          x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
+        g_t = tangential[e]
+        out[e, 1] = g_t * g_t * normal[e] * rest_share[e]
 
 
 def _gather_volumes(ptr: np.ndarray, incidence: np.ndarray, share: np.ndarray, rest_node_volume: np.ndarray,
                     out: np.ndarray, ratio: np.ndarray) -> None:
-    """``out_v`` = the sum of the shares of the tets at node v, in tet order; ``ratio_v = out_v / rest_v``."""
+    """``out_v`` and ``rest_node_volume_v`` = the sums of the current and grown rest shares (``share``, (n_tets, 2))
+    of the tets at node v, in tet order; ``ratio_v = out_v / rest_node_volume_v``."""
     for v in prange(out.shape[0]):
         total = 0.0
+        rest = 0.0
         for k in range(ptr[v], ptr[v + 1]):
-            total += share[incidence[k] >> 2]
+            e = incidence[k] >> 2
+            total += share[e, 0]
+            rest += share[e, 1]
         out[v] = total
-        ratio[v] = total / rest_node_volume[v]
+        rest_node_volume[v] = rest
+        ratio[v] = total / rest
 
 
 def _gather_forces(ptr: np.ndarray, incidence: np.ndarray, corner_force: np.ndarray, f: np.ndarray) -> None:
@@ -363,22 +373,28 @@ def scatter_corner_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray
 
 
 @njit(cache=True)
-def scatter_volumes(x: np.ndarray, tets: np.ndarray, rest_node_volume: np.ndarray, out: np.ndarray,
+def scatter_volumes(x: np.ndarray, tets: np.ndarray, tangential: np.ndarray, normal: np.ndarray,
+                    rest_share: np.ndarray, sums: np.ndarray, rest_node_volume: np.ndarray, out: np.ndarray,
                     ratio: np.ndarray) -> None:
     """The one-thread form of :func:`tet_volume_shares` and :func:`gather_volumes`, to the bit: a quarter of
-    each tet's volume added into ``out`` (n_nodes,), zeroed first, in tet order; ``ratio = out / rest``."""
-    out[:] = 0.0
+    each tet's current and grown rest volume added into ``sums`` (n_nodes, 2), zeroed first, in tet order
+    (the two sums of a node side by side: one cache line); then copied into ``out`` and ``rest_node_volume``
+    (n_nodes,), and ``ratio = out / rest_node_volume``."""
+    sums[:] = 0.0
     for e in range(tets.shape[0]):
         c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
         share = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
                       x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
                       x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
-        out[c0] += share
-        out[c1] += share
-        out[c2] += share
-        out[c3] += share
+        g_t = tangential[e]
+        rest = g_t * g_t * normal[e] * rest_share[e]
+        for c in (c0, c1, c2, c3):
+            sums[c, 0] += share
+            sums[c, 1] += rest
     for v in range(out.shape[0]):
-        ratio[v] = out[v] / rest_node_volume[v]
+        out[v] = sums[v, 0]
+        rest_node_volume[v] = sums[v, 1]
+        ratio[v] = sums[v, 0] / sums[v, 1]
 
 
 @njit(cache=True)

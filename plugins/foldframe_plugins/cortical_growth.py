@@ -11,8 +11,9 @@ white matter (``gm`` near 0) does not grow (`core-growth` is the white matter's 
 Timing, as the published implementations compute it: the step that brings the state from ``t`` to
 ``t + dt`` gives the forces at ``t + dt`` the growth tensor of time ``t`` (the growth lags one step)
 and the shear moduli (``state.extra["cortical_fraction"]``, read by `neo-hookean`) of time ``t + dt``.
-It also brings the grown rest volume of every node (``rest_node_volume``, a quarter of
-``det(G_e Ar0_e)`` of its tets, ``det G_e = (1 + gm_e a)^2``) and the masses ``density V0_v`` up to date.
+`neo-hookean` sums the grown rest volume of every node from the growth stretches (``rest_node_volume``, a
+quarter of ``det(G_e Ar0_e)`` of its tets, ``det G_e = (1 + gm_e a)^2``) in its force sum; this plugin's
+``add_force``, which runs after it, sets the masses ``density V0_v`` from them.
 
 Laws of ``a(t)`` (``law``): ``"linear"``, ``a = rate t`` (the presets'); ``"logistic"``,
 ``a = amount (1 / (1 + exp(-rate (t - midpoint))) - 1 / (1 + exp(rate midpoint)))`` (0 at t = 0, ``amount``
@@ -27,11 +28,11 @@ import math
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from numba import njit
+from numba import prange
 from pydantic import model_validator
 
 from foldframe.errors import PluginError
-from foldframe.plugin import Force, Params, hookimpl, param
+from foldframe.plugin import Force, Params, hookimpl, node_kernels_parallel, param, serial_and_parallel
 
 if TYPE_CHECKING:
     from foldframe.core.state import State
@@ -45,25 +46,25 @@ PLAN_MARGIN = 1.05
 """The static tets (too deep to grow) are found for a thickness this much above the current one, and again
 when H passes it: a re-plan every 5% of thickening, not every step."""
 
+PARALLEL_MIN_TETS = 4096
+"""Below this many growing tets the update runs on one thread."""
 
-@njit(cache=True)
-def grow_tets(tets: np.ndarray, active: np.ndarray, normal: np.ndarray, mean_mask: np.ndarray,
-              mean_depth: np.ndarray, rest_share: np.ndarray, amount: float, core_ratio: float, thickness_now: float,
-              sharpness: float, density: float, static_volume: np.ndarray, fraction: np.ndarray,
-              tangential: np.ndarray, along: np.ndarray, rest_node_volume: np.ndarray, mass: np.ndarray) -> None:
+
+def _grow_tets(active: np.ndarray, normal: np.ndarray, mean_mask: np.ndarray, mean_depth: np.ndarray,
+               amount: float, core_ratio: float, thickness_now: float, sharpness: float, fraction: np.ndarray,
+               tangential: np.ndarray, along: np.ndarray) -> None:
     """One growth update of the ``active`` tets (int64, increasing), in place; the others are static
-    (no growth, fraction 0), their rest volumes summed once in ``static_volume`` (n_nodes,).
+    (``G = I``, fraction 0).
 
     ``fraction`` (n_tets,) holds the cortical fractions of the earlier time on entry (they and ``amount``
     make this update's growth tensors) and those at ``thickness_now`` on exit.  With ``s = gm a`` the
     tangential and ``c = core_ratio (1 - gm) a`` the isotropic growth, ``G = (1 + c + s) I - s n n^T``
     (eigenvalues ``1 + c + s`` twice in the plane, ``1 + c`` along n): the stretches ``g_t = 1 + c + s``
-    into ``tangential`` and ``g_n = 1 + c`` into ``along`` (``1 + c + s`` where n is zero: isotropic), and
-    ``det(Ar) / 24 = g_t^2 g_n rest_share`` summed into the grown nodal rest volumes and the masses
-    ``density V0`` (n_nodes,).  normal (n_tets, 3) unit n (or zero); mean_mask, mean_depth, rest_share
-    (``det(Ar0) / 24``) (n_tets,)."""
-    rest_node_volume[:] = static_volume
-    for e in active:
+    into ``tangential`` and ``g_n = 1 + c`` into ``along`` (``1 + c + s`` where n is zero: isotropic).
+    normal (n_tets, 3) unit n (or zero); mean_mask, mean_depth (n_tets,).  Each tet writes only its own
+    entries: the parallel form gives the same bits."""
+    for i in prange(active.shape[0]):
+        e = active[i]
         gm = fraction[e]
         exponent = sharpness * (mean_depth[e] / thickness_now - 1.0)
         # below e^-40 the fraction changes no modulus or growth tensor by a bit: skip the exp
@@ -71,14 +72,11 @@ def grow_tets(tets: np.ndarray, active: np.ndarray, normal: np.ndarray, mean_mas
         s = gm * amount
         c = core_ratio * (1.0 - gm) * amount
         g_t = 1.0 + c + s
-        g_n = 1.0 + c + s * (1.0 - (normal[e, 0] ** 2 + normal[e, 1] ** 2 + normal[e, 2] ** 2))  # 1 + c for unit n
         tangential[e] = g_t
-        along[e] = g_n
-        share = g_t * g_t * g_n * rest_share[e]
-        for k in range(4):
-            rest_node_volume[tets[e, k]] += share
-    for v in range(mass.shape[0]):
-        mass[v] = density * rest_node_volume[v]
+        along[e] = 1.0 + c + s * (1.0 - (normal[e, 0] ** 2 + normal[e, 1] ** 2 + normal[e, 2] ** 2))  # 1 + c: unit n
+
+
+grow_tets, grow_tets_parallel = serial_and_parallel(_grow_tets)
 
 
 def growth_normals(x: np.ndarray, surface_faces: np.ndarray, n_surface: int, tets: np.ndarray,
@@ -133,9 +131,8 @@ class CorticalGrowth(Force):
 
     name = "cortical-growth"
     Params = CorticalGrowthParams
-    reads = ("position",)
-    writes = ("growth_direction", "growth_tangential", "growth_normal", "cortical_fraction", "rest_node_volume",
-              "mass")
+    reads = ("position", "rest_node_volume")
+    writes = ("growth_direction", "growth_tangential", "growth_normal", "cortical_fraction", "mass")
     runs_after = ("neo-hookean",)
 
     def amount(self, t: float) -> float:
@@ -170,7 +167,6 @@ class CorticalGrowth(Force):
         self.normal = growth_normals(x, state.surface.faces, n_s, tets, nearest)
         self.mean_mask = np.ascontiguousarray(gr[tets].mean(axis=1))
         self.mean_depth = np.ascontiguousarray(depth[tets].mean(axis=1))
-        self.rest_share = np.ascontiguousarray(volume.tet_volumes(x) / 4.0)
         state.extra["growth_direction"][:] = self.normal
         self.depth_order = np.argsort(self.mean_depth, kind="stable")
         self.restored(state)
@@ -192,7 +188,7 @@ class CorticalGrowth(Force):
     def _plan(self, state: State, thickness: float) -> None:
         """Which tets can grow while ``H <= PLAN_MARGIN thickness``: those less deep than where the sigmoid's
         exponent passes :data:`DEEP_EXPONENT` (all of them when the core grows).  The others keep
-        ``G = I`` and fraction 0, and their rest volumes are summed once."""
+        ``G = I`` and fraction 0."""
         p = self.params
         self._planned_for = PLAN_MARGIN * thickness
         if p.core_ratio > 0:
@@ -202,10 +198,6 @@ class CorticalGrowth(Force):
             active = np.sort(self.depth_order[:np.searchsorted(self.mean_depth[self.depth_order], deep_from,
                                                                side="right")])
         self.active = np.ascontiguousarray(active, dtype=np.int64)
-        static = np.ones(len(self.tets), dtype=bool)
-        static[self.active] = False
-        self.static_volume = np.bincount(self.tets[static].ravel(), weights=np.repeat(self.rest_share[static], 4),
-                                         minlength=state.position.shape[0])
 
     def _grow(self, state: State, then: float, now: float) -> None:
         extra = state.extra
@@ -213,13 +205,15 @@ class CorticalGrowth(Force):
         thickest = max(thickness, self.thickness(then))
         if thickest > self._planned_for:
             self._plan(state, thickest)
-        grow_tets(self.tets, self.active, self.normal, self.mean_mask, self.mean_depth, self.rest_share,
-                  self.amount(then), float(self.params.core_ratio), thickness, float(self.params.sharpness),
-                  float(state.density), self.static_volume, extra["cortical_fraction"], extra["growth_tangential"],
-                  extra["growth_normal"], extra["rest_node_volume"], state.mass)
+        grow = grow_tets_parallel if node_kernels_parallel(len(self.active), PARALLEL_MIN_TETS) else grow_tets
+        grow(self.active, self.normal, self.mean_mask, self.mean_depth, self.amount(then),
+             float(self.params.core_ratio), thickness, float(self.params.sharpness), extra["cortical_fraction"],
+             extra["growth_tangential"], extra["growth_normal"])
 
     def add_force(self, state: State) -> None:
-        """No force: growth acts on the rest state only."""
+        """No force: growth acts on the rest state only.  The masses ``density V0`` follow the grown rest
+        volumes, which `neo-hookean` (listed before) has just summed from this update's stretches."""
+        np.multiply(state.extra["rest_node_volume"], float(state.density), out=state.mass)
 
     def update(self, state: State, dt: float) -> None:
         self._grow(state, state.t, state.t + dt)

@@ -15,8 +15,10 @@ fraction ``gm_e`` (``state.extra["cortical_fraction"]``, 0 without a growth plug
 Growth tensors are transversely isotropic, ``G = g_t I + (g_n - g_t) n n^T``: a unit direction ``n`` per tet
 (``growth_direction``, set once by a growth plugin's setup; zero for isotropic growth) and two stretches,
 ``g_t`` across it and ``g_n`` along it (``growth_tangential``, ``growth_normal``, 1 without growth), which a
-growth plugin such as `cortical-growth` keeps up to date with the nodes' grown rest volumes
-(``rest_node_volume``).  The form covers the cortex's tangential growth, a core's isotropic growth and a
+growth plugin such as `cortical-growth` keeps up to date.  The nodes' grown rest volumes
+(``rest_node_volume``, a quarter of ``det(G_e Ar0_e) / 6 = g_t^2 g_n det(Ar0_e) / 6`` of each of their tets) follow
+from them: this plugin sums them at every force sum, in the same pass as the current volumes (a growth plugin
+sets the masses ``density V0`` from them after it, in its own ``add_force``).  The form covers the cortex's tangential growth, a core's isotropic growth and a
 layer's growth along one axis; it lets the regular branch use constants of the reference shape and two
 numbers a tet (``B = A M A^T``, ``_tet_kernels``), so that a growth update writes two numbers, not a matrix.
 
@@ -27,7 +29,7 @@ instead of stopping the run; :meth:`NeoHookean.report` counts them at snapshots 
 Written with its own kernels, not as element terms of the fused pass: the J-bar needs every
 node's volume before any tet's stress, a sweep over all tets before the force sweep, which the
 fused pass's one sweep (an element's update, then its force) cannot express.  Each sweep writes
-per-tet results (volume shares, corner forces: 96 bytes a tet) that a per-node gather then sums in
+per-tet results (volume shares, current and rest, and corner forces: 112 bytes a tet) that a per-node gather then sums in
 tet order, so no two threads add into one node; on one thread each tet adds straight into the nodes, in
 tet order, the same terms in the same order: a run is bitwise the same on any number of threads.
 
@@ -81,7 +83,8 @@ class NeoHookean(Force):
         "cortical_fraction": Variable(("tet",), "", "cortical fraction gm of each tet (its shear modulus "
                                       "mu_w (1 - gm) + mu_g gm)"),
         "rest_node_volume": Variable(("node",), "volume", "grown rest volume V0 of each node: a quarter of the "
-                                     "grown rest volumes of its tets", shared=True),
+                                     "grown rest volumes of its tets, summed at each force sum from the growth "
+                                     "stretches"),
         "node_volume": Variable(("node",), "volume", "current volume V of each node, at the last force sum"),
         "node_volume_ratio": Variable(("node",), "", "V / V0 of each node, at the last force sum"),
         "reference_position": Variable(("node", "xyz"), "length", "the start positions: the tets' reference shapes"),
@@ -108,11 +111,14 @@ class NeoHookean(Force):
         volume = state.scene.volume
         self.tets = volume.tets
         self.ptr, self.incidence = node_incidence(volume.tets, volume.n_nodes)
-        self.shares = np.zeros(volume.n_tets)
+        self.rest_share = np.ascontiguousarray(volume.tet_volumes(state.extra["reference_position"]) / 4.0)
+        """(n_tets,) ``det(Ar0) / 24``: a quarter of each tet's reference volume."""
+        self.shares = np.zeros((volume.n_tets, 2))
         self.corner_forces = np.zeros((4 * volume.n_tets, 3))
         self.unsure = np.zeros(volume.n_tets, dtype=np.bool_)
         self.cube_root = state.extra["cube_root"]  # each tet's J^(-1/3) at the last force sum: the series' start
         self.scratch = np.zeros((volume.n_nodes, 3))
+        self.volume_sums = np.zeros((volume.n_nodes, 2))
         self.inverted = 0
         self._shape = None  # the reference shape's constants, at the first force sum (after the growth's setup)
 
@@ -125,12 +131,15 @@ class NeoHookean(Force):
         return node_kernels_parallel(len(self.tets), PARALLEL_MIN_TETS)
 
     def _volumes(self, state: State) -> None:
+        """The nodes' current and grown rest volumes and their ratio (``node_volume``, ``rest_node_volume``,
+        ``node_volume_ratio``), from the positions and the growth stretches."""
         extra = state.extra
+        growth = (extra["growth_tangential"], extra["growth_normal"], self.rest_share)
         if not self._parallel():
-            scatter_volumes(state.position, self.tets, extra["rest_node_volume"], extra["node_volume"],
-                            extra["node_volume_ratio"])
+            scatter_volumes(state.position, self.tets, *growth, self.volume_sums, extra["rest_node_volume"],
+                            extra["node_volume"], extra["node_volume_ratio"])
             return
-        kernels.tet_volume_shares_parallel(state.position, self.tets, self.shares)
+        kernels.tet_volume_shares_parallel(state.position, self.tets, *growth, self.shares)
         kernels.gather_volumes_parallel(self.ptr, self.incidence, self.shares, extra["rest_node_volume"],
                                         extra["node_volume"], extra["node_volume_ratio"])
 

@@ -16,7 +16,14 @@ def grown(**params):
     state = State.initial(make_volume_scene(3), density=0.01)
     neo, growth = NeoHookean(NeoHookeanParams()), CorticalGrowth(CorticalGrowthParams(mask="none", **params))
     setup_plugins(state, [neo, growth])
+    growth.neo = neo  # the force sum that follows an update (rest volumes, then masses)
     return state, growth
+
+
+def sum_forces(state, growth):
+    """The two plugins' force sum, in spec order: neo-hookean sums the grown rest volumes, growth sets the masses."""
+    growth.neo.add_force(state)
+    growth.add_force(state)
 
 
 def rest_shape_inverse(state):
@@ -49,6 +56,7 @@ def test_the_update_from_t_grows_the_rest_shapes_by_the_amount_at_t(core_ratio):
     growth.update(state, 0.01)
     inverse, det = expected_inverse(state, growth, 0.3)
     assert np.abs(rest_shape_inverse(state) - inverse).max() < 1e-12
+    sum_forces(state, growth)
     assert state.extra["rest_node_volume"].sum() == pytest.approx(det.sum() / 6, rel=1e-12)
     assert np.allclose(state.mass, 0.01 * state.extra["rest_node_volume"], rtol=1e-15)
     # and the shear moduli of the later time
@@ -79,6 +87,7 @@ def test_the_growth_is_tangential_near_the_surface_and_none_deep_inside():
 
 def test_the_first_force_sum_sees_no_growth():
     state, growth = grown(rate=1.829)
+    sum_forces(state, growth)
     x = state.extra["reference_position"]
     assert np.allclose(state.extra["rest_node_volume"], state.scene.volume.nodal_volumes(x), rtol=1e-14)
 

@@ -23,7 +23,6 @@ def grown_state(seed: int = 0, strain: float = 0.05):
     state.extra["growth_tangential"][:] = 1.0 + strain * rng.uniform(-1, 1, n_tets)
     state.extra["growth_normal"][:] = 1.0 + strain * rng.uniform(-1, 1, n_tets)
     state.extra["cortical_fraction"][:] = rng.uniform(0, 1, n_tets)
-    state.extra["rest_node_volume"] *= 1.0 + 0.1 * rng.uniform(-1, 1, state.position.shape[0])
     return state, plugin
 
 
