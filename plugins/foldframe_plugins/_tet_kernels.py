@@ -278,22 +278,28 @@ def _put(g: np.ndarray, e: int, g1: tuple, g2: tuple, g3: tuple) -> None:
         g[4 * e, c] = ((0.0 - g1[c]) - g2[c]) - g3[c]
 
 
+CORNER_CHUNK = 1024
+"""Tets per call of :func:`_regular_corner_forces` in :func:`_tet_corner_forces`'s parallel loop."""
+
+
 @njit(cache=True)
-def _put_regular(x: np.ndarray, tets: np.ndarray, e: int, data: np.ndarray, tangential: np.ndarray,
-                 normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray, mu_g: float, mu_w: float, bulk: float,
-                 floor: float, cube_root: np.ndarray, g: np.ndarray) -> bool:
-    """Tet e's corner forces into rows ``4 e ..`` of ``g`` and its ``J^(-1/3)`` into ``cube_root`` if it is in the
-    regular branch; returns whether it was.  A function of its own (not inlined into the parallel loop: numba's
-    parallel analysis fails on the tuples of the inlined helpers)."""
-    c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-    ok, j, b, ca = _regular_shape(_edge_matrix(x, c0, c1, c2, c3), data[e], tangential[e], normal[e], floor)
-    if ok:
-        gm = fraction[e]
-        y, g1, g2, g3 = _regular_forces(j, b, ca, 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3]),
-                                        mu_w * (1.0 - gm) + mu_g * gm, bulk, cube_root[e])
-        cube_root[e] = y
-        _put(g, e, g1, g2, g3)
-    return ok
+def _regular_corner_forces(start: int, stop: int, x: np.ndarray, tets: np.ndarray, data: np.ndarray,
+                           tangential: np.ndarray, normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray,
+                           mu_g: float, mu_w: float, bulk: float, floor: float, g: np.ndarray, unsure: np.ndarray,
+                           cube_root: np.ndarray) -> None:
+    """:func:`_tet_corner_forces` for the tets ``start..stop - 1``: a serial function of its own, so that the
+    parallel loop only hands out chunks (numba's parallel analysis fails on the tuples of the inlined helpers,
+    and a call per tet costs a quarter of the tet)."""
+    for e in range(start, stop):
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        ok, j, b, ca = _regular_shape(_edge_matrix(x, c0, c1, c2, c3), data[e], tangential[e], normal[e], floor)
+        unsure[e] = not ok
+        if ok:
+            gm = fraction[e]
+            y, g1, g2, g3 = _regular_forces(j, b, ca, 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3]),
+                                            mu_w * (1.0 - gm) + mu_g * gm, bulk, cube_root[e])
+            cube_root[e] = y
+            _put(g, e, g1, g2, g3)
 
 
 def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, data: np.ndarray, tangential: np.ndarray,
@@ -306,10 +312,11 @@ def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, data: np.ndarray, tangen
     ``mu_w (1 - gm) + mu_g gm``); ratio (n_nodes,) each node's current over grown rest volume (averaged
     over a tet's corners: its J-bar); bulk K; eps the floor stretch; ``cube_root`` (n_tets,) each tet's
     ``J^(-1/3)`` of the last call, from which :func:`_inverse_cube_root` finds this call's."""
-    floor = eps * eps
-    for e in prange(tets.shape[0]):
-        unsure[e] = not _put_regular(x, tets, e, data, tangential, normal, fraction, ratio, mu_g, mu_w, bulk, floor,
-                                     cube_root, g)
+    n = tets.shape[0]
+    for chunk in prange((n + CORNER_CHUNK - 1) // CORNER_CHUNK):
+        start = chunk * CORNER_CHUNK
+        _regular_corner_forces(start, min(n, start + CORNER_CHUNK), x, tets, data, tangential, normal, fraction,
+                               ratio, mu_g, mu_w, bulk, eps * eps, g, unsure, cube_root)
 
 
 tet_corner_forces, tet_corner_forces_parallel = serial_and_parallel(_tet_corner_forces)
