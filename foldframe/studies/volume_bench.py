@@ -15,10 +15,21 @@ thread's CPU time (``cpu_ms_1_thread``, ``cpu_ratio_1_thread``), which a loaded 
 wall time (only partly: other processes still share the caches).
 ``bytes_per_tet`` is the memory the
 simulation's arrays hold per tet (state, plugin arrays and the neo-hookean's buffers).
+
+On a loaded machine the wall-time medians say little (a row that runs just after the process slept gets
+the core first; docs/speed.md, the volumetric step's second round), so a second loop times the rows again
+in alternating order and keeps the **fastest** wall time of each (``fastest_ms``, ``fastest_ratio_1_thread``):
+the steps no other process interrupted, which on a quiet machine are the medians.
 """
 from __future__ import annotations
 
 import numpy as np
+
+import math
+import time
+from collections.abc import Callable
+
+import numba
 
 from foldframe.core.simulation import Simulation
 from foldframe.studies.timing import machine, time_interleaved_threads, thread_counts
@@ -51,11 +62,30 @@ def simulation_bytes(sim: Simulation) -> int:
     return sum(a.nbytes for a in arrays.values())
 
 
+def fastest_wall_times(rows: list[tuple[str, int, Callable[[], None]]], n_rounds: int) -> dict[tuple[str, int], float]:
+    """The fastest wall time (ms) of each ``(name, threads, step)`` row over ``n_rounds`` rounds that call every
+    row once, in turn, in spec order on even rounds and reversed on odd ones (no row always follows the same
+    one); numba's thread count is set per row and restored after."""
+    previous = numba.get_num_threads()
+    fastest = {(name, threads): math.inf for name, threads, _ in rows}
+    try:
+        for round_ in range(n_rounds):
+            for name, threads, step in (rows if round_ % 2 == 0 else rows[::-1]):
+                numba.set_num_threads(threads)
+                started = time.perf_counter()
+                step()
+                fastest[(name, threads)] = min(fastest[(name, threads)], 1e3 * (time.perf_counter() - started))
+    finally:
+        numba.set_num_threads(previous)
+    return fastest
+
+
 def run_volume_bench(n_tets: int = 35_000, n_steps: int = 60) -> dict:
     """Time the hand-written step and foldframe's on one ball, interleaved; returns one dict with
     ``rows`` (name, ms per step at each thread count, ns per tet-step), the ratio of foldframe's
     single-thread step to the hand-written one, ``max_difference`` of their positions after the
-    same steps, ``bytes_per_tet`` and the machine."""
+    same steps, ``fastest_ms`` (``"NAME THREADS"``: the fastest wall time of a second, alternating loop of
+    ``n_steps`` rounds) and ``fastest_ratio_1_thread``, ``bytes_per_tet`` and the machine."""
     from foldframe.geometry.tetrahedralize import ball_mesh
     from foldframe.studies.volume_yardstick import BRAINGROWTH, VolumeYardstick
 
@@ -69,12 +99,15 @@ def run_volume_bench(n_tets: int = 35_000, n_steps: int = 60) -> dict:
     timed = time_interleaved_threads({"hand": hand.step, "foldframe": sim.step}, n_steps, threads, cpu=cpu)
     timed["hand"] = {1: timed["hand"][1]}  # the hand-written step is single-threaded: its other rows are the same
     n_hand, n_ours = hand.n, sim.state.step
+    difference = float(np.abs(hand.positions - sim.state.position).max()) if n_hand == n_ours else None
+    fastest = fastest_wall_times([("hand", 1, hand.step), *(("foldframe", t, sim.step) for t in threads)], n_steps)
     rows = [{"name": name, "ms": per, "ns_per_tet": {t: 1e6 * ms / volume.n_tets for t, ms in per.items()}}
             for name, per in timed.items()]
-    difference = float(np.abs(hand.positions - sim.state.position).max()) if n_hand == n_ours else None
     return {"n_tets": volume.n_tets, "n_nodes": volume.n_nodes, "n_surface": volume.n_surface, "steps": n_steps,
             "rows": rows, "ratio_1_thread": timed["foldframe"][1] / timed["hand"][1],
             "cpu_ms_1_thread": cpu, "cpu_ratio_1_thread": cpu["foldframe"] / cpu["hand"],
+            "fastest_ms": {f"{name} {t}": ms for (name, t), ms in fastest.items()},
+            "fastest_ratio_1_thread": fastest[("foldframe", 1)] / fastest[("hand", 1)],
             "max_difference": difference, "bytes_per_tet": simulation_bytes(sim) / volume.n_tets,
             "threads": list(threads), "machine": machine()}
 
@@ -94,6 +127,10 @@ def format_volume_bench(result: dict) -> str:
                  f"{result['cpu_ratio_1_thread']:.2f}x in the thread's CPU time ({cpu['foldframe']:.2f} / "
                  f"{cpu['hand']:.2f} ms, less sensitive to other processes' load than wall time); memory "
                  f"{result['bytes_per_tet']:.0f} bytes per tet")
+    fast = ", ".join(f"{key} thread{'' if key.endswith(' 1') else 's'} {ms:.2f} ms"
+                     for key, ms in result["fastest_ms"].items())
+    lines.append(f"fastest steps (wall time; on a loaded machine, the ones no other process interrupted): {fast}; "
+                 f"foldframe / hand-written on one thread {result['fastest_ratio_1_thread']:.2f}x")
     if result["max_difference"] is not None:
         lines.append(f"largest position difference after the same steps: {result['max_difference']:.2g}")
     return "\n".join(lines)

@@ -10,5 +10,7 @@ def test_the_volume_bench_times_the_same_steps_as_the_hand_written_one():
     assert names == ["hand", "foldframe"]
     assert 100 < result["bytes_per_tet"] < 2_000
     assert set(result["cpu_ms_1_thread"]) == {"hand", "foldframe"} and result["cpu_ratio_1_thread"] > 0
+    assert {"hand 1", "foldframe 1"} <= set(result["fastest_ms"]) and result["fastest_ratio_1_thread"] > 0
     text = format_volume_bench(result)
     assert "foldframe / hand-written, one thread" in text and "CPU time" in text and "bytes per tet" in text
+    assert "fastest steps" in text
