@@ -27,24 +27,34 @@ def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
     return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
-def _tet_volume_shares(x: np.ndarray, tets: np.ndarray, out: np.ndarray) -> None:
-    """``out_e = det(A_e) / 24``, a quarter of each tet's signed volume, (n_tets,)."""
+def _tet_volume_shares(x: np.ndarray, tets: np.ndarray, tangential: np.ndarray, normal: np.ndarray,
+                       rest_share: np.ndarray, out: np.ndarray) -> None:
+    """``out[e, 0] = det(A_e) / 24``, a quarter of each tet's signed volume, and ``out[e, 1] = g_t^2 g_n
+    rest_share_e``, a quarter of its grown rest volume ``det(G Ar0) / 6`` (``rest_share = det(Ar0) / 24``,
+    ``det G = g_t^2 g_n``), (n_tets, 2)."""
     for e in prange(tets.shape[0]):
         c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
-        out[e] = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
-                       x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
-                       x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
+        out[e, 0] = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
+                          x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
+                          x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
+        g_t = tangential[e]
+        out[e, 1] = g_t * g_t * normal[e] * rest_share[e]
 
 
 def _gather_volumes(ptr: np.ndarray, incidence: np.ndarray, share: np.ndarray, rest_node_volume: np.ndarray,
                     out: np.ndarray, ratio: np.ndarray) -> None:
-    """``out_v`` = the sum of the shares of the tets at node v, in tet order; ``ratio_v = out_v / rest_v``."""
+    """``out_v`` and ``rest_node_volume_v`` = the sums of the current and grown rest shares (``share``, (n_tets, 2))
+    of the tets at node v, in tet order; ``ratio_v = out_v / rest_node_volume_v``."""
     for v in prange(out.shape[0]):
         total = 0.0
+        rest = 0.0
         for k in range(ptr[v], ptr[v + 1]):
-            total += share[incidence[k] >> 2]
+            e = incidence[k] >> 2
+            total += share[e, 0]
+            rest += share[e, 1]
         out[v] = total
-        ratio[v] = total / rest_node_volume[v]
+        rest_node_volume[v] = rest
+        ratio[v] = total / rest
 
 
 def _gather_forces(ptr: np.ndarray, incidence: np.ndarray, corner_force: np.ndarray, f: np.ndarray) -> None:
@@ -118,8 +128,9 @@ def _cofactor3(m) -> tuple:
 
 
 @njit(cache=True, inline="always")
-def _edge_matrix(x: np.ndarray, tets: np.ndarray, e: int) -> tuple:
-    c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+def _edge_matrix(x: np.ndarray, c0: int, c1: int, c2: int, c3: int) -> tuple:
+    """The edge matrix of the tet with corners c0..c3 (row-major 9-tuple); the corners are passed loaded, so
+    that the stores into force arrays after it do not make the compiler load them again."""
     return (x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
             x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
             x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2])
@@ -187,32 +198,32 @@ def _grown_cauchy_green(a: tuple, d: np.ndarray, alpha: float, beta: float) -> t
 
 
 @njit(cache=True, inline="always")
-def _regular_corner_forces(x: np.ndarray, tets: np.ndarray, e: int, data: np.ndarray, tangential: np.ndarray,
-                           normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray, mu_g: float, mu_w: float,
-                           bulk: float, floor: float, guess: float) -> tuple:
-    """Tet e in the regular branch: ``(ok, J^(-1/3), g1, g2, g3)``, the forces ``-(1/6) sigma cof(A)`` on
-    corners 1..3 (3-tuples), ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I``.  ``ok`` is False (and the rest
-    meaningless) where Gershgorin's bound cannot place the smallest eigenvalue of B at least ``floor``
+def _regular_shape(a: tuple, d: np.ndarray, g_t: float, g_n: float, floor: float) -> tuple:
+    """``(ok, J, B, cof(A))`` of a tet with edge matrix ``a`` (row-major 9-tuple), its row ``d`` of
+    :func:`shape_constants` and its growth stretches: ``B = A M A^T`` (xx, xy, xz, yy, yz, zz), ``J = det F``.
+    ``ok`` is False where Gershgorin's bound cannot place the smallest eigenvalue of B at least ``floor``
     or J is not positive: the exact pass decides those."""
-    a = _edge_matrix(x, tets, e)
-    d = data[e]
-    across, along = 1.0 / tangential[e], 1.0 / normal[e]
+    across, along = 1.0 / g_t, 1.0 / g_n
     alpha = across * across
-    b00, b01, b02, b11, b12, b22 = _grown_cauchy_green(a, d, alpha, along * along - alpha)
+    b = _grown_cauchy_green(a, d, alpha, along * along - alpha)  # xx, xy, xz, yy, yz, zz
     ca = _cofactor3(a)
     j = (a[0] * ca[0] + a[1] * ca[1] + a[2] * ca[2]) * d[9] * alpha * along
-    zero = (0.0, 0.0, 0.0)
-    if not (j > 0.0 and min(b00 - abs(b01) - abs(b02),
-                            min(b11 - abs(b01) - abs(b12), b22 - abs(b02) - abs(b12))) >= floor):
-        return False, guess, zero, zero, zero
-    jbar = 0.25 * (ratio[tets[e, 0]] + ratio[tets[e, 1]] + ratio[tets[e, 2]] + ratio[tets[e, 3]])
-    mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
+    ok = j > 0.0 and min(b[0] - abs(b[1]) - abs(b[2]), min(b[3] - abs(b[1]) - abs(b[4]),
+                                                          b[5] - abs(b[2]) - abs(b[4]))) >= floor
+    return ok, j, b, ca
+
+
+@njit(cache=True, inline="always")
+def _regular_forces(j: float, b: tuple, ca: tuple, jbar: float, mu: float, bulk: float, guess: float) -> tuple:
+    """A regular tet's ``(J^(-1/3), g1, g2, g3)``: the forces ``-(1/6) sigma cof(A)`` on corners 1..3
+    (3-tuples), ``sigma = mu J^(-5/3) dev(B) + K (Jbar - 1) I``, from :func:`_regular_shape`'s J, B and
+    cof(A); ``guess`` the tet's last ``J^(-1/3)``."""
     y = _inverse_cube_root(j, guess)
     y2 = y * y
     s = mu * y2 * y2 * y  # mu J^(-5/3)
-    p = bulk * (jbar - 1.0) - s * (b00 + b11 + b22) * (1.0 / 3.0)
-    s00, s11, s22 = s * b00 + p, s * b11 + p, s * b22 + p
-    s01, s02, s12 = s * b01, s * b02, s * b12
+    p = bulk * (jbar - 1.0) - s * (b[0] + b[3] + b[5]) * (1.0 / 3.0)
+    s00, s11, s22 = s * b[0] + p, s * b[3] + p, s * b[5] + p
+    s01, s02, s12 = s * b[1], s * b[2], s * b[4]
     k = -1.0 / 6.0
     g1 = (k * (s00 * ca[0] + s01 * ca[3] + s02 * ca[6]), k * (s01 * ca[0] + s11 * ca[3] + s12 * ca[6]),
           k * (s02 * ca[0] + s12 * ca[3] + s22 * ca[6]))
@@ -220,7 +231,7 @@ def _regular_corner_forces(x: np.ndarray, tets: np.ndarray, e: int, data: np.nda
           k * (s02 * ca[1] + s12 * ca[4] + s22 * ca[7]))
     g3 = (k * (s00 * ca[2] + s01 * ca[5] + s02 * ca[8]), k * (s01 * ca[2] + s11 * ca[5] + s12 * ca[8]),
           k * (s02 * ca[2] + s12 * ca[5] + s22 * ca[8]))
-    return True, y, g1, g2, g3
+    return y, g1, g2, g3
 
 
 @njit(cache=True)
@@ -236,7 +247,8 @@ def _exact_corner_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray,
     n = direction[e]
     grow = tangential[e] * np.eye(3) + (normal[e] - tangential[e]) * np.outer(n, n)
     ar = grow @ ar0
-    fmat = np.array(_edge_matrix(x, tets, e)).reshape(3, 3) @ np.linalg.inv(ar)
+    a = _edge_matrix(x, tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3])
+    fmat = np.array(a).reshape(3, 3) @ np.linalg.inv(ar)
     j = np.linalg.det(fmat)
     jbar = 0.25 * (ratio[tets[e, 0]] + ratio[tets[e, 1]] + ratio[tets[e, 2]] + ratio[tets[e, 3]])
     mu = mu_w * (1.0 - fraction[e]) + mu_g * fraction[e]
@@ -266,6 +278,30 @@ def _put(g: np.ndarray, e: int, g1: tuple, g2: tuple, g3: tuple) -> None:
         g[4 * e, c] = ((0.0 - g1[c]) - g2[c]) - g3[c]
 
 
+CORNER_CHUNK = 1024
+"""Tets per call of :func:`_regular_corner_forces` in :func:`_tet_corner_forces`'s parallel loop."""
+
+
+@njit(cache=True)
+def _regular_corner_forces(start: int, stop: int, x: np.ndarray, tets: np.ndarray, data: np.ndarray,
+                           tangential: np.ndarray, normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray,
+                           mu_g: float, mu_w: float, bulk: float, floor: float, g: np.ndarray, unsure: np.ndarray,
+                           cube_root: np.ndarray) -> None:
+    """:func:`_tet_corner_forces` for the tets ``start..stop - 1``: a serial function of its own, so that the
+    parallel loop only hands out chunks (numba's parallel analysis fails on the tuples of the inlined helpers,
+    and a call per tet costs a quarter of the tet)."""
+    for e in range(start, stop):
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        ok, j, b, ca = _regular_shape(_edge_matrix(x, c0, c1, c2, c3), data[e], tangential[e], normal[e], floor)
+        unsure[e] = not ok
+        if ok:
+            gm = fraction[e]
+            y, g1, g2, g3 = _regular_forces(j, b, ca, 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3]),
+                                            mu_w * (1.0 - gm) + mu_g * gm, bulk, cube_root[e])
+            cube_root[e] = y
+            _put(g, e, g1, g2, g3)
+
+
 def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, data: np.ndarray, tangential: np.ndarray,
                        normal: np.ndarray, fraction: np.ndarray, ratio: np.ndarray, mu_g: float, mu_w: float,
                        bulk: float, eps: float, g: np.ndarray, unsure: np.ndarray, cube_root: np.ndarray) -> None:
@@ -276,14 +312,11 @@ def _tet_corner_forces(x: np.ndarray, tets: np.ndarray, data: np.ndarray, tangen
     ``mu_w (1 - gm) + mu_g gm``); ratio (n_nodes,) each node's current over grown rest volume (averaged
     over a tet's corners: its J-bar); bulk K; eps the floor stretch; ``cube_root`` (n_tets,) each tet's
     ``J^(-1/3)`` of the last call, from which :func:`_inverse_cube_root` finds this call's."""
-    floor = eps * eps
-    for e in prange(tets.shape[0]):
-        ok, y, g1, g2, g3 = _regular_corner_forces(x, tets, e, data, tangential, normal, fraction, ratio, mu_g,
-                                                   mu_w, bulk, floor, cube_root[e])
-        unsure[e] = not ok
-        if ok:
-            cube_root[e] = y
-            _put(g, e, g1, g2, g3)
+    n = tets.shape[0]
+    for chunk in prange((n + CORNER_CHUNK - 1) // CORNER_CHUNK):
+        start = chunk * CORNER_CHUNK
+        _regular_corner_forces(start, min(n, start + CORNER_CHUNK), x, tets, data, tangential, normal, fraction,
+                               ratio, mu_g, mu_w, bulk, eps * eps, g, unsure, cube_root)
 
 
 tet_corner_forces, tet_corner_forces_parallel = serial_and_parallel(_tet_corner_forces)
@@ -305,13 +338,13 @@ def add_unsure_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray, di
 
 
 @njit(cache=True, inline="always")
-def _scatter(f: np.ndarray, tets: np.ndarray, e: int, g1: tuple, g2: tuple, g3: tuple) -> None:
-    """Corners 1..3 of tet e get g1..g3 and corner 0 minus their sum, computed as :func:`_put` does."""
+def _scatter(f: np.ndarray, c0: int, c1: int, c2: int, c3: int, g1: tuple, g2: tuple, g3: tuple) -> None:
+    """Corners c1..c3 of a tet get g1..g3 and corner c0 minus their sum, computed as :func:`_put` does."""
     for c in range(3):
-        f[tets[e, 0], c] += ((0.0 - g1[c]) - g2[c]) - g3[c]
-        f[tets[e, 1], c] += g1[c]
-        f[tets[e, 2], c] += g2[c]
-        f[tets[e, 3], c] += g3[c]
+        f[c0, c] += ((0.0 - g1[c]) - g2[c]) - g3[c]
+        f[c1, c] += g1[c]
+        f[c2, c] += g2[c]
+        f[c3, c] += g3[c]
 
 
 @njit(cache=True)
@@ -328,15 +361,18 @@ def scatter_corner_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray
     inverted = 0
     scratch[:] = 0.0
     for e in range(tets.shape[0]):
-        ok, y, g1, g2, g3 = _regular_corner_forces(x, tets, e, data, tangential, normal, fraction, ratio, mu_g,
-                                                   mu_w, bulk, floor, cube_root[e])
+        c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
+        ok, j, b, ca = _regular_shape(_edge_matrix(x, c0, c1, c2, c3), data[e], tangential[e], normal[e], floor)
         if ok:
+            gm = fraction[e]
+            y, g1, g2, g3 = _regular_forces(j, b, ca, 0.25 * (ratio[c0] + ratio[c1] + ratio[c2] + ratio[c3]),
+                                            mu_w * (1.0 - gm) + mu_g * gm, bulk, cube_root[e])
             cube_root[e] = y
         else:
             flipped, g1, g2, g3 = _exact_corner_forces(x, reference, tets, e, direction, tangential, normal,
                                                        fraction, ratio, mu_g, mu_w, bulk, eps)
             inverted += flipped
-        _scatter(scratch, tets, e, g1, g2, g3)
+        _scatter(scratch, c0, c1, c2, c3, g1, g2, g3)
     for v in range(f.shape[0]):
         for c in range(3):
             f[v, c] += scratch[v, c]
@@ -344,22 +380,28 @@ def scatter_corner_forces(x: np.ndarray, reference: np.ndarray, tets: np.ndarray
 
 
 @njit(cache=True)
-def scatter_volumes(x: np.ndarray, tets: np.ndarray, rest_node_volume: np.ndarray, out: np.ndarray,
+def scatter_volumes(x: np.ndarray, tets: np.ndarray, tangential: np.ndarray, normal: np.ndarray,
+                    rest_share: np.ndarray, sums: np.ndarray, rest_node_volume: np.ndarray, out: np.ndarray,
                     ratio: np.ndarray) -> None:
     """The one-thread form of :func:`tet_volume_shares` and :func:`gather_volumes`, to the bit: a quarter of
-    each tet's volume added into ``out`` (n_nodes,), zeroed first, in tet order; ``ratio = out / rest``."""
-    out[:] = 0.0
+    each tet's current and grown rest volume added into ``sums`` (n_nodes, 2), zeroed first, in tet order
+    (the two sums of a node side by side: one cache line); then copied into ``out`` and ``rest_node_volume``
+    (n_nodes,), and ``ratio = out / rest_node_volume``."""
+    sums[:] = 0.0
     for e in range(tets.shape[0]):
         c0, c1, c2, c3 = tets[e, 0], tets[e, 1], tets[e, 2], tets[e, 3]
         share = _det3(x[c1, 0] - x[c0, 0], x[c2, 0] - x[c0, 0], x[c3, 0] - x[c0, 0],
                       x[c1, 1] - x[c0, 1], x[c2, 1] - x[c0, 1], x[c3, 1] - x[c0, 1],
                       x[c1, 2] - x[c0, 2], x[c2, 2] - x[c0, 2], x[c3, 2] - x[c0, 2]) / 24.0
-        out[c0] += share
-        out[c1] += share
-        out[c2] += share
-        out[c3] += share
+        g_t = tangential[e]
+        rest = g_t * g_t * normal[e] * rest_share[e]
+        for c in (c0, c1, c2, c3):
+            sums[c, 0] += share
+            sums[c, 1] += rest
     for v in range(out.shape[0]):
-        ratio[v] = out[v] / rest_node_volume[v]
+        out[v] = sums[v, 0]
+        rest_node_volume[v] = sums[v, 1]
+        ratio[v] = sums[v, 0] / sums[v, 1]
 
 
 @njit(cache=True)
