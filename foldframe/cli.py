@@ -312,9 +312,9 @@ def _open_results(paths: list[Path], with_claims: bool = True):
                 claims = sweep_verdicts(paths[0])
             except FoldframeError as exc:  # the runs are still worth seeing
                 print(f"foldframe: note: the claims are not shown: {exc}", file=sys.stderr)
-        return open_runs(paths[0]), claims
+        return open_runs(paths[0], dask=False), claims  # the page reads every value: no task graphs
     if len(paths) == 1:
-        return open_run(paths[0]), []
+        return open_run(paths[0], dask=False), []
     stores = []
     for path in paths:
         if (path / "sweep.json").exists():
@@ -322,7 +322,7 @@ def _open_results(paths: list[Path], with_claims: bool = True):
             stores.extend(path / r["store"] for r in index["runs"] if r.get("status") == "complete")
         else:
             stores.append(path)
-    return open_runs(stores), []
+    return open_runs(stores, dask=False), []
 
 
 def _print_run_summary(path: Path) -> None:

@@ -76,7 +76,7 @@ def open_run(path: str | Path, *, dask: bool = True) -> xr.Dataset:
     return open_committed(path, dask=dask)
 
 
-def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) -> xr.Dataset:
+def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False, dask: bool = True) -> xr.Dataset:
     """Many runs as one lazy Dataset along ``run`` (or, with ``grid``, one dim per parameter).
 
     source : a sweep folder (or its ``sweep.json``), or a list of run stores; for a list the
@@ -84,9 +84,11 @@ def open_runs(source: str | Path | Sequence[str | Path], *, grid: bool = False) 
     grid : reshape ``run`` into one dimension per independent swept parameter; the runs
         must then cover every combination exactly once (parameters that follow another,
         like a variant's, become coordinates along the dimension they follow)
+    dask : ``False`` reads every run into memory (numpy) as it combines them, without dask's task
+        graphs: for a reader that takes everything anyway (the results page), several times cheaper
     """
     entries, title = _entries(source)
-    datasets = [_open_committed_run(e.store) for e in entries]
+    datasets = [_open_committed_run(e.store, dask) for e in entries]
     coord_names = list(dict.fromkeys(name for e in entries for name in e.coords))
     ds = _combine(entries, datasets, coord_names)
     if title:
@@ -110,7 +112,7 @@ def _entries(source: str | Path | Sequence[str | Path]) -> tuple[list[_Entry], s
     return _entries_from_stores([Path(p) for p in source]), None
 
 
-def _open_committed_run(store: Path) -> xr.Dataset | None:
+def _open_committed_run(store: Path, dask: bool = True) -> xr.Dataset | None:
     """The run's Dataset; None for a run with no store, or none committed yet (it stopped, or is
     starting, before its first snapshot): such a run is all NaN in the combination, with its status."""
     from foldframe.io.store_policy import store_status
@@ -120,7 +122,7 @@ def _open_committed_run(store: Path) -> xr.Dataset | None:
         return None
     if status.kind == "not_foldframe":
         raise FoldframeError(f"{store}: not a foldframe result store")
-    return open_run(store)  # a damaged store: its one-line StoreError
+    return open_run(store, dask=dask)  # a damaged store: its one-line StoreError
 
 
 def _is_store(path: Path) -> bool:
@@ -238,6 +240,13 @@ def _template(present: list[tuple[_Entry, xr.Dataset]], times: np.ndarray) -> xr
     """All NaN, every variable of any run, on the shared times (the shape a missing run takes)."""
     variables: dict[str, xr.DataArray] = {}
     for _, ds in present:
+        if all(var.chunks is None for var in ds.data_vars.values()):  # opened without dask: nothing read
+            for name, var in ds.drop_vars("faces", errors="ignore").data_vars.items():
+                if name not in variables:
+                    shape = tuple(len(times) if dim == "time" else n for dim, n in zip(var.dims, var.shape))
+                    coords = {"time": times} if "time" in var.dims else {}
+                    variables[name] = xr.DataArray(np.full(shape, np.nan), dims=var.dims, coords=coords)
+            continue
         full = ds.drop_vars("faces", errors="ignore").reindex(time=times)
         for name, var in full.data_vars.items():
             variables.setdefault(name, xr.full_like(var, np.nan, dtype=float))

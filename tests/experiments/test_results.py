@@ -71,6 +71,10 @@ def test_a_shorter_run_is_padded_with_nan_and_named_in_the_attrs(write_spec, tmp
     np.testing.assert_array_equal(ds.area.sel(run="short").values[:2], open_run(short).area.values)
     assert ds.attrs["padded_runs"] == "short (2 of 3 snapshots, complete)"
     assert open_runs([long, short], grid=True).area.dims == ("time_t_end", "time")
+    read = open_runs([long, short], dask=False)  # the results page's reading: numpy, the same numbers
+    assert read.position.chunks is None and read.attrs["padded_runs"] == ds.attrs["padded_runs"]
+    for name in ds.variables:
+        np.testing.assert_array_equal(read[name].values, ds[name].values, err_msg=name)
 
 
 def test_runs_that_do_not_fit_together_are_refused_in_one_line(write_spec, tmp_path):
