@@ -6,6 +6,8 @@ are the boundary of the tets (no Steiner point on the boundary), so a volumetric
 surface is the surface it was made from (its regions, mask and measures apply as they are).
 Interior nodes are inserted by gmsh's 3D Delaunay refinement at a target edge length (by default
 the surface's mean edge), and the tets are then optimised by gmsh's optimiser (sliver removal).
+A :class:`PlateGrading` grades the size instead: fine tets through a layer under the surface (the
+volumetric model's cortical plate), growing to the coarse edge length in the core.
 Why gmsh (against TetGen, fTetWild and others, measured) is in docs/volume_meshes.md.
 
 :func:`ball_mesh` makes a deterministic quality mesh of the unit ball with about a given number
@@ -17,6 +19,7 @@ found it (initialised or not); they are not safe to call from two threads at onc
 from __future__ import annotations
 
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,6 +38,25 @@ option (measured 1.37-1.39 on a sphere and on fetal22); the size asked of gmsh i
 divided by this."""
 
 
+@dataclass(frozen=True)
+class PlateGrading:
+    """A mesh size graded by the depth below the surface (gmsh's Distance and Threshold fields).
+
+    Tets within ``depth`` of the surface have edges of about ``edge``; from there the edge grows
+    linearly with the depth to the volume's ``edge_length`` (the core's), reached at ``depth + ramp``.
+    All lengths in the units of the surface (e.g. mm).  ``ramp`` None: twice the edge's growth
+    (core edge - ``edge``), which keeps the size's gradient at 0.5 and the tets' quality.
+    The surface's own edges are kept whatever ``edge`` is: give a surface meshed at about ``edge``.
+    """
+
+    edge: float
+    depth: float
+    ramp: float | None = None
+
+    def ramp_for(self, core_edge: float) -> float:
+        """The ramp's length for a core of edge ``core_edge``."""
+        return 2.0 * max(core_edge - self.edge, 0.0) if self.ramp is None else float(self.ramp)
+
 def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Mean length of the surface's edges (each counted once), in the units of ``vertices``."""
     edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
@@ -43,11 +65,13 @@ def mean_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
 
 
 def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, edge_length: float | None = None, *,
-                   source: str = "surface") -> tuple[np.ndarray, np.ndarray]:
+                   plate: PlateGrading | None = None, source: str = "surface") -> tuple[np.ndarray, np.ndarray]:
     """Tets filling the closed surface ``vertices`` (n, 3) float64, ``faces`` (n_faces, 3).
 
     edge_length : target edge of the interior tets (units of ``vertices``, e.g. mm); None: the
         surface's mean edge length.  The boundary keeps the surface's own edges whatever it is.
+    plate : grade the size instead: ``plate.edge`` within ``plate.depth`` of the surface, growing to
+        ``edge_length`` (then the core's edge; None: 3 ``plate.edge``) deeper in (:class:`PlateGrading`)
     source : names the surface in messages
 
     Returns ``nodes`` (n_nodes, 3) float64, of which ``nodes[:n]`` is ``vertices`` exactly, and
@@ -57,11 +81,15 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, edge_length: float |
     """
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    h = mean_edge_length(vertices, faces) if edge_length is None else float(edge_length)
+    if plate is None:
+        h = mean_edge_length(vertices, faces) if edge_length is None else float(edge_length)
+    else:
+        _check_plate(plate, source)
+        h = 3.0 * plate.edge if edge_length is None else float(edge_length)
     if not np.isfinite(h) or h <= 0:
         raise SurfaceError(f"{source}: edge_length must be a positive length, got {edge_length!r}")
     with _gmsh_model(h / EDGE_PER_GMSH_SIZE) as gmsh:
-        nodes, tets = _mesh_volume(gmsh, vertices, faces, source)
+        nodes, tets = _mesh_volume(gmsh, vertices, faces, source, plate, h)
     tets = positively_oriented(nodes, tets)
     _check_boundary(vertices, faces, nodes, tets, source)
     return nodes, tets
@@ -106,14 +134,44 @@ def _set_options(gmsh, size: float) -> None:
         gmsh.option.setNumber(name, value)
 
 
-def _mesh_volume(gmsh, vertices: np.ndarray, faces: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray]:
-    """The surface as a discrete gmsh surface (node tags 1..n), the volume it bounds, meshed."""
+def _check_plate(plate: PlateGrading, source: str) -> None:
+    """The grading's edge and depth are positive lengths, its ramp (when given) not negative."""
+    for name, value in (("edge", plate.edge), ("depth", plate.depth), ("ramp", plate.ramp)):
+        if value is None and name == "ramp":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or \
+                value < 0 or (value == 0 and name != "ramp"):
+            raise SurfaceError(f"{source}: the plate's {name} must be a positive length, got {value!r}")
+
+
+def _grade_by_depth(gmsh, surface: int, plate: PlateGrading, core_edge: float) -> None:
+    """gmsh's size field: ``plate.edge`` to ``plate.depth`` below ``surface``, linear to ``core_edge``."""
+    fields = gmsh.model.mesh.field
+    distance = fields.add("Distance")
+    fields.setNumbers(distance, "SurfacesList", [surface])
+    threshold = fields.add("Threshold")
+    fields.setNumber(threshold, "InField", distance)
+    for name, value in (("SizeMin", plate.edge / EDGE_PER_GMSH_SIZE), ("SizeMax", core_edge / EDGE_PER_GMSH_SIZE),
+                        ("DistMin", plate.depth), ("DistMax", plate.depth + plate.ramp_for(core_edge))):
+        fields.setNumber(threshold, name, value)
+    fields.setAsBackgroundMesh(threshold)
+    low, high = sorted((plate.edge, core_edge))
+    gmsh.option.setNumber("Mesh.MeshSizeMin", low / EDGE_PER_GMSH_SIZE)
+    gmsh.option.setNumber("Mesh.MeshSizeMax", high / EDGE_PER_GMSH_SIZE)
+
+
+def _mesh_volume(gmsh, vertices: np.ndarray, faces: np.ndarray, source: str, plate: PlateGrading | None = None,
+                 core_edge: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The surface as a discrete gmsh surface (node tags 1..n), the volume it bounds, meshed (graded by
+    ``plate`` down to ``core_edge`` when given)."""
     n = len(vertices)
     surface = gmsh.model.addDiscreteEntity(2)
     gmsh.model.mesh.addNodes(2, surface, np.arange(1, n + 1), vertices.ravel())
     gmsh.model.mesh.addElementsByType(surface, 2, [], (faces + 1).ravel())
     gmsh.model.geo.addVolume([gmsh.model.geo.addSurfaceLoop([surface])])  # a discrete volume is not meshed
     gmsh.model.geo.synchronize()
+    if plate is not None:
+        _grade_by_depth(gmsh, surface, plate, core_edge)
     try:
         gmsh.model.mesh.generate(3)
     except Exception as exc:  # gmsh raises a bare Exception with its last error

@@ -31,6 +31,7 @@ import xarray as xr
 
 from foldframe.errors import FoldframeError
 from foldframe.geometry.tet_quality import signed_volumes
+from foldframe.geometry.tetrahedralize import PlateGrading, tetrahedralize
 
 
 def geodesic_sphere(frequency: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,16 +75,23 @@ def fetal22_surface(frequency: int) -> tuple[np.ndarray, np.ndarray]:
     return directions * radius(directions)[:, None], faces
 
 
-def write_fetal22_volume(frequency: int, path: str | Path, edge_length: float | None = None) -> Path:
-    """Tetrahedralize :func:`fetal22_surface` (gmsh, cached) and write it as a ``.mesh`` file (mm).
+def write_fetal22_volume(frequency: int, path: str | Path, edge_length: float | None = None,
+                         plate: PlateGrading | None = None) -> Path:
+    """Tetrahedralize :func:`fetal22_surface` (gmsh) and write it as a ``.mesh`` file (mm).
 
-    edge_length : interior edge, mm (None: the surface's mean edge).  Returns ``path``.
+    edge_length : interior edge, mm (None: the surface's mean edge; with ``plate``, 3 ``plate.edge``)
+    plate : a mesh graded by depth (:class:`~foldframe.geometry.tetrahedralize.PlateGrading`), not
+        cached; None: the uniform mesh, cached.  Returns ``path``.
     """
     from foldframe.io.tet_cache import cached_tetrahedralization
     from foldframe.io.tet_mesh_files import write_mesh
 
     vertices, faces = fetal22_surface(frequency)
-    nodes, tets = cached_tetrahedralization(vertices, faces, edge_length, source=f"fetal22 at frequency {frequency}")
+    source = f"fetal22 at frequency {frequency}"
+    if plate is None:
+        nodes, tets = cached_tetrahedralization(vertices, faces, edge_length, source=source)
+    else:
+        nodes, tets = tetrahedralize(vertices, faces, edge_length, plate=plate, source=source)
     return write_mesh(path, nodes, tets, faces)
 
 
@@ -222,12 +230,17 @@ def main(argv: list[str] | None = None) -> int:
     mesh = commands.add_parser("mesh", help="write fetal22's volume at a geodesic frequency as a .mesh file")
     mesh.add_argument("frequency", type=int)
     mesh.add_argument("path")
+    mesh.add_argument("--edge", type=float, help="interior (core) edge, mm")
+    mesh.add_argument("--plate-edge", type=float, help="grade the mesh: this edge (mm) through the plate ...")
+    mesh.add_argument("--plate-depth", type=float, default=3.0, help="... to this depth below the surface (mm)")
+    mesh.add_argument("--ramp", type=float, help="then growing to the core's edge over this depth (mm)")
     compare = commands.add_parser("compare", help="check two runs' snapshots and compare them")
     compare.add_argument("stores", nargs=2, help="the coarse and the fine run's result stores")
     compare.add_argument("--specs", nargs=2, required=True, help="the two runs' spec files (for the tets)")
     args = parser.parse_args(argv)
     if args.command == "mesh":
-        print(write_fetal22_volume(args.frequency, args.path))
+        plate = None if args.plate_edge is None else PlateGrading(args.plate_edge, args.plate_depth, args.ramp)
+        print(write_fetal22_volume(args.frequency, args.path, args.edge, plate))
         return 0
     return _compare(args)
 

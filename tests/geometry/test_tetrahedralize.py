@@ -6,7 +6,7 @@ import trimesh
 from foldframe.core.volume import Volume
 from foldframe.errors import SurfaceError
 from foldframe.geometry.tet_quality import dihedral_angles, radius_ratios, tet_quality
-from foldframe.geometry.tetrahedralize import ball_mesh, mean_edge_length, tetrahedralize
+from foldframe.geometry.tetrahedralize import PlateGrading, ball_mesh, mean_edge_length, tetrahedralize
 from foldframe.io.scenes import builtin_scene
 
 # gmsh's Delaunay refinement with its and Netgen's optimisers: measured 23-31 degrees and a radius
@@ -63,6 +63,40 @@ def test_the_surface_is_the_boundary_and_the_tets_fill_it_well(surface_name, fet
     assert q.min_dihedral > MIN_DIHEDRAL_DEG and q.min_radius_ratio > MIN_RADIUS_RATIO, q.row()
     assert len(nodes) > 1.3 * len(vertices)  # interior nodes were added, at about the edge asked for
     assert median_interior_edge(nodes, tets, len(vertices)) == pytest.approx(edge, rel=0.15)
+
+
+def mean_tet_edges(nodes: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Each tet's mean edge length, (n_tets,)."""
+    first, second = tets[:, [0, 0, 0, 1, 1, 2]], tets[:, [1, 2, 3, 2, 3, 3]]
+    return np.linalg.norm(nodes[first] - nodes[second], axis=2).mean(axis=1)
+
+
+def test_a_plate_grading_puts_the_asked_edge_through_the_plate_and_coarse_tets_in_the_core():
+    radius = 40.0
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=radius)   # edges 6.0 mm
+    vertices, faces = np.asarray(sphere.vertices), np.asarray(sphere.faces, dtype=np.int64)
+    h = mean_edge_length(vertices, faces)
+    plate = PlateGrading(edge=h, depth=1.5 * h, ramp=2.0 * h)
+    nodes, tets = tetrahedralize(vertices, faces, 2.0 * h, plate=plate)   # the core's edge: 2 h
+    assert boundary_is_the_surface(nodes, tets, vertices, faces)
+    q = tet_quality(nodes, tets)
+    assert q.total_volume == pytest.approx(enclosed_volume(vertices, faces), rel=1e-12)
+    assert q.min_dihedral > MIN_DIHEDRAL_DEG and q.min_radius_ratio > MIN_RADIUS_RATIO, q.row()
+    depth = radius - np.linalg.norm(nodes[tets].mean(axis=1), axis=1)    # of each tet's centroid
+    edges = mean_tet_edges(nodes, tets)
+    in_plate, in_core = depth < plate.depth, depth > plate.depth + plate.ramp + 0.5 * h
+    assert in_plate.sum() > 1000 and in_core.sum() > 50
+    assert np.median(edges[in_plate]) == pytest.approx(h, rel=0.1)       # measured 1.04 h
+    assert np.median(edges[in_core]) == pytest.approx(2.0 * h, rel=0.1)  # measured 1.95 h
+    uniform = 1.31 * q.total_volume / (h ** 3 / (6.0 * np.sqrt(2.0)))    # gmsh's tets at h everywhere (about)
+    assert len(tets) < 0.8 * uniform                                      # the core's coarse tets are fewer
+
+
+def test_a_plate_grading_of_no_depth_is_refused_in_one_line():
+    sphere = trimesh.creation.icosphere(subdivisions=1)
+    with pytest.raises(SurfaceError, match=r"^ball: the plate's depth must be a positive length, got 0"):
+        tetrahedralize(np.asarray(sphere.vertices), np.asarray(sphere.faces, dtype=np.int64),
+                       plate=PlateGrading(edge=0.5, depth=0.0), source="ball")
 
 
 def test_the_same_surface_gives_the_same_mesh(fetal22_mesh):

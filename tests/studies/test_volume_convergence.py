@@ -6,8 +6,9 @@ import xarray as xr
 
 from foldframe.geometry.tetrahedralize import ball_mesh
 from foldframe.geometry.tet_quality import boundary_faces
+from foldframe.io.tet_mesh_files import read_mesh
 from foldframe.studies.volume_convergence import (check_snapshots, claim_margin, compare_resolutions,
-                                                 fetal22_surface, geodesic_sphere, self_intersecting)
+                                                 fetal22_surface, geodesic_sphere, main, self_intersecting)
 
 pytest.importorskip("ipctk")
 
@@ -34,6 +35,20 @@ def test_fetal22_surface_has_the_built_in_brain_size():
     extent = vertices.max(axis=0) - vertices.min(axis=0)
     np.testing.assert_allclose(extent, [55.0, 65.0, 47.0], rtol=0.05)   # fetal22's documented x, y, z (mm)
     assert not self_intersecting(vertices, faces)
+
+
+def test_the_mesh_command_writes_fetal22_graded_by_depth(tmp_path, capsys):
+    path = tmp_path / "f6.mesh"                       # surface edges about 5.7 mm: a small mesh
+    assert main(["mesh", "6", str(path), "--plate-edge", "5.7", "--edge", "11.4", "--plate-depth", "6",
+                 "--ramp", "6"]) == 0
+    assert capsys.readouterr().out.strip() == str(path)
+    mesh = read_mesh(path)
+    vertices, faces = fetal22_surface(6)
+    np.testing.assert_array_equal(mesh.nodes[:len(vertices)], vertices)   # the surface kept, first
+    depth = np.linalg.norm(mesh.nodes[mesh.tets].mean(axis=1), axis=1)    # from the centre: the core is deep
+    edges = np.linalg.norm(mesh.nodes[mesh.tets[:, 0]] - mesh.nodes[mesh.tets[:, 1]], axis=1)
+    core = depth < 0.25 * np.linalg.norm(vertices, axis=1).min()
+    assert core.sum() > 5 and np.median(edges[core]) > 1.5 * 5.7           # coarse tets inside
 
 
 def test_self_intersection_is_found_when_a_vertex_is_pushed_through_the_far_side():
