@@ -16,9 +16,14 @@ the directions of a class-I geodesic sphere of any frequency ``n`` (10 n^2 + 2 v
 :func:`write_fetal22_volume` tetrahedralizes it with the project's mesher and writes a ``.mesh`` file
 a spec names with ``[scene] mesh = ...``, ``normalise = false`` (mm, as the built-in).
 
-``python -m foldframe.studies.volume_convergence mesh 24 FILE.mesh`` writes such a mesh;
-``... compare COARSE.zarr FINE.zarr --specs SPEC_A SPEC_B`` prints every snapshot's checks of both runs
-and their comparison (the scenes are rebuilt from the specs for their tets).
+``python -m foldframe.studies.volume_convergence mesh 24 FILE.mesh`` writes such a mesh (uniform, at
+the surface's mean edge); ``... mesh 24 FILE.mesh --plate-edge 1.417 --edge 4.25 --plate-depth 3
+--ramp 6`` a mesh graded by depth (:class:`~foldframe.geometry.tetrahedralize.PlateGrading`: tets of
+1.417 mm through the top 3 mm, growing to 4.25 mm over the next 6 mm), the specs of
+docs/examples/volume_convergence/graded_*.toml;
+``... compare COARSE.zarr FINE.zarr [FINER.zarr ...] --specs SPEC ...`` prints every snapshot's checks
+of each run and the comparison of each run with the next finer one (the scenes are rebuilt from the
+specs for their tets).
 """
 from __future__ import annotations
 
@@ -209,22 +214,27 @@ def _scene_of(spec_path: str):
 def _compare(args: argparse.Namespace) -> int:
     from foldframe.experiments.results import open_run
 
+    if len(args.stores) < 2 or len(args.specs) != len(args.stores):
+        raise FoldframeError(f"compare: {len(args.stores)} stores and {len(args.specs)} specs; give at least two "
+                             "stores, coarsest first, and one spec per store")
     checks = []
     for store, spec in zip(args.stores, args.specs):
         rows = check_snapshots(open_run(store), file_order_tets(_scene_of(spec)))
         print(format_checks(store, rows))
         checks.append(rows)
-    print("   time  GI coarse  GI fine      dGI  wavelength coarse   fine  relative")
-    for c in compare_resolutions(*checks):
-        print(f"  {c['time']:5.3f}     {c['gi_coarse']:.4f}   {c['gi_fine']:.4f}  {c['gi_difference']:+.4f}"
-              f"             {c['wavelength_coarse']:6.2f} {c['wavelength_fine']:6.2f}  "
-              f"{c['wavelength_relative_difference']:+.3f}")
+    for k in range(len(checks) - 1):
+        print(f"{args.stores[k]} (coarse) against {args.stores[k + 1]} (fine)")
+        print("   time  GI coarse  GI fine      dGI  wavelength coarse   fine  relative")
+        for c in compare_resolutions(checks[k], checks[k + 1]):
+            print(f"  {c['time']:5.3f}     {c['gi_coarse']:.4f}   {c['gi_fine']:.4f}  {c['gi_difference']:+.4f}"
+                  f"             {c['wavelength_coarse']:6.2f} {c['wavelength_fine']:6.2f}  "
+                  f"{c['wavelength_relative_difference']:+.3f}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``mesh FREQUENCY PATH``: write fetal22's volume at a geodesic frequency; ``compare COARSE FINE
-    --specs A B``: print both runs' snapshot checks and their comparison."""
+    """``mesh FREQUENCY PATH [--plate-edge ...]``: write fetal22's volume at a geodesic frequency;
+    ``compare COARSE FINE ... --specs A B ...``: print the runs' snapshot checks and their comparisons."""
     parser = argparse.ArgumentParser(prog="python -m foldframe.studies.volume_convergence")
     commands = parser.add_subparsers(dest="command", required=True)
     mesh = commands.add_parser("mesh", help="write fetal22's volume at a geodesic frequency as a .mesh file")
@@ -235,8 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     mesh.add_argument("--plate-depth", type=float, default=3.0, help="... to this depth below the surface (mm)")
     mesh.add_argument("--ramp", type=float, help="then growing to the core's edge over this depth (mm)")
     compare = commands.add_parser("compare", help="check two runs' snapshots and compare them")
-    compare.add_argument("stores", nargs=2, help="the coarse and the fine run's result stores")
-    compare.add_argument("--specs", nargs=2, required=True, help="the two runs' spec files (for the tets)")
+    compare.add_argument("stores", nargs="+", help="the runs' result stores, coarsest first (at least two)")
+    compare.add_argument("--specs", nargs="+", required=True, help="the runs' spec files, one per store (for the tets)")
     args = parser.parse_args(argv)
     if args.command == "mesh":
         plate = None if args.plate_edge is None else PlateGrading(args.plate_edge, args.plate_depth, args.ramp)
@@ -246,4 +256,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import sys
+
+    try:
+        raise SystemExit(main())
+    except FoldframeError as error:  # a user's mistake: one line, no traceback
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -6,6 +6,7 @@ import xarray as xr
 
 from foldframe.geometry.tetrahedralize import ball_mesh
 from foldframe.geometry.tet_quality import boundary_faces
+from foldframe.errors import FoldframeError
 from foldframe.io.tet_mesh_files import read_mesh
 from foldframe.studies.volume_convergence import (check_snapshots, claim_margin, compare_resolutions,
                                                  fetal22_surface, geodesic_sphere, main, self_intersecting)
@@ -100,3 +101,8 @@ def test_claim_margin_is_the_smallest_seed_difference_against_the_seed_spread():
     assert margin["smallest_difference"] == pytest.approx(0.07)
     assert margin["mean_difference"] == pytest.approx(0.09)
     assert margin["seed_spread"] == pytest.approx(0.05) and margin["n_seeds"] == 3
+
+
+def test_compare_refuses_a_store_without_its_spec_in_one_line():
+    with pytest.raises(FoldframeError, match=r"^compare: 2 stores and 1 specs; give at least two stores"):
+        main(["compare", "coarse.zarr", "fine.zarr", "--specs", "coarse.toml"])
