@@ -15,30 +15,34 @@ import numpy as np
 
 from foldframe.core.fusion.generated_module import cache_dir
 from foldframe.io.atomic_npz import write_npz_atomically
-from foldframe.geometry.tetrahedralize import MESHER_VERSION, tetrahedralize
+from foldframe.geometry.tetrahedralize import MESHER_VERSION, PlateGrading, tetrahedralize
 
 
 def cached_tetrahedralization(vertices: np.ndarray, faces: np.ndarray, edge_length: float | None = None, *,
+                              plate: PlateGrading | None = None,
                               source: str = "surface") -> tuple[np.ndarray, np.ndarray]:
-    """:func:`~foldframe.geometry.tetrahedralize.tetrahedralize` of the surface, from the cache when it
-    has it: ``nodes`` (n_nodes, 3) float64 (``nodes[:n]`` is ``vertices``), ``tets`` (n_tets, 4) int64."""
+    """:func:`~foldframe.geometry.tetrahedralize.tetrahedralize` of the surface (graded by ``plate`` when
+    given), from the cache when it has it: ``nodes`` (n_nodes, 3) float64 (``nodes[:n]`` is ``vertices``),
+    ``tets`` (n_tets, 4) int64."""
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    path = cache_path(vertices, faces, edge_length)
+    path = cache_path(vertices, faces, edge_length, plate)
     cached = _read(path, vertices)
     if cached is not None:
         return cached
-    nodes, tets = tetrahedralize(vertices, faces, edge_length, source=source)
+    nodes, tets = tetrahedralize(vertices, faces, edge_length, plate=plate, source=source)
     write_npz_atomically(path, nodes=nodes, tets=tets)
     return nodes, tets
 
 
-def cache_path(vertices: np.ndarray, faces: np.ndarray, edge_length: float | None) -> Path:
-    """Where the tetrahedralization of this surface at this edge length is kept."""
+def cache_path(vertices: np.ndarray, faces: np.ndarray, edge_length: float | None,
+               plate: PlateGrading | None = None) -> Path:
+    """Where the tetrahedralization of this surface at this edge length (and plate grading) is kept."""
     import gmsh
 
     digest = hashlib.sha256()
-    for part in (vertices.tobytes(), faces.tobytes(), repr(edge_length).encode(),
+    grading = () if plate is None else (repr((plate.edge, plate.depth, plate.ramp)).encode(),)
+    for part in (vertices.tobytes(), faces.tobytes(), repr(edge_length).encode(), *grading,
                  f"mesher {MESHER_VERSION} gmsh {gmsh.__version__}".encode()):
         digest.update(part)
     return cache_dir() / "tetmeshes" / f"tets_{digest.hexdigest()[:24]}.npz"

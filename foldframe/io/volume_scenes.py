@@ -16,6 +16,7 @@ import numpy as np
 from foldframe.core.scene import Scene
 from foldframe.core.surface import Surface
 from foldframe.core.volume import Volume
+from foldframe.geometry.tetrahedralize import PlateGrading
 from foldframe.geometry.voxel_mask import VoxelMask
 from foldframe.io.tet_cache import cached_tetrahedralization
 from foldframe.io.tet_mesh_files import read_mesh
@@ -30,18 +31,22 @@ def volume_scene(volume: Volume, *, name: str, description: str = "", mask: Voxe
                  volume=volume)
 
 
-def tetrahedralized_scene(scene: Scene, edge_length: float | None = None, *, name: str | None = None) -> Scene:
+def tetrahedralized_scene(scene: Scene, edge_length: float | None = None, *, plate: PlateGrading | None = None,
+                          name: str | None = None) -> Scene:
     """``scene`` with its inside tetrahedralized (gmsh, cached: :mod:`foldframe.io.tet_cache`).
 
     The surface stays as it is, vertex for vertex (the volume's first nodes, in its order) and
     triangle for triangle, so the mask and regions apply unchanged.  edge_length : the interior
-    tets' target edge, mm (None: the surface's mean edge).  Raises a one-line SurfaceError when the
+    tets' target edge, mm (None: the surface's mean edge; with ``plate``, the core's edge, None: 3
+    ``plate.edge``).  plate : fine tets through a layer under the surface
+    (:class:`~foldframe.geometry.tetrahedralize.PlateGrading`).  Raises a one-line SurfaceError when the
     surface cannot be filled.
     """
     if scene.volume is not None:
         return scene
     surface = scene.surface
-    nodes, tets = cached_tetrahedralization(surface.vertices, surface.faces, edge_length, source=surface.source)
+    nodes, tets = cached_tetrahedralization(surface.vertices, surface.faces, edge_length, plate=plate,
+                                            source=surface.source)
     volume = Volume.from_arrays(nodes, tets, surface.faces, source=surface.source)
     # the mesher kept the surface (it checks): the volume's boundary is the surface itself
     return Scene(surface=surface, mask=scene.mask, regions=scene.regions, name=name or scene.name, volume=volume,

@@ -17,6 +17,7 @@ from typing import Literal
 
 from foldframe.errors import FoldframeError
 from foldframe.core.scene import Scene
+from foldframe.geometry.tetrahedralize import PlateGrading
 from foldframe.io.scenes.fetal22 import build_fetal22
 from foldframe.io.volume_scenes import tetrahedralized_scene
 
@@ -25,17 +26,24 @@ NAME = "fetal22-volume"
 
 def build_fetal22_volume(subdivisions: int = 4, voxel_size: float = 0.75, skull_gap: float = 2.0,
                          vertex_order: Literal["as-built", "rcm"] = "as-built",
-                         edge_length: float | None = None) -> Scene:
+                         edge_length: float | None = None, plate_edge: float | None = None,
+                         plate_depth: float = 3.0) -> Scene:
     """fetal22 (same parameters, see :func:`~foldframe.io.scenes.fetal22.build_fetal22`) with a volume.
 
     subdivisions : of the surface, as fetal22's, but 4 by default (fetal22's 5 gives a volume of
         718,069 tets, 2 CPU minutes to mesh; 4 gives 88,498, of the order of the published meshes)
     edge_length : mm, target edge of the interior tets; None: the surface's mean edge (4.3 mm at
-        subdivisions=3, 2.1 at 4, 1.07 at 5)
+        subdivisions=3, 2.1 at 4, 1.07 at 5); with ``plate_edge``, the core's (None: 3 ``plate_edge``)
+    plate_edge, plate_depth : mm; a graded mesh: tets of about ``plate_edge`` to ``plate_depth`` below
+        the surface (the cortical plate), coarser deeper in
+        (:class:`~foldframe.geometry.tetrahedralize.PlateGrading`; docs/volume_meshes.md)
     """
-    if edge_length is not None:
-        if isinstance(edge_length, bool) or not isinstance(edge_length, (int, float)) or not 0.1 <= edge_length <= 20:
-            raise FoldframeError(f"{NAME}: edge_length must be in 0.1..20 mm, got {edge_length!r}")
+    for name, value, low, high in (("edge_length", edge_length, 0.1, 20.0), ("plate_edge", plate_edge, 0.1, 20.0),
+                                   ("plate_depth", plate_depth, 0.1, 30.0)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                  or not low <= value <= high):
+            raise FoldframeError(f"{NAME}: {name} must be in {low:g}..{high:g} mm, got {value!r}")
     base = build_fetal22(subdivisions=subdivisions, voxel_size=voxel_size, skull_gap=skull_gap,
                          vertex_order=vertex_order)
-    return tetrahedralized_scene(base, edge_length, name=NAME)
+    plate = None if plate_edge is None else PlateGrading(edge=float(plate_edge), depth=float(plate_depth))
+    return tetrahedralized_scene(base, edge_length, plate=plate, name=NAME)
